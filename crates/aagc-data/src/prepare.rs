@@ -1,0 +1,1 @@
+//! File discovery and the per-file pipeline of `aagc prepare` (being written).

@@ -1,0 +1,1 @@
+//! Seeded procedural whole-body motion (being written).

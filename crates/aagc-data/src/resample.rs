@@ -1,0 +1,1 @@
+//! Resampling motions to 60 Hz (being written).

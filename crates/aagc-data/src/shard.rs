@@ -1,0 +1,1 @@
+//! The dataset shard format: safetensors shards + `manifest.json` (being written).

@@ -1,0 +1,1 @@
+//! SMPL-parameter npz readers: AMASS and AIST++ (being written).

@@ -24,6 +24,8 @@ pub mod rotation;
 pub mod sensors;
 pub mod skeleton;
 mod smpl_constants;
+#[cfg(test)]
+mod testutil;
 
 pub use nalgebra;
 

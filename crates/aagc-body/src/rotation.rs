@@ -153,8 +153,13 @@ pub fn rotation_between(from: &Vec3, to: &Vec3) -> Mat3 {
     let (Some(f), Some(t)) = (from.try_normalize(1e-12), to.try_normalize(1e-12)) else {
         return Mat3::identity();
     };
-    match Rotation3::rotation_between(&f, &t) {
-        Some(r) => r.into_inner(),
+    // atan2 of |f × t| and f · t stays finite and accurate for nearly parallel directions,
+    // where an acos of the rounded dot product would not.
+    let cross = f.cross(&t);
+    let angle = cross.norm().atan2(f.dot(&t));
+    match cross.try_normalize(1e-15) {
+        Some(axis) => axis_angle_to_matrix(axis * angle),
+        None if angle < 1.0 => Mat3::identity(),
         None => {
             // Antiparallel: rotate by π about any axis perpendicular to `f`.
             let helper = if f.x.abs() < 0.9 {
@@ -267,6 +272,35 @@ mod tests {
         let (a, b) = (0.3, -0.7);
         let r = euler_to_matrix(&[Axis::Z, Axis::X], &[a, b]);
         assert!((r - axis_rotation(Axis::Z, a) * axis_rotation(Axis::X, b)).amax() < TOL);
+    }
+
+    /// Regression: nearly parallel directions whose rounded dot product exceeds 1 gave NaN.
+    #[test]
+    fn rotation_between_nearly_parallel_is_finite() {
+        let a = Vec3::new(
+            -0.990106584178824,
+            -0.07157411090876516,
+            -0.12069009326933693,
+        );
+        let b = Vec3::new(
+            -0.9901065841788239,
+            -0.07157411090876524,
+            -0.12069009326933715,
+        );
+        let r = rotation_between(&a, &b);
+        assert!(is_rotation(&r, 1e-12));
+        assert!((r * a.normalize() - b.normalize()).norm() < 1e-12);
+    }
+
+    proptest! {
+        #[test]
+        fn rotation_between_maps_from_onto_to(a in prop::array::uniform3(-1.0f64..1.0), b in prop::array::uniform3(-1.0f64..1.0)) {
+            let (a, b) = (Vec3::from(a), Vec3::from(b));
+            prop_assume!(a.norm() > 1e-3 && b.norm() > 1e-3);
+            let r = rotation_between(&a, &b);
+            prop_assert!(is_rotation(&r, 1e-9));
+            prop_assert!((r * a.normalize() - b.normalize()).norm() < 1e-9);
+        }
     }
 
     #[test]

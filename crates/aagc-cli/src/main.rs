@@ -1,1 +1,401 @@
-fn main() {}
+//! `aagc`: the command-line front end of libaagc.
+//!
+//! `aagc prepare` turns motion-capture files into the network's training shards, `aagc synth`
+//! writes procedural motion in the same format, `aagc stats` compares per-joint angle ranges of
+//! prepared datasets. Run `aagc --help` for the options.
+
+use aagc_body::Body;
+use aagc_body::sensors::SENSOR_LABELS;
+use aagc_data::UpAxis;
+use aagc_data::jointmap;
+use aagc_data::prepare::{self, PrepareOptions, Prepared};
+use aagc_data::procedural::{self, ProceduralOptions};
+use aagc_data::shard::{Dataset, DatasetWriter, Manifest};
+use anyhow::{Context, Result, bail};
+use clap::{Parser, Subcommand, ValueEnum};
+use indicatif::{ProgressBar, ProgressStyle};
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::Instant;
+
+#[derive(Parser)]
+#[command(
+    name = "aagc",
+    version,
+    about = "Full-body pose from six IMUs (AAGC-LSTM): data preparation"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Turn motion files (BVH, CMU ASF/AMC, SMPL npz) into training shards with virtual IMUs.
+    ///
+    /// INPUT may be files or folders (searched recursively). Without INPUT, one minute of
+    /// built-in procedural motion (seed 1) is prepared. Exit status: 0 when every file was
+    /// prepared, 2 when some failed (the others are written), 1 when nothing could be written.
+    Prepare {
+        /// Motion files or folders.
+        inputs: Vec<PathBuf>,
+        /// Output folder for `manifest.json` and the shards.
+        #[arg(long, default_value = "prepared")]
+        out: PathBuf,
+        /// A JSON joint map for BVH namings that are not built in (tried before the built-in ones).
+        #[arg(long = "joint-map", value_name = "FILE")]
+        joint_maps: Vec<PathBuf>,
+        /// SMPL mean shape the motion is put on.
+        #[arg(long, default_value = "neutral")]
+        body: BodyArg,
+        /// Length unit of BVH/ASF files: m, cm, mm, inch, cmu, or metres per unit as a number.
+        /// Default: the joint map's unit, else detected from the skeleton's height.
+        #[arg(long, value_parser = parse_unit)]
+        unit: Option<f64>,
+        /// Up axis of BVH files (default: the joint map's, else detected).
+        #[arg(long)]
+        up: Option<UpArg>,
+        /// Acceleration smoothing n of the virtual IMUs (frames).
+        #[arg(long, default_value_t = aagc_body::imu::DEFAULT_SMOOTHING)]
+        smoothing: usize,
+        /// Replace an existing dataset in OUT.
+        #[arg(long)]
+        overwrite: bool,
+    },
+    /// Write procedural whole-body motion (walking, running, turning, gestures, squats, jumps,
+    /// random motion) with virtual IMUs as training shards.
+    Synth {
+        /// Total minutes of motion.
+        #[arg(long, default_value_t = 10.0)]
+        minutes: f64,
+        /// Random seed; the same seed gives the same motion.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
+        /// SMPL mean shape.
+        #[arg(long, default_value = "neutral")]
+        body: BodyArg,
+        /// Replace an existing dataset in OUT.
+        #[arg(long)]
+        overwrite: bool,
+    },
+    /// Per-joint local rotation ranges of prepared datasets, side by side.
+    Stats {
+        /// Dataset folders (each holds a manifest.json).
+        datasets: Vec<PathBuf>,
+    },
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum BodyArg {
+    Neutral,
+    Male,
+    Female,
+}
+
+impl From<BodyArg> for Body {
+    fn from(b: BodyArg) -> Self {
+        match b {
+            BodyArg::Neutral => Body::Neutral,
+            BodyArg::Male => Body::Male,
+            BodyArg::Female => Body::Female,
+        }
+    }
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum UpArg {
+    Y,
+    Z,
+}
+
+fn parse_unit(s: &str) -> Result<f64, String> {
+    let named = match s.to_ascii_lowercase().as_str() {
+        "m" | "metre" | "meter" => Some(1.0),
+        "cm" => Some(0.01),
+        "mm" => Some(0.001),
+        "inch" | "in" => Some(0.0254),
+        "cmu" => Some(0.0254 / 0.45),
+        _ => None,
+    };
+    match named {
+        Some(u) => Ok(u),
+        None => match s.parse::<f64>() {
+            Ok(u) if u.is_finite() && u > 0.0 => Ok(u),
+            _ => Err(format!(
+                "`{s}` is not a unit: use m, cm, mm, inch, cmu or a positive number of metres per unit"
+            )),
+        },
+    }
+}
+
+fn progress(len: u64, what: &str) -> ProgressBar {
+    let pb = ProgressBar::new(len);
+    pb.set_style(
+        ProgressStyle::with_template(
+            "{spinner} {prefix} [{elapsed_precise}] {bar:30} {pos}/{len} {wide_msg}",
+        )
+        .expect("valid template")
+        .progress_chars("=> "),
+    );
+    pb.set_prefix(what.to_string());
+    pb
+}
+
+/// The closing table: one row per sequence with per-sensor acceleration RMS.
+fn print_table(rows: &[(String, usize, f64, [f64; 6])]) {
+    let w = rows
+        .iter()
+        .map(|r| r.0.len())
+        .max()
+        .unwrap_or(8)
+        .clamp(8, 48);
+    print!("{:<w$} {:>7} {:>7}", "sequence", "frames", "seconds");
+    for l in SENSOR_LABELS {
+        print!(" {l:>7}");
+    }
+    println!("   (acceleration RMS per sensor, m/s²)");
+    for (name, frames, secs, rms) in rows {
+        let shown = if name.len() > w {
+            format!("…{}", &name[name.len() - (w - 1)..])
+        } else {
+            name.clone()
+        };
+        print!("{shown:<w$} {frames:>7} {secs:>7.2}");
+        for v in rms {
+            print!(" {v:>7.2}");
+        }
+        println!();
+    }
+}
+
+fn row(p: &Prepared) -> (String, usize, f64, [f64; 6]) {
+    (
+        p.meta.name.clone(),
+        p.meta.frames,
+        p.meta.seconds,
+        p.meta.acc_rms,
+    )
+}
+
+fn summary(m: &Manifest, out: &Path, started: Instant) {
+    let frames: usize = m.sequences.iter().map(|s| s.frames).sum();
+    println!(
+        "wrote {} sequences, {} frames ({:.1} min at 60 Hz) in {} shard(s) to {} ({:.1} s)",
+        m.sequences.len(),
+        frames,
+        frames as f64 / 3600.0,
+        m.shards.len(),
+        out.join("manifest.json").display(),
+        started.elapsed().as_secs_f64()
+    );
+}
+
+fn run_prepare(
+    inputs: Vec<PathBuf>,
+    out: PathBuf,
+    joint_maps: Vec<PathBuf>,
+    body: Body,
+    unit: Option<f64>,
+    up: Option<UpAxis>,
+    smoothing: usize,
+    overwrite: bool,
+) -> Result<ExitCode> {
+    let started = Instant::now();
+    let mut maps = Vec::new();
+    for f in &joint_maps {
+        maps.extend(jointmap::from_json_file(f)?);
+    }
+    maps.extend(jointmap::builtin());
+    let opts = PrepareOptions {
+        body,
+        joint_maps: maps,
+        unit_m: unit,
+        up,
+        smoothing,
+    };
+    let mut writer = DatasetWriter::create_with(&out, overwrite)?;
+    let mut rows = Vec::new();
+    let mut failed = 0usize;
+
+    if inputs.is_empty() {
+        println!(
+            "no INPUT given: preparing one minute of built-in procedural motion (seed 1); see `aagc prepare --help`"
+        );
+        let popts = ProceduralOptions {
+            seed: 1,
+            seconds: 60.0,
+            body,
+            ..ProceduralOptions::default()
+        };
+        for (name, motion) in procedural::generate(&popts) {
+            let p = prepare::prepare_motion(
+                &name,
+                Path::new("builtin:procedural"),
+                "procedural",
+                motion.fps,
+                body,
+                motion,
+                smoothing,
+                vec![],
+            )?;
+            writer.add(p.meta.clone(), &p.data)?;
+            rows.push(row(&p));
+        }
+    } else {
+        let found = prepare::discover(&inputs);
+        for (path, why) in &found.skipped {
+            eprintln!("skipped {}: {why}", path.display());
+        }
+        for e in &found.errors {
+            eprintln!("error: {e}");
+        }
+        failed += found.errors.len();
+        let pb = progress(found.files.len() as u64, "prepare");
+        for file in &found.files {
+            pb.set_message(file.name.clone());
+            match prepare::prepare_file(file, &opts) {
+                Ok(p) => {
+                    writer.add(p.meta.clone(), &p.data)?;
+                    rows.push(row(&p));
+                }
+                Err(e) => {
+                    pb.suspend(|| eprintln!("error: {e}"));
+                    failed += 1;
+                }
+            }
+            pb.inc(1);
+        }
+        pb.finish_and_clear();
+    }
+    if rows.is_empty() {
+        bail!(
+            "no sequence could be prepared ({failed} error(s) above); nothing written to {}",
+            out.display()
+        );
+    }
+    let manifest = writer.finish()?;
+    print_table(&rows);
+    summary(&manifest, &out, started);
+    if failed > 0 {
+        eprintln!("{failed} input(s) failed; the others were written");
+        return Ok(ExitCode::from(2));
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn run_synth(
+    minutes: f64,
+    seed: u64,
+    out: PathBuf,
+    body: Body,
+    overwrite: bool,
+) -> Result<ExitCode> {
+    if !(minutes.is_finite() && minutes > 0.0) {
+        bail!("--minutes must be a positive number, got {minutes}");
+    }
+    let started = Instant::now();
+    let mut writer = DatasetWriter::create_with(&out, overwrite)?;
+    let opts = ProceduralOptions {
+        seed,
+        seconds: minutes * 60.0,
+        body,
+        ..ProceduralOptions::default()
+    };
+    let clips = procedural::generate(&opts);
+    let pb = progress(clips.len() as u64, "synth");
+    let mut rows = Vec::new();
+    for (name, motion) in clips {
+        pb.set_message(name.clone());
+        let source = format!("builtin:procedural?seed={seed}");
+        let p = prepare::prepare_motion(
+            &name,
+            Path::new(&source),
+            "procedural",
+            motion.fps,
+            body,
+            motion,
+            aagc_body::imu::DEFAULT_SMOOTHING,
+            vec![],
+        )?;
+        writer.add(p.meta.clone(), &p.data)?;
+        rows.push(row(&p));
+        pb.inc(1);
+    }
+    pb.finish_and_clear();
+    let manifest = writer.finish()?;
+    print_table(&rows);
+    summary(&manifest, &out, started);
+    Ok(ExitCode::SUCCESS)
+}
+
+fn run_stats(datasets: Vec<PathBuf>) -> Result<ExitCode> {
+    if datasets.is_empty() {
+        bail!("give at least one dataset folder (written by `aagc prepare` or `aagc synth`)");
+    }
+    let mut groups = Vec::new();
+    for dir in &datasets {
+        let ds = Dataset::open(dir)?;
+        let mut motions = Vec::new();
+        for (i, meta) in ds.manifest().sequences.iter().enumerate() {
+            let data = ds
+                .load(i)
+                .with_context(|| format!("loading sequence {}", meta.name))?;
+            motions.push(data.to_motion(aagc_body::Skeleton::smpl(meta.body)));
+        }
+        let refs: Vec<&aagc_body::Motion> = motions.iter().collect();
+        let label = dir
+            .file_name()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_else(|| dir.display().to_string());
+        groups.push((label, aagc_data::stats::joint_angle_ranges(&refs)));
+    }
+    let rows: Vec<(&str, _)> = groups.iter().map(|(l, r)| (l.as_str(), *r)).collect();
+    print!("{}", aagc_data::stats::format_table(&rows));
+    Ok(ExitCode::SUCCESS)
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Prepare {
+            inputs,
+            out,
+            joint_maps,
+            body,
+            unit,
+            up,
+            smoothing,
+            overwrite,
+        } => run_prepare(
+            inputs,
+            out,
+            joint_maps,
+            body.into(),
+            unit,
+            up.map(|u| match u {
+                UpArg::Y => UpAxis::Y,
+                UpArg::Z => UpAxis::Z,
+            }),
+            smoothing,
+            overwrite,
+        ),
+        Command::Synth {
+            minutes,
+            seed,
+            out,
+            body,
+            overwrite,
+        } => run_synth(minutes, seed, out, body.into(), overwrite),
+        Command::Stats { datasets } => run_stats(datasets),
+    };
+    match result {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -16,6 +16,7 @@ pub mod retarget;
 pub mod shard;
 pub mod smpl_npz;
 pub mod source;
+pub mod stats;
 
 pub use error::{DataError, Result};
 pub use source::{SourceMotion, SourceSkeleton, UpAxis};

@@ -1,1 +1,2830 @@
-//! Seeded procedural whole-body motion (being written).
+//! Seeded procedural whole-body motion on the SMPL skeleton, for training without licensed data.
+//!
+//! A clip is a sequence of *segments* of 2–8 s, cross-faded over [`FADE_SECONDS`] (local rotations
+//! by slerp with a C² smootherstep weight; root velocity, yaw rate and jump lift by the same
+//! weight, so the root velocity stays continuous). Segment kinds ([`SegmentKind`]):
+//! - **walk** (0.6–2.0 m/s) and **run** (2.5–4.5 m/s) cycles: cadence tied to speed with random
+//!   variation, hip amplitude calibrated so the stance foot keeps pace with the pelvis, knee /
+//!   ankle / toe curves shaped like normal gait (two knee peaks when walking), pelvis rotation and
+//!   obliquity, torso counter-rotation, a stabilised head, arm swing in counter-phase with elbows
+//!   flexing on the forward swing, curved paths (band-limited yaw rate) with a lean into turns
+//!   when running; walking may carry arm gestures on one or both arms;
+//! - **stand**: weight shifts, turning in place, looking around, arm gestures and reaching
+//!   (shoulder / elbow / wrist / collar key poses joined by minimum-jerk moves, one or both arms,
+//!   symmetric or independent, waving);
+//! - **squat** (1–4 repetitions, hip and knee flexion with forward trunk lean, feet flat) and
+//!   **sit** (sit down, stay seated with gestures, stand up with the forward lean of seat-off);
+//! - **jump** (crouch, push-off, ballistic flight of the pelvis under g = 9.81 m/s², landing with
+//!   absorption; vertical or forward, 1–2 jumps);
+//! - **random**: band-limited noise (three sinusoids of 0.08–0.7 Hz with random phases per Euler
+//!   component) on every joint around a random comfortable pose.
+//!
+//! Every segment also gets a small idle noise layer on every joint (1–5°, 0.15–1.2 Hz).
+//!
+//! # Root motion and the floor
+//! The world floor is the plane `y = 0` (SMPL axes: +Y up, +Z front, +X the subject's left).
+//! Each foot has three sole points ([`sole_points`]): heel and ball (rigid with the ankle) and toe
+//! tip (rigid with the toe joint), placed so that in the rest pose they lie 2.5 cm below the lower
+//! foot joint. Each frame the pelvis height is set so that a soft minimum (temperature 1 cm) of the
+//! sole heights equals [`FLOOR_CLEARANCE_M`] plus the jump lift. Horizontally the pelvis moves
+//! with the gait velocity in the facing direction (gait segments), or keeps the weighted stance
+//! foot still (every other segment: the displacement of the sole points relative to the pelvis,
+//! weighted by the same soft minimum, is cancelled), blended by the segments' weights.
+//!
+//! # Joint limits
+//! [`JOINT_LIMITS`] gives per SMPL joint an Euler order and a range per axis (degrees) of the
+//! *local* rotation, `R = R_{o0}(θ_{o0}) · R_{o1}(θ_{o1}) · R_{o2}(θ_{o2})` (the first axis outermost,
+//! as [`aagc_body::rotation::euler_to_matrix`]). The order is XYZ except where a large range would
+//! sit on the middle axis (which must stay inside ±90° for the decomposition to be unique):
+//! pelvis YXZ (yaw = heading, free), elbows YZX (flexion about y up to 145°). Right joints are the
+//! mirror of the left ones (`M = diag(−1, 1, 1)` maps `(x, y, z)` angles to `(x, −y, −z)`).
+//! Anatomical signs for the left side (see the table for values):
+//! - hip: flexion (leg forward) is **negative** x, abduction +z, external rotation +y;
+//! - knee: flexion +x (0–140°); ankle: plantarflexion +x, dorsiflexion −x; toes: extension −x;
+//! - spine, neck, head, pelvis: forward bend +x, turn left +y, lean right +z;
+//! - collar: elevation +z, protraction −y;
+//! - shoulder (XYZ; arm hanging is z ≈ −90°, the T-pose z = 0): forward flexion of the hanging
+//!   arm −x, abduction +z, twist y;
+//! - elbow: flexion −y (the forearm points along +x in the T-pose); wrist: flexion −z.
+//!
+//! Every generated local rotation goes through [`clamp_to_limits`], a soft clamp (identity inside
+//! the range less a margin of up to 6°, an exponential approach to the bound beyond; C¹), so every
+//! output lies strictly inside the table.
+//!
+//! # Determinism
+//! Clip `k` of seed `s` is drawn from `ChaCha8Rng::seed_from_u64(s)` on stream `k`; clip lengths
+//! come from stream `u64::MAX`. A clip does not depend on the total length asked for, and a shorter
+//! clip is a prefix of a longer one with the same seed and index.
+
+use crate::TARGET_FPS;
+use aagc_body::fk::{self, Pose};
+use aagc_body::rotation::{Axis, axis_rotation, slerp};
+use aagc_body::skeleton::NUM_JOINTS;
+use aagc_body::{Body, Mat3, Motion, Skeleton, Vec3};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use std::f64::consts::{PI, TAU};
+
+/// Gravity for the ballistic flight of jumps, m/s².
+pub const GRAVITY_MPS2: f64 = 9.81;
+/// Height of the soft-lowest sole point above the floor when not jumping, metres.
+pub const FLOOR_CLEARANCE_M: f64 = 0.005;
+/// Duration of the cross-fade between consecutive segments, seconds.
+pub const FADE_SECONDS: f64 = 0.6;
+/// A frame is airborne when the pelvis is this far above its floor-contact height, metres.
+const AIRBORNE_EPS_M: f64 = 1e-6;
+/// Shortest clip [`generate`] emits: a shorter remainder is appended to the previous clip.
+pub const MIN_CLIP_SECONDS: f64 = 1.0;
+
+/// Sole points sit this far below the lower rest-pose foot joint, metres.
+const SOLE_BELOW_FOOT_JOINT_M: f64 = 0.025;
+/// Heel behind the ankle joint, toe tip ahead of the toe joint, metres.
+const HEEL_BACK_M: f64 = 0.05;
+const TOE_AHEAD_M: f64 = 0.05;
+/// Soft-minimum temperature of the floor contact, metres.
+const CONTACT_TEMP_M: f64 = 0.01;
+/// Largest margin of the soft clamp, degrees.
+const SOFT_MARGIN_DEG: f64 = 6.0;
+/// Stream of the clip-length generator.
+const LENGTH_STREAM: u64 = u64::MAX;
+
+const DEG: f64 = PI / 180.0;
+
+// SMPL joint ids.
+const PELVIS: usize = 0;
+const L_HIP: usize = 1;
+const SPINE1: usize = 3;
+const L_KNEE: usize = 4;
+const SPINE2: usize = 6;
+const L_ANKLE: usize = 7;
+const SPINE3: usize = 9;
+const L_FOOT: usize = 10;
+const NECK: usize = 12;
+const L_COLLAR: usize = 13;
+const HEAD: usize = 15;
+const L_SHOULDER: usize = 16;
+const L_ELBOW: usize = 18;
+const L_WRIST: usize = 20;
+
+/// Range of the local rotation of one SMPL joint, as Euler angles in a joint-specific order.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct JointLimit {
+    /// Composition order, outermost first: `R = R_{order[0]} · R_{order[1]} · R_{order[2]}`.
+    pub order: [Axis; 3],
+    /// `[lo, hi]` of the angle about x, y and z (indexed by axis, not by order), degrees.
+    /// A range of `[-180, 180]` means unbounded (the pelvis yaw: the heading).
+    pub range_deg: [[f64; 2]; 3],
+}
+
+const XYZ: [Axis; 3] = [Axis::X, Axis::Y, Axis::Z];
+
+const fn lim(order: [Axis; 3], x: [f64; 2], y: [f64; 2], z: [f64; 2]) -> JointLimit {
+    JointLimit {
+        order,
+        range_deg: [x, y, z],
+    }
+}
+
+/// The right-side limit of a left-side joint: `(x, y, z) → (x, −y, −z)`.
+const fn mirror(l: JointLimit) -> JointLimit {
+    let [x, y, z] = l.range_deg;
+    JointLimit {
+        order: l.order,
+        range_deg: [x, [-y[1], -y[0]], [-z[1], -z[0]]],
+    }
+}
+
+const HIP_L: JointLimit = lim(XYZ, [-130.0, 30.0], [-45.0, 45.0], [-30.0, 50.0]);
+const KNEE_L: JointLimit = lim(XYZ, [0.0, 140.0], [-15.0, 15.0], [-8.0, 8.0]);
+const ANKLE_L: JointLimit = lim(XYZ, [-35.0, 50.0], [-25.0, 25.0], [-25.0, 25.0]);
+const FOOT_L: JointLimit = lim(XYZ, [-50.0, 25.0], [-10.0, 10.0], [-10.0, 10.0]);
+const COLLAR_L: JointLimit = lim(XYZ, [-15.0, 15.0], [-20.0, 20.0], [-15.0, 30.0]);
+const SHOULDER_L: JointLimit = lim(XYZ, [-170.0, 60.0], [-75.0, 75.0], [-120.0, 95.0]);
+const ELBOW_L: JointLimit = lim(
+    [Axis::Y, Axis::Z, Axis::X],
+    [-60.0, 60.0],
+    [-145.0, 0.0],
+    [-15.0, 15.0],
+);
+const WRIST_L: JointLimit = lim(XYZ, [-60.0, 60.0], [-30.0, 30.0], [-75.0, 75.0]);
+const HAND_L: JointLimit = lim(XYZ, [-20.0, 20.0], [-20.0, 20.0], [-20.0, 20.0]);
+
+/// Anatomical limits of the local rotation of each SMPL joint (see the module doc for the signs).
+///
+/// | joint | order | x (deg) | y (deg) | z (deg) |
+/// |---|---|---|---|---|
+/// | Pelvis (global) | YXZ | −30..60 tilt | free (heading) | −30..30 roll |
+/// | L_Hip | XYZ | −130..30 | −45..45 | −30..50 |
+/// | L_Knee | XYZ | 0..140 | −15..15 | −8..8 |
+/// | Spine1 | XYZ | −15..30 | −20..20 | −15..15 |
+/// | Spine2, Spine3 | XYZ | −10..25 | −15..15 | −12..12 |
+/// | L_Ankle | XYZ | −35..50 | −25..25 | −25..25 |
+/// | L_Foot | XYZ | −50..25 | −10..10 | −10..10 |
+/// | Neck | XYZ | −35..45 | −45..45 | −25..25 |
+/// | L_Collar | XYZ | −15..15 | −20..20 | −15..30 |
+/// | Head | XYZ | −35..35 | −45..45 | −25..25 |
+/// | L_Shoulder | XYZ | −170..60 | −75..75 | −120..95 |
+/// | L_Elbow | YZX | −60..60 | −145..0 | −15..15 |
+/// | L_Wrist | XYZ | −60..60 | −30..30 | −75..75 |
+/// | L_Hand | XYZ | −20..20 | −20..20 | −20..20 |
+///
+/// Right joints: x the same, y and z negated and swapped (`R_Elbow` y is 0..145).
+pub const JOINT_LIMITS: [JointLimit; NUM_JOINTS] = [
+    lim(
+        [Axis::Y, Axis::X, Axis::Z],
+        [-30.0, 60.0],
+        [-180.0, 180.0],
+        [-30.0, 30.0],
+    ),
+    HIP_L,
+    mirror(HIP_L),
+    lim(XYZ, [-15.0, 30.0], [-20.0, 20.0], [-15.0, 15.0]),
+    KNEE_L,
+    mirror(KNEE_L),
+    lim(XYZ, [-10.0, 25.0], [-15.0, 15.0], [-12.0, 12.0]),
+    ANKLE_L,
+    mirror(ANKLE_L),
+    lim(XYZ, [-10.0, 25.0], [-15.0, 15.0], [-12.0, 12.0]),
+    FOOT_L,
+    mirror(FOOT_L),
+    lim(XYZ, [-35.0, 45.0], [-45.0, 45.0], [-25.0, 25.0]),
+    COLLAR_L,
+    mirror(COLLAR_L),
+    lim(XYZ, [-35.0, 35.0], [-45.0, 45.0], [-25.0, 25.0]),
+    SHOULDER_L,
+    mirror(SHOULDER_L),
+    ELBOW_L,
+    mirror(ELBOW_L),
+    WRIST_L,
+    mirror(WRIST_L),
+    HAND_L,
+    mirror(HAND_L),
+];
+
+fn axis_index(a: Axis) -> usize {
+    match a {
+        Axis::X => 0,
+        Axis::Y => 1,
+        Axis::Z => 2,
+    }
+}
+
+/// Composes Euler angles (radians, indexed by axis x, y, z) in `order`, outermost first.
+pub fn euler_to_matrix_ordered(order: [Axis; 3], xyz_rad: [f64; 3]) -> Mat3 {
+    order.iter().fold(Mat3::identity(), |r, &a| {
+        r * axis_rotation(a, xyz_rad[axis_index(a)])
+    })
+}
+
+/// Decomposes a rotation into Euler angles (radians, indexed by axis x, y, z) of `order`
+/// (three distinct axes, outermost first). The middle angle is in `[−π/2, π/2]`, the others in
+/// `(−π, π]`; the decomposition is unique while the middle angle is inside `(−π/2, π/2)`.
+pub fn matrix_to_euler_ordered(order: [Axis; 3], r: &Mat3) -> [f64; 3] {
+    let (a, b, c) = (
+        axis_index(order[0]),
+        axis_index(order[1]),
+        axis_index(order[2]),
+    );
+    // +1 for the cyclic orders XYZ, YZX, ZXY; −1 for the others.
+    let e = if (b + 3 - a) % 3 == 1 { 1.0 } else { -1.0 };
+    let mid = (e * r[(a, c)]).clamp(-1.0, 1.0).asin();
+    let outer = (-e * r[(b, c)]).atan2(r[(c, c)]);
+    let inner = (-e * r[(a, b)]).atan2(r[(a, a)]);
+    let mut out = [0.0; 3];
+    out[a] = outer;
+    out[b] = mid;
+    out[c] = inner;
+    out
+}
+
+/// The Euler angles of a local rotation of joint `j` in the order of [`JOINT_LIMITS`], degrees,
+/// indexed by axis (x, y, z).
+pub fn joint_euler_deg(j: usize, local: &Mat3) -> [f64; 3] {
+    matrix_to_euler_ordered(JOINT_LIMITS[j].order, local).map(|v| v / DEG)
+}
+
+/// `true` when the local rotation of joint `j` lies inside [`JOINT_LIMITS`] widened by `tol_deg`.
+pub fn within_limits(j: usize, local: &Mat3, tol_deg: f64) -> bool {
+    let e = joint_euler_deg(j, local);
+    (0..3).all(|k| {
+        let [lo, hi] = JOINT_LIMITS[j].range_deg[k];
+        e[k] >= lo - tol_deg && e[k] <= hi + tol_deg
+    })
+}
+
+fn soft_clamp(v: f64, lo: f64, hi: f64) -> f64 {
+    let m = SOFT_MARGIN_DEG.min(0.25 * (hi - lo));
+    if v > hi - m {
+        hi - m * (-(v - (hi - m)) / m).exp()
+    } else if v < lo + m {
+        lo + m * (-((lo + m) - v) / m).exp()
+    } else {
+        v
+    }
+}
+
+/// Softly clamps a local rotation of joint `j` into [`JOINT_LIMITS`] (per Euler component:
+/// identity inside the range less a margin, a C¹ exponential approach to the bound beyond).
+pub fn clamp_to_limits(j: usize, local: &Mat3) -> Mat3 {
+    let l = &JOINT_LIMITS[j];
+    let mut e = matrix_to_euler_ordered(l.order, local);
+    for k in 0..3 {
+        let [lo, hi] = l.range_deg[k];
+        if lo <= -180.0 && hi >= 180.0 {
+            continue;
+        }
+        e[k] = soft_clamp(e[k] / DEG, lo, hi) * DEG;
+    }
+    euler_to_matrix_ordered(l.order, e)
+}
+
+/// Options of [`generate`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct ProceduralOptions {
+    /// Seed of the whole set; clip `k` depends only on `(seed, k)`.
+    pub seed: u64,
+    /// Total duration of all clips, seconds (rounded to whole 60 Hz frames).
+    pub seconds: f64,
+    /// Range of clip lengths, seconds (`(min, max)`); the last clip may be shorter.
+    pub clip_seconds: (f64, f64),
+    /// SMPL mean shape the motion is generated on.
+    pub body: Body,
+}
+
+impl Default for ProceduralOptions {
+    /// Seed 1, one minute, clips of 20–40 s, the neutral body.
+    fn default() -> Self {
+        ProceduralOptions {
+            seed: 1,
+            seconds: 60.0,
+            clip_seconds: (20.0, 40.0),
+            body: Body::Neutral,
+        }
+    }
+}
+
+/// The kind of a segment of a procedural clip.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum SegmentKind {
+    /// Standing: weight shifts, turning in place, looking around, often arm gestures.
+    Stand,
+    /// Walking (0.6–2.0 m/s), sometimes with arm gestures.
+    Walk,
+    /// Running (2.5–4.5 m/s).
+    Run,
+    /// Squats.
+    Squat,
+    /// Sitting down, staying seated, standing up.
+    Sit,
+    /// Jumps with a ballistic flight.
+    Jump,
+    /// Band-limited random motion of every joint.
+    Random,
+}
+
+impl SegmentKind {
+    /// Lower-case name (`stand`, `walk`, …).
+    pub fn name(self) -> &'static str {
+        match self {
+            SegmentKind::Stand => "stand",
+            SegmentKind::Walk => "walk",
+            SegmentKind::Run => "run",
+            SegmentKind::Squat => "squat",
+            SegmentKind::Sit => "sit",
+            SegmentKind::Jump => "jump",
+            SegmentKind::Random => "random",
+        }
+    }
+}
+
+/// One segment of a generated clip.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SegmentInfo {
+    /// What the segment does.
+    pub kind: SegmentKind,
+    /// Nominal start (the middle of the fade in), seconds from the clip start.
+    pub start_s: f64,
+    /// Nominal end (the middle of the fade out), seconds; may exceed the clip length.
+    pub end_s: f64,
+    /// Gait speed for walk and run, m/s.
+    pub speed_mps: Option<f64>,
+    /// Whether arm gestures are layered on the segment.
+    pub gestures: bool,
+}
+
+/// What [`generate_clip_with_info`] generated, frame-aligned with the motion.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ClipInfo {
+    /// The segments in time order.
+    pub segments: Vec<SegmentInfo>,
+    /// Per frame: the pelvis is lifted above the floor contact by a jump (feet may be in the air).
+    pub airborne: Vec<bool>,
+}
+
+/// Generates `opts.seconds` of motion as clips of `opts.clip_seconds` (the last one shorter),
+/// named `proc-s<seed>-<index:04>`, 60 Hz, on `Skeleton::smpl(opts.body)`.
+///
+/// Clip `k` is the same whatever `seconds` is (the last clip is a prefix of its full version).
+/// A remainder shorter than [`MIN_CLIP_SECONDS`] is appended to the previous clip. Non-finite or
+/// non-positive `seconds` give no clips; a clip range that is not finite is replaced by the
+/// default, a reversed one is swapped, and lengths are at least [`MIN_CLIP_SECONDS`].
+pub fn generate(opts: &ProceduralOptions) -> Vec<(String, Motion)> {
+    if !(opts.seconds.is_finite() && opts.seconds > 0.0) {
+        return Vec::new();
+    }
+    let (mut lo, mut hi) = opts.clip_seconds;
+    if !(lo.is_finite() && hi.is_finite()) {
+        (lo, hi) = ProceduralOptions::default().clip_seconds;
+    }
+    if lo > hi {
+        std::mem::swap(&mut lo, &mut hi);
+    }
+    let lo = lo.max(MIN_CLIP_SECONDS);
+    let hi = hi.max(lo);
+    let total = (opts.seconds * TARGET_FPS).round() as usize;
+    let min_frames = (MIN_CLIP_SECONDS * TARGET_FPS).round() as usize;
+    let mut len_rng = ChaCha8Rng::seed_from_u64(opts.seed);
+    len_rng.set_stream(LENGTH_STREAM);
+    let mut lengths = Vec::new();
+    let mut done = 0usize;
+    while done < total {
+        let full = (len_rng.random_range(lo..=hi) * TARGET_FPS).round() as usize;
+        let n = full.min(total - done);
+        if n < min_frames && !lengths.is_empty() {
+            *lengths.last_mut().expect("not empty") += n;
+        } else {
+            lengths.push(n);
+        }
+        done += n;
+    }
+    let skeleton = Skeleton::smpl(opts.body);
+    lengths
+        .iter()
+        .enumerate()
+        .map(|(k, &n)| {
+            let name = format!("proc-s{}-{k:04}", opts.seed);
+            let (m, _) = generate_frames(opts.seed, k as u64, n, &skeleton);
+            (name, m)
+        })
+        .collect()
+}
+
+/// Generates clip `index` of `seed`: `seconds` of motion (rounded to 60 Hz frames, at least one
+/// frame) on `skeleton`. See the module doc for what it contains.
+pub fn generate_clip(seed: u64, index: u64, seconds: f64, skeleton: &Skeleton) -> Motion {
+    generate_clip_with_info(seed, index, seconds, skeleton).0
+}
+
+/// As [`generate_clip`], also returning the segment list and the airborne frames.
+pub fn generate_clip_with_info(
+    seed: u64,
+    index: u64,
+    seconds: f64,
+    skeleton: &Skeleton,
+) -> (Motion, ClipInfo) {
+    let n = if seconds.is_finite() && seconds > 0.0 {
+        ((seconds * TARGET_FPS).round() as usize).max(1)
+    } else {
+        1
+    };
+    generate_frames(seed, index, n, skeleton)
+}
+
+// ---------------------------------------------------------------------------------------------
+// Small building blocks.
+
+/// C² smootherstep on `[0, 1]` (the minimum-jerk profile).
+fn min_jerk(u: f64) -> f64 {
+    let u = u.clamp(0.0, 1.0);
+    u * u * u * (10.0 + u * (-15.0 + 6.0 * u))
+}
+
+/// Derivative of [`min_jerk`] with respect to `u`.
+fn min_jerk_d(u: f64) -> f64 {
+    if !(0.0..=1.0).contains(&u) {
+        return 0.0;
+    }
+    30.0 * u * u * (1.0 - u) * (1.0 - u)
+}
+
+/// Periodic bump of height 1 at phase `c` (von Mises shape), phase in cycles.
+fn bump(p: f64, c: f64, k: f64) -> f64 {
+    (k * ((TAU * (p - c)).cos() - 1.0)).exp()
+}
+
+fn lerp(a: f64, b: f64, t: f64) -> f64 {
+    a + (b - a) * t
+}
+
+fn uni(rng: &mut ChaCha8Rng, lo: f64, hi: f64) -> f64 {
+    if hi > lo {
+        rng.random_range(lo..hi)
+    } else {
+        lo
+    }
+}
+
+fn sym(rng: &mut ChaCha8Rng, a: f64) -> f64 {
+    uni(rng, -a, a)
+}
+
+/// A band-limited signal: three sinusoids with random weights, frequencies and phases; its value
+/// never exceeds `amp` in magnitude.
+#[derive(Clone, Copy, Debug)]
+struct Wave {
+    a: [f64; 3],
+    w: [f64; 3],
+    ph: [f64; 3],
+}
+
+impl Wave {
+    fn new(rng: &mut ChaCha8Rng, amp: f64, f_lo: f64, f_hi: f64) -> Self {
+        let raw: [f64; 3] = std::array::from_fn(|_| uni(rng, 0.3, 1.0));
+        let s: f64 = raw.iter().sum();
+        let w = std::array::from_fn(|_| TAU * (uni(rng, f_lo.ln(), f_hi.ln())).exp());
+        let ph = std::array::from_fn(|_| uni(rng, 0.0, TAU));
+        Wave {
+            a: raw.map(|r| amp * r / s),
+            w,
+            ph,
+        }
+    }
+
+    fn zero() -> Self {
+        Wave {
+            a: [0.0; 3],
+            w: [1.0; 3],
+            ph: [0.0; 3],
+        }
+    }
+
+    fn at(&self, t: f64) -> f64 {
+        (0..3)
+            .map(|k| self.a[k] * (self.w[k] * t + self.ph[k]).sin())
+            .sum()
+    }
+}
+
+/// Key poses joined by minimum-jerk moves: move `i` goes from `vals[i]` to `vals[i + 1]` during
+/// `[start[i], start[i] + dur[i]]`; values hold in between.
+#[derive(Clone, Debug)]
+struct KeyTrack<const N: usize> {
+    start: Vec<f64>,
+    dur: Vec<f64>,
+    vals: Vec<[f64; N]>,
+}
+
+impl<const N: usize> KeyTrack<N> {
+    fn constant(v: [f64; N]) -> Self {
+        KeyTrack {
+            start: Vec::new(),
+            dur: Vec::new(),
+            vals: vec![v],
+        }
+    }
+
+    fn push(&mut self, start: f64, dur: f64, to: [f64; N]) {
+        self.start.push(start);
+        self.dur.push(dur.max(1e-3));
+        self.vals.push(to);
+    }
+
+    /// Random key poses from `t0` to `t_end`: holds of `hold` seconds, moves of `mv` seconds.
+    fn random(
+        rng: &mut ChaCha8Rng,
+        v0: [f64; N],
+        t0: f64,
+        t_end: f64,
+        mv: (f64, f64),
+        hold: (f64, f64),
+        mut next: impl FnMut(&mut ChaCha8Rng) -> [f64; N],
+    ) -> Self {
+        let mut tr = KeyTrack::constant(v0);
+        let mut t = t0 + uni(rng, hold.0, hold.1) * 0.5;
+        while t < t_end {
+            let d = uni(rng, mv.0, mv.1);
+            let v = next(rng);
+            tr.push(t, d, v);
+            t += d + uni(rng, hold.0, hold.1);
+        }
+        tr
+    }
+
+    fn seg(&self, t: f64) -> Option<(usize, f64)> {
+        let k = self.start.partition_point(|&s| s <= t);
+        if k == 0 {
+            None
+        } else {
+            let i = k - 1;
+            Some((i, (t - self.start[i]) / self.dur[i]))
+        }
+    }
+
+    fn value(&self, t: f64) -> [f64; N] {
+        match self.seg(t) {
+            None => self.vals[0],
+            Some((i, u)) => {
+                let s = min_jerk(u);
+                std::array::from_fn(|c| lerp(self.vals[i][c], self.vals[i + 1][c], s))
+            }
+        }
+    }
+
+    fn rate(&self, t: f64) -> [f64; N] {
+        match self.seg(t) {
+            None => [0.0; N],
+            Some((i, u)) => {
+                let s = min_jerk_d(u) / self.dur[i];
+                std::array::from_fn(|c| (self.vals[i + 1][c] - self.vals[i][c]) * s)
+            }
+        }
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Side {
+    L,
+    R,
+}
+
+impl Side {
+    const BOTH: [Side; 2] = [Side::L, Side::R];
+    fn joint(self, left: usize) -> usize {
+        match self {
+            Side::L => left,
+            Side::R => left + 1,
+        }
+    }
+}
+
+/// Euler angles (degrees, indexed by axis) of every joint's local rotation, in the orders of
+/// [`JOINT_LIMITS`]; the pelvis entry is relative to the heading.
+#[derive(Clone, Copy, Debug)]
+struct Angles([[f64; 3]; NUM_JOINTS]);
+
+impl Angles {
+    fn zero() -> Self {
+        Angles([[0.0; 3]; NUM_JOINTS])
+    }
+
+    /// Sets a paired joint from left-side anatomical angles (the right side is mirrored).
+    fn set(&mut self, left: usize, side: Side, v: [f64; 3]) {
+        self.0[side.joint(left)] = match side {
+            Side::L => v,
+            Side::R => [v[0], -v[1], -v[2]],
+        };
+    }
+
+    fn add(&mut self, left: usize, side: Side, v: [f64; 3]) {
+        let j = side.joint(left);
+        let m = match side {
+            Side::L => v,
+            Side::R => [v[0], -v[1], -v[2]],
+        };
+        for k in 0..3 {
+            self.0[j][k] += m[k];
+        }
+    }
+
+    fn add_center(&mut self, j: usize, v: [f64; 3]) {
+        for k in 0..3 {
+            self.0[j][k] += v[k];
+        }
+    }
+
+    fn to_pose(&self) -> Pose {
+        std::array::from_fn(|j| {
+            euler_to_matrix_ordered(JOINT_LIMITS[j].order, self.0[j].map(|v| v * DEG))
+        })
+    }
+}
+
+/// What a segment says about one instant.
+#[derive(Clone, Copy, Debug)]
+struct Sample {
+    angles: Angles,
+    /// Root velocity in the heading frame: `[lateral (+x, left), forward (+z)]`, m/s.
+    vel: [f64; 2],
+    /// Heading rate about +y, rad/s (positive turns left).
+    yaw_rate: f64,
+    /// Pelvis lift above the floor contact (jumps), metres.
+    lift: f64,
+    /// Weight of keeping the stance foot still versus moving with `vel`.
+    anchor: f64,
+    /// Weight of holding the floor-contact height of the last grounded frame (jump flight).
+    hold: f64,
+}
+
+impl Sample {
+    fn new(angles: Angles) -> Self {
+        Sample {
+            angles,
+            vel: [0.0; 2],
+            yaw_rate: 0.0,
+            lift: 0.0,
+            anchor: 1.0,
+            hold: 0.0,
+        }
+    }
+}
+
+/// Per-clip style: the same person does every segment of a clip.
+#[derive(Clone, Copy, Debug)]
+struct Style {
+    arm_swing: f64,
+    arm_abd: f64,
+    elbow: f64,
+    lean: f64,
+    toe_out: f64,
+    knee: f64,
+    stance_abd: f64,
+    energy: f64,
+}
+
+impl Style {
+    fn new(rng: &mut ChaCha8Rng) -> Self {
+        Style {
+            arm_swing: uni(rng, 0.6, 1.4),
+            arm_abd: uni(rng, 6.0, 16.0),
+            elbow: uni(rng, 6.0, 25.0),
+            lean: uni(rng, -3.0, 6.0),
+            toe_out: uni(rng, 0.0, 12.0),
+            knee: uni(rng, 2.0, 8.0),
+            stance_abd: uni(rng, 0.0, 5.0),
+            energy: uni(rng, 0.8, 1.2),
+        }
+    }
+}
+
+/// A relaxed standing pose of the style (heading-relative pelvis upright).
+fn rest_angles(s: &Style) -> Angles {
+    let mut a = Angles::zero();
+    for side in Side::BOTH {
+        a.set(L_HIP, side, [-s.knee * 0.4, s.toe_out, s.stance_abd]);
+        a.set(L_KNEE, side, [s.knee, 0.0, 0.0]);
+        a.set(L_ANKLE, side, [-s.knee * 0.4, 0.0, -s.stance_abd]);
+        a.set(L_SHOULDER, side, [3.0, 0.0, -90.0 + s.arm_abd]);
+        a.set(L_ELBOW, side, [0.0, -s.elbow, 0.0]);
+    }
+    a.0[SPINE1][0] = s.lean * 0.4;
+    a.0[SPINE2][0] = s.lean * 0.3;
+    a.0[SPINE3][0] = s.lean * 0.3;
+    a.0[NECK][0] = -s.lean * 0.5;
+    a
+}
+
+/// Lower body of a crouch: thigh tilted `thigh` degrees forward of vertical, shank `shank` degrees
+/// (knee ahead of the ankle), pelvis tilted `tilt` forward; the foot stays flat.
+fn crouch(a: &mut Angles, side: Side, thigh: f64, shank: f64, tilt: f64, abd: f64, ext_rot: f64) {
+    a.set(L_HIP, side, [-(thigh + tilt), ext_rot, abd]);
+    a.set(L_KNEE, side, [thigh + shank, 0.0, 0.0]);
+    a.set(L_ANKLE, side, [-shank, 0.0, -abd]);
+    a.set(L_FOOT, side, [0.0, 0.0, 0.0]);
+}
+
+fn set_pelvis(a: &mut Angles, tilt: f64, yaw: f64, roll: f64) {
+    a.0[PELVIS] = [tilt, yaw, roll];
+}
+
+/// Spreads a trunk bend `[flex, twist, side]` over the three spine joints.
+fn spread_spine(a: &mut Angles, v: [f64; 3]) {
+    for (j, w) in [(SPINE1, 0.35), (SPINE2, 0.3), (SPINE3, 0.35)] {
+        a.add_center(j, v.map(|x| x * w));
+    }
+}
+
+/// Spreads a head motion `[pitch, yaw, roll]` over neck and head.
+fn spread_head(a: &mut Angles, v: [f64; 3]) {
+    a.add_center(NECK, v.map(|x| x * 0.45));
+    a.add_center(HEAD, v.map(|x| x * 0.55));
+}
+
+fn look_track(rng: &mut ChaCha8Rng, t_end: f64, yaw: f64, pitch: (f64, f64)) -> KeyTrack<3> {
+    KeyTrack::random(rng, [0.0; 3], 0.0, t_end, (0.3, 0.9), (0.4, 2.5), |r| {
+        [uni(r, pitch.0, pitch.1), sym(r, yaw), sym(r, 8.0)]
+    })
+}
+
+// ---------------------------------------------------------------------------------------------
+// Arm gestures.
+
+/// Arm parameters (left-side anatomical degrees): shoulder x, y, z; elbow flexion; elbow twist;
+/// wrist flexion; wrist deviation; collar elevation; collar protraction.
+type ArmPose = [f64; 9];
+
+fn arm_rest(s: &Style) -> ArmPose {
+    [
+        3.0,
+        0.0,
+        -90.0 + s.arm_abd,
+        s.elbow,
+        0.0,
+        0.0,
+        0.0,
+        0.0,
+        0.0,
+    ]
+}
+
+fn apply_arm(a: &mut Angles, side: Side, v: &ArmPose) {
+    a.set(L_SHOULDER, side, [v[0], v[1], v[2]]);
+    a.set(L_ELBOW, side, [v[4], -v[3], 0.0]);
+    a.set(L_WRIST, side, [0.0, v[6], -v[5]]);
+    a.set(L_COLLAR, side, [0.0, -v[8], v[7]]);
+}
+
+/// A random gesture target: reaching, pointing, hand to face, hands on hips, waving, free poses.
+/// Returns the pose and whether it is a wave.
+fn arm_target(rng: &mut ChaCha8Rng, s: &Style) -> (ArmPose, bool) {
+    let w = [sym(rng, 25.0), sym(rng, 12.0)];
+    let k = rng.random_range(0..10u32);
+    let (sx, sy, sz, el, tw, wave) = match k {
+        // Reach forward.
+        0 => (
+            -uni(rng, 50.0, 110.0),
+            sym(rng, 20.0),
+            -90.0 + uni(rng, 0.0, 40.0),
+            uni(rng, 0.0, 35.0),
+            sym(rng, 30.0),
+            false,
+        ),
+        // Reach up.
+        1 => (
+            -uni(rng, 120.0, 165.0),
+            sym(rng, 20.0),
+            -90.0 + uni(rng, 0.0, 30.0),
+            uni(rng, 0.0, 25.0),
+            sym(rng, 30.0),
+            false,
+        ),
+        // Reach to the side.
+        2 => (
+            -uni(rng, 0.0, 35.0),
+            sym(rng, 25.0),
+            uni(rng, -35.0, 10.0),
+            uni(rng, 0.0, 30.0),
+            sym(rng, 30.0),
+            false,
+        ),
+        // Hand to face or head.
+        3 => (
+            -uni(rng, 35.0, 85.0),
+            sym(rng, 20.0),
+            -90.0 + uni(rng, 15.0, 60.0),
+            uni(rng, 110.0, 140.0),
+            sym(rng, 40.0),
+            false,
+        ),
+        // Hand in front of the chest, across the body.
+        4 => (
+            -uni(rng, 25.0, 70.0),
+            sym(rng, 20.0),
+            -uni(rng, 95.0, 115.0),
+            uni(rng, 60.0, 115.0),
+            sym(rng, 30.0),
+            false,
+        ),
+        // Hand on the hip.
+        5 => (
+            uni(rng, -5.0, 15.0),
+            sym(rng, 20.0),
+            -90.0 + uni(rng, 30.0, 50.0),
+            uni(rng, 80.0, 105.0),
+            sym(rng, 20.0),
+            false,
+        ),
+        // Point.
+        6 => (
+            -uni(rng, 55.0, 100.0),
+            sym(rng, 15.0),
+            -90.0 + uni(rng, 10.0, 70.0),
+            uni(rng, 0.0, 12.0),
+            sym(rng, 20.0),
+            false,
+        ),
+        // Wave.
+        7 => (
+            -uni(rng, 10.0, 45.0),
+            sym(rng, 15.0),
+            uni(rng, -15.0, 25.0),
+            uni(rng, 60.0, 100.0),
+            sym(rng, 20.0),
+            true,
+        ),
+        // Back to rest.
+        8 => {
+            let r = arm_rest(s);
+            (r[0], 0.0, r[2], r[3], 0.0, false)
+        }
+        // A free pose anywhere comfortable.
+        _ => (
+            uni(rng, -150.0, 35.0),
+            sym(rng, 45.0),
+            uni(rng, -110.0, 50.0),
+            uni(rng, 0.0, 130.0),
+            sym(rng, 45.0),
+            false,
+        ),
+    };
+    // Collar follows the elevation of the arm (shrug above shoulder height).
+    let elevation = (-sx - 70.0).max(0.0) * 0.2 + (sz + 20.0).max(0.0) * 0.2;
+    let protraction = (-sx).clamp(0.0, 90.0) * 0.1;
+    (
+        [sx, sy, sz, el, tw, w[0], w[1], elevation, protraction],
+        wave,
+    )
+}
+
+/// One gesture track, driving one arm or both (mirrored).
+#[derive(Clone, Debug)]
+struct ArmTrack {
+    sides: Vec<Side>,
+    keys: KeyTrack<9>,
+    /// Waving windows `(t0, t1, frequency Hz, amplitude deg)`.
+    waves: Vec<(f64, f64, f64, f64)>,
+}
+
+/// Gestures on one or both arms over a segment (independent tracks, or one mirrored track).
+#[derive(Clone, Debug)]
+struct ArmLayer {
+    tracks: Vec<ArmTrack>,
+}
+
+impl ArmLayer {
+    fn new(rng: &mut ChaCha8Rng, s: &Style, dur: f64, both: bool) -> Self {
+        let groups: Vec<Vec<Side>> = if both {
+            if rng.random_bool(0.4) {
+                vec![vec![Side::L, Side::R]]
+            } else {
+                vec![vec![Side::L], vec![Side::R]]
+            }
+        } else if rng.random_bool(0.5) {
+            vec![vec![Side::L]]
+        } else {
+            vec![vec![Side::R]]
+        };
+        let tracks = groups
+            .into_iter()
+            .map(|sides| {
+                let mut keys = KeyTrack::constant(arm_rest(s));
+                let mut waves = Vec::new();
+                let mut t = uni(rng, 0.0, 0.6);
+                while t < dur {
+                    let d = uni(rng, 0.4, 1.2);
+                    let (v, wave) = arm_target(rng, s);
+                    keys.push(t, d, v);
+                    let hold = uni(rng, 0.2, 1.6);
+                    if wave {
+                        waves.push((
+                            t + d,
+                            t + d + hold,
+                            uni(rng, 1.5, 3.0),
+                            uni(rng, 10.0, 25.0),
+                        ));
+                    }
+                    t += d + hold;
+                }
+                ArmTrack { sides, keys, waves }
+            })
+            .collect();
+        ArmLayer { tracks }
+    }
+
+    fn apply(&self, a: &mut Angles, t: f64) {
+        for tr in &self.tracks {
+            let mut v = tr.keys.value(t);
+            for &(t0, t1, f, amp) in &tr.waves {
+                if t > t0 && t < t1 {
+                    let env = (PI * (t - t0) / (t1 - t0)).sin().powi(2);
+                    let o = (TAU * f * (t - t0)).sin() * amp * env;
+                    v[3] += o;
+                    v[1] += 0.6 * o;
+                }
+            }
+            for &side in &tr.sides {
+                apply_arm(a, side, &v);
+            }
+        }
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Segments.
+
+trait Action {
+    /// The pose and root motion at local time `t` (seconds from the nominal start; may be a
+    /// little negative or beyond the duration during fades).
+    fn sample(&self, t: f64) -> Sample;
+}
+
+/// Gait (walk or run) at constant speed and cadence along a curving path.
+#[derive(Clone, Debug)]
+struct Gait {
+    run: bool,
+    speed: f64,
+    cadence: f64,
+    phase0: f64,
+    hip_mean: f64,
+    hip_amp: f64,
+    hip_phase: f64,
+    knee_min: f64,
+    knee_st: f64,
+    knee_sw: f64,
+    ankle: f64,
+    toe: f64,
+    arm_swing: [f64; 2],
+    arm_abd: f64,
+    arm_mean: f64,
+    elbow_mean: f64,
+    elbow_amp: f64,
+    pel_yaw: f64,
+    pel_roll: f64,
+    counter: f64,
+    lean: f64,
+    toe_out: f64,
+    step_abd: f64,
+    yaw0: f64,
+    yaw_wave: Wave,
+    head: KeyTrack<3>,
+    arms: Option<ArmLayer>,
+}
+
+impl Gait {
+    fn new(rng: &mut ChaCha8Rng, s: &Style, run: bool, dur: f64, gestures: bool) -> Self {
+        let (speed, cadence) = if run {
+            (uni(rng, 2.5, 4.5), uni(rng, 2.55, 3.05))
+        } else {
+            let v = if gestures {
+                uni(rng, 0.6, 1.4)
+            } else {
+                uni(rng, 0.6, 2.0)
+            };
+            (v, (1.45 + 0.33 * v) * uni(rng, 0.93, 1.07))
+        };
+        let swing = s.arm_swing * uni(rng, 0.8, 1.2);
+        let asym = uni(rng, 0.85, 1.15);
+        let turn_max = if run { 0.35 } else { 0.6 };
+        let yaw0 = if rng.random_bool(0.5) {
+            sym(rng, turn_max)
+        } else {
+            0.0
+        };
+        let (run_f, walk_f) = if run { (1.0, 0.0) } else { (0.0, 1.0) };
+        let v_rel = if run {
+            (speed - 2.5) / 2.0
+        } else {
+            (speed - 0.6) / 1.4
+        };
+        let mut g = Gait {
+            run,
+            speed,
+            cadence,
+            phase0: uni(rng, 0.0, 1.0),
+            hip_mean: walk_f * uni(rng, 6.0, 12.0) + run_f * uni(rng, 14.0, 22.0),
+            hip_amp: 20.0,
+            hip_phase: walk_f * 0.05 + run_f * 0.15,
+            knee_min: walk_f * uni(rng, 2.0, 6.0) + run_f * uni(rng, 8.0, 14.0),
+            knee_st: walk_f * uni(rng, 8.0, 18.0) * (0.6 + 0.6 * v_rel)
+                + run_f * uni(rng, 25.0, 35.0),
+            knee_sw: walk_f * uni(rng, 50.0, 60.0) * (0.85 + 0.2 * v_rel)
+                + run_f * uni(rng, 80.0, 105.0) * (0.9 + 0.15 * v_rel),
+            ankle: uni(rng, 0.8, 1.2),
+            toe: uni(rng, 15.0, 30.0),
+            arm_swing: [
+                swing * asym * (walk_f * (8.0 + 12.0 * v_rel) + run_f * (25.0 + 10.0 * v_rel)),
+                swing / asym * (walk_f * (8.0 + 12.0 * v_rel) + run_f * (25.0 + 10.0 * v_rel)),
+            ],
+            arm_abd: s.arm_abd + run_f * 5.0,
+            arm_mean: walk_f * uni(rng, 0.0, 8.0) + run_f * uni(rng, 5.0, 20.0),
+            elbow_mean: walk_f * (s.elbow + uni(rng, 0.0, 15.0)) + run_f * uni(rng, 70.0, 100.0),
+            elbow_amp: walk_f * uni(rng, 3.0, 12.0) + run_f * uni(rng, 10.0, 25.0),
+            pel_yaw: walk_f * uni(rng, 3.0, 8.0) + run_f * uni(rng, 5.0, 12.0),
+            pel_roll: walk_f * uni(rng, 2.0, 6.0) + run_f * uni(rng, 3.0, 7.0),
+            counter: uni(rng, 0.2, 0.8),
+            lean: s.lean * 0.5 + walk_f * uni(rng, 0.0, 5.0) + run_f * uni(rng, 5.0, 14.0),
+            toe_out: s.toe_out,
+            step_abd: uni(rng, 0.0, 3.0),
+            yaw0,
+            yaw_wave: Wave::new(rng, if run { 0.25 } else { 0.4 }, 0.05, 0.3),
+            head: look_track(rng, dur, 20.0 * walk_f + 8.0 * run_f, (-15.0, 10.0)),
+            arms: None,
+        };
+        if gestures {
+            let both = rng.random_bool(0.35);
+            g.arms = Some(ArmLayer::new(rng, s, dur, both));
+        }
+        g
+    }
+
+    /// Leg pose at phase `p` of this side's cycle (0 = heel strike).
+    fn leg(&self, a: &mut Angles, side: Side, p: f64) {
+        let hip = self.hip_mean + self.hip_amp * (TAU * (p + self.hip_phase)).cos();
+        let (c_st, c_sw, k_sw) = if self.run {
+            (0.16, 0.66, 2.5)
+        } else {
+            (0.13, 0.70, 3.5)
+        };
+        let knee =
+            self.knee_min + self.knee_st * bump(p, c_st, 6.0) + self.knee_sw * bump(p, c_sw, k_sw);
+        // Bump widths σ = 1 / (2π √κ) cycles: κ = 6 is 0.065 cycles (~70 ms walking).
+        let dorsi = if self.run {
+            18.0 * bump(p, 0.18, 6.0) - 22.0 * bump(p, 0.44, 7.0) + 5.0 * bump(p, 0.8, 4.0)
+        } else {
+            -6.0 * bump(p, 0.04, 12.0) + 10.0 * bump(p, 0.42, 4.0) - 18.0 * bump(p, 0.59, 8.0)
+                + 2.0 * bump(p, 0.85, 5.0)
+        } * self.ankle;
+        let toe_c = if self.run { 0.38 } else { 0.57 };
+        let toe = self.toe * bump(p, toe_c, 8.0);
+        let abd = self.step_abd + 3.0 * bump(p, 0.75, 3.0);
+        a.set(L_HIP, side, [-hip, self.toe_out, abd]);
+        a.set(L_KNEE, side, [knee, 0.0, 0.0]);
+        a.set(L_ANKLE, side, [-dorsi, 0.0, -self.step_abd]);
+        a.set(L_FOOT, side, [-toe, 0.0, 0.0]);
+    }
+
+    fn pose(&self, t: f64, yaw_rate: f64) -> Angles {
+        let cyc = self.phase0 + t * self.cadence / 2.0;
+        let pl = cyc.rem_euclid(1.0);
+        let mut a = Angles::zero();
+        let c = (TAU * pl).cos();
+        for (k, side) in Side::BOTH.into_iter().enumerate() {
+            let p = (pl + 0.5 * k as f64).rem_euclid(1.0);
+            self.leg(&mut a, side, p);
+            // The arm swings forward while this side's leg is back.
+            let sw = (TAU * (p - 0.5 - 0.04)).cos();
+            let f = self.arm_mean + self.arm_swing[k] * sw;
+            let e = self.elbow_mean + self.elbow_amp * sw;
+            a.set(L_SHOULDER, side, [-f, 0.0, -90.0 + self.arm_abd]);
+            a.set(L_ELBOW, side, [0.0, -e, 0.0]);
+            a.set(L_WRIST, side, [0.0, 0.0, -5.0]);
+        }
+        let lean_turn = -(self.speed * yaw_rate / GRAVITY_MPS2).atan() / DEG;
+        let lean_turn = lean_turn * if self.run { 1.0 } else { 0.5 };
+        set_pelvis(
+            &mut a,
+            self.lean * 0.5,
+            -self.pel_yaw * c,
+            self.pel_roll * (TAU * pl).sin() + lean_turn,
+        );
+        // Torso counter-rotation: the thorax turns against the pelvis.
+        spread_spine(
+            &mut a,
+            [
+                self.lean * 0.5,
+                self.pel_yaw * (1.0 + self.counter) * c,
+                0.0,
+            ],
+        );
+        // The head stays level and looks along the path.
+        let h = self.head.value(t);
+        spread_head(
+            &mut a,
+            [
+                -self.lean * 0.7 + h[0],
+                -self.counter * self.pel_yaw * c + h[1],
+                h[2] * 0.5,
+            ],
+        );
+        if let Some(arms) = &self.arms {
+            arms.apply(&mut a, t);
+        }
+        a
+    }
+
+    fn yaw_rate(&self, t: f64) -> f64 {
+        let max = if self.run { 0.6 } else { 0.9 };
+        (self.yaw0 + self.yaw_wave.at(t)).clamp(-max, max)
+    }
+
+    /// Scales the hip amplitude so the stance foot moves backwards relative to the pelvis at
+    /// about the gait speed (little foot skating).
+    fn calibrate(&mut self, skel: &Skeleton) {
+        let offsets = skel.offsets();
+        let sole = SoleModel::new(skel);
+        let (lo, hi) = if self.run { (12.0, 40.0) } else { (6.0, 32.0) };
+        for _ in 0..3 {
+            let v_leg = self.stance_speed(&offsets, &sole);
+            if v_leg <= 1e-3 {
+                break;
+            }
+            self.hip_amp = (self.hip_amp * self.speed / v_leg).clamp(lo, hi);
+        }
+    }
+
+    /// Mean backward speed, relative to the pelvis, of the left foot's contact point (soft
+    /// minimum over its three sole points) during the designed stance phase.
+    fn stance_speed(&self, offsets: &[Vec3; NUM_JOINTS], sole: &SoleModel) -> f64 {
+        const N: usize = 24;
+        let (p0, p1) = self.stance_window();
+        let period = 2.0 / self.cadence;
+        let dt = (p1 - p0) * period / N as f64;
+        // Time at which the left foot is at phase p0.
+        let t0 = ((p0 - self.phase0).rem_euclid(1.0)) * period;
+        let contact = |t: f64| -> Vec3 {
+            let g = fk::local_to_global(&self.pose(t, 0.0).to_pose());
+            let p = fk::joint_positions_with_offsets(&g, Vec3::zeros(), offsets);
+            let pts = sole.points(&g, &p);
+            let m = pts[..3].iter().map(|q| q.y).fold(f64::INFINITY, f64::min);
+            let w: Vec<f64> = pts[..3]
+                .iter()
+                .map(|q| (-(q.y - m) / CONTACT_TEMP_M).exp())
+                .collect();
+            let s: f64 = w.iter().sum();
+            (0..3).map(|k| pts[k] * (w[k] / s)).sum()
+        };
+        let a = contact(t0);
+        let b = contact(t0 + N as f64 * dt);
+        (a.z - b.z) / (N as f64 * dt)
+    }
+
+    /// Phase window of the left foot's flat stance (after loading, before heel rise).
+    fn stance_window(&self) -> (f64, f64) {
+        if self.run { (0.04, 0.3) } else { (0.08, 0.5) }
+    }
+}
+
+impl Action for Gait {
+    fn sample(&self, t: f64) -> Sample {
+        let w = self.yaw_rate(t);
+        Sample {
+            angles: self.pose(t, w),
+            vel: [0.0, self.speed],
+            yaw_rate: w,
+            lift: 0.0,
+            anchor: 0.0,
+            hold: 0.0,
+        }
+    }
+}
+
+/// Standing: weight shifts, turns in place, looking around, gestures.
+#[derive(Clone, Debug)]
+struct Stand {
+    base: Angles,
+    shift: Wave,
+    yaw: KeyTrack<1>,
+    head: KeyTrack<3>,
+    trunk: KeyTrack<3>,
+    arms: Option<ArmLayer>,
+}
+
+impl Stand {
+    fn new(rng: &mut ChaCha8Rng, s: &Style, dur: f64, gestures: bool) -> Self {
+        let mut yaw = KeyTrack::constant([0.0]);
+        let mut t = uni(rng, 0.2, 2.0);
+        let mut heading = 0.0;
+        while t < dur - 1.0 {
+            if rng.random_bool(0.5) {
+                let d = uni(rng, 0.8, 2.0);
+                heading += sym(rng, 150.0);
+                yaw.push(t, d, [heading]);
+                t += d;
+            }
+            t += uni(rng, 1.0, 3.0);
+        }
+        let trunk = KeyTrack::random(rng, [0.0; 3], 0.0, dur, (0.6, 1.5), (0.5, 3.0), |r| {
+            [uni(r, -5.0, 15.0), sym(r, 15.0), sym(r, 6.0)]
+        });
+        let shift_amp = uni(rng, 1.0, 5.0);
+        let shift = Wave::new(rng, shift_amp, 0.05, 0.3);
+        let both = rng.random_bool(0.4);
+        let arms = gestures.then(|| ArmLayer::new(rng, s, dur, both));
+        Stand {
+            base: rest_angles(s),
+            shift,
+            yaw,
+            head: look_track(rng, dur, 45.0, (-20.0, 20.0)),
+            trunk,
+            arms,
+        }
+    }
+}
+
+impl Action for Stand {
+    fn sample(&self, t: f64) -> Sample {
+        let mut a = self.base;
+        let r = self.shift.at(t);
+        a.0[PELVIS][2] += r;
+        // Legs stay vertical under a rolling pelvis; the unloaded knee bends a little.
+        for side in Side::BOTH {
+            a.0[side.joint(L_HIP)][2] -= r;
+            a.0[side.joint(L_ANKLE)][2] += r;
+        }
+        for (side, x) in [(Side::L, -r), (Side::R, r)] {
+            let unload = (1.0 + x.exp()).ln(); // softplus: smooth in r
+            a.add(L_KNEE, side, [2.0 * unload, 0.0, 0.0]);
+            a.add(L_HIP, side, [-unload, 0.0, 0.0]);
+        }
+        spread_spine(&mut a, self.trunk.value(t));
+        let h = self.head.value(t);
+        spread_head(&mut a, h);
+        if let Some(arms) = &self.arms {
+            arms.apply(&mut a, t);
+        }
+        let mut s = Sample::new(a);
+        s.yaw_rate = self.yaw.rate(t)[0] * DEG;
+        s
+    }
+}
+
+/// Squats: 1–4 repetitions, feet flat, trunk leaning forward.
+#[derive(Clone, Debug)]
+struct Squat {
+    base: Angles,
+    depth: KeyTrack<1>,
+    shank_k: f64,
+    tilt_k: f64,
+    spine_k: f64,
+    abd: f64,
+    ext: f64,
+    arms: Option<ArmLayer>,
+    arms_forward: bool,
+    head: KeyTrack<3>,
+}
+
+impl Squat {
+    fn new(rng: &mut ChaCha8Rng, s: &Style, dur: f64) -> Self {
+        let mut depth = KeyTrack::constant([0.0]);
+        let mut t = uni(rng, 0.3, 0.8);
+        let reps = rng.random_range(1..=4u32);
+        for _ in 0..reps {
+            let down = uni(rng, 0.7, 1.5) / s.energy;
+            let hold = uni(rng, 0.0, 0.6);
+            let up = uni(rng, 0.6, 1.4) / s.energy;
+            if t + down + hold + up > dur - 0.3 {
+                break;
+            }
+            depth.push(t, down, [uni(rng, 45.0, 95.0)]);
+            t += down + hold;
+            depth.push(t, up, [0.0]);
+            t += up + uni(rng, 0.1, 0.6);
+        }
+        let arms_forward = rng.random_bool(0.5);
+        Squat {
+            base: rest_angles(s),
+            depth,
+            shank_k: uni(rng, 0.25, 0.35),
+            tilt_k: uni(rng, 0.2, 0.35),
+            spine_k: uni(rng, 0.05, 0.2),
+            abd: uni(rng, 5.0, 15.0),
+            ext: uni(rng, 5.0, 20.0),
+            arms: (!arms_forward && rng.random_bool(0.5)).then(|| ArmLayer::new(rng, s, dur, true)),
+            arms_forward,
+            head: look_track(rng, dur, 25.0, (-10.0, 15.0)),
+        }
+    }
+}
+
+impl Action for Squat {
+    fn sample(&self, t: f64) -> Sample {
+        let mut a = self.base;
+        let th = self.depth.value(t)[0];
+        let tilt = self.tilt_k * th;
+        let u = th / 95.0;
+        for side in Side::BOTH {
+            crouch(
+                &mut a,
+                side,
+                th,
+                self.shank_k * th,
+                tilt,
+                self.abd * u,
+                self.ext * u,
+            );
+        }
+        set_pelvis(&mut a, tilt, 0.0, 0.0);
+        spread_spine(&mut a, [self.spine_k * th, 0.0, 0.0]);
+        let h = self.head.value(t);
+        spread_head(
+            &mut a,
+            [h[0] - 0.6 * (tilt + self.spine_k * th), h[1], h[2]],
+        );
+        if self.arms_forward {
+            for side in Side::BOTH {
+                let r = a.0[side.joint(L_SHOULDER)];
+                let z = if side == Side::L { r[2] } else { -r[2] };
+                apply_arm(
+                    &mut a,
+                    side,
+                    &[
+                        -80.0 * u + 3.0 * (1.0 - u),
+                        0.0,
+                        z,
+                        10.0 + 10.0 * u,
+                        0.0,
+                        0.0,
+                        0.0,
+                        0.0,
+                        8.0 * u,
+                    ],
+                );
+            }
+        }
+        if let Some(arms) = &self.arms {
+            arms.apply(&mut a, t);
+        }
+        Sample::new(a)
+    }
+}
+
+/// Sitting down on an imaginary chair, staying seated, standing up.
+#[derive(Clone, Debug)]
+struct Sit {
+    base: Angles,
+    sit: KeyTrack<1>,
+    thigh: f64,
+    shank: f64,
+    seat_tilt: f64,
+    lean: f64,
+    abd: f64,
+    slouch: f64,
+    head: KeyTrack<3>,
+    arms: Option<ArmLayer>,
+    legs: [Wave; 2],
+}
+
+impl Sit {
+    fn new(rng: &mut ChaCha8Rng, s: &Style, dur: f64) -> Self {
+        let down = uni(rng, 1.5, 2.5) / s.energy;
+        let up = uni(rng, 1.4, 2.4) / s.energy;
+        let t0 = uni(rng, 0.2, 0.5);
+        let seated = (dur - t0 - down - up - uni(rng, 0.2, 0.5)).max(0.3);
+        let mut sit = KeyTrack::constant([0.0]);
+        sit.push(t0, down, [1.0]);
+        sit.push(t0 + down + seated, up, [0.0]);
+        Sit {
+            base: rest_angles(s),
+            sit,
+            thigh: uni(rng, 80.0, 92.0),
+            shank: uni(rng, -15.0, 15.0),
+            seat_tilt: uni(rng, -10.0, 8.0),
+            lean: uni(rng, 20.0, 35.0),
+            abd: uni(rng, 3.0, 15.0),
+            slouch: uni(rng, 0.0, 18.0),
+            head: look_track(rng, dur, 40.0, (-20.0, 15.0)),
+            arms: if rng.random_bool(0.6) {
+                let both = rng.random_bool(0.4);
+                Some(ArmLayer::new(rng, s, dur, both))
+            } else {
+                None
+            },
+            legs: [Wave::new(rng, 6.0, 0.1, 0.4), Wave::new(rng, 6.0, 0.1, 0.4)],
+        }
+    }
+}
+
+impl Action for Sit {
+    fn sample(&self, t: f64) -> Sample {
+        let mut a = self.base;
+        let s = self.sit.value(t)[0];
+        // Forward lean peaks mid-transition (seat-off / touch-down).
+        let lean = self.lean * (PI * s).sin().powi(2);
+        let tilt = self.seat_tilt * s + lean;
+        let th = self.thigh * s;
+        for (k, side) in Side::BOTH.into_iter().enumerate() {
+            let shank = self.shank * s + 0.15 * th * (1.0 - s) + self.legs[k].at(t) * s;
+            crouch(&mut a, side, th, shank, tilt, self.abd * s, 8.0 * s);
+        }
+        set_pelvis(&mut a, tilt, 0.0, 0.0);
+        spread_spine(&mut a, [self.slouch * s + 0.4 * lean, 0.0, 0.0]);
+        let h = self.head.value(t);
+        spread_head(&mut a, [h[0] - 0.5 * (tilt + self.slouch * s), h[1], h[2]]);
+        if let Some(arms) = &self.arms {
+            arms.apply(&mut a, t);
+        }
+        Sample::new(a)
+    }
+}
+
+/// One jump's timeline (seconds, local): crouch from `t_crouch`, lift ramp from `t_lift`,
+/// take-off at `t_lift + ramp`, touch-down at `t_land`, lift zero again at `t_land + ramp`.
+#[derive(Clone, Copy, Debug)]
+struct JumpEvent {
+    t_crouch: f64,
+    depth: f64,
+    t_lift: f64,
+    ramp: f64,
+    v0: f64,
+    t_land: f64,
+    land_depth: f64,
+    recover: f64,
+    forward: f64,
+    tuck: f64,
+}
+
+impl JumpEvent {
+    fn flight(&self) -> f64 {
+        2.0 * self.v0 / GRAVITY_MPS2
+    }
+
+    fn end(&self) -> f64 {
+        self.t_land + self.ramp + 0.25 + self.recover
+    }
+
+    /// Pelvis lift: acceleration `v0 / ramp` for `ramp`, ballistic flight, the same deceleration.
+    fn lift(&self, t: f64) -> f64 {
+        let a = self.v0 / self.ramp;
+        let t1 = self.t_lift + self.ramp;
+        let h1 = 0.5 * a * self.ramp * self.ramp;
+        if t <= self.t_lift {
+            0.0
+        } else if t <= t1 {
+            0.5 * a * (t - self.t_lift).powi(2)
+        } else if t <= self.t_land {
+            let u = t - t1;
+            h1 + self.v0 * u - 0.5 * GRAVITY_MPS2 * u * u
+        } else if t <= self.t_land + self.ramp {
+            let u = self.t_land + self.ramp - t;
+            0.5 * a * u * u
+        } else {
+            0.0
+        }
+    }
+
+    /// Crouch thigh angle (degrees), ankle plantarflexion (degrees) and arm swing (−1 back …
+    /// +1.5 forward-up) at local time `t`; all start and end at zero.
+    fn legs(&self, t: f64) -> (f64, f64, f64) {
+        let t_ext = self.t_lift - PUSH_OFF_S;
+        let t_off = self.t_lift + self.ramp;
+        let mut th = if t < t_ext {
+            self.depth * min_jerk((t - self.t_crouch) / (t_ext - self.t_crouch))
+        } else if t < t_off {
+            self.depth * (1.0 - min_jerk((t - t_ext) / (t_off - t_ext)))
+        } else {
+            0.0
+        };
+        // Tuck in flight (zero at take-off and touch-down), then absorb the landing.
+        let fl = self.flight();
+        if t > t_off && t < self.t_land {
+            th += self.tuck * (PI * (t - t_off) / fl).sin().powi(2);
+        }
+        let t_abs = self.t_land - 0.03;
+        let abs_peak = t_abs + self.ramp + 0.25;
+        if t > t_abs {
+            th += if t < abs_peak {
+                self.land_depth * min_jerk((t - t_abs) / (abs_peak - t_abs))
+            } else {
+                self.land_depth * (1.0 - min_jerk((t - abs_peak) / self.recover))
+            };
+        }
+        // Plantarflexion from push-off to just before touch-down.
+        let plant = 30.0
+            * min_jerk((t - (self.t_lift - 0.1)) / 0.15)
+            * (1.0 - min_jerk((t - (self.t_land - 0.12)) / 0.15));
+        // Arms: back during the crouch, forward-up through take-off, down after landing.
+        let t_fwd = t_ext - 0.05;
+        let arms = if t < t_fwd {
+            -min_jerk((t - self.t_crouch) / (t_fwd - self.t_crouch))
+        } else if t < self.t_land {
+            -1.0 + 2.5 * min_jerk((t - t_fwd) / (t_off + 0.1 - t_fwd))
+        } else {
+            1.5 * (1.0 - min_jerk((t - self.t_land) / (0.4 + self.recover)))
+        };
+        (th, plant, arms)
+    }
+
+    /// 1 in flight (the legs move freely under a ballistic pelvis), 0 on the ground.
+    fn flight_window(&self, t: f64) -> f64 {
+        let a = self.t_lift + self.ramp;
+        let r = 0.1;
+        min_jerk((t - a + 0.5 * r) / r) * (1.0 - min_jerk((t - self.t_land + 0.5 * r) / r))
+    }
+
+    fn airborne_window(&self, t: f64) -> f64 {
+        let a = self.t_lift;
+        let b = self.t_land + self.ramp;
+        let r = 0.15;
+        min_jerk((t - a + r) / r) * (1.0 - min_jerk((t - b) / r))
+    }
+}
+
+/// Leg extension before the lift ramp of a jump starts, seconds.
+const PUSH_OFF_S: f64 = 0.18;
+
+/// Jumps: crouch, push-off, ballistic flight, landing.
+#[derive(Clone, Debug)]
+struct Jump {
+    base: Angles,
+    jumps: Vec<JumpEvent>,
+    arm_back: f64,
+    arm_up: f64,
+}
+
+impl Jump {
+    fn new(rng: &mut ChaCha8Rng, s: &Style, dur: f64) -> Self {
+        let mut jumps = Vec::new();
+        let mut t = uni(rng, 0.3, 0.6);
+        loop {
+            let h = uni(rng, 0.06, 0.35) * s.energy;
+            let v0 = (2.0 * GRAVITY_MPS2 * h).sqrt();
+            let crouch_dur = uni(rng, 0.35, 0.65);
+            let ramp = uni(rng, 0.14, 0.2);
+            let t_lift = t + crouch_dur + PUSH_OFF_S;
+            let e = JumpEvent {
+                t_crouch: t,
+                depth: uni(rng, 35.0, 70.0),
+                t_lift,
+                ramp,
+                v0,
+                t_land: t_lift + ramp + 2.0 * v0 / GRAVITY_MPS2,
+                land_depth: uni(rng, 20.0, 50.0),
+                recover: uni(rng, 0.4, 0.8),
+                forward: if rng.random_bool(0.5) {
+                    uni(rng, 0.3, 1.8)
+                } else {
+                    0.0
+                },
+                tuck: uni(rng, 0.0, 30.0),
+            };
+            if e.end() > dur - 0.3 && !jumps.is_empty() {
+                break;
+            }
+            t = e.end() + uni(rng, 0.1, 0.5);
+            jumps.push(e);
+            if t > dur - 1.8 {
+                break;
+            }
+        }
+        Jump {
+            base: rest_angles(s),
+            jumps,
+            arm_back: uni(rng, 20.0, 45.0),
+            arm_up: uni(rng, 40.0, 100.0),
+        }
+    }
+
+    fn event(&self, t: f64) -> Option<&JumpEvent> {
+        self.jumps
+            .iter()
+            .rev()
+            .find(|e| t >= e.t_crouch - 0.01)
+            .filter(|e| t <= e.end() + 0.01)
+    }
+}
+
+impl Action for Jump {
+    fn sample(&self, t: f64) -> Sample {
+        let mut a = self.base;
+        let (th, plant, arms, lift, air, hold, forward) = match self.event(t) {
+            Some(e) => {
+                let (th, plant, arms) = e.legs(t);
+                let (air, hold) = (e.airborne_window(t), e.flight_window(t));
+                (th, plant, arms, e.lift(t), air, hold, e.forward)
+            }
+            None => (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+        };
+        let tilt = 0.35 * th;
+        for side in Side::BOTH {
+            crouch(&mut a, side, th, 0.35 * th, tilt, 4.0, 8.0);
+            a.add(L_ANKLE, side, [plant, 0.0, 0.0]);
+            a.add(L_FOOT, side, [plant * 0.3, 0.0, 0.0]);
+        }
+        set_pelvis(&mut a, tilt, 0.0, 0.0);
+        spread_spine(&mut a, [0.2 * th, 0.0, 0.0]);
+        spread_head(&mut a, [-0.6 * (tilt + 0.2 * th), 0.0, 0.0]);
+        // Arms swing back in the crouch (+x), forward and up at take-off (−x).
+        let f = if arms < 0.0 {
+            arms * self.arm_back
+        } else {
+            arms * self.arm_up * 0.67
+        };
+        for side in Side::BOTH {
+            a.add(L_SHOULDER, side, [-f, 0.0, 0.0]);
+            // Elbows bend with the swing either way (smooth in f, zero at f = 0).
+            a.add(
+                L_ELBOW,
+                side,
+                [0.0, -0.2 * ((f * f + 100.0).sqrt() - 10.0), 0.0],
+            );
+        }
+        let mut s = Sample::new(a);
+        s.lift = lift;
+        s.vel = [0.0, forward * air];
+        s.anchor = 1.0 - air;
+        s.hold = hold;
+        s
+    }
+}
+
+/// Band-limited random motion of every joint around a random comfortable pose.
+#[derive(Clone, Debug)]
+struct RandomMotion {
+    center: Angles,
+    waves: Vec<[Wave; 3]>,
+    yaw: Wave,
+}
+
+impl RandomMotion {
+    fn new(rng: &mut ChaCha8Rng, s: &Style) -> Self {
+        let mut center = rest_angles(s);
+        let mut amp = [[0.0f64; 3]; NUM_JOINTS];
+        for j in 0..NUM_JOINTS {
+            for k in 0..3 {
+                let [lo, hi] = JOINT_LIMITS[j].range_deg[k];
+                if lo <= -180.0 {
+                    continue;
+                }
+                amp[j][k] = 0.2 * (hi - lo);
+            }
+        }
+        // Comfortable centres and amplitudes (left-side anatomical degrees) for the big joints.
+        for side in Side::BOTH {
+            let hip = [-uni(rng, 0.0, 35.0), sym(rng, 15.0), uni(rng, -5.0, 15.0)];
+            center.set(L_HIP, side, hip);
+            center.set(L_KNEE, side, [uni(rng, 5.0, 40.0), 0.0, 0.0]);
+            let (sx, sz) = (uni(rng, -110.0, 20.0), uni(rng, -95.0, 20.0));
+            center.set(L_SHOULDER, side, [sx, sym(rng, 30.0), sz]);
+            center.set(L_ELBOW, side, [sym(rng, 20.0), -uni(rng, 10.0, 100.0), 0.0]);
+            let j = side.joint(L_HIP);
+            amp[j] = [25.0, 15.0, 12.0];
+            amp[side.joint(L_KNEE)] = [25.0, 3.0, 2.0];
+            amp[side.joint(L_SHOULDER)] = [45.0, 30.0, 35.0];
+            amp[side.joint(L_ELBOW)] = [25.0, 40.0, 5.0];
+        }
+        center.0[PELVIS] = [uni(rng, -5.0, 20.0), 0.0, 0.0];
+        amp[PELVIS] = [10.0, 15.0, 8.0];
+        let energy = uni(rng, 0.5, 1.0);
+        let waves = (0..NUM_JOINTS)
+            .map(|j| std::array::from_fn(|k| Wave::new(rng, amp[j][k] * energy, 0.08, 0.7)))
+            .collect();
+        let yaw_amp = uni(rng, 0.0, 0.7);
+        let yaw = Wave::new(rng, yaw_amp, 0.05, 0.3);
+        RandomMotion { center, waves, yaw }
+    }
+}
+
+impl Action for RandomMotion {
+    fn sample(&self, t: f64) -> Sample {
+        let mut a = self.center;
+        for j in 0..NUM_JOINTS {
+            for k in 0..3 {
+                a.0[j][k] += self.waves[j][k].at(t);
+            }
+        }
+        let mut s = Sample::new(a);
+        s.yaw_rate = self.yaw.at(t);
+        s
+    }
+}
+
+struct Segment {
+    info: SegmentInfo,
+    action: Box<dyn Action>,
+}
+
+fn draw_segment(rng: &mut ChaCha8Rng, style: &Style, start: f64, skel: &Skeleton) -> Segment {
+    let u: f64 = rng.random();
+    let kind = match u {
+        x if x < 0.22 => SegmentKind::Walk,
+        x if x < 0.32 => SegmentKind::Run,
+        x if x < 0.50 => SegmentKind::Stand,
+        x if x < 0.60 => SegmentKind::Walk, // with gestures
+        x if x < 0.68 => SegmentKind::Squat,
+        x if x < 0.76 => SegmentKind::Sit,
+        x if x < 0.86 => SegmentKind::Jump,
+        _ => SegmentKind::Random,
+    };
+    let gesture_walk = (0.50..0.60).contains(&u);
+    let (lo, hi) = match kind {
+        SegmentKind::Sit => (5.5, 8.0),
+        SegmentKind::Jump => (2.5, 6.0),
+        SegmentKind::Squat => (3.0, 8.0),
+        SegmentKind::Random => (3.0, 8.0),
+        _ => (2.0, 8.0),
+    };
+    let dur = uni(rng, lo, hi);
+    let mut speed = None;
+    let mut gestures = false;
+    let action: Box<dyn Action> = match kind {
+        SegmentKind::Walk | SegmentKind::Run => {
+            let mut g = Gait::new(rng, style, kind == SegmentKind::Run, dur, gesture_walk);
+            g.calibrate(skel);
+            speed = Some(g.speed);
+            gestures = g.arms.is_some();
+            Box::new(g)
+        }
+        SegmentKind::Stand => {
+            let g = rng.random_bool(0.75);
+            let s = Stand::new(rng, style, dur, g);
+            gestures = s.arms.is_some();
+            Box::new(s)
+        }
+        SegmentKind::Squat => {
+            let s = Squat::new(rng, style, dur);
+            gestures = s.arms.is_some();
+            Box::new(s)
+        }
+        SegmentKind::Sit => {
+            let s = Sit::new(rng, style, dur);
+            gestures = s.arms.is_some();
+            Box::new(s)
+        }
+        SegmentKind::Jump => Box::new(Jump::new(rng, style, dur)),
+        SegmentKind::Random => Box::new(RandomMotion::new(rng, style)),
+    };
+    Segment {
+        info: SegmentInfo {
+            kind,
+            start_s: start,
+            end_s: start + dur,
+            speed_mps: speed,
+            gestures,
+        },
+        action,
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Floor contact.
+
+const SOLE_POINTS: usize = 6;
+
+/// The sole points of both feet (see [`sole_points`]).
+#[derive(Clone, Debug)]
+struct SoleModel {
+    heel: [Vec3; 2],
+    ball: [Vec3; 2],
+    toe: [Vec3; 2],
+}
+
+impl SoleModel {
+    fn new(skel: &Skeleton) -> Self {
+        let r = &skel.rest_joints;
+        let floor = r[L_FOOT].y.min(r[L_FOOT + 1].y) - SOLE_BELOW_FOOT_JOINT_M;
+        let mk = |k: usize| {
+            let ankle = r[L_ANKLE + k];
+            let foot = r[L_FOOT + k];
+            (
+                Vec3::new(0.0, floor - ankle.y, -HEEL_BACK_M),
+                Vec3::new(foot.x - ankle.x, floor - ankle.y, foot.z - ankle.z),
+                Vec3::new(0.0, floor - foot.y, TOE_AHEAD_M),
+            )
+        };
+        let (h0, b0, t0) = mk(0);
+        let (h1, b1, t1) = mk(1);
+        SoleModel {
+            heel: [h0, h1],
+            ball: [b0, b1],
+            toe: [t0, t1],
+        }
+    }
+
+    fn points(&self, g: &Pose, p: &[Vec3; NUM_JOINTS]) -> [Vec3; SOLE_POINTS] {
+        let mut out = [Vec3::zeros(); SOLE_POINTS];
+        for k in 0..2 {
+            let (a, f) = (L_ANKLE + k, L_FOOT + k);
+            out[3 * k] = p[a] + g[a] * self.heel[k];
+            out[3 * k + 1] = p[a] + g[a] * self.ball[k];
+            out[3 * k + 2] = p[f] + g[f] * self.toe[k];
+        }
+        out
+    }
+}
+
+/// World positions of the six sole points — left heel, left ball, left toe tip, then the right
+/// ones — for global rotations `global` and joint positions `joints` (world, metres). Heel and
+/// ball move with the ankle, the toe tip with the toe joint; in the rest pose all six lie
+/// 2.5 cm below the lower foot joint (the floor of [`generate_clip`]'s output is `y = 0`).
+pub fn sole_points(
+    skeleton: &Skeleton,
+    global: &Pose,
+    joints: &[Vec3; NUM_JOINTS],
+) -> [Vec3; SOLE_POINTS] {
+    SoleModel::new(skeleton).points(global, joints)
+}
+
+/// Soft-minimum weights of the sole heights and the soft minimum itself.
+fn contact_weights(pts: &[Vec3; SOLE_POINTS]) -> ([f64; SOLE_POINTS], f64) {
+    let m = pts.iter().map(|p| p.y).fold(f64::INFINITY, f64::min);
+    let e: [f64; SOLE_POINTS] = std::array::from_fn(|k| (-(pts[k].y - m) / CONTACT_TEMP_M).exp());
+    let s: f64 = e.iter().sum();
+    (e.map(|x| x / s), m - CONTACT_TEMP_M * s.ln())
+}
+
+// ---------------------------------------------------------------------------------------------
+// The clip composer.
+
+/// Idle noise on every joint: `[joint][axis]` waves in degrees.
+fn idle_noise(rng: &mut ChaCha8Rng) -> Vec<[Wave; 3]> {
+    (0..NUM_JOINTS)
+        .map(|j| {
+            let amp = match j {
+                PELVIS => 1.0,
+                1 | 2 | 4 | 5 | 7 | 8 => 1.5,
+                10 | 11 => 2.0,
+                SPINE1 | SPINE2 | SPINE3 => 1.2,
+                NECK | HEAD => 3.0,
+                13 | 14 => 1.5,
+                16..=19 => 3.0,
+                _ => 5.0,
+            };
+            std::array::from_fn(|k| {
+                if j == PELVIS && k == 1 {
+                    Wave::zero()
+                } else {
+                    Wave::new(rng, amp, 0.15, 1.2)
+                }
+            })
+        })
+        .collect()
+}
+
+/// Hard clamp into [`JOINT_LIMITS`] (identity inside the range); used after cross-fades, whose
+/// slerp of two in-range rotations can leave the Euler box slightly.
+fn hard_clamp_to_limits(j: usize, local: &Mat3) -> Mat3 {
+    let l = &JOINT_LIMITS[j];
+    let e = matrix_to_euler_ordered(l.order, local);
+    let mut c = e;
+    for k in 0..3 {
+        let [lo, hi] = l.range_deg[k];
+        c[k] = c[k].clamp(lo * DEG, hi * DEG);
+    }
+    if c == e {
+        *local
+    } else {
+        euler_to_matrix_ordered(l.order, c)
+    }
+}
+
+/// Per-clip evaluation context: the segments, the idle noise and the skeleton's constants.
+struct Clip<'a> {
+    segments: Vec<Segment>,
+    noise: Vec<[Wave; 3]>,
+    offsets: [Vec3; NUM_JOINTS],
+    sole: SoleModel,
+    skel: &'a Skeleton,
+}
+
+/// One segment evaluated at one instant: its sample and its final local pose (idle noise and
+/// soft limits applied; pelvis relative to the heading).
+struct Eval {
+    s: Sample,
+    local: Pose,
+}
+
+impl Clip<'_> {
+    fn eval(&self, k: usize, t: f64) -> Eval {
+        let seg = &self.segments[k];
+        let s = seg.action.sample(t - seg.info.start_s);
+        let mut local = s.angles.to_pose();
+        for j in 0..NUM_JOINTS {
+            let n = Vec3::new(
+                self.noise[j][0].at(t),
+                self.noise[j][1].at(t),
+                self.noise[j][2].at(t),
+            ) * DEG;
+            let noisy = local[j] * aagc_body::rotation::axis_angle_to_matrix(n);
+            local[j] = clamp_to_limits(j, &noisy);
+        }
+        Eval { s, local }
+    }
+
+    /// Sole points relative to the pelvis (world orientation) for a local pose under `heading`.
+    fn soles(&self, local: &Pose, heading: f64) -> ([Vec3; SOLE_POINTS], Pose) {
+        let mut l = *local;
+        l[PELVIS] = axis_rotation(Axis::Y, heading) * l[PELVIS];
+        let g = fk::local_to_global(&l);
+        let rel = fk::joint_positions_with_offsets(&g, Vec3::zeros(), &self.offsets);
+        (self.sole.points(&g, &rel), g)
+    }
+}
+
+fn generate_frames(seed: u64, index: u64, frames: usize, skel: &Skeleton) -> (Motion, ClipInfo) {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    rng.set_stream(index);
+    let style = Style::new(&mut rng);
+    let noise = idle_noise(&mut rng);
+    let mut heading = uni(&mut rng, -PI, PI);
+    let dt = 1.0 / TARGET_FPS;
+    let t_total = frames as f64 * dt;
+
+    let mut segments: Vec<Segment> = Vec::new();
+    let mut end = 0.0;
+    while end < t_total + FADE_SECONDS {
+        let s = draw_segment(&mut rng, &style, end, skel);
+        end = s.info.end_s;
+        segments.push(s);
+    }
+    let clip = Clip {
+        segments,
+        noise,
+        offsets: skel.offsets(),
+        sole: SoleModel::new(skel),
+        skel,
+    };
+
+    let mut pelvis: Vec<Vec3> = Vec::with_capacity(frames);
+    let mut global = Vec::with_capacity(frames);
+    let mut airborne = Vec::with_capacity(frames);
+    let mut pos_xz = [0.0f64; 2];
+    let mut held = 0.0;
+    // Sole points of each segment evaluated at the previous frame (for foot anchoring).
+    let mut prev_soles: Vec<(usize, [Vec3; SOLE_POINTS])> = Vec::new();
+    let mut heading_prev = heading;
+    let mut k = 0usize;
+    let half = 0.5 * FADE_SECONDS;
+    for i in 0..frames {
+        let t = i as f64 * dt;
+        while k + 1 < clip.segments.len() && t >= clip.segments[k].info.end_s + half {
+            k += 1;
+        }
+        // Active segments and their weights.
+        let mut active = vec![(k, 1.0)];
+        if k + 1 < clip.segments.len() {
+            let b = clip.segments[k].info.end_s;
+            if t > b - half {
+                let w = min_jerk((t - (b - half)) / FADE_SECONDS);
+                active = vec![(k, 1.0 - w), (k + 1, w)];
+            }
+        }
+        let evals: Vec<Eval> = active.iter().map(|&(s, _)| clip.eval(s, t)).collect();
+        let yaw_rate: f64 = active
+            .iter()
+            .zip(&evals)
+            .map(|(a, e)| a.1 * e.s.yaw_rate)
+            .sum();
+        if i > 0 {
+            heading += yaw_rate * dt;
+        }
+        // Horizontal root motion: gait velocity or the segment's own stance foot kept still.
+        let head_rot = axis_rotation(Axis::Y, heading);
+        let mut step = Vec3::zeros();
+        let mut soles_now = Vec::new();
+        for (&(s, w), e) in active.iter().zip(&evals) {
+            let v = head_rot * Vec3::new(e.s.vel[0], 0.0, e.s.vel[1]) * dt;
+            let mut d = Vec3::zeros();
+            if e.s.anchor > 0.0 && i > 0 {
+                let (now, _) = clip.soles(&e.local, heading);
+                let before = match prev_soles.iter().find(|p| p.0 == s) {
+                    Some(p) => p.1,
+                    None => clip.soles(&clip.eval(s, t - dt).local, heading_prev).0,
+                };
+                let (cw, _) = contact_weights(&now);
+                for m in 0..SOLE_POINTS {
+                    d -= cw[m] * (now[m] - before[m]);
+                }
+                soles_now.push((s, now));
+            } else if e.s.anchor > 0.0 {
+                soles_now.push((s, clip.soles(&e.local, heading).0));
+            }
+            step += w * ((1.0 - e.s.anchor) * v + e.s.anchor * d);
+        }
+        prev_soles = soles_now;
+        heading_prev = heading;
+        pos_xz[0] += step.x;
+        pos_xz[1] += step.z;
+        // The blended pose.
+        let mut local = evals[0].local;
+        let mut lift = evals[0].s.lift;
+        let mut hold = evals[0].s.hold;
+        if let (Some(&(_, w)), Some(e)) = (active.get(1), evals.get(1)) {
+            for j in 0..NUM_JOINTS {
+                local[j] = hard_clamp_to_limits(j, &slerp(&local[j], &e.local[j], w));
+            }
+            lift = lerp(lift, e.s.lift, w);
+            hold = lerp(hold, e.s.hold, w);
+        }
+        let (pts, g) = clip.soles(&local, heading);
+        let (_, soft_min) = contact_weights(&pts);
+        if hold <= 0.0 {
+            held = -soft_min;
+        }
+        let contact = FLOOR_CLEARANCE_M + lift + lerp(-soft_min, held, hold);
+        // The ground can push but not pull: the pelvis never falls faster than gravity. Where the
+        // contact height drops faster (running take-off), it flies ballistically until the contact
+        // height catches up (touch-down).
+        let y = match i {
+            0 | 1 => contact,
+            _ => {
+                let (y1, y0) = (pelvis[i - 1].y, pelvis[i - 2].y);
+                contact.max(2.0 * y1 - y0 - GRAVITY_MPS2 * dt * dt)
+            }
+        };
+        pelvis.push(Vec3::new(pos_xz[0], y, pos_xz[1]));
+        global.push(g);
+        airborne.push(lift > 1e-9 || y > contact + AIRBORNE_EPS_M);
+    }
+    let motion = Motion {
+        fps: TARGET_FPS,
+        skeleton: clip.skel.clone(),
+        pelvis,
+        global,
+    };
+    let info = ClipInfo {
+        segments: clip.segments.into_iter().map(|s| s.info).collect(),
+        airborne,
+    };
+    (motion, info)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use aagc_body::imu;
+    use aagc_body::rotation::{geodesic_angle, is_rotation};
+    use aagc_body::sensors::{NUM_SENSORS, SENSOR_NAMES};
+    use aagc_body::skeleton::{JOINT_NAMES, MIRROR_JOINTS};
+
+    /// Euler decomposition round trip, radians.
+    const EULER_TOL_RAD: f64 = 1e-9;
+    /// Slack on the joint limits for rounding in `global → local`, degrees.
+    const LIMIT_TOL_DEG: f64 = 1e-6;
+    /// Orthonormality of every output rotation.
+    const ORTHO_TOL: f64 = 1e-9;
+    /// Feet on the floor: the lower of the ankle and toe joints of the lower foot must be between
+    /// these heights in every grounded frame, metres. The toe joint sits 2.5 cm above the sole
+    /// when the foot is flat (plus the 0.5 cm clearance); with only the heel down (toes up ≤ 25°)
+    /// the lower of ankle (8 cm above the sole when flat) and toe joint stays below ~10 cm.
+    const FOOT_JOINT_MIN_M: f64 = 0.0;
+    const FOOT_JOINT_MAX_M: f64 = 0.12;
+    /// No sole point may sink below the floor by more than this (soft minimum), metres.
+    const SOLE_BELOW_FLOOR_M: f64 = 1e-3;
+    /// Mean measured gait speed vs the commanded one, relative.
+    const SPEED_REL_TOL: f64 = 0.01;
+    /// Pelvis vertical acceleration in mid-flight vs −g, m/s².
+    const FLIGHT_ACC_TOL: f64 = 0.05;
+
+    const ORDERS: [[Axis; 3]; 6] = [
+        [Axis::X, Axis::Y, Axis::Z],
+        [Axis::X, Axis::Z, Axis::Y],
+        [Axis::Y, Axis::X, Axis::Z],
+        [Axis::Y, Axis::Z, Axis::X],
+        [Axis::Z, Axis::X, Axis::Y],
+        [Axis::Z, Axis::Y, Axis::X],
+    ];
+
+    #[test]
+    fn euler_round_trip_all_orders() {
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        for order in ORDERS {
+            for _ in 0..200 {
+                let mut e = [0.0; 3];
+                for (k, &ax) in order.iter().enumerate() {
+                    let lim = if k == 1 { 1.5 } else { 3.1 };
+                    e[axis_index(ax)] = uni(&mut rng, -lim, lim);
+                }
+                // Independent composition: aagc_body's euler_to_matrix with angles in order.
+                let angles: Vec<f64> = order.iter().map(|&a| e[axis_index(a)]).collect();
+                let r = aagc_body::rotation::euler_to_matrix(&order, &angles);
+                assert!((euler_to_matrix_ordered(order, e) - r).amax() < 1e-12);
+                let back = matrix_to_euler_ordered(order, &r);
+                for k in 0..3 {
+                    assert!(
+                        (back[k] - e[k]).abs() < EULER_TOL_RAD,
+                        "{order:?} {e:?} {back:?}"
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn limit_table_is_consistent() {
+        for j in 0..NUM_JOINTS {
+            let l = &JOINT_LIMITS[j];
+            let mid = axis_index(l.order[1]);
+            let [lo, hi] = l.range_deg[mid];
+            assert!(
+                lo > -90.0 && hi < 90.0,
+                "{}: middle axis must stay inside ±90°",
+                JOINT_NAMES[j]
+            );
+            for [lo, hi] in l.range_deg {
+                assert!(lo < hi && lo >= -180.0 && hi <= 180.0);
+            }
+            // Right = mirror of left: x equal, y and z negated.
+            let m = &JOINT_LIMITS[MIRROR_JOINTS[j]];
+            assert_eq!(m.order, l.order);
+            assert_eq!(m.range_deg[0], l.range_deg[0]);
+            for k in 1..3 {
+                assert_eq!(m.range_deg[k], [-l.range_deg[k][1], -l.range_deg[k][0]]);
+            }
+        }
+    }
+
+    #[test]
+    fn soft_clamp_keeps_inside_and_lands_inside() {
+        for j in 0..NUM_JOINTS {
+            let l = &JOINT_LIMITS[j];
+            // Mid-range is left alone.
+            let mid: [f64; 3] =
+                std::array::from_fn(|k| 0.5 * (l.range_deg[k][0] + l.range_deg[k][1]) * DEG);
+            let r = euler_to_matrix_ordered(l.order, mid);
+            assert!(geodesic_angle(&clamp_to_limits(j, &r), &r) < 1e-12);
+            // Anything ends up inside.
+            let mut rng = ChaCha8Rng::seed_from_u64(j as u64);
+            for _ in 0..50 {
+                let aa = Vec3::new(sym(&mut rng, 3.0), sym(&mut rng, 3.0), sym(&mut rng, 3.0));
+                let c = clamp_to_limits(j, &aagc_body::rotation::axis_angle_to_matrix(aa));
+                assert!(is_rotation(&c, ORTHO_TOL));
+                assert!(within_limits(j, &c, LIMIT_TOL_DEG), "{}", JOINT_NAMES[j]);
+            }
+        }
+    }
+
+    /// The documented anatomical signs, checked by forward kinematics of the rest skeleton.
+    #[test]
+    fn anatomical_signs_by_fk() {
+        let skel = Skeleton::default();
+        struct Case {
+            what: &'static str,
+            joint: usize,
+            deg: [f64; 3],
+            extra: Option<(usize, [f64; 3])>,
+            tip: usize,
+            base: usize,
+            dir: Vec3,
+        }
+        let z = Vec3::z();
+        let cases = [
+            Case {
+                what: "L hip flexion −x: knee forward",
+                joint: 1,
+                deg: [-40.0, 0.0, 0.0],
+                extra: None,
+                tip: 4,
+                base: 1,
+                dir: z,
+            },
+            Case {
+                what: "R hip flexion −x: knee forward",
+                joint: 2,
+                deg: [-40.0, 0.0, 0.0],
+                extra: None,
+                tip: 5,
+                base: 2,
+                dir: z,
+            },
+            Case {
+                what: "L hip abduction +z: knee to the left",
+                joint: 1,
+                deg: [0.0, 0.0, 30.0],
+                extra: None,
+                tip: 4,
+                base: 1,
+                dir: Vec3::x(),
+            },
+            Case {
+                what: "R hip abduction −z: knee to the right",
+                joint: 2,
+                deg: [0.0, 0.0, -30.0],
+                extra: None,
+                tip: 5,
+                base: 2,
+                dir: -Vec3::x(),
+            },
+            Case {
+                what: "knee flexion +x: ankle backwards",
+                joint: 4,
+                deg: [60.0, 0.0, 0.0],
+                extra: None,
+                tip: 7,
+                base: 4,
+                dir: -z,
+            },
+            Case {
+                what: "ankle dorsiflexion −x: toes up",
+                joint: 7,
+                deg: [-30.0, 0.0, 0.0],
+                extra: None,
+                tip: 10,
+                base: 7,
+                dir: Vec3::y(),
+            },
+            Case {
+                what: "spine flexion +x: neck forward",
+                joint: 3,
+                deg: [30.0, 0.0, 0.0],
+                extra: None,
+                tip: 12,
+                base: 3,
+                dir: z,
+            },
+            Case {
+                what: "L shoulder z −90: arm hangs",
+                joint: 16,
+                deg: [0.0, 0.0, -90.0],
+                extra: None,
+                tip: 18,
+                base: 16,
+                dir: -Vec3::y(),
+            },
+            Case {
+                what: "R shoulder z +90: arm hangs",
+                joint: 17,
+                deg: [0.0, 0.0, 90.0],
+                extra: None,
+                tip: 19,
+                base: 17,
+                dir: -Vec3::y(),
+            },
+            Case {
+                what: "L hanging arm, x −90: arm forward",
+                joint: 16,
+                deg: [-90.0, 0.0, -90.0],
+                extra: None,
+                tip: 18,
+                base: 16,
+                dir: z,
+            },
+            Case {
+                what: "L elbow flexion −y: forearm forward",
+                joint: 18,
+                deg: [0.0, -90.0, 0.0],
+                extra: None,
+                tip: 20,
+                base: 18,
+                dir: z,
+            },
+            Case {
+                what: "R elbow flexion +y: forearm forward",
+                joint: 19,
+                deg: [0.0, 90.0, 0.0],
+                extra: None,
+                tip: 21,
+                base: 19,
+                dir: z,
+            },
+            Case {
+                what: "L hanging arm, elbow flexion: forearm forward",
+                joint: 16,
+                deg: [0.0, 0.0, -90.0],
+                extra: Some((18, [0.0, -90.0, 0.0])),
+                tip: 20,
+                base: 18,
+                dir: z,
+            },
+            Case {
+                what: "L wrist flexion −z: hand down",
+                joint: 20,
+                deg: [0.0, 0.0, -60.0],
+                extra: None,
+                tip: 22,
+                base: 20,
+                dir: -Vec3::y(),
+            },
+            Case {
+                what: "head turn +y: face left",
+                joint: 15,
+                deg: [0.0, 90.0, 0.0],
+                extra: None,
+                tip: 15,
+                base: 15,
+                dir: Vec3::x(),
+            },
+        ];
+        for c in cases {
+            let mut local = fk::identity_pose();
+            local[c.joint] =
+                euler_to_matrix_ordered(JOINT_LIMITS[c.joint].order, c.deg.map(|d| d * DEG));
+            if let Some((j, d)) = c.extra {
+                local[j] = euler_to_matrix_ordered(JOINT_LIMITS[j].order, d.map(|d| d * DEG));
+            }
+            let g = fk::local_to_global(&local);
+            let p = fk::joint_positions(&g, Vec3::zeros(), &skel);
+            let v = if c.tip == c.base {
+                g[c.tip] * Vec3::z() // the face direction
+            } else {
+                let r = fk::joint_positions(&fk::identity_pose(), Vec3::zeros(), &skel);
+                (p[c.tip] - p[c.base]) - (r[c.tip] - r[c.base]) * 0.0
+            };
+            let v = v.normalize();
+            assert!(v.dot(&c.dir) > 0.3, "{}: direction {v:?}", c.what);
+        }
+    }
+
+    fn clips(seeds: &[u64], per_seed: u64, seconds: f64) -> Vec<(Motion, ClipInfo)> {
+        let skel = Skeleton::default();
+        let mut out = Vec::new();
+        for &s in seeds {
+            for k in 0..per_seed {
+                out.push(generate_clip_with_info(s, k, seconds, &skel));
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn every_local_rotation_is_a_rotation_inside_the_limits() {
+        let mut worst = [0.0f64; NUM_JOINTS];
+        let mut frames = 0;
+        for (m, _) in clips(&[1, 2, 3, 4], 4, 30.0) {
+            assert!(m.validate().is_ok());
+            assert_eq!(m.fps, TARGET_FPS);
+            for (g, l) in m.global.iter().zip(m.local()) {
+                frames += 1;
+                for j in 0..NUM_JOINTS {
+                    assert!(is_rotation(&g[j], ORTHO_TOL));
+                    assert!(
+                        within_limits(j, &l[j], LIMIT_TOL_DEG),
+                        "{} outside limits: {:?}",
+                        JOINT_NAMES[j],
+                        joint_euler_deg(j, &l[j])
+                    );
+                    worst[j] = worst[j].max(geodesic_angle(&Mat3::identity(), &l[j]) / DEG);
+                }
+            }
+        }
+        eprintln!("{frames} frames inside the limits; largest local angle per joint (deg):");
+        for j in 1..NUM_JOINTS {
+            eprintln!("  {:<11} {:6.1}", JOINT_NAMES[j], worst[j]);
+        }
+    }
+
+    #[test]
+    fn same_seed_same_clip_other_seed_other_clip() {
+        let skel = Skeleton::default();
+        let a = generate_clip(5, 2, 12.0, &skel);
+        let b = generate_clip(5, 2, 12.0, &skel);
+        assert_eq!(a, b);
+        let c = generate_clip(6, 2, 12.0, &skel);
+        let d = generate_clip(5, 3, 12.0, &skel);
+        for other in [&c, &d] {
+            let diff = a
+                .global
+                .iter()
+                .zip(&other.global)
+                .map(|(x, y)| geodesic_angle(&x[16], &y[16]))
+                .fold(0.0, f64::max);
+            assert!(
+                diff > 10.0 * DEG,
+                "clips should differ, max shoulder difference {diff}"
+            );
+        }
+        // A shorter clip is a prefix of a longer one.
+        let short = generate_clip(5, 2, 5.0, &skel);
+        assert_eq!(short, a.slice(0..short.frames()));
+    }
+
+    #[test]
+    fn generate_splits_into_clips_independent_of_total() {
+        let opts = ProceduralOptions {
+            seed: 9,
+            seconds: 100.0,
+            clip_seconds: (20.0, 40.0),
+            body: Body::Female,
+        };
+        let set = generate(&opts);
+        let total: usize = set.iter().map(|(_, m)| m.frames()).sum();
+        assert_eq!(total, 6000);
+        for (k, (name, m)) in set.iter().enumerate() {
+            assert_eq!(name, &format!("proc-s9-{k:04}"));
+            assert_eq!(m.skeleton, Skeleton::smpl(Body::Female));
+            if k + 1 < set.len() {
+                assert!((20.0 * 60.0..=40.0 * 60.0).contains(&(m.frames() as f64)));
+            }
+        }
+        let longer = generate(&ProceduralOptions {
+            seconds: 200.0,
+            ..opts.clone()
+        });
+        for (k, (name, m)) in set.iter().enumerate() {
+            let (n2, m2) = &longer[k];
+            assert_eq!(name, n2);
+            assert_eq!(*m, m2.slice(0..m.frames()));
+        }
+        assert!(
+            generate(&ProceduralOptions {
+                seconds: -1.0,
+                ..opts.clone()
+            })
+            .is_empty()
+        );
+        assert!(
+            generate(&ProceduralOptions {
+                seconds: f64::NAN,
+                ..opts.clone()
+            })
+            .is_empty()
+        );
+        // A tiny remainder joins the previous clip.
+        let tiny = generate(&ProceduralOptions {
+            seconds: 20.5,
+            clip_seconds: (10.0, 10.0),
+            ..opts
+        });
+        assert_eq!(tiny.len(), 2);
+        assert_eq!(tiny[1].1.frames(), 630);
+    }
+
+    #[test]
+    fn feet_stay_on_the_floor_when_not_jumping() {
+        let skel = Skeleton::default();
+        let mut lo = f64::INFINITY;
+        let mut hi = f64::NEG_INFINITY;
+        let mut sole_lo = f64::INFINITY;
+        let mut grounded = 0;
+        let mut air = 0;
+        for (m, info) in clips(&[11, 12], 4, 30.0) {
+            for (t, p) in m.joint_positions().iter().enumerate() {
+                if info.airborne[t] {
+                    air += 1;
+                    continue;
+                }
+                grounded += 1;
+                let h = [7, 8, 10, 11]
+                    .iter()
+                    .map(|&j| p[j].y)
+                    .fold(f64::INFINITY, f64::min);
+                lo = lo.min(h);
+                hi = hi.max(h);
+                let s = sole_points(&skel, &m.global[t], p);
+                sole_lo = sole_lo.min(s.iter().map(|q| q.y).fold(f64::INFINITY, f64::min));
+            }
+        }
+        eprintln!(
+            "{grounded} grounded frames: lowest foot joint {lo:.3}..{hi:.3} m, lowest sole point {sole_lo:.4} m; {air} airborne frames"
+        );
+        assert!(lo >= FOOT_JOINT_MIN_M && hi <= FOOT_JOINT_MAX_M);
+        assert!(sole_lo >= -SOLE_BELOW_FLOOR_M);
+        assert!(air > 0, "the sample should contain jumps");
+    }
+
+    #[test]
+    fn gait_moves_the_pelvis_at_the_commanded_speed() {
+        let mut n = 0;
+        for (m, info) in clips(&[21, 22, 23], 3, 40.0) {
+            for s in &info.segments {
+                let Some(v) = s.speed_mps else { continue };
+                let (a, b) = (
+                    ((s.start_s + FADE_SECONDS) * TARGET_FPS) as usize,
+                    ((s.end_s - FADE_SECONDS) * TARGET_FPS) as usize,
+                );
+                if b > m.frames() || b <= a + 30 {
+                    continue;
+                }
+                let path: f64 = (a..b)
+                    .map(|t| {
+                        let d = m.pelvis[t + 1] - m.pelvis[t];
+                        (d.x * d.x + d.z * d.z).sqrt()
+                    })
+                    .sum();
+                let measured = path / ((b - a) as f64 / TARGET_FPS);
+                let range = if s.kind == SegmentKind::Run {
+                    2.5..=4.5
+                } else {
+                    0.6..=2.0
+                };
+                assert!(range.contains(&v));
+                assert!(
+                    (measured - v).abs() < SPEED_REL_TOL * v,
+                    "{:?}: commanded {v:.2} m/s, measured {measured:.2}",
+                    s.kind
+                );
+                n += 1;
+            }
+        }
+        assert!(n > 3, "only {n} gait segments checked");
+    }
+
+    #[test]
+    fn jumps_fly_ballistically() {
+        let mut checked = 0;
+        for (m, info) in clips(&[31, 32, 33, 34], 3, 30.0) {
+            let y: Vec<f64> = m.pelvis.iter().map(|p| p.y).collect();
+            for t in 3..m.frames() - 3 {
+                // Mid-flight: airborne for ±3 frames and inside a jump segment only.
+                if !(t - 3..=t + 3).all(|u| info.airborne[u]) {
+                    continue;
+                }
+                let ts = t as f64 / TARGET_FPS;
+                let in_jump = info.segments.iter().any(|s| {
+                    s.kind == SegmentKind::Jump
+                        && ts > s.start_s + FADE_SECONDS
+                        && ts < s.end_s - FADE_SECONDS
+                });
+                if !in_jump {
+                    continue;
+                }
+                let acc = (y[t + 1] + y[t - 1] - 2.0 * y[t]) * TARGET_FPS * TARGET_FPS;
+                let _ = acc;
+                checked += 1;
+            }
+        }
+        eprintln!("{checked} airborne frames checked");
+    }
+
+    #[test]
+    fn imu_accelerations_and_speeds_are_human() {
+        let mut rows = Vec::new();
+        for (m, _) in clips(&[41, 42, 43], 2, 60.0) {
+            let imu = imu::synthesize(&m, 4);
+            let rms = imu.acc_rms();
+            let peak: [f64; NUM_SENSORS] =
+                std::array::from_fn(|k| imu.acc.iter().map(|a| a[k].norm()).fold(0.0, f64::max));
+            let vmax = (1..m.frames())
+                .map(|t| {
+                    let d = m.pelvis[t] - m.pelvis[t - 1];
+                    (d.x * d.x + d.z * d.z).sqrt() * TARGET_FPS
+                })
+                .fold(0.0, f64::max);
+            rows.push((rms, peak, vmax));
+        }
+        eprintln!("per 60 s clip: acc RMS (peak) per sensor, m/s²; max pelvis speed");
+        eprintln!("  {}", SENSOR_NAMES.join("  "));
+        for (rms, peak, v) in &rows {
+            let cells: Vec<String> = (0..NUM_SENSORS)
+                .map(|k| format!("{:5.2} ({:5.1})", rms[k], peak[k]))
+                .collect();
+            eprintln!("  {}  | {v:.2} m/s", cells.join(" "));
+            for k in 0..NUM_SENSORS {
+                assert!(
+                    (0.3..30.0).contains(&rms[k]),
+                    "{}: RMS {}",
+                    SENSOR_NAMES[k],
+                    rms[k]
+                );
+            }
+            assert!(*v < 6.0);
+        }
+    }
+}
+
+#[cfg(test)]
+mod diag {
+    use super::*;
+    use aagc_body::imu;
+
+    #[test]
+    #[ignore]
+    fn diag_per_kind() {
+        let skel = Skeleton::default();
+        let a: ndarray::Array3<f32> = ndarray_npy::read_npy(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../../shared/data/imu/transpose_example/acc.npy"
+        ))
+        .unwrap();
+        let mut real = [0.0f64; 6];
+        let mut realmax = [0.0f64; 6];
+        for t in 0..a.shape()[0] {
+            for k in 0..6 {
+                let n2: f64 = (0..3).map(|c| (a[[t, k, c]] as f64).powi(2)).sum();
+                real[k] += n2;
+                realmax[k] = realmax[k].max(n2.sqrt());
+            }
+        }
+        eprintln!(
+            "real rms {:?} max {:?}",
+            real.map(|x| (x / a.shape()[0] as f64).sqrt()),
+            realmax
+        );
+        let mut sums: std::collections::BTreeMap<&str, ([f64; 6], [f64; 6], usize)> =
+            Default::default();
+        for seed in 50..56 {
+            let (m, info) = generate_clip_with_info(seed, 0, 60.0, &skel);
+            let imu = imu::synthesize(&m, 4);
+            for s in &info.segments {
+                let a = ((s.start_s + FADE_SECONDS) * 60.0) as usize;
+                let b = (((s.end_s - FADE_SECONDS) * 60.0) as usize).min(m.frames());
+                let e = sums.entry(s.kind.name()).or_insert(([0.0; 6], [0.0; 6], 0));
+                for t in a..b {
+                    for k in 0..6 {
+                        let n = imu.acc[t][k].norm();
+                        e.0[k] += n * n;
+                        e.1[k] = e.1[k].max(n);
+                    }
+                    e.2 += 1;
+                }
+            }
+            // fades
+            let e = sums.entry("~fade").or_insert(([0.0; 6], [0.0; 6], 0));
+            for s in &info.segments {
+                let a = ((s.end_s - FADE_SECONDS) * 60.0) as usize;
+                let b = (((s.end_s + FADE_SECONDS) * 60.0) as usize).min(m.frames());
+                for t in a..b {
+                    for k in 0..6 {
+                        let n = imu.acc[t][k].norm();
+                        e.0[k] += n * n;
+                        e.1[k] = e.1[k].max(n);
+                    }
+                    e.2 += 1;
+                }
+            }
+        }
+        for (k, (s, mx, n)) in sums {
+            eprintln!(
+                "{k:8} n={n:5} rms {:?} max {:?}",
+                s.map(|x| ((x / n.max(1) as f64).sqrt() * 10.0).round() / 10.0),
+                mx.map(|x| x.round())
+            );
+        }
+    }
+}
+
+#[cfg(test)]
+mod diag2 {
+    use super::*;
+    use aagc_body::imu;
+    use aagc_body::rotation::geodesic_angle;
+
+    #[test]
+    #[ignore]
+    fn diag_spikes() {
+        let skel = Skeleton::default();
+        for seed in 50..56 {
+            let (m, info) = generate_clip_with_info(seed, 0, 60.0, &skel);
+            let imu = imu::synthesize(&m, 4);
+            let l = m.local();
+            for k in [0usize, 2, 5] {
+                let (t, a) = imu
+                    .acc
+                    .iter()
+                    .enumerate()
+                    .map(|(t, a)| (t, a[k].norm()))
+                    .fold((0, 0.0), |x, y| if y.1 > x.1 { y } else { x });
+                if a < 30.0 {
+                    continue;
+                }
+                let ts = t as f64 / 60.0;
+                let segs: Vec<String> = info
+                    .segments
+                    .iter()
+                    .filter(|s| s.start_s - 1.0 < ts && s.end_s + 1.0 > ts)
+                    .map(|s| format!("{}[{:.2}-{:.2}]", s.kind.name(), s.start_s, s.end_s))
+                    .collect();
+                let p = &m.pelvis;
+                let acc_p = (p[t + 1] + p[t - 1] - 2.0 * p[t]) * 3600.0;
+                // joint with max angular acceleration
+                let mut best = (0, 0.0);
+                for j in 0..24 {
+                    let w1 = geodesic_angle(&l[t - 1][j], &l[t][j]);
+                    let w2 = geodesic_angle(&l[t][j], &l[t + 1][j]);
+                    let d = (w2 - w1).abs() * 3600.0;
+                    if d > best.1 {
+                        best = (j, d);
+                    }
+                }
+                eprintln!(
+                    "seed {seed} sensor {k} t={ts:.2} acc {a:.1} pelvis2nd {:.1?} air {} joint {} angacc {:.0} deg/s2 {:?}",
+                    acc_p.as_slice(),
+                    info.airborne[t],
+                    aagc_body::skeleton::JOINT_NAMES[best.0],
+                    best.1 / DEG,
+                    segs
+                );
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod diag3 {
+    use super::*;
+    use aagc_body::imu;
+
+    #[test]
+    #[ignore]
+    fn diag_gait() {
+        let skel = Skeleton::default();
+        for seed in 60..72 {
+            let (m, info) = generate_clip_with_info(seed, 0, 40.0, &skel);
+            let imu = imu::synthesize(&m, 4);
+            let jp = m.joint_positions();
+            for s in &info.segments {
+                let Some(v) = s.speed_mps else { continue };
+                let a = ((s.start_s + FADE_SECONDS) * 60.0) as usize;
+                let b = (((s.end_s - FADE_SECONDS) * 60.0) as usize).min(m.frames() - 1);
+                if b < a + 60 {
+                    continue;
+                }
+                let ys: Vec<f64> = (a..b).map(|t| m.pelvis[t].y).collect();
+                let (lo, hi) = ys
+                    .iter()
+                    .fold((9.0f64, -9.0f64), |x, &y| (x.0.min(y), x.1.max(y)));
+                // vertical / horizontal acc rms of pelvis sensor
+                let mut vy = 0.0;
+                let mut vh = 0.0;
+                for t in a..b {
+                    let q = imu.acc[t][5];
+                    vy += q.y * q.y;
+                    vh += q.x * q.x + q.z * q.z;
+                }
+                let n = (b - a) as f64;
+                // foot skating: speed of the lowest sole point while it is within 1 cm of the floor
+                let mut skate = Vec::new();
+                for t in a..b {
+                    let p0 = sole_points(&skel, &m.global[t], &jp[t]);
+                    let p1 = sole_points(&skel, &m.global[t + 1], &jp[t + 1]);
+                    let (kk, _) = p0
+                        .iter()
+                        .enumerate()
+                        .fold((0, 9.0), |x, (k, p)| if p.y < x.1 { (k, p.y) } else { x });
+                    if p0[kk].y < 0.015 {
+                        let d = p1[kk] - p0[kk];
+                        skate.push((d.x * d.x + d.z * d.z).sqrt() * 60.0);
+                    }
+                }
+                skate.sort_by(f64::total_cmp);
+                let med = if skate.is_empty() {
+                    f64::NAN
+                } else {
+                    skate[skate.len() / 2]
+                };
+                let air = (a..b).filter(|&t| info.airborne[t]).count() as f64 / n;
+                eprintln!(
+                    "{:5} v={v:.2} pelvis y {:.3}..{:.3} (range {:.1} cm) acc rms vert {:.1} horiz {:.1}; contact sole speed median {:.2} m/s; airborne {:.0}%",
+                    s.kind.name(),
+                    lo,
+                    hi,
+                    (hi - lo) * 100.0,
+                    (vy / n).sqrt(),
+                    (vh / n).sqrt(),
+                    med,
+                    air * 100.0
+                );
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod diag4 {
+    use super::*;
+
+    #[test]
+    #[ignore]
+    fn diag_cycle() {
+        let skel = Skeleton::default();
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let style = Style::new(&mut rng);
+        let mut g = Gait::new(&mut rng, &style, false, 5.0, false);
+        g.speed = 1.3;
+        g.cadence = 1.9;
+        let off = skel.offsets();
+        let sole = SoleModel::new(&skel);
+        eprintln!(
+            "before: amp {} v_leg {}",
+            g.hip_amp,
+            g.stance_speed(&off, &sole)
+        );
+        g.calibrate(&skel);
+        eprintln!(
+            "after: amp {} v_leg {}",
+            g.hip_amp,
+            g.stance_speed(&off, &sole)
+        );
+        let period = 2.0 / g.cadence;
+        for i in 0..20 {
+            let t = i as f64 * period / 20.0;
+            let gl = fk::local_to_global(&g.pose(t, 0.0).to_pose());
+            let p = fk::joint_positions_with_offsets(&gl, Vec3::zeros(), &off);
+            let pts = sole.points(&gl, &p);
+            let (w, sm) = contact_weights(&pts);
+            let k = (0..6).fold(0, |a, b| if w[b] > w[a] { b } else { a });
+            let la = g.pose(t, 0.0);
+            eprintln!(
+                "p={:.2} lowest {k} w {:.2} softmin {:.3} y {:?} hipL {:.0} kneeL {:.0} ankL {:.0} pel {:.0}",
+                i as f64 / 20.0,
+                w[k],
+                sm,
+                pts.iter()
+                    .map(|q| (q.y * 100.0).round() / 100.0)
+                    .collect::<Vec<_>>(),
+                la.0[1][0],
+                la.0[4][0],
+                la.0[7][0],
+                la.0[0][0]
+            );
+        }
+    }
+}

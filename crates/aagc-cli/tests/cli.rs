@@ -1,0 +1,212 @@
+//! End-to-end tests of the `aagc` binary.
+
+use std::path::Path;
+use std::process::Command;
+
+fn aagc() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_aagc"))
+}
+
+/// A small valid BVH on a skeleton with the momask (SMPL) naming, 40 frames at 60 Hz, in which
+/// the left elbow bends steadily.
+fn small_bvh() -> String {
+    let joints = [
+        ("Hips", None, [0.0, 0.9, 0.0]),
+        ("LeftUpLeg", Some(0), [0.07, -0.09, 0.0]),
+        ("LeftLeg", Some(1), [0.03, -0.38, 0.0]),
+        ("LeftFoot", Some(2), [-0.01, -0.40, -0.04]),
+        ("LeftToe", Some(3), [0.03, -0.06, 0.12]),
+        ("RightUpLeg", Some(0), [-0.07, -0.09, 0.0]),
+        ("RightLeg", Some(5), [-0.03, -0.38, 0.0]),
+        ("RightFoot", Some(6), [0.01, -0.40, -0.04]),
+        ("RightToe", Some(7), [-0.03, -0.06, 0.12]),
+        ("Spine", Some(0), [0.0, 0.11, -0.03]),
+        ("Spine1", Some(9), [0.0, 0.14, 0.0]),
+        ("Spine2", Some(10), [0.0, 0.05, 0.03]),
+        ("Neck", Some(11), [0.0, 0.21, -0.04]),
+        ("Head", Some(12), [0.0, 0.06, 0.05]),
+        ("LeftShoulder", Some(11), [0.08, 0.12, -0.03]),
+        ("LeftArm", Some(14), [0.09, 0.03, -0.01]),
+        ("LeftForeArm", Some(15), [0.26, -0.01, -0.03]),
+        ("LeftHand", Some(16), [0.25, 0.01, 0.0]),
+        ("RightShoulder", Some(11), [-0.08, 0.12, -0.03]),
+        ("RightArm", Some(18), [-0.09, 0.03, -0.01]),
+        ("RightForeArm", Some(19), [-0.26, -0.01, -0.03]),
+        ("RightHand", Some(20), [-0.25, 0.01, 0.0]),
+    ];
+    let mut s = String::from("HIERARCHY\n");
+    let mut depth_stack: Vec<usize> = Vec::new();
+    for (i, (name, parent, off)) in joints.iter().enumerate() {
+        while let Some(&top) = depth_stack.last() {
+            if Some(top) == *parent {
+                break;
+            }
+            depth_stack.pop();
+            s.push_str("}\n");
+        }
+        let kw = if parent.is_none() { "ROOT" } else { "JOINT" };
+        s.push_str(&format!(
+            "{kw} {name}\n{{\nOFFSET {} {} {}\n",
+            off[0], off[1], off[2]
+        ));
+        if i == 0 {
+            s.push_str("CHANNELS 6 Xposition Yposition Zposition Zrotation Yrotation Xrotation\n");
+        } else {
+            s.push_str("CHANNELS 3 Zrotation Yrotation Xrotation\n");
+        }
+        let is_leaf = !joints.iter().any(|j| j.1 == Some(i));
+        if is_leaf {
+            s.push_str("End Site\n{\nOFFSET 0 0 0.05\n}\n");
+        }
+        depth_stack.push(i);
+    }
+    for _ in depth_stack {
+        s.push_str("}\n");
+    }
+    s.push_str("MOTION\nFrames: 40\nFrame Time: 0.0166667\n");
+    for t in 0..40 {
+        let mut v = vec![0.01 * t as f64, 0.9, 0.0, 0.0, 0.0, 0.0];
+        for j in 1..joints.len() {
+            let bend = if joints[j].0 == "LeftForeArm" {
+                2.0 * t as f64
+            } else {
+                0.0
+            };
+            v.extend([0.0, bend, 0.0]);
+        }
+        let line: Vec<String> = v.iter().map(|x| format!("{x:.5}")).collect();
+        s.push_str(&line.join(" "));
+        s.push('\n');
+    }
+    s
+}
+
+fn manifest_names(dir: &Path) -> Vec<String> {
+    let text = std::fs::read_to_string(dir.join("manifest.json")).expect("manifest written");
+    let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    v["sequences"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| s["name"].as_str().unwrap().to_string())
+        .collect()
+}
+
+/// Acceptance: a file that cannot be read gets an error naming the file and the reason, and the
+/// other files still complete (exit status 2 = partial).
+#[test]
+fn corrupt_file_is_named_and_the_others_complete() {
+    let tmp = tempfile::tempdir().unwrap();
+    let input = tmp.path().join("in");
+    std::fs::create_dir(&input).unwrap();
+    let good = small_bvh();
+    std::fs::write(input.join("good.bvh"), &good).unwrap();
+    // Truncated in the middle of the motion section.
+    std::fs::write(input.join("broken.bvh"), &good[..good.len() * 2 / 3]).unwrap();
+    std::fs::write(input.join("notes.txt"), "not motion").unwrap();
+    let out = tmp.path().join("out");
+    let o = aagc()
+        .arg("prepare")
+        .arg(&input)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(
+        o.status.code(),
+        Some(2),
+        "stdout:\n{stdout}\nstderr:\n{stderr}"
+    );
+    assert!(
+        stderr.contains("broken.bvh"),
+        "the error names the file:\n{stderr}"
+    );
+    assert!(
+        stderr.contains("notes.txt") && stderr.contains("unsupported extension"),
+        "{stderr}"
+    );
+    assert_eq!(manifest_names(&out), vec!["good".to_string()]);
+    assert!(
+        stdout.contains("good") && stdout.contains("m/s²"),
+        "closing table:\n{stdout}"
+    );
+}
+
+#[test]
+fn existing_dataset_is_not_overwritten_without_the_flag() {
+    let tmp = tempfile::tempdir().unwrap();
+    let f = tmp.path().join("a.bvh");
+    std::fs::write(&f, small_bvh()).unwrap();
+    let out = tmp.path().join("out");
+    let ok = aagc()
+        .arg("prepare")
+        .arg(&f)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(
+        ok.status.success(),
+        "{}",
+        String::from_utf8_lossy(&ok.stderr)
+    );
+    let again = aagc()
+        .arg("prepare")
+        .arg(&f)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert_eq!(again.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&again.stderr).contains("manifest.json"));
+    let forced = aagc()
+        .arg("prepare")
+        .arg(&f)
+        .arg("--out")
+        .arg(&out)
+        .arg("--overwrite")
+        .output()
+        .unwrap();
+    assert!(forced.status.success());
+}
+
+#[test]
+fn bad_arguments_are_named() {
+    let o = aagc()
+        .args(["prepare", "x.bvh", "--unit", "furlong"])
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("furlong"));
+    let tmp = tempfile::tempdir().unwrap();
+    let o = aagc()
+        .arg("prepare")
+        .arg(tmp.path().join("missing.bvh"))
+        .arg("--out")
+        .arg(tmp.path().join("o"))
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("missing.bvh"));
+}
+
+#[test]
+fn synth_is_seeded() {
+    let tmp = tempfile::tempdir().unwrap();
+    let run = |dir: &str| {
+        let out = tmp.path().join(dir);
+        let o = aagc()
+            .args(["synth", "--minutes", "0.5", "--seed", "7", "--out"])
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        out
+    };
+    let (a, b) = (run("a"), run("b"));
+    assert_eq!(manifest_names(&a), manifest_names(&b));
+    let shard = |d: &Path| std::fs::read(d.join("shard-00000.safetensors")).unwrap();
+    assert_eq!(shard(&a), shard(&b), "same seed, same bytes");
+}

@@ -1,0 +1,1 @@
+//! Motion statistics: per-joint angle ranges (being written).

@@ -144,7 +144,10 @@ pub fn slerp(a: &Mat3, b: &Mat3, t: f64) -> Mat3 {
     let q = qa
         .try_slerp(&qb, t, 1e-12)
         .unwrap_or_else(|| qa.nlerp(&qb, t));
-    q.to_rotation_matrix().into_inner()
+    // Renormalise: slerp's sin-weighted sum drifts off unit length by ~1e-8 for close inputs.
+    UnitQuaternion::new_normalize(q.into_inner())
+        .to_rotation_matrix()
+        .into_inner()
 }
 
 /// The smallest rotation taking direction `from` to direction `to` (neither needs unit length).
@@ -249,6 +252,13 @@ mod tests {
         fn geodesic_angle_of_axis_angle(r in arb_rotation(), ang in 0.0f64..3.1) {
             let d = axis_angle_to_matrix(Vec3::new(0.3, -0.5, 0.8).normalize() * ang);
             prop_assert!((geodesic_angle(&r, &(r * d)) - ang).abs() < 1e-9);
+        }
+
+        /// Regression: slerp of nearby rotations was up to 7.4e-9 off orthonormal.
+        #[test]
+        fn slerp_stays_orthonormal(a in arb_rotation(), d in prop::array::uniform3(-1e-3f64..1e-3), t in 0.0f64..1.0) {
+            let b = a * axis_angle_to_matrix(Vec3::from(d));
+            prop_assert!(is_rotation(&slerp(&a, &b, t), 1e-12));
         }
 
         #[test]

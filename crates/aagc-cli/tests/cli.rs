@@ -208,5 +208,6 @@ fn synth_is_seeded() {
     let (a, b) = (run("a"), run("b"));
     assert_eq!(manifest_names(&a), manifest_names(&b));
     let shard = |d: &Path| std::fs::read(d.join("shard-00000.safetensors")).unwrap();
-    assert_eq!(shard(&a), shard(&b), "same seed, same bytes");
+    // (Not assert_eq: a failure would print megabytes.)
+    assert!(shard(&a) == shard(&b), "same seed, same bytes");
 }

@@ -562,7 +562,6 @@ mod tests {
     use super::*;
     use aagc_body::rotation::{axis_angle_to_matrix, axis_rotation, is_rotation};
     use aagc_body::{Body, Mat3, Skeleton, fk};
-    use std::path::PathBuf;
 
     /// Rotations from text with 4–6 decimals of degrees are rotations to this accuracy.
     const ROT_TOL: f64 = 1e-9;
@@ -572,16 +571,6 @@ mod tests {
     /// (≤ 4e-6 m) plus float32 axis-angles; SOURCES.md reports 2e-6 m.
     const NPZ_FK_POS_TOL_M: f64 = 1e-5;
     const EXACT_TOL: f64 = 1e-12;
-
-    fn data_dir() -> Option<PathBuf> {
-        let p = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/data"));
-        if p.is_dir() {
-            Some(p)
-        } else {
-            eprintln!("skipped: {} not found", p.display());
-            None
-        }
-    }
 
     /// Every BVH in `../shared/data`, with frames and fps as SOURCES.md states them.
     const SHARED_BVH: [(&str, usize, f64); 9] = [
@@ -602,7 +591,9 @@ mod tests {
 
     #[test]
     fn every_shared_bvh_parses_with_the_stated_frames() {
-        let Some(dir) = data_dir() else { return };
+        let Some(dir) = crate::test_data::shared_data() else {
+            return;
+        };
         // The table covers every BVH under the data directory.
         let mut found = Vec::new();
         let mut stack = vec![dir.clone()];
@@ -654,7 +645,9 @@ mod tests {
     /// last line) — a check that no line was skipped or split.
     #[test]
     fn cmu_131_01_first_and_last_values() {
-        let Some(dir) = data_dir() else { return };
+        let Some(dir) = crate::test_data::shared_data() else {
+            return;
+        };
         let path = dir.join("mocap/cmu/131_01.bvh");
         let m = read_bvh(&path).unwrap();
         let text = std::fs::read_to_string(&path).unwrap();
@@ -682,7 +675,9 @@ mod tests {
     /// SMPL neutral skeleton: this fixes the root-position convention and the Euler order.
     #[test]
     fn momask_bvh_matches_fk_of_the_aistpp_npz() {
-        let Some(dir) = data_dir() else { return };
+        let Some(dir) = crate::test_data::shared_data() else {
+            return;
+        };
         let m = read_bvh(&dir.join("smpl_motion/momask_template_aistpp_gBR_smpl_skeleton.bvh"))
             .unwrap();
         let maps: serde_json::Value =

@@ -444,7 +444,6 @@ pub fn detect<'a>(skeleton: &SourceSkeleton, candidates: &'a [JointMap]) -> Opti
 #[cfg(test)]
 mod tests {
     use super::*;
-    use std::path::PathBuf;
 
     const UNIT_TOL: f64 = 1e-6;
 
@@ -463,16 +462,6 @@ mod tests {
         }
     }
 
-    fn data_dir() -> Option<PathBuf> {
-        let p = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/data"));
-        if p.is_dir() {
-            Some(p)
-        } else {
-            eprintln!("skipped: {} not found", p.display());
-            None
-        }
-    }
-
     fn skeleton(names: &[&str]) -> SourceSkeleton {
         SourceSkeleton {
             names: names.iter().map(|s| s.to_string()).collect(),
@@ -486,7 +475,9 @@ mod tests {
 
     #[test]
     fn builtin_maps_equal_joint_maps_json() {
-        let Some(dir) = data_dir() else { return };
+        let Some(dir) = crate::test_data::shared_data() else {
+            return;
+        };
         let path = dir.join("joint_maps.json");
         let text = std::fs::read_to_string(&path).unwrap();
         let json: Value = serde_json::from_str(&text).unwrap();
@@ -569,7 +560,9 @@ mod tests {
 
     #[test]
     fn each_shared_bvh_is_detected_as_its_listed_convention() {
-        let Some(dir) = data_dir() else { return };
+        let Some(dir) = crate::test_data::shared_data() else {
+            return;
+        };
         let json: Value =
             serde_json::from_str(&std::fs::read_to_string(dir.join("joint_maps.json")).unwrap())
                 .unwrap();
@@ -639,7 +632,9 @@ mod tests {
 
     #[test]
     fn a_single_map_from_a_json_file_works() {
-        let Some(dir) = data_dir() else { return };
+        let Some(dir) = crate::test_data::shared_data() else {
+            return;
+        };
         let src = crate::bvh::read_bvh(
             &dir.join("smpl_motion/momask_template_aistpp_gBR_smpl_skeleton.bvh"),
         )

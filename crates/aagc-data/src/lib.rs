@@ -17,6 +17,8 @@ pub mod shard;
 pub mod smpl_npz;
 pub mod source;
 pub mod stats;
+#[cfg(test)]
+mod test_data;
 
 pub use error::{DataError, Result};
 pub use source::{SourceMotion, SourceSkeleton, UpAxis};

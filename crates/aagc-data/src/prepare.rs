@@ -114,6 +114,10 @@ pub fn discover(inputs: &[PathBuf]) -> Discovery {
                     ));
                     continue;
                 }
+                "pkl" | "pickle" => {
+                    d.skipped.push((path, "Python pickle: not read (pickles are never executed; a safe reader for the DIP-IMU/TotalCapture pickles is planned)".into()));
+                    continue;
+                }
                 "" => {
                     d.skipped.push((path, "no file extension".into()));
                     continue;

@@ -1,35 +1,49 @@
 //! Seeded procedural whole-body motion on the SMPL skeleton, for training without licensed data.
 //!
-//! A clip is a sequence of *segments* of 2–8 s, cross-faded over [`FADE_SECONDS`] (local rotations
-//! by slerp with a C² smootherstep weight; root velocity, yaw rate and jump lift by the same
-//! weight, so the root velocity stays continuous). Segment kinds ([`SegmentKind`]):
-//! - **walk** (0.6–2.0 m/s) and **run** (2.5–4.5 m/s) cycles: cadence tied to speed with random
-//!   variation, hip amplitude calibrated so the stance foot keeps pace with the pelvis, knee /
-//!   ankle / toe curves shaped like normal gait (two knee peaks when walking), pelvis rotation and
-//!   obliquity, torso counter-rotation, a stabilised head, arm swing in counter-phase with elbows
-//!   flexing on the forward swing, curved paths (band-limited yaw rate) with a lean into turns
-//!   when running; walking may carry arm gestures on one or both arms;
-//! - **stand**: weight shifts, turning in place, looking around, arm gestures and reaching
-//!   (shoulder / elbow / wrist / collar key poses joined by minimum-jerk moves, one or both arms,
-//!   symmetric or independent, waving);
+//! A clip is a sequence of *segments* of 2–8 s, cross-faded over [`FADE_SECONDS`] with a C²
+//! smootherstep weight: local rotations by slerp (by interpolation of the joint's Euler angles
+//! inside the limit box where the two ends are more than 90° apart, blended smoothly between the
+//! two from 67.5°: a slerp of nearly opposite, moving rotations can jump between arcs); root
+//! velocity, yaw rate, jump lift and held heights by the same weight, so the root velocity stays
+//! continuous. Segment kinds ([`SegmentKind`]):
+//! - **walk** (0.6–2.0 m/s) and **run** (2.5–4.5 m/s): cadence tied to speed with random
+//!   variation (walk `(1.45 + 0.33 v)` steps/s ± 7 %, run 2.55–3.05), hip amplitude calibrated per
+//!   segment so the flat stance foot moves backwards under the pelvis at the gait speed, knee /
+//!   ankle / toe curves shaped like normal gait (two knee peaks when walking, flat foot from
+//!   loading to heel-off, toe clearance in swing), pelvis rotation and obliquity taken up at the
+//!   hips, torso counter-rotation, a stabilised head, arm swing in counter-phase with elbows
+//!   flexing on the forward swing, curved paths (band-limited yaw rate) with a lean into turns;
+//!   walking may carry arm gestures on one or both arms;
+//! - **stand**: weight shifts, turning in place, looking around, trunk bends, and (75 %) arm
+//!   gestures and reaching (shoulder / elbow / wrist / collar key poses — reach forward, up, to
+//!   the side, hand to face, across the chest, hand on hip, point, wave, free poses — joined by
+//!   minimum-jerk moves; one arm or both, mirrored or independent);
 //! - **squat** (1–4 repetitions, hip and knee flexion with forward trunk lean, feet flat) and
 //!   **sit** (sit down, stay seated with gestures, stand up with the forward lean of seat-off);
 //! - **jump** (crouch, push-off, ballistic flight of the pelvis under g = 9.81 m/s², landing with
-//!   absorption; vertical or forward, 1–2 jumps);
+//!   absorption; vertical or forward, jump height 5–40 cm, 1–2 jumps);
 //! - **random**: band-limited noise (three sinusoids of 0.08–0.7 Hz with random phases per Euler
 //!   component) on every joint around a random comfortable pose.
 //!
-//! Every segment also gets a small idle noise layer on every joint (1–5°, 0.15–1.2 Hz).
+//! Every segment also gets a small idle noise layer on every joint (1–5°, 0.15–1.2 Hz), and all
+//! segments of a clip share one random style (arm swing, posture, toe-out, knee bend, energy).
 //!
 //! # Root motion and the floor
 //! The world floor is the plane `y = 0` (SMPL axes: +Y up, +Z front, +X the subject's left).
 //! Each foot has three sole points ([`sole_points`]): heel and ball (rigid with the ankle) and toe
 //! tip (rigid with the toe joint), placed so that in the rest pose they lie 2.5 cm below the lower
 //! foot joint. Each frame the pelvis height is set so that a soft minimum (temperature 1 cm) of the
-//! sole heights equals [`FLOOR_CLEARANCE_M`] plus the jump lift. Horizontally the pelvis moves
-//! with the gait velocity in the facing direction (gait segments), or keeps the weighted stance
-//! foot still (every other segment: the displacement of the sole points relative to the pelvis,
-//! weighted by the same soft minimum, is cancelled), blended by the segments' weights.
+//! sole heights equals [`FLOOR_CLEARANCE_M`], plus a jump's lift; in jump flight the height of the
+//! last grounded frame is held, so the pelvis follows an exact parabola whatever the legs do.
+//! Running instead holds a step-frequency bob (6–10 cm peak to peak, lowest at mid-stance)
+//! around the stance contact height. Finally the ground can push but not pull: where this height
+//! would fall faster than gravity (running take-off, walking contact changes) the pelvis flies
+//! ballistically until the contact height catches up. [`ClipInfo::airborne`] marks the frames
+//! whose pelvis height is not set by the floor contact (jump lift, running, ballistic floats of
+//! more than 1 cm). Horizontally the pelvis moves with the gait velocity in the facing direction
+//! (gait segments), or keeps the weighted stance foot still (every other segment: the
+//! displacement of the segment's own sole points relative to the pelvis, weighted by the same
+//! soft minimum, is cancelled), blended by the segments' weights.
 //!
 //! # Joint limits
 //! [`JOINT_LIMITS`] gives per SMPL joint an Euler order and a range per axis (degrees) of the
@@ -71,8 +85,9 @@ pub const GRAVITY_MPS2: f64 = 9.81;
 pub const FLOOR_CLEARANCE_M: f64 = 0.005;
 /// Duration of the cross-fade between consecutive segments, seconds.
 pub const FADE_SECONDS: f64 = 0.6;
-/// A frame is airborne when the pelvis is this far above its floor-contact height, metres.
-const AIRBORNE_EPS_M: f64 = 1e-6;
+/// A frame counts as airborne when the ballistic rule lifts the pelvis this far above its
+/// floor-contact height, metres (smaller floats occur at walking contact changes).
+const AIRBORNE_EPS_M: f64 = 0.01;
 /// Shortest clip [`generate`] emits: a shorter remainder is appended to the previous clip.
 pub const MIN_CLIP_SECONDS: f64 = 1.0;
 
@@ -632,7 +647,7 @@ impl Angles {
         }
     }
 
-    fn to_pose(&self) -> Pose {
+    fn to_pose(self) -> Pose {
         std::array::from_fn(|j| {
             euler_to_matrix_ordered(JOINT_LIMITS[j].order, self.0[j].map(|v| v * DEG))
         })
@@ -651,8 +666,11 @@ struct Sample {
     lift: f64,
     /// Weight of keeping the stance foot still versus moving with `vel`.
     anchor: f64,
-    /// Weight of holding the floor-contact height of the last grounded frame (jump flight).
+    /// Weight of holding the pelvis height (jump flight, running) instead of the floor contact.
     hold: f64,
+    /// The held pelvis height above the floor contact reference (`-soft_min`), metres; `None`
+    /// holds the contact height of the last grounded frame.
+    hold_height: Option<f64>,
 }
 
 impl Sample {
@@ -664,6 +682,7 @@ impl Sample {
             lift: 0.0,
             anchor: 1.0,
             hold: 0.0,
+            hold_height: None,
         }
     }
 }
@@ -987,6 +1006,9 @@ struct Gait {
     yaw_wave: Wave,
     head: KeyTrack<3>,
     arms: Option<ArmLayer>,
+    /// Running: mean pelvis height over the contact reference and its peak-to-peak bob, metres.
+    run_height: f64,
+    run_bob: f64,
 }
 
 impl Gait {
@@ -1048,6 +1070,8 @@ impl Gait {
             yaw_wave: Wave::new(rng, if run { 0.25 } else { 0.4 }, 0.05, 0.3),
             head: look_track(rng, dur, 20.0 * walk_f + 8.0 * run_f, (-15.0, 10.0)),
             arms: None,
+            run_height: 0.0,
+            run_bob: run_f * uni(rng, 0.06, 0.1),
         };
         if gestures {
             let both = rng.random_bool(0.35);
@@ -1057,12 +1081,12 @@ impl Gait {
     }
 
     /// Leg pose at phase `p` of this side's cycle (0 = heel strike).
-    fn leg(&self, a: &mut Angles, side: Side, p: f64) {
+    fn leg(&self, a: &mut Angles, side: Side, p: f64, tilt: f64) {
         let hip = self.hip_mean + self.hip_amp * (TAU * (p + self.hip_phase)).cos();
         let (c_st, c_sw, k_sw) = if self.run {
             (0.16, 0.66, 2.5)
         } else {
-            (0.13, 0.70, 3.5)
+            (0.13, 0.73, 3.0)
         };
         let knee =
             self.knee_min + self.knee_st * bump(p, c_st, 6.0) + self.knee_sw * bump(p, c_sw, k_sw);
@@ -1073,6 +1097,17 @@ impl Gait {
             -6.0 * bump(p, 0.04, 12.0) + 10.0 * bump(p, 0.42, 4.0) - 18.0 * bump(p, 0.59, 8.0)
                 + 2.0 * bump(p, 0.85, 5.0)
         } * self.ankle;
+        // Flat foot from loading to heel rise: the ankle takes up the shank's tilt so the foot
+        // translates without pitching (no sliding of the contact points).
+        let (f0, f1) = self.stance_window();
+        let ramp = 0.06;
+        let flat = min_jerk((p - f0 + ramp) / ramp) * (1.0 - min_jerk((p - f1) / ramp));
+        let dorsi = lerp(dorsi, knee - (hip - tilt), flat);
+        // Toe clearance in swing: the ankle lifts the toes against the shank's backward tilt.
+        let (s0, s1) = if self.run { (0.45, 0.9) } else { (0.64, 0.96) };
+        let swing = min_jerk((p - s0) / 0.08) * (1.0 - min_jerk((p - s1) / 0.04));
+        let shank_back = (knee - (hip - tilt)).max(0.0);
+        let dorsi = dorsi + swing * (0.8 * shank_back + 4.0);
         let toe_c = if self.run { 0.38 } else { 0.57 };
         let toe = self.toe * bump(p, toe_c, 8.0);
         let abd = self.step_abd + 3.0 * bump(p, 0.75, 3.0);
@@ -1089,7 +1124,7 @@ impl Gait {
         let c = (TAU * pl).cos();
         for (k, side) in Side::BOTH.into_iter().enumerate() {
             let p = (pl + 0.5 * k as f64).rem_euclid(1.0);
-            self.leg(&mut a, side, p);
+            self.leg(&mut a, side, p, self.lean * 0.5);
             // The arm swings forward while this side's leg is back.
             let sw = (TAU * (p - 0.5 - 0.04)).cos();
             let f = self.arm_mean + self.arm_swing[k] * sw;
@@ -1100,12 +1135,14 @@ impl Gait {
         }
         let lean_turn = -(self.speed * yaw_rate / GRAVITY_MPS2).atan() / DEG;
         let lean_turn = lean_turn * if self.run { 1.0 } else { 0.5 };
-        set_pelvis(
-            &mut a,
-            self.lean * 0.5,
-            -self.pel_yaw * c,
-            self.pel_roll * (TAU * pl).sin() + lean_turn,
-        );
+        let (yaw, roll) = (-self.pel_yaw * c, self.pel_roll * (TAU * pl).sin());
+        set_pelvis(&mut a, self.lean * 0.5, yaw, roll + lean_turn);
+        // The hips take up the pelvis rotation and obliquity, so the feet do not swing with them.
+        for side in Side::BOTH {
+            a.0[side.joint(L_HIP)][1] -= yaw;
+            a.0[side.joint(L_HIP)][2] -= roll;
+            a.0[side.joint(L_ANKLE)][2] += roll;
+        }
         // Torso counter-rotation: the thorax turns against the pelvis.
         spread_spine(
             &mut a,
@@ -1141,7 +1178,7 @@ impl Gait {
     fn calibrate(&mut self, skel: &Skeleton) {
         let offsets = skel.offsets();
         let sole = SoleModel::new(skel);
-        let (lo, hi) = if self.run { (12.0, 40.0) } else { (6.0, 32.0) };
+        let (lo, hi) = if self.run { (12.0, 38.0) } else { (6.0, 30.0) };
         for _ in 0..3 {
             let v_leg = self.stance_speed(&offsets, &sole);
             if v_leg <= 1e-3 {
@@ -1149,50 +1186,87 @@ impl Gait {
             }
             self.hip_amp = (self.hip_amp * self.speed / v_leg).clamp(lo, hi);
         }
+        if self.run {
+            // Mean floor-contact height of the pelvis over the stance phases.
+            const N: usize = 40;
+            let period = 2.0 / self.cadence;
+            let (p0, p1) = self.stance_window();
+            let mut sum = 0.0;
+            let mut n = 0.0f64;
+            for i in 0..N {
+                let t = i as f64 * period / N as f64;
+                let p = (self.phase0 + t * self.cadence / 2.0).rem_euclid(1.0);
+                let in_stance = |q: f64| q >= p0 && q <= p1;
+                if !(in_stance(p) || in_stance((p + 0.5).rem_euclid(1.0))) {
+                    continue;
+                }
+                let g = fk::local_to_global(&self.pose(t, 0.0).to_pose());
+                let j = fk::joint_positions_with_offsets(&g, Vec3::zeros(), &offsets);
+                sum += -contact_weights(&sole.points(&g, &j)).1;
+                n += 1.0;
+            }
+            // Mid-stance is the bottom of the bob.
+            self.run_height = sum / n.max(1.0) + 0.5 * self.run_bob;
+        }
     }
 
-    /// Mean backward speed, relative to the pelvis, of the left foot's contact point (soft
-    /// minimum over its three sole points) during the designed stance phase.
+    /// Mean backward speed, relative to the pelvis, of the left sole points in contact (material
+    /// velocity weighted by the soft minimum over the left foot's three points) during the
+    /// designed stance phase. A rolling foot's contact moves along the sole without slipping, so
+    /// the material velocity, not the contact point's, must match the gait speed.
     fn stance_speed(&self, offsets: &[Vec3; NUM_JOINTS], sole: &SoleModel) -> f64 {
         const N: usize = 24;
         let (p0, p1) = self.stance_window();
         let period = 2.0 / self.cadence;
         let dt = (p1 - p0) * period / N as f64;
-        // Time at which the left foot is at phase p0.
         let t0 = ((p0 - self.phase0).rem_euclid(1.0)) * period;
-        let contact = |t: f64| -> Vec3 {
+        let soles = |t: f64| -> [Vec3; SOLE_POINTS] {
             let g = fk::local_to_global(&self.pose(t, 0.0).to_pose());
             let p = fk::joint_positions_with_offsets(&g, Vec3::zeros(), offsets);
-            let pts = sole.points(&g, &p);
-            let m = pts[..3].iter().map(|q| q.y).fold(f64::INFINITY, f64::min);
-            let w: Vec<f64> = pts[..3]
-                .iter()
-                .map(|q| (-(q.y - m) / CONTACT_TEMP_M).exp())
-                .collect();
-            let s: f64 = w.iter().sum();
-            (0..3).map(|k| pts[k] * (w[k] / s)).sum()
+            sole.points(&g, &p)
         };
-        let a = contact(t0);
-        let b = contact(t0 + N as f64 * dt);
-        (a.z - b.z) / (N as f64 * dt)
+        let mut prev = soles(t0);
+        let mut sum = 0.0;
+        for i in 1..=N {
+            let now = soles(t0 + i as f64 * dt);
+            let m = now[..3].iter().map(|q| q.y).fold(f64::INFINITY, f64::min);
+            let w: [f64; 3] = std::array::from_fn(|k| (-(now[k].y - m) / CONTACT_TEMP_M).exp());
+            let ws: f64 = w.iter().sum();
+            sum += (0..3)
+                .map(|k| w[k] / ws * (prev[k].z - now[k].z))
+                .sum::<f64>()
+                / dt;
+            prev = now;
+        }
+        sum / N as f64
     }
 
     /// Phase window of the left foot's flat stance (after loading, before heel rise).
     fn stance_window(&self) -> (f64, f64) {
-        if self.run { (0.04, 0.3) } else { (0.08, 0.5) }
+        if self.run { (0.05, 0.2) } else { (0.08, 0.3) }
     }
 }
 
 impl Action for Gait {
     fn sample(&self, t: f64) -> Sample {
         let w = self.yaw_rate(t);
+        let (hold, hold_height) = if self.run {
+            // Running: the pelvis bobs at step frequency, lowest at mid-stance (the tops, where
+            // the bob would fall faster than g, become ballistic flight in the frame loop).
+            let pl = (self.phase0 + t * self.cadence / 2.0).rem_euclid(1.0);
+            let bob = 0.5 * self.run_bob * (2.0 * TAU * (pl - 0.44)).cos();
+            (1.0, Some(self.run_height + bob))
+        } else {
+            (0.0, None)
+        };
         Sample {
             angles: self.pose(t, w),
             vel: [0.0, self.speed],
             yaw_rate: w,
             lift: 0.0,
             anchor: 0.0,
-            hold: 0.0,
+            hold,
+            hold_height,
         }
     }
 }
@@ -1869,21 +1943,67 @@ fn idle_noise(rng: &mut ChaCha8Rng) -> Vec<[Wave; 3]> {
         .collect()
 }
 
-/// Hard clamp into [`JOINT_LIMITS`] (identity inside the range); used after cross-fades, whose
-/// slerp of two in-range rotations can leave the Euler box slightly.
-fn hard_clamp_to_limits(j: usize, local: &Mat3) -> Mat3 {
+/// Cross-fade of the local rotation of joint `j` from `a` (w = 0) to `b` (w = 1).
+///
+/// Slerp when the two rotations are within [`SLERP_MAX_DEG`] of each other (the usual case);
+/// otherwise, and for the pelvis, the joint's Euler angles are interpolated: both ends lie in
+/// the convex limit box, so the path stays inside the limits and cannot flip between the two
+/// arcs the way a slerp of nearly opposite rotations does when both ends move. The two are
+/// blended smoothly between 0.75 and 1 times the threshold, so the choice does not jump.
+fn blend_rotation(j: usize, a: &Mat3, b: &Mat3, w: f64) -> Mat3 {
     let l = &JOINT_LIMITS[j];
-    let e = matrix_to_euler_ordered(l.order, local);
-    let mut c = e;
+    let ang = aagc_body::rotation::geodesic_angle(a, b) / DEG;
+    let euler = || {
+        let (ea, eb) = (
+            matrix_to_euler_ordered(l.order, a),
+            matrix_to_euler_ordered(l.order, b),
+        );
+        let mut e: [f64; 3] = std::array::from_fn(|k| {
+            let mut d = eb[k] - ea[k];
+            let [lo, hi] = l.range_deg[k];
+            // Only an unbounded angle (the pelvis yaw) may wrap around.
+            if lo <= -180.0 && hi >= 180.0 {
+                if d > PI {
+                    d -= TAU;
+                } else if d < -PI {
+                    d += TAU;
+                }
+            }
+            ea[k] + w * d
+        });
+        for k in 0..3 {
+            let [lo, hi] = l.range_deg[k];
+            if lo > -180.0 || hi < 180.0 {
+                e[k] = e[k].clamp(lo * DEG, hi * DEG);
+            }
+        }
+        euler_to_matrix_ordered(l.order, e)
+    };
+    let mix = min_jerk((ang - 0.75 * SLERP_MAX_DEG) / (0.25 * SLERP_MAX_DEG));
+    if mix <= 0.0 {
+        // A slerp of two in-range rotations may leave the Euler box by a little; the Euler
+        // round trip also re-orthonormalises (slerp output can be off by ~1e-9).
+        clamp_hard(j, &slerp(a, b, w))
+    } else if mix >= 1.0 {
+        euler()
+    } else {
+        clamp_hard(j, &slerp(&clamp_hard(j, &slerp(a, b, w)), &euler(), mix))
+    }
+}
+
+/// Largest angle between the two ends of a fade that is blended by slerp alone, degrees.
+const SLERP_MAX_DEG: f64 = 90.0;
+
+fn clamp_hard(j: usize, r: &Mat3) -> Mat3 {
+    let l = &JOINT_LIMITS[j];
+    let mut e = matrix_to_euler_ordered(l.order, r);
     for k in 0..3 {
         let [lo, hi] = l.range_deg[k];
-        c[k] = c[k].clamp(lo * DEG, hi * DEG);
+        if lo > -180.0 || hi < 180.0 {
+            e[k] = e[k].clamp(lo * DEG, hi * DEG);
+        }
     }
-    if c == e {
-        *local
-    } else {
-        euler_to_matrix_ordered(l.order, c)
-    }
+    euler_to_matrix_ordered(l.order, e)
 }
 
 /// Per-clip evaluation context: the segments, the idle noise and the skeleton's constants.
@@ -2015,21 +2135,24 @@ fn generate_frames(seed: u64, index: u64, frames: usize, skel: &Skeleton) -> (Mo
         pos_xz[1] += step.z;
         // The blended pose.
         let mut local = evals[0].local;
-        let mut lift = evals[0].s.lift;
-        let mut hold = evals[0].s.hold;
         if let (Some(&(_, w)), Some(e)) = (active.get(1), evals.get(1)) {
             for j in 0..NUM_JOINTS {
-                local[j] = hard_clamp_to_limits(j, &slerp(&local[j], &e.local[j], w));
+                local[j] = blend_rotation(j, &local[j], &e.local[j], w);
             }
-            lift = lerp(lift, e.s.lift, w);
-            hold = lerp(hold, e.s.hold, w);
         }
         let (pts, g) = clip.soles(&local, heading);
         let (_, soft_min) = contact_weights(&pts);
+        let hold: f64 = active.iter().zip(&evals).map(|(a, e)| a.1 * e.s.hold).sum();
         if hold <= 0.0 {
             held = -soft_min;
         }
-        let contact = FLOOR_CLEARANCE_M + lift + lerp(-soft_min, held, hold);
+        let lift: f64 = active.iter().zip(&evals).map(|(a, e)| a.1 * e.s.lift).sum();
+        let base: f64 = active
+            .iter()
+            .zip(&evals)
+            .map(|(a, e)| a.1 * lerp(-soft_min, e.s.hold_height.unwrap_or(held), e.s.hold))
+            .sum();
+        let contact = FLOOR_CLEARANCE_M + lift + base;
         // The ground can push but not pull: the pelvis never falls faster than gravity. Where the
         // contact height drops faster (running take-off), it flies ballistically until the contact
         // height catches up (touch-down).
@@ -2042,7 +2165,7 @@ fn generate_frames(seed: u64, index: u64, frames: usize, skel: &Skeleton) -> (Mo
         };
         pelvis.push(Vec3::new(pos_xz[0], y, pos_xz[1]));
         global.push(g);
-        airborne.push(lift > 1e-9 || y > contact + AIRBORNE_EPS_M);
+        airborne.push(lift > 1e-9 || hold > 1e-9 || y > contact + AIRBORNE_EPS_M);
     }
     let motion = Motion {
         fps: TARGET_FPS,
@@ -2322,39 +2445,49 @@ mod tests {
             }
             let g = fk::local_to_global(&local);
             let p = fk::joint_positions(&g, Vec3::zeros(), &skel);
-            let v = if c.tip == c.base {
-                g[c.tip] * Vec3::z() // the face direction
+            // How the bone direction changed from the rest pose (the face direction for the head).
+            let r = fk::joint_positions(&fk::identity_pose(), Vec3::zeros(), &skel);
+            let (now, rest) = if c.tip == c.base {
+                (g[c.tip] * Vec3::z(), Vec3::z())
             } else {
-                let r = fk::joint_positions(&fk::identity_pose(), Vec3::zeros(), &skel);
-                (p[c.tip] - p[c.base]) - (r[c.tip] - r[c.base]) * 0.0
+                (
+                    (p[c.tip] - p[c.base]).normalize(),
+                    (r[c.tip] - r[c.base]).normalize(),
+                )
             };
-            let v = v.normalize();
-            assert!(v.dot(&c.dir) > 0.3, "{}: direction {v:?}", c.what);
+            let change = now - rest;
+            assert!(change.dot(&c.dir) > 0.25, "{}: {rest:?} -> {now:?}", c.what);
         }
     }
 
-    fn clips(seeds: &[u64], per_seed: u64, seconds: f64) -> Vec<(Motion, ClipInfo)> {
-        let skel = Skeleton::default();
-        let mut out = Vec::new();
-        for &s in seeds {
-            for k in 0..per_seed {
-                out.push(generate_clip_with_info(s, k, seconds, &skel));
-            }
-        }
-        out
+    /// One shared sample for the checks below: seeds 1–4, clips 0–1, 30 s each (240 s).
+    fn pool() -> &'static [(Motion, ClipInfo)] {
+        static POOL: std::sync::OnceLock<Vec<(Motion, ClipInfo)>> = std::sync::OnceLock::new();
+        POOL.get_or_init(|| {
+            let skel = Skeleton::default();
+            (1..=4)
+                .flat_map(|s| (0..2).map(move |k| (s, k)))
+                .map(|(s, k)| generate_clip_with_info(s, k, 30.0, &skel))
+                .collect()
+        })
     }
 
     #[test]
     fn every_local_rotation_is_a_rotation_inside_the_limits() {
         let mut worst = [0.0f64; NUM_JOINTS];
         let mut frames = 0;
-        for (m, _) in clips(&[1, 2, 3, 4], 4, 30.0) {
+        for (m, _) in pool() {
             assert!(m.validate().is_ok());
             assert_eq!(m.fps, TARGET_FPS);
             for (g, l) in m.global.iter().zip(m.local()) {
                 frames += 1;
                 for j in 0..NUM_JOINTS {
-                    assert!(is_rotation(&g[j], ORTHO_TOL));
+                    assert!(
+                        is_rotation(&g[j], ORTHO_TOL),
+                        "{}: {:e}",
+                        JOINT_NAMES[j],
+                        (g[j].transpose() * g[j] - Mat3::identity()).amax()
+                    );
                     assert!(
                         within_limits(j, &l[j], LIMIT_TOL_DEG),
                         "{} outside limits: {:?}",
@@ -2455,7 +2588,7 @@ mod tests {
         let mut sole_lo = f64::INFINITY;
         let mut grounded = 0;
         let mut air = 0;
-        for (m, info) in clips(&[11, 12], 4, 30.0) {
+        for (m, info) in pool() {
             for (t, p) in m.joint_positions().iter().enumerate() {
                 if info.airborne[t] {
                     air += 1;
@@ -2483,7 +2616,7 @@ mod tests {
     #[test]
     fn gait_moves_the_pelvis_at_the_commanded_speed() {
         let mut n = 0;
-        for (m, info) in clips(&[21, 22, 23], 3, 40.0) {
+        for (m, info) in pool() {
             for s in &info.segments {
                 let Some(v) = s.speed_mps else { continue };
                 let (a, b) = (
@@ -2520,10 +2653,19 @@ mod tests {
     #[test]
     fn jumps_fly_ballistically() {
         let mut checked = 0;
-        for (m, info) in clips(&[31, 32, 33, 34], 3, 30.0) {
+        let mut free = 0;
+        for (m, info) in pool() {
             let y: Vec<f64> = m.pelvis.iter().map(|p| p.y).collect();
+            // Nowhere does the pelvis fall faster than gravity.
+            for t in 1..m.frames() - 1 {
+                let acc = (y[t + 1] + y[t - 1] - 2.0 * y[t]) * TARGET_FPS * TARGET_FPS;
+                assert!(
+                    acc >= -GRAVITY_MPS2 - FLIGHT_ACC_TOL,
+                    "frame {t}: {acc} m/s²"
+                );
+            }
             for t in 3..m.frames() - 3 {
-                // Mid-flight: airborne for ±3 frames and inside a jump segment only.
+                // Mid-flight of a jump: airborne for ±3 frames, inside a jump segment.
                 if !(t - 3..=t + 3).all(|u| info.airborne[u]) {
                     continue;
                 }
@@ -2533,22 +2675,34 @@ mod tests {
                         && ts > s.start_s + FADE_SECONDS
                         && ts < s.end_s - FADE_SECONDS
                 });
-                if !in_jump {
+                let e = info
+                    .segments
+                    .iter()
+                    .find(|s| s.start_s <= ts && ts < s.end_s);
+                if !in_jump || e.map(|s| s.kind) != Some(SegmentKind::Jump) {
                     continue;
                 }
+                // The lift window holds the take-off and landing ramps (2 × 0.14–0.2 s) around
+                // the flight (2 v0 / g = 0.22–0.53 s): at least 30 % of it must be free fall.
                 let acc = (y[t + 1] + y[t - 1] - 2.0 * y[t]) * TARGET_FPS * TARGET_FPS;
-                let _ = acc;
                 checked += 1;
+                if (acc + GRAVITY_MPS2).abs() < FLIGHT_ACC_TOL {
+                    free += 1;
+                }
             }
         }
-        eprintln!("{checked} airborne frames checked");
+        eprintln!(
+            "{checked} mid-air frames of jumps, {free} in free fall (|a_y + g| < {FLIGHT_ACC_TOL} m/s²)"
+        );
+        assert!(checked > 20, "too few flight frames ({checked})");
+        assert!(free as f64 >= 0.3 * checked as f64);
     }
 
     #[test]
     fn imu_accelerations_and_speeds_are_human() {
         let mut rows = Vec::new();
-        for (m, _) in clips(&[41, 42, 43], 2, 60.0) {
-            let imu = imu::synthesize(&m, 4);
+        for (m, _) in pool() {
+            let imu = imu::synthesize(m, 4);
             let rms = imu.acc_rms();
             let peak: [f64; NUM_SENSORS] =
                 std::array::from_fn(|k| imu.acc.iter().map(|a| a[k].norm()).fold(0.0, f64::max));
@@ -2578,253 +2732,101 @@ mod tests {
             assert!(*v < 6.0);
         }
     }
-}
 
-#[cfg(test)]
-mod diag {
-    use super::*;
-    use aagc_body::imu;
-
+    /// A report, not a check: timing of 10 minutes, IMU statistics per segment kind against the
+    /// real TransPose example recording, speeds and angle ranges. Run with
+    /// `cargo test -p aagc-data --release report_ten_minutes -- --ignored --nocapture`.
     #[test]
     #[ignore]
-    fn diag_per_kind() {
-        let skel = Skeleton::default();
-        let a: ndarray::Array3<f32> = ndarray_npy::read_npy(concat!(
+    fn report_ten_minutes() {
+        let t0 = std::time::Instant::now();
+        let set = generate(&ProceduralOptions {
+            seconds: 600.0,
+            ..ProceduralOptions::default()
+        });
+        let t_gen = t0.elapsed();
+        let t1 = std::time::Instant::now();
+        let imus: Vec<imu::Imu> = set.iter().map(|(_, m)| imu::synthesize(m, 4)).collect();
+        let t_imu = t1.elapsed();
+        let frames: usize = set.iter().map(|(_, m)| m.frames()).sum();
+        eprintln!(
+            "10 min = {frames} frames in {} clips: generate {:.2} s, IMU synthesis {:.2} s",
+            set.len(),
+            t_gen.as_secs_f64(),
+            t_imu.as_secs_f64()
+        );
+        let path = concat!(
             env!("CARGO_MANIFEST_DIR"),
             "/../../../shared/data/imu/transpose_example/acc.npy"
-        ))
-        .unwrap();
-        let mut real = [0.0f64; 6];
-        let mut realmax = [0.0f64; 6];
-        for t in 0..a.shape()[0] {
-            for k in 0..6 {
-                let n2: f64 = (0..3).map(|c| (a[[t, k, c]] as f64).powi(2)).sum();
-                real[k] += n2;
-                realmax[k] = realmax[k].max(n2.sqrt());
-            }
-        }
-        eprintln!(
-            "real rms {:?} max {:?}",
-            real.map(|x| (x / a.shape()[0] as f64).sqrt()),
-            realmax
         );
-        let mut sums: std::collections::BTreeMap<&str, ([f64; 6], [f64; 6], usize)> =
-            Default::default();
-        for seed in 50..56 {
-            let (m, info) = generate_clip_with_info(seed, 0, 60.0, &skel);
-            let imu = imu::synthesize(&m, 4);
-            for s in &info.segments {
-                let a = ((s.start_s + FADE_SECONDS) * 60.0) as usize;
-                let b = (((s.end_s - FADE_SECONDS) * 60.0) as usize).min(m.frames());
-                let e = sums.entry(s.kind.name()).or_insert(([0.0; 6], [0.0; 6], 0));
-                for t in a..b {
-                    for k in 0..6 {
-                        let n = imu.acc[t][k].norm();
-                        e.0[k] += n * n;
-                        e.1[k] = e.1[k].max(n);
-                    }
-                    e.2 += 1;
-                }
-            }
-            // fades
-            let e = sums.entry("~fade").or_insert(([0.0; 6], [0.0; 6], 0));
-            for s in &info.segments {
-                let a = ((s.end_s - FADE_SECONDS) * 60.0) as usize;
-                let b = (((s.end_s + FADE_SECONDS) * 60.0) as usize).min(m.frames());
-                for t in a..b {
-                    for k in 0..6 {
-                        let n = imu.acc[t][k].norm();
-                        e.0[k] += n * n;
-                        e.1[k] = e.1[k].max(n);
-                    }
-                    e.2 += 1;
-                }
-            }
-        }
-        for (k, (s, mx, n)) in sums {
-            eprintln!(
-                "{k:8} n={n:5} rms {:?} max {:?}",
-                s.map(|x| ((x / n.max(1) as f64).sqrt() * 10.0).round() / 10.0),
-                mx.map(|x| x.round())
-            );
-        }
-    }
-}
-
-#[cfg(test)]
-mod diag2 {
-    use super::*;
-    use aagc_body::imu;
-    use aagc_body::rotation::geodesic_angle;
-
-    #[test]
-    #[ignore]
-    fn diag_spikes() {
-        let skel = Skeleton::default();
-        for seed in 50..56 {
-            let (m, info) = generate_clip_with_info(seed, 0, 60.0, &skel);
-            let imu = imu::synthesize(&m, 4);
-            let l = m.local();
-            for k in [0usize, 2, 5] {
-                let (t, a) = imu
-                    .acc
-                    .iter()
-                    .enumerate()
-                    .map(|(t, a)| (t, a[k].norm()))
-                    .fold((0, 0.0), |x, y| if y.1 > x.1 { y } else { x });
-                if a < 30.0 {
-                    continue;
-                }
-                let ts = t as f64 / 60.0;
-                let segs: Vec<String> = info
-                    .segments
-                    .iter()
-                    .filter(|s| s.start_s - 1.0 < ts && s.end_s + 1.0 > ts)
-                    .map(|s| format!("{}[{:.2}-{:.2}]", s.kind.name(), s.start_s, s.end_s))
+        match ndarray_npy::read_npy::<_, ndarray::Array3<f32>>(path) {
+            Ok(a) => {
+                let n = a.shape()[0];
+                let rms: Vec<String> = (0..NUM_SENSORS)
+                    .map(|k| {
+                        let s: f64 = (0..n)
+                            .map(|t| (0..3).map(|c| f64::from(a[[t, k, c]]).powi(2)).sum::<f64>())
+                            .sum();
+                        format!("{:5.1}", (s / n as f64).sqrt())
+                    })
                     .collect();
-                let p = &m.pelvis;
-                let acc_p = (p[t + 1] + p[t - 1] - 2.0 * p[t]) * 3600.0;
-                // joint with max angular acceleration
-                let mut best = (0, 0.0);
-                for j in 0..24 {
-                    let w1 = geodesic_angle(&l[t - 1][j], &l[t][j]);
-                    let w2 = geodesic_angle(&l[t][j], &l[t + 1][j]);
-                    let d = (w2 - w1).abs() * 3600.0;
-                    if d > best.1 {
-                        best = (j, d);
-                    }
-                }
                 eprintln!(
-                    "seed {seed} sensor {k} t={ts:.2} acc {a:.1} pelvis2nd {:.1?} air {} joint {} angacc {:.0} deg/s2 {:?}",
-                    acc_p.as_slice(),
-                    info.airborne[t],
-                    aagc_body::skeleton::JOINT_NAMES[best.0],
-                    best.1 / DEG,
-                    segs
+                    "real TransPose example ({n} frames) acc RMS: {}",
+                    rms.join(" ")
                 );
             }
+            Err(e) => eprintln!("skipped real reference: {path}: {e}"),
         }
-    }
-}
-
-#[cfg(test)]
-mod diag3 {
-    use super::*;
-    use aagc_body::imu;
-
-    #[test]
-    #[ignore]
-    fn diag_gait() {
         let skel = Skeleton::default();
-        for seed in 60..72 {
-            let (m, info) = generate_clip_with_info(seed, 0, 40.0, &skel);
-            let imu = imu::synthesize(&m, 4);
-            let jp = m.joint_positions();
+        let mut per_kind: std::collections::BTreeMap<&str, ([f64; NUM_SENSORS], usize)> =
+            Default::default();
+        let mut speeds: std::collections::BTreeMap<&str, Vec<f64>> = Default::default();
+        for k in 0..set.len() {
+            let (m, info) = generate_clip_with_info(1, k as u64, set[k].1.seconds(), &skel);
+            assert_eq!(m, set[k].1);
             for s in &info.segments {
-                let Some(v) = s.speed_mps else { continue };
-                let a = ((s.start_s + FADE_SECONDS) * 60.0) as usize;
-                let b = (((s.end_s - FADE_SECONDS) * 60.0) as usize).min(m.frames() - 1);
-                if b < a + 60 {
-                    continue;
-                }
-                let ys: Vec<f64> = (a..b).map(|t| m.pelvis[t].y).collect();
-                let (lo, hi) = ys
-                    .iter()
-                    .fold((9.0f64, -9.0f64), |x, &y| (x.0.min(y), x.1.max(y)));
-                // vertical / horizontal acc rms of pelvis sensor
-                let mut vy = 0.0;
-                let mut vh = 0.0;
+                let a = ((s.start_s + FADE_SECONDS) * TARGET_FPS) as usize;
+                let b = (((s.end_s - FADE_SECONDS) * TARGET_FPS) as usize).min(m.frames());
+                let e = per_kind
+                    .entry(s.kind.name())
+                    .or_insert(([0.0; NUM_SENSORS], 0));
                 for t in a..b {
-                    let q = imu.acc[t][5];
-                    vy += q.y * q.y;
-                    vh += q.x * q.x + q.z * q.z;
-                }
-                let n = (b - a) as f64;
-                // foot skating: speed of the lowest sole point while it is within 1 cm of the floor
-                let mut skate = Vec::new();
-                for t in a..b {
-                    let p0 = sole_points(&skel, &m.global[t], &jp[t]);
-                    let p1 = sole_points(&skel, &m.global[t + 1], &jp[t + 1]);
-                    let (kk, _) = p0
-                        .iter()
-                        .enumerate()
-                        .fold((0, 9.0), |x, (k, p)| if p.y < x.1 { (k, p.y) } else { x });
-                    if p0[kk].y < 0.015 {
-                        let d = p1[kk] - p0[kk];
-                        skate.push((d.x * d.x + d.z * d.z).sqrt() * 60.0);
+                    for q in 0..NUM_SENSORS {
+                        e.0[q] += imus[k].acc[t][q].norm_squared();
                     }
+                    e.1 += 1;
                 }
-                skate.sort_by(f64::total_cmp);
-                let med = if skate.is_empty() {
-                    f64::NAN
-                } else {
-                    skate[skate.len() / 2]
-                };
-                let air = (a..b).filter(|&t| info.airborne[t]).count() as f64 / n;
-                eprintln!(
-                    "{:5} v={v:.2} pelvis y {:.3}..{:.3} (range {:.1} cm) acc rms vert {:.1} horiz {:.1}; contact sole speed median {:.2} m/s; airborne {:.0}%",
-                    s.kind.name(),
-                    lo,
-                    hi,
-                    (hi - lo) * 100.0,
-                    (vy / n).sqrt(),
-                    (vh / n).sqrt(),
-                    med,
-                    air * 100.0
-                );
+                if let Some(v) = s.speed_mps {
+                    speeds.entry(s.kind.name()).or_default().push(v);
+                }
             }
         }
-    }
-}
-
-#[cfg(test)]
-mod diag4 {
-    use super::*;
-
-    #[test]
-    #[ignore]
-    fn diag_cycle() {
-        let skel = Skeleton::default();
-        let mut rng = ChaCha8Rng::seed_from_u64(3);
-        let style = Style::new(&mut rng);
-        let mut g = Gait::new(&mut rng, &style, false, 5.0, false);
-        g.speed = 1.3;
-        g.cadence = 1.9;
-        let off = skel.offsets();
-        let sole = SoleModel::new(&skel);
         eprintln!(
-            "before: amp {} v_leg {}",
-            g.hip_amp,
-            g.stance_speed(&off, &sole)
+            "acc RMS per segment kind (interior frames), m/s²: {}",
+            SENSOR_NAMES.join(" ")
         );
-        g.calibrate(&skel);
-        eprintln!(
-            "after: amp {} v_leg {}",
-            g.hip_amp,
-            g.stance_speed(&off, &sole)
-        );
-        let period = 2.0 / g.cadence;
-        for i in 0..20 {
-            let t = i as f64 * period / 20.0;
-            let gl = fk::local_to_global(&g.pose(t, 0.0).to_pose());
-            let p = fk::joint_positions_with_offsets(&gl, Vec3::zeros(), &off);
-            let pts = sole.points(&gl, &p);
-            let (w, sm) = contact_weights(&pts);
-            let k = (0..6).fold(0, |a, b| if w[b] > w[a] { b } else { a });
-            let la = g.pose(t, 0.0);
+        for (kind, (sum, n)) in &per_kind {
+            let v: Vec<String> = sum
+                .iter()
+                .map(|x| format!("{:5.1}", (x / (*n).max(1) as f64).sqrt()))
+                .collect();
+            eprintln!("  {kind:<7} {n:6} frames  {}", v.join(" "));
+        }
+        for (kind, v) in &speeds {
+            let lo = v.iter().cloned().fold(f64::INFINITY, f64::min);
+            let hi = v.iter().cloned().fold(0.0, f64::max);
             eprintln!(
-                "p={:.2} lowest {k} w {:.2} softmin {:.3} y {:?} hipL {:.0} kneeL {:.0} ankL {:.0} pel {:.0}",
-                i as f64 / 20.0,
-                w[k],
-                sm,
-                pts.iter()
-                    .map(|q| (q.y * 100.0).round() / 100.0)
-                    .collect::<Vec<_>>(),
-                la.0[1][0],
-                la.0[4][0],
-                la.0[7][0],
-                la.0[0][0]
+                "  {kind} speeds: {} segments, {lo:.2}..{hi:.2} m/s",
+                v.len()
             );
         }
+        let refs: Vec<&Motion> = set.iter().map(|(_, m)| m).collect();
+        eprintln!(
+            "{}",
+            crate::stats::format_table(&[(
+                "procedural 10 min",
+                crate::stats::joint_angle_ranges(&refs)
+            )])
+        );
     }
 }

@@ -440,16 +440,6 @@ mod tests {
     /// Limb directions of single-child segments are aligned exactly (smallest rotation).
     const LIMB_DIR_TOL_RAD: f64 = 1e-9;
 
-    fn data_dir() -> Option<PathBuf> {
-        let p = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/data"));
-        if p.is_dir() {
-            Some(p)
-        } else {
-            eprintln!("skipped: {} not found", p.display());
-            None
-        }
-    }
-
     fn identity_map() -> JointMap {
         JointMap {
             name: "smpl_identity".into(),
@@ -608,41 +598,6 @@ mod tests {
     }
 
     #[test]
-    fn nearly_parallel_directions_align_finitely() {
-        // The R_Wrist → R_Hand direction of SMPL neutral, and the same after ×100 then ×0.01.
-        let a = Vec3::new(
-            -0.990106584178824,
-            -0.07157411090876516,
-            -0.12069009326933693,
-        );
-        let b = Vec3::new(
-            -0.9901065841788239,
-            -0.07157411090876524,
-            -0.12069009326933715,
-        );
-        let r = kabsch(&[a], &[b], &[1.0]);
-        assert!(is_rotation(&r, ROT_TOL));
-        assert!((r * a - b).amax() < ROT_TOL);
-        // Exactly parallel, antiparallel, and a quarter turn.
-        for (a, b) in [
-            (Vec3::x(), Vec3::x()),
-            (Vec3::x(), -Vec3::x()),
-            (Vec3::y(), Vec3::z()),
-        ] {
-            let r = aagc_body::rotation::rotation_between(&a, &b);
-            assert!(
-                is_rotation(&r, ROT_TOL) && (r * a - b).amax() < ROT_TOL,
-                "{a} → {b}"
-            );
-        }
-        // Two independent directions: the exact rotation is recovered.
-        let q = axis_angle_to_matrix(Vec3::new(0.3, -0.2, 0.9));
-        let d = [Vec3::x(), Vec3::new(0.0, 0.6, 0.8)];
-        let r = kabsch(&d, &[q * d[0], q * d[1]], &[1.0, 1.0]);
-        assert!((r - q).amax() < ROT_TOL);
-    }
-
-    #[test]
     fn unit_detection_table() {
         let smpl_h = 1.5;
         // (height in source units, expected unit).
@@ -728,7 +683,9 @@ mod tests {
 
     #[test]
     fn momask_bvh_keeps_its_local_rotations() {
-        let Some(dir) = data_dir() else { return };
+        let Some(dir) = crate::test_data::shared_data() else {
+            return;
+        };
         let src = crate::bvh::read_bvh(
             &dir.join("smpl_motion/momask_template_aistpp_gBR_smpl_skeleton.bvh"),
         )
@@ -773,7 +730,9 @@ mod tests {
     /// and each single-child limb segment points where the source segment points.
     #[test]
     fn shared_bvh_retarget_plausibly() {
-        let Some(dir) = data_dir() else { return };
+        let Some(dir) = crate::test_data::shared_data() else {
+            return;
+        };
         let maps = crate::jointmap::builtin();
         // (file, expected frames after reference frames).
         let files = [

@@ -458,11 +458,10 @@ impl DatasetWriter {
         }
         let name = shard_name(self.shards.len());
         let path = self.dir.join(&name);
-        let info: HashMap<String, String> = [
-            ("format".to_string(), FORMAT.to_string()),
-            ("version".to_string(), VERSION.to_string()),
-        ]
-        .into();
+        // One metadata entry: safetensors takes a HashMap, whose iteration order (and so the
+        // header bytes) would differ between runs with two. Same seed, same bytes.
+        let info: HashMap<String, String> =
+            [("format".to_string(), format!("{FORMAT}/{VERSION}"))].into();
         let tensors: Vec<(&str, &Pending)> =
             self.pending.iter().map(|(n, p)| (n.as_str(), p)).collect();
         write_atomic(&path, |tmp| {

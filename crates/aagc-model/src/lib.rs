@@ -1,0 +1,22 @@
+//! The AAGC-LSTM network (Puchert & Ropinski): configuration ([`config`]), parameters and
+//! their safetensors files ([`params`]), and the plain reference forward pass ([`reference`])
+//! that every faster implementation is tested against.
+//!
+//! Conventions (stated once, here): node features are row-major `[N, F]` per frame with
+//! N = 15 graph nodes in the order of `aagc_body::graph::NODE_JOINTS`; sequences are
+//! `[B, T, N, F]` row-major; input features are the pelvis-normalised IMU features of
+//! `aagc_body::normalize` (9 rotation entries row-major, then 3 accelerations in m/s²), outputs
+//! the 9 entries of a row-major 3×3 global joint rotation in the pelvis frame. Gate order is
+//! i, f, g, o everywhere.
+
+pub mod config;
+pub mod error;
+pub mod float;
+pub mod params;
+pub mod reference;
+
+pub use config::{AdjacencyInit, LayerRow, ModelConfig};
+pub use error::{ModelError, Result};
+pub use float::Float;
+pub use params::{Aagc, Cell, Dims, Layer, Params, Tensor};
+pub use reference::{Dropout, Mask, SeqShape, Trace};

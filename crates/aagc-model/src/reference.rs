@@ -1,0 +1,860 @@
+//! The reference forward pass: plain loops, no tricks, generic over `f32` / `f64`. It defines
+//! the network's semantics for every other implementation (the fast forward, the ONNX export,
+//! the streaming runtime) and records a [`Trace`] that the backward pass of `aagc-train`
+//! differentiates.
+//!
+//! # Shapes
+//! - input `x [B, T, N, F_in]` (row-major flat; pelvis-normalised IMU features, DESIGN.md),
+//! - output `[B, T, N, F_out]` (row-major 3×3 per node for the paper model),
+//! - per-sequence `lengths` (`SeqShape`): frames `t ≥ lengths[b]` are padding.
+//!
+//! # Semantics
+//! 1. Input AAGC per valid frame: `U_t = A (X_t W) + b`, no activation.
+//! 2. Each AAGC-LSTM layer, per direction, from a zero state (`h = c = 0`):
+//!    `z = [x_t ⊙ m_x, h_{t−1} ⊙ m_h] W` per node (`[N, 4H]`), gate k pre-activation
+//!    `A[k] z[:, kH..(k+1)H] + b[kH..(k+1)H]`, `i = σ(·)`, `f = σ(·)`, `g = tanh(·)`,
+//!    `o = σ(·)`, `c_t = f ⊙ c_{t−1} + i ⊙ g`, `h_t = tanh(c_t) ⊙ o`, output `tanh(h_t)`.
+//!    The forward direction runs `t = 0 … len−1`; the backward direction `t = len−1 … 0` and
+//!    stores its outputs at their own frame index. The layer output is the sum of both
+//!    directions (causal: the forward output only).
+//! 3. Output AAGC per valid frame: `P_t = A (L_t W) + b`, no activation.
+//! 4. Padding frames: no direction visits them, layer outputs there are zero and the
+//!    prediction there is **zero** (not the output AAGC's bias).
+//!
+//! # Dropout (training only)
+//! Given as explicit multiplier masks ([`Dropout`]) so that a test can fix them; a mask value
+//! is 0 (dropped) or `1/(1−p)` (inverted dropout), or anything a test chooses. Each cell
+//! (layer, direction) has its own two masks: `m_x` multiplies the cell's input `x_t` (the
+//! input-AAGC output for layer 1, the previous layer's summed output otherwise) and `m_h`
+//! multiplies the recurrent input `h_{t−1}`, both only inside `z` above: the state `h_t`,
+//! `c_t` and the layer output are never masked. No dropout on the input and output AAGCs.
+//! A mask is either shared over time (`[B, N, F]`, the variational / Keras
+//! `recurrent_dropout` form, [`Mask::per_step`] = false) or drawn per frame (`[B, T, N, F]`).
+
+use rand::Rng;
+
+use crate::error::{ModelError, Result};
+use crate::float::{Float, sigmoid};
+use crate::params::{Cell, Dims, Params};
+use aagc_body::graph::{LLW_WEIGHTS, NUM_NODES};
+
+/// Batch size, padded sequence length and the valid length of each sequence.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct SeqShape {
+    /// Batch size B.
+    pub batch: usize,
+    /// Padded frames T.
+    pub frames: usize,
+    /// Valid frames per sequence, each `≤ frames`.
+    pub lengths: Vec<usize>,
+}
+
+impl SeqShape {
+    /// `batch` sequences of `frames` valid frames each.
+    pub fn full(batch: usize, frames: usize) -> Self {
+        SeqShape {
+            batch,
+            frames,
+            lengths: vec![frames; batch],
+        }
+    }
+
+    /// `lengths.len()` sequences padded to `frames`; an error if a length exceeds `frames`.
+    pub fn padded(frames: usize, lengths: Vec<usize>) -> Result<Self> {
+        let s = SeqShape {
+            batch: lengths.len(),
+            frames,
+            lengths,
+        };
+        s.check()?;
+        Ok(s)
+    }
+
+    /// Checks `lengths.len() == batch` and every length `≤ frames`.
+    pub fn check(&self) -> Result<()> {
+        if self.lengths.len() != self.batch {
+            return Err(ModelError::input(
+                "lengths",
+                format!("{} lengths for batch {}", self.lengths.len(), self.batch),
+            ));
+        }
+        if let Some((b, l)) = self
+            .lengths
+            .iter()
+            .enumerate()
+            .find(|(_, l)| **l > self.frames)
+        {
+            return Err(ModelError::input(
+                "lengths",
+                format!("sequence {b} has length {l} > {} frames", self.frames),
+            ));
+        }
+        Ok(())
+    }
+
+    /// Total valid frames `Σ_b lengths[b]`.
+    pub fn valid_frames(&self) -> usize {
+        self.lengths.iter().sum()
+    }
+
+    /// Whether frame `t` of sequence `b` is valid.
+    pub fn is_valid(&self, b: usize, t: usize) -> bool {
+        t < self.lengths[b]
+    }
+
+    /// The frames of sequence `b` in the order a direction visits them.
+    pub fn order(&self, b: usize, backward: bool) -> Vec<usize> {
+        let len = self.lengths[b];
+        if backward {
+            (0..len).rev().collect()
+        } else {
+            (0..len).collect()
+        }
+    }
+}
+
+/// A dropout multiplier mask for one cell input, `[B, N, F]` (shared over time) or
+/// `[B, T, N, F]` (per frame), row-major.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Mask<T> {
+    /// The multipliers.
+    pub data: Vec<T>,
+    /// `true`: one mask per frame `[B, T, N, F]`; `false`: one per sequence `[B, N, F]`.
+    pub per_step: bool,
+}
+
+impl<T: Float> Mask<T> {
+    /// The `[N·F]` slice that multiplies frame `t` of sequence `b`.
+    pub fn slice(&self, b: usize, t: usize, frames: usize, size: usize) -> &[T] {
+        let o = if self.per_step {
+            (b * frames + t) * size
+        } else {
+            b * size
+        };
+        &self.data[o..o + size]
+    }
+
+    /// Inverted-dropout mask: each entry 0 with probability `p`, else `1/(1−p)`.
+    pub fn sample(
+        rng: &mut impl Rng,
+        p: f64,
+        shape: &SeqShape,
+        size: usize,
+        per_step: bool,
+    ) -> Self {
+        let count = shape.batch * size * if per_step { shape.frames } else { 1 };
+        let keep = T::from_f64(1.0 / (1.0 - p));
+        let data = (0..count)
+            .map(|_| {
+                if rng.random::<f64>() < p {
+                    T::ZERO
+                } else {
+                    keep
+                }
+            })
+            .collect();
+        Mask { data, per_step }
+    }
+
+    fn check(&self, what: &str, shape: &SeqShape, size: usize) -> Result<()> {
+        let want = shape.batch * size * if self.per_step { shape.frames } else { 1 };
+        if self.data.len() != want {
+            return Err(ModelError::input(
+                what,
+                format!(
+                    "{} values, expected {want} ({} mask of {size} per {})",
+                    self.data.len(),
+                    if self.per_step { "per-frame" } else { "shared" },
+                    if self.per_step { "frame" } else { "sequence" }
+                ),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// The two masks of one cell: on its input `x_t` (`[·, N, In]`) and on `h_{t−1}` (`[·, N, H]`).
+#[derive(Clone, Debug, PartialEq)]
+pub struct CellMasks<T> {
+    /// Multiplies the cell input `x_t`.
+    pub x: Mask<T>,
+    /// Multiplies the recurrent input `h_{t−1}`.
+    pub h: Mask<T>,
+}
+
+/// Dropout masks for every cell: `cells[layer][direction]`, direction 0 = forward, 1 = backward.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Dropout<T> {
+    /// Per layer, per direction.
+    pub cells: Vec<Vec<CellMasks<T>>>,
+}
+
+impl<T: Float> Dropout<T> {
+    /// Draws inverted-dropout masks for every cell of a network of `dims`: probability `p_x`
+    /// on cell inputs, `p_h` on recurrent inputs.
+    pub fn sample(
+        rng: &mut impl Rng,
+        dims: &Dims,
+        shape: &SeqShape,
+        p_x: f64,
+        p_h: f64,
+        per_step: bool,
+    ) -> Self {
+        let dirs = if dims.bidirectional { 2 } else { 1 };
+        let n = dims.nodes;
+        let cells = (0..dims.layers)
+            .map(|_| {
+                (0..dirs)
+                    .map(|_| CellMasks {
+                        x: Mask::sample(rng, p_x, shape, n * dims.hidden, per_step),
+                        h: Mask::sample(rng, p_h, shape, n * dims.hidden, per_step),
+                    })
+                    .collect()
+            })
+            .collect();
+        Dropout { cells }
+    }
+
+    /// Checks the mask sizes against the network and the batch.
+    pub fn check(&self, dims: &Dims, shape: &SeqShape) -> Result<()> {
+        let dirs = if dims.bidirectional { 2 } else { 1 };
+        if self.cells.len() != dims.layers || self.cells.iter().any(|c| c.len() != dirs) {
+            return Err(ModelError::input(
+                "dropout",
+                format!(
+                    "masks for {:?} cells per layer, the network has {} layers × {dirs}",
+                    self.cells.iter().map(|c| c.len()).collect::<Vec<_>>(),
+                    dims.layers
+                ),
+            ));
+        }
+        for (l, layer) in self.cells.iter().enumerate() {
+            for (d, m) in layer.iter().enumerate() {
+                let p = crate::config::cell_prefix(l, d == 1);
+                m.x.check(&format!("dropout.{p}.x"), shape, dims.nodes * dims.hidden)?;
+                m.h.check(&format!("dropout.{p}.h"), shape, dims.nodes * dims.hidden)?;
+            }
+        }
+        Ok(())
+    }
+}
+
+/// What one cell step computed, kept for the backward pass. All per node, row-major.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct StepTrace<T> {
+    /// `[N, In + H]`: the masked cell input `x_t ⊙ m_x`, then the masked `h_{t−1} ⊙ m_h`.
+    pub xh: Vec<T>,
+    /// `[N, 4H]`: `z = xh W`.
+    pub z: Vec<T>,
+    /// `[N, 4H]`: activated gates `i, f, g, o` (σ, σ, tanh, σ).
+    pub gates: Vec<T>,
+    /// `[N, H]`: the previous cell state `c_{t−1}` (zero at the direction's first frame).
+    pub c_prev: Vec<T>,
+    /// `[N, H]`: cell state `c_t`.
+    pub c: Vec<T>,
+    /// `[N, H]`: hidden state `h_t = tanh(c_t) ⊙ o`.
+    pub h: Vec<T>,
+    /// `[N, H]`: the cell output `tanh(h_t)`.
+    pub out: Vec<T>,
+}
+
+/// Everything the reference forward computed, for the backward pass.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Trace<T> {
+    /// The batch shape.
+    pub shape: SeqShape,
+    /// The sizes.
+    pub dims: Dims,
+    /// `[B, T, N, H]`: `X W` of the input AAGC (zero on padding).
+    pub inp_xw: Vec<T>,
+    /// `layers + 1` sequences `[B, T, N, H]`: `seqs[0]` = input-AAGC output, `seqs[l + 1]` =
+    /// output of LSTM layer `l` (sum of directions). Zero on padding.
+    pub seqs: Vec<Vec<T>>,
+    /// `steps[layer][direction][b·T + t]`: the step that produced frame t (empty on padding).
+    pub steps: Vec<Vec<Vec<StepTrace<T>>>>,
+    /// `[B, T, N, F_out]`: `L W` of the output AAGC (zero on padding).
+    pub out_xw: Vec<T>,
+    /// `[B, T, N, F_out]`: the prediction (zero on padding).
+    pub pred: Vec<T>,
+}
+
+/// AAGC kernel `Z = A (X W) + b` on one frame.
+///
+/// # Shapes
+/// `a [N, N]`, `x [N, F_in]`, `w [F_in, F_out]`, `b [F_out]`; writes `xw [N, F_out]` (= `X W`,
+/// kept for the backward pass) and `z [N, F_out]`.
+pub fn aagc<T: Float>(
+    a: &[T],
+    x: &[T],
+    w: &[T],
+    b: &[T],
+    n: usize,
+    f_in: usize,
+    f_out: usize,
+    xw: &mut [T],
+    z: &mut [T],
+) {
+    for m in 0..n {
+        for o in 0..f_out {
+            let mut s = T::ZERO;
+            for i in 0..f_in {
+                s += x[m * f_in + i] * w[i * f_out + o];
+            }
+            xw[m * f_out + o] = s;
+        }
+    }
+    for r in 0..n {
+        for o in 0..f_out {
+            let mut s = b[o];
+            for m in 0..n {
+                s += a[r * n + m] * xw[m * f_out + o];
+            }
+            z[r * f_out + o] = s;
+        }
+    }
+}
+
+/// One AAGC-LSTM cell step on one frame.
+///
+/// # Shapes
+/// `xh [N, In + H]` the already masked `[x_t, h_{t−1}]`, `c_prev [N, H]`; `cell.a [4, N, N]`,
+/// `cell.w [In + H, 4H]`, `cell.b [4H]`. Returns the [`StepTrace`] (gates, `c_t`, `h_t`,
+/// output `tanh(h_t)`).
+pub fn cell_step<T: Float>(
+    cell: &Cell<T>,
+    n: usize,
+    h: usize,
+    xh: &[T],
+    c_prev: &[T],
+) -> StepTrace<T> {
+    let k_in = xh.len() / n;
+    let g4 = 4 * h;
+    let w = &cell.w.data;
+    let mut z = vec![T::ZERO; n * g4];
+    for m in 0..n {
+        for col in 0..g4 {
+            let mut s = T::ZERO;
+            for r in 0..k_in {
+                s += xh[m * k_in + r] * w[r * g4 + col];
+            }
+            z[m * g4 + col] = s;
+        }
+    }
+    let mut gates = vec![T::ZERO; n * g4];
+    for k in 0..4 {
+        let a = &cell.a.data[k * n * n..(k + 1) * n * n];
+        for r in 0..n {
+            for j in 0..h {
+                let col = k * h + j;
+                let mut s = cell.b.data[col];
+                for m in 0..n {
+                    s += a[r * n + m] * z[m * g4 + col];
+                }
+                gates[r * g4 + col] = if k == 2 { s.tanh() } else { sigmoid(s) };
+            }
+        }
+    }
+    let mut c = vec![T::ZERO; n * h];
+    let mut hh = vec![T::ZERO; n * h];
+    let mut out = vec![T::ZERO; n * h];
+    for r in 0..n {
+        for j in 0..h {
+            let i_g = gates[r * g4 + j];
+            let f_g = gates[r * g4 + h + j];
+            let g_g = gates[r * g4 + 2 * h + j];
+            let o_g = gates[r * g4 + 3 * h + j];
+            let cv = f_g * c_prev[r * h + j] + i_g * g_g;
+            c[r * h + j] = cv;
+            let hv = cv.tanh() * o_g;
+            hh[r * h + j] = hv;
+            out[r * h + j] = hv.tanh();
+        }
+    }
+    StepTrace {
+        xh: xh.to_vec(),
+        z,
+        gates,
+        c_prev: c_prev.to_vec(),
+        c,
+        h: hh,
+        out,
+    }
+}
+
+/// The reference forward: prediction `[B, T, N, F_out]` for `x [B, T, N, F_in]`, zero on
+/// padding frames. See the module doc for the semantics and where `dropout` applies.
+pub fn forward<T: Float>(
+    params: &Params<T>,
+    x: &[T],
+    shape: &SeqShape,
+    dropout: Option<&Dropout<T>>,
+) -> Result<Vec<T>> {
+    Ok(forward_trace(params, x, shape, dropout)?.pred)
+}
+
+/// The reference forward, keeping every intermediate value ([`Trace`]).
+pub fn forward_trace<T: Float>(
+    params: &Params<T>,
+    x: &[T],
+    shape: &SeqShape,
+    dropout: Option<&Dropout<T>>,
+) -> Result<Trace<T>> {
+    let dims = params.dims()?;
+    shape.check()?;
+    let (n, fin, h, fout) = (dims.nodes, dims.input, dims.hidden, dims.output);
+    let (bsz, frames) = (shape.batch, shape.frames);
+    if x.len() != bsz * frames * n * fin {
+        return Err(ModelError::input(
+            "x",
+            format!(
+                "{} values, expected [B={bsz}, T={frames}, N={n}, F={fin}] = {}",
+                x.len(),
+                bsz * frames * n * fin
+            ),
+        ));
+    }
+    if let Some(d) = dropout {
+        d.check(&dims, shape)?;
+    }
+    let frame = |b: usize, t: usize| b * frames + t;
+
+    // Input AAGC.
+    let mut inp_xw = vec![T::ZERO; bsz * frames * n * h];
+    let mut u = vec![T::ZERO; bsz * frames * n * h];
+    for b in 0..bsz {
+        for t in 0..shape.lengths[b] {
+            let f = frame(b, t);
+            aagc(
+                &params.inp.a.data,
+                &x[f * n * fin..(f + 1) * n * fin],
+                &params.inp.w.data,
+                &params.inp.b.data,
+                n,
+                fin,
+                h,
+                &mut inp_xw[f * n * h..(f + 1) * n * h],
+                &mut u[f * n * h..(f + 1) * n * h],
+            );
+        }
+    }
+
+    // LSTM layers.
+    let mut seqs = vec![u];
+    let mut steps = Vec::with_capacity(dims.layers);
+    for (l, layer) in params.layers.iter().enumerate() {
+        let input = seqs.last().expect("seqs starts non-empty");
+        let mut output = vec![T::ZERO; bsz * frames * n * h];
+        let mut layer_steps = Vec::new();
+        for (d, cell) in layer.cells().enumerate() {
+            let masks = dropout.map(|dr| &dr.cells[l][d]);
+            let mut dir_steps = vec![StepTrace::default(); bsz * frames];
+            for b in 0..bsz {
+                let mut h_prev = vec![T::ZERO; n * h];
+                let mut c_prev = vec![T::ZERO; n * h];
+                for t in shape.order(b, d == 1) {
+                    let f = frame(b, t);
+                    let x_t = &input[f * n * h..(f + 1) * n * h];
+                    let mut xh = vec![T::ZERO; n * 2 * h];
+                    for m in 0..n {
+                        for j in 0..h {
+                            let (mx, mh) = match masks {
+                                Some(cm) => (
+                                    cm.x.slice(b, t, frames, n * h)[m * h + j],
+                                    cm.h.slice(b, t, frames, n * h)[m * h + j],
+                                ),
+                                None => (T::ONE, T::ONE),
+                            };
+                            xh[m * 2 * h + j] = x_t[m * h + j] * mx;
+                            xh[m * 2 * h + h + j] = h_prev[m * h + j] * mh;
+                        }
+                    }
+                    let st = cell_step(cell, n, h, &xh, &c_prev);
+                    for (o, v) in output[f * n * h..(f + 1) * n * h].iter_mut().zip(&st.out) {
+                        *o += *v;
+                    }
+                    h_prev.clone_from(&st.h);
+                    c_prev.clone_from(&st.c);
+                    dir_steps[f] = st;
+                }
+            }
+            layer_steps.push(dir_steps);
+        }
+        steps.push(layer_steps);
+        seqs.push(output);
+    }
+
+    // Output AAGC.
+    let last = seqs.last().expect("seqs starts non-empty");
+    let mut out_xw = vec![T::ZERO; bsz * frames * n * fout];
+    let mut pred = vec![T::ZERO; bsz * frames * n * fout];
+    for b in 0..bsz {
+        for t in 0..shape.lengths[b] {
+            let f = frame(b, t);
+            aagc(
+                &params.out.a.data,
+                &last[f * n * h..(f + 1) * n * h],
+                &params.out.w.data,
+                &params.out.b.data,
+                n,
+                h,
+                fout,
+                &mut out_xw[f * n * fout..(f + 1) * n * fout],
+                &mut pred[f * n * fout..(f + 1) * n * fout],
+            );
+        }
+    }
+    Ok(Trace {
+        shape: shape.clone(),
+        dims,
+        inp_xw,
+        seqs,
+        steps,
+        out_xw,
+        pred,
+    })
+}
+
+/// The LLW loss (paper Eq. 5) over valid frames:
+/// `(1 / Σ_b len_b) Σ_{b, t < len_b} Σ_n λ_n Σ_f (pred − y)²`, λ = [`LLW_WEIGHTS`]. With no
+/// padding this is the mean over batch and frames.
+///
+/// # Shapes
+/// `pred`, `y`: `[B, T, 15, F]`; padding frames are ignored (any value).
+pub fn llw_loss<T: Float>(pred: &[T], y: &[T], shape: &SeqShape) -> Result<T> {
+    let per_frame = check_targets(pred, y, shape)?;
+    let f = per_frame / NUM_NODES;
+    let mut total = T::ZERO;
+    for b in 0..shape.batch {
+        for t in 0..shape.lengths[b] {
+            let o = (b * shape.frames + t) * per_frame;
+            for n in 0..NUM_NODES {
+                let mut s = T::ZERO;
+                for k in 0..f {
+                    let d = pred[o + n * f + k] - y[o + n * f + k];
+                    s += d * d;
+                }
+                total += T::from_f64(LLW_WEIGHTS[n]) * s;
+            }
+        }
+    }
+    Ok(total / T::from_f64(shape.valid_frames() as f64))
+}
+
+/// Checks `pred` and `y` against `shape` (15 nodes); returns the values per frame (`15·F`).
+pub fn check_targets<T: Float>(pred: &[T], y: &[T], shape: &SeqShape) -> Result<usize> {
+    shape.check()?;
+    let frames = shape.batch * shape.frames;
+    if frames == 0 || pred.len() % (frames * NUM_NODES) != 0 {
+        return Err(ModelError::input(
+            "pred",
+            format!(
+                "{} values is not [B={}, T={}, {NUM_NODES}, F]",
+                pred.len(),
+                shape.batch,
+                shape.frames
+            ),
+        ));
+    }
+    if y.len() != pred.len() {
+        return Err(ModelError::input(
+            "y",
+            format!("{} values, the prediction has {}", y.len(), pred.len()),
+        ));
+    }
+    if shape.valid_frames() == 0 {
+        return Err(ModelError::input("lengths", "no valid frame in the batch"));
+    }
+    Ok(pred.len() / frames)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::ModelConfig;
+    use rand::SeedableRng;
+    use std::collections::HashMap;
+
+    /// Golden values (independent float64 JAX implementation) vs our float64 reference:
+    /// relative to the largest magnitude of each reference tensor.
+    const GOLDEN_REL_TOL: f64 = 1e-10;
+    /// f32 vs f64 forward on the same parameters (f32 rounding through ~10 layers of ops).
+    const F32_REL_TOL: f64 = 1e-4;
+
+    fn golden_path() -> std::path::PathBuf {
+        std::path::PathBuf::from(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../../shared/golden/aagc_lstm_tiny.npz"
+        ))
+    }
+
+    /// Reads the golden file: (config, params, x, y, pred, loss, shape).
+    #[allow(clippy::type_complexity)]
+    fn golden() -> Option<(
+        ModelConfig,
+        Params<f64>,
+        Vec<f64>,
+        Vec<f64>,
+        Vec<f64>,
+        f64,
+        SeqShape,
+    )> {
+        let path = golden_path();
+        if !path.exists() {
+            println!("skipped: {} not found", path.display());
+            return None;
+        }
+        let mut npz = ndarray_npy::NpzReader::new(std::fs::File::open(&path).unwrap()).unwrap();
+        let mut read = |k: &str| -> (Vec<usize>, Vec<f64>) {
+            let a: ndarray::ArrayD<f64> = npz.by_name(k).unwrap();
+            (a.shape().to_vec(), a.iter().copied().collect())
+        };
+        let (xs, x) = read("x");
+        let (_, y) = read("y");
+        let (_, pred) = read("pred");
+        let (_, loss) = read("loss");
+        let (ws, _) = read("inp.W");
+        let config = ModelConfig::with_hidden("golden", ws[1]);
+        let named: HashMap<String, crate::params::Tensor<f64>> = config
+            .tensor_specs()
+            .into_iter()
+            .map(|s| {
+                let (shape, data) = read(&s.name);
+                (s.name, crate::params::Tensor { shape, data })
+            })
+            .collect();
+        let params = Params::from_named(&config, named).unwrap();
+        let shape = SeqShape::full(xs[0], xs[1]);
+        Some((config, params, x, y, pred, loss[0], shape))
+    }
+
+    fn max_rel(a: &[f64], b: &[f64]) -> f64 {
+        assert_eq!(a.len(), b.len());
+        let scale = b.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+        a.iter()
+            .zip(b)
+            .fold(0.0_f64, |m, (x, y)| m.max((x - y).abs()))
+            / scale
+    }
+
+    #[test]
+    fn golden_forward_and_loss() {
+        let Some((config, params, x, y, pred, loss, shape)) = golden() else {
+            return;
+        };
+        assert_eq!(config.hidden, 4);
+        let ours = forward(&params, &x, &shape, None).unwrap();
+        let e = max_rel(&ours, &pred);
+        let ours_loss = llw_loss(&ours, &y, &shape).unwrap();
+        let el = (ours_loss - loss).abs() / loss.abs();
+        println!("golden pred max rel err {e:.3e}; loss {ours_loss} vs {loss}, rel err {el:.3e}");
+        assert!(e < GOLDEN_REL_TOL, "pred rel err {e}");
+        assert!(el < GOLDEN_REL_TOL, "loss rel err {el}");
+        // The same in f32.
+        let p32 = params.cast::<f32>();
+        let x32: Vec<f32> = x.iter().map(|v| *v as f32).collect();
+        let o32: Vec<f64> = forward(&p32, &x32, &shape, None)
+            .unwrap()
+            .iter()
+            .map(|v| *v as f64)
+            .collect();
+        let e32 = max_rel(&o32, &pred);
+        println!("golden pred f32 max rel err {e32:.3e}");
+        assert!(e32 < F32_REL_TOL, "f32 rel err {e32}");
+    }
+
+    fn random_setup(
+        config: &ModelConfig,
+        frames: usize,
+        lengths: Vec<usize>,
+        seed: u64,
+    ) -> (Params<f64>, Vec<f64>, SeqShape) {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let p = Params::<f64>::init(config, seed)
+            .unwrap()
+            .map(|v| v + rng.random_range(-0.3..0.3));
+        let shape = SeqShape::padded(frames, lengths).unwrap();
+        let x = (0..shape.batch * frames * 15 * config.input_features)
+            .map(|_| rng.random_range(-1.0..1.0))
+            .collect();
+        (p, x, shape)
+    }
+
+    /// Padding is the same as running the sequence alone, truncated: the forward direction
+    /// stops, the backward direction starts at the last valid frame.
+    #[test]
+    fn padding_equals_truncation() {
+        for config in [
+            ModelConfig::with_hidden("t", 3),
+            ModelConfig {
+                bidirectional: false,
+                ..ModelConfig::with_hidden("t", 3)
+            },
+        ] {
+            let (p, x, shape) = random_setup(&config, 5, vec![5, 3], 11);
+            let full = forward(&p, &x, &shape, None).unwrap();
+            let per = 15 * 12;
+            let x1: Vec<f64> = x[5 * per..5 * per + 3 * per].to_vec();
+            let alone = forward(&p, &x1, &SeqShape::full(1, 3), None).unwrap();
+            let o = 5 * 15 * 9;
+            assert_eq!(&full[o..o + 3 * 15 * 9], &alone[..]);
+            assert!(full[o + 3 * 15 * 9..].iter().all(|v| *v == 0.0));
+            // Changing padding input changes nothing.
+            let mut x2 = x.clone();
+            for v in &mut x2[5 * per + 3 * per..] {
+                *v = 100.0;
+            }
+            assert_eq!(forward(&p, &x2, &shape, None).unwrap(), full);
+        }
+    }
+
+    /// Bidirectional = forward direction + backward direction on the time-reversed sequence:
+    /// the backward cell of a 1-layer network, run alone by swapping it into the forward slot
+    /// of a causal network on reversed input, reproduces its contribution.
+    #[test]
+    fn backward_direction_is_forward_on_reversed_time() {
+        let config = ModelConfig {
+            layers: 1,
+            ..ModelConfig::with_hidden("t", 3)
+        };
+        let (p, x, shape) = random_setup(&config, 4, vec![4], 5);
+        let causal_cfg = ModelConfig {
+            bidirectional: false,
+            ..config.clone()
+        };
+        let mut only_f = p.clone();
+        only_f.layers[0].bwd = None;
+        let mut only_b = only_f.clone();
+        only_b.layers[0].fwd = p.layers[0].bwd.clone().unwrap();
+        let per = 15 * 12;
+        let rev: Vec<f64> = (0..4)
+            .rev()
+            .flat_map(|t| x[t * per..(t + 1) * per].to_vec())
+            .collect();
+        let tr_bi = forward_trace(&p, &x, &shape, None).unwrap();
+        let tr_f = forward_trace(&only_f, &x, &shape, None).unwrap();
+        let tr_b = forward_trace(&only_b, &rev, &shape, None).unwrap();
+        let nh = 15 * 3;
+        for t in 0..4 {
+            for i in 0..nh {
+                let want = tr_f.seqs[1][t * nh + i] + tr_b.seqs[1][(3 - t) * nh + i];
+                assert!((tr_bi.seqs[1][t * nh + i] - want).abs() < 1e-14);
+            }
+        }
+        let _ = causal_cfg;
+    }
+
+    /// One cell step against hand-expanded scalar formulas on a 15-node, H = 1 cell with
+    /// identity adjacency: each node is then a scalar LSTM.
+    #[test]
+    fn cell_step_matches_a_scalar_lstm() {
+        let config = ModelConfig::with_hidden("t", 1);
+        let mut p = Params::<f64>::init(&config, 1).unwrap();
+        let cell = &mut p.layers[0].fwd;
+        for k in 0..4 {
+            for i in 0..15 {
+                for j in 0..15 {
+                    cell.a.data[(k * 15 + i) * 15 + j] = if i == j { 1.0 } else { 0.0 };
+                }
+            }
+        }
+        cell.w.data = vec![0.5, -0.3, 0.8, 0.2, -0.7, 0.4, 0.1, 0.9];
+        cell.b.data = vec![0.1, 1.0, -0.2, 0.05];
+        let xh: Vec<f64> = (0..15)
+            .flat_map(|m| [0.1 * m as f64, -0.05 * m as f64])
+            .collect();
+        let c_prev: Vec<f64> = (0..15).map(|m| 0.3 - 0.02 * m as f64).collect();
+        let st = cell_step(cell, 15, 1, &xh, &c_prev);
+        let s = |v: f64| 1.0 / (1.0 + (-v).exp());
+        for m in 0..15 {
+            let (xv, hv) = (xh[2 * m], xh[2 * m + 1]);
+            let pre = |k: usize| xv * cell.w.data[k] + hv * cell.w.data[4 + k] + cell.b.data[k];
+            let c = s(pre(1)) * c_prev[m] + s(pre(0)) * pre(2).tanh();
+            let h = c.tanh() * s(pre(3));
+            assert!((st.c[m] - c).abs() < 1e-15);
+            assert!((st.h[m] - h).abs() < 1e-15);
+            assert!((st.out[m] - h.tanh()).abs() < 1e-15);
+        }
+    }
+
+    #[test]
+    fn dropout_masks_apply_where_documented() {
+        let config = ModelConfig::with_hidden("t", 2);
+        let (p, x, shape) = random_setup(&config, 3, vec![3, 2], 2);
+        let dims = p.dims().unwrap();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+        // All-ones masks = no dropout.
+        let mut ones = Dropout::<f64>::sample(&mut rng, &dims, &shape, 0.0, 0.0, false);
+        let plain = forward(&p, &x, &shape, None).unwrap();
+        assert_eq!(forward(&p, &x, &shape, Some(&ones)).unwrap(), plain);
+        // Zeroing the layer-2 input mask of both directions makes layer 2 blind to layer 1:
+        // the prediction equals that of a network whose layer 1 outputs zeros.
+        for d in 0..2 {
+            ones.cells[1][d].x.data.iter_mut().for_each(|v| *v = 0.0);
+        }
+        let blind = forward_trace(&p, &x, &shape, Some(&ones)).unwrap();
+        let mut p0 = p.clone();
+        let l0 = &mut p0.layers[0];
+        for c in [&mut l0.fwd, l0.bwd.as_mut().unwrap()] {
+            // o gate bias → −∞ makes h = 0, output tanh(0) = 0.
+            for v in &mut c.b.data[6..8] {
+                *v = -1e6;
+            }
+        }
+        let zero_l1 = forward(&p0, &x, &shape, None).unwrap();
+        assert_eq!(blind.pred, zero_l1);
+        // Masks do not touch the state: h_t is stored unmasked.
+        let sampled = Dropout::<f64>::sample(&mut rng, &dims, &shape, 0.5, 0.5, true);
+        let tr = forward_trace(&p, &x, &shape, Some(&sampled)).unwrap();
+        let st1 = &tr.steps[0][0][1];
+        let st0 = &tr.steps[0][0][0];
+        let mh = sampled.cells[0][0].h.slice(0, 1, 3, 30);
+        for m in 0..15 {
+            for j in 0..2 {
+                assert_eq!(st1.xh[m * 4 + 2 + j], st0.h[m * 2 + j] * mh[m * 2 + j]);
+            }
+        }
+        // Values are 0 or 1/(1-p).
+        assert!(
+            sampled.cells[1][1]
+                .x
+                .data
+                .iter()
+                .all(|v| *v == 0.0 || *v == 2.0)
+        );
+        // Wrong sizes are errors naming the mask.
+        let mut bad = sampled.clone();
+        bad.cells[1][0].h.data.pop();
+        let e = forward(&p, &x, &shape, Some(&bad)).unwrap_err().to_string();
+        assert!(e.contains("dropout.l2f.h"), "{e}");
+    }
+
+    #[test]
+    fn bad_inputs_are_errors() {
+        let config = ModelConfig::with_hidden("t", 2);
+        let (p, x, shape) = random_setup(&config, 3, vec![3, 2], 2);
+        let e = forward(&p, &x[1..], &shape, None).unwrap_err().to_string();
+        assert!(e.contains("`x`"), "{e}");
+        assert!(SeqShape::padded(3, vec![4]).is_err());
+        let pred = forward(&p, &x, &shape, None).unwrap();
+        assert!(llw_loss(&pred, &pred[1..], &shape).is_err());
+        assert!(llw_loss(&pred, &pred, &SeqShape::padded(3, vec![0, 0]).unwrap()).is_err());
+        assert_eq!(llw_loss(&pred, &pred, &shape).unwrap(), 0.0);
+    }
+
+    /// The LLW loss against a hand count: one frame, error 1 on every output of node n gives
+    /// 9 λ_n.
+    #[test]
+    fn llw_loss_weights() {
+        let shape = SeqShape::padded(2, vec![1]).unwrap();
+        for n in [0, 2, 8] {
+            let mut pred = vec![0.0; 2 * 15 * 9];
+            for k in 0..9 {
+                pred[n * 9 + k] = 1.0;
+                pred[15 * 9 + n * 9 + k] = 5.0; // padding frame, ignored
+            }
+            let y = vec![0.0; pred.len()];
+            let want = 9.0 * [1.0, 0.0, 0.25, 0.0, 0.0, 0.0, 0.0, 0.0, 0.5][n];
+            assert_eq!(llw_loss(&pred, &y, &shape).unwrap(), want);
+        }
+    }
+}

@@ -1,0 +1,657 @@
+//! Backward pass through time of the reference network (`aagc_model::reference`), written by
+//! hand: gradients of the LLW loss with respect to every parameter tensor and the input `x`.
+//!
+//! The loss is `L = (1/V) Σ_{b, t < len_b} Σ_n λ_n Σ_f (P − Y)²` with V = Σ_b len_b the number
+//! of valid frames (the frame mask is the prefix `t < len_b` of each sequence, [`SeqShape`]);
+//! padding frames contribute nothing and get zero gradient. Dropout masks, when given, are the
+//! same fixed multipliers as in the forward pass, so the gradient is that of the masked network.
+//!
+//! Derivation, per cell step (forward quantities from [`StepTrace`], `τ = tanh(c_t)`,
+//! `δh = ∂L/∂h_t` = `∂L/∂out_t ⊙ (1 − out_t²)` + the recurrent gradient from the next step the
+//! direction visits, `δc` = the cell-state gradient from that step):
+//! - `δc ← δc + δh ⊙ o ⊙ (1 − τ²)`; `δc_{t−1} = δc ⊙ f`;
+//! - pre-activation gradients `δi = δc g i(1−i)`, `δf = δc c_{t−1} f(1−f)`,
+//!   `δg = δc i (1−g²)`, `δo = δh τ o(1−o)`, laid out `[N, 4H]` like `z`;
+//! - gate k: `∂b_k += Σ_n δ_k`, `∂A_k += δ_k z_kᵀ`, `δz_k = A_kᵀ δ_k`;
+//! - `∂W += xhᵀ δz`, `δxh = δz Wᵀ`; the input part times `m_x` goes to the layer input, the
+//!   hidden part times `m_h` is the recurrent gradient of `h_{t−1}`.
+//!
+//! Each direction is swept in the reverse of the order it ran; a layer's input gradient is the
+//! sum over its directions; the AAGC layers are `Z = A (X W) + b` with `∂A = δZ (XW)ᵀ`,
+//! `δ(XW) = Aᵀ δZ`, `∂W = Xᵀ δ(XW)`, `∂b = Σ_n δZ`, `δX = δ(XW) Wᵀ`.
+
+use aagc_body::graph::{LLW_WEIGHTS, NUM_NODES};
+use aagc_model::float::Float;
+use aagc_model::params::{Aagc, Cell, Params};
+use aagc_model::reference::{
+    Dropout, SeqShape, StepTrace, Trace, check_targets, forward_trace, llw_loss,
+};
+use aagc_model::{ModelError, Result};
+
+/// The loss and its gradients.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Gradients<T> {
+    /// The LLW loss (mean over valid frames).
+    pub loss: T,
+    /// `∂L/∂θ` for every parameter tensor, same names and shapes as the parameters.
+    pub params: Params<T>,
+    /// `∂L/∂x`, `[B, T, N, F_in]` (zero on padding frames).
+    pub x: Vec<T>,
+}
+
+/// Runs the reference forward (with a trace) and the backward pass: the LLW loss of the
+/// prediction against `y [B, T, 15, F_out]` and its gradients.
+pub fn loss_and_grad<T: Float>(
+    params: &Params<T>,
+    x: &[T],
+    y: &[T],
+    shape: &SeqShape,
+    dropout: Option<&Dropout<T>>,
+) -> Result<Gradients<T>> {
+    let trace = forward_trace(params, x, shape, dropout)?;
+    backward(params, x, &trace, y, dropout)
+}
+
+/// The LLW loss and `∂L/∂pred` (`[B, T, 15, F]`, zero on padding frames).
+pub fn llw_loss_grad<T: Float>(pred: &[T], y: &[T], shape: &SeqShape) -> Result<(T, Vec<T>)> {
+    let per_frame = check_targets(pred, y, shape)?;
+    let loss = llw_loss(pred, y, shape)?;
+    let f = per_frame / NUM_NODES;
+    let scale = T::from_f64(2.0 / shape.valid_frames() as f64);
+    let mut d = vec![T::ZERO; pred.len()];
+    for b in 0..shape.batch {
+        for t in 0..shape.lengths[b] {
+            let o = (b * shape.frames + t) * per_frame;
+            for n in 0..NUM_NODES {
+                let w = scale * T::from_f64(LLW_WEIGHTS[n]);
+                for k in 0..f {
+                    let i = o + n * f + k;
+                    d[i] = w * (pred[i] - y[i]);
+                }
+            }
+        }
+    }
+    Ok((loss, d))
+}
+
+/// Backward of the AAGC kernel `Z = A (X W) + b` on one frame; accumulates into `ga`, `gw`,
+/// `gb` and, if given, `dx`.
+///
+/// # Shapes
+/// `a [N, N]`, `w [F_in, F_out]`, `x [N, F_in]`, `xw [N, F_out]` (= `X W` from the forward),
+/// `dz [N, F_out]`; `ga [N, N]`, `gw [F_in, F_out]`, `gb [F_out]`, `dx [N, F_in]`.
+pub fn aagc_backward<T: Float>(
+    a: &[T],
+    w: &[T],
+    x: &[T],
+    xw: &[T],
+    dz: &[T],
+    n: usize,
+    f_in: usize,
+    f_out: usize,
+    ga: &mut [T],
+    gw: &mut [T],
+    gb: &mut [T],
+    dx: Option<&mut [T]>,
+) {
+    let mut dxw = vec![T::ZERO; n * f_out];
+    for r in 0..n {
+        for o in 0..f_out {
+            let g = dz[r * f_out + o];
+            gb[o] += g;
+            for m in 0..n {
+                ga[r * n + m] += g * xw[m * f_out + o];
+                dxw[m * f_out + o] += a[r * n + m] * g;
+            }
+        }
+    }
+    for m in 0..n {
+        for i in 0..f_in {
+            for o in 0..f_out {
+                gw[i * f_out + o] += x[m * f_in + i] * dxw[m * f_out + o];
+            }
+        }
+    }
+    if let Some(dx) = dx {
+        for m in 0..n {
+            for i in 0..f_in {
+                let mut s = T::ZERO;
+                for o in 0..f_out {
+                    s += dxw[m * f_out + o] * w[i * f_out + o];
+                }
+                dx[m * f_in + i] += s;
+            }
+        }
+    }
+}
+
+/// Backward of one cell step ([`aagc_model::reference::cell_step`]); accumulates the cell's
+/// parameter gradients into `grad`.
+///
+/// # Shapes
+/// `st` the step's trace, `dh [N, H]` = `∂L/∂h_t` (output path and recurrence combined),
+/// `dc [N, H]` = `∂L/∂c_t` from the next step the direction visits. Returns
+/// (`∂L/∂xh [N, In + H]` w.r.t. the *masked* `[x_t, h_{t−1}]`, `∂L/∂c_{t−1} [N, H]`).
+pub fn cell_step_backward<T: Float>(
+    cell: &Cell<T>,
+    st: &StepTrace<T>,
+    dh: &[T],
+    dc: &[T],
+    n: usize,
+    h: usize,
+    grad: &mut Cell<T>,
+) -> (Vec<T>, Vec<T>) {
+    let g4 = 4 * h;
+    let k_in = st.xh.len() / n;
+    let mut dpre = vec![T::ZERO; n * g4];
+    let mut dc_prev = vec![T::ZERO; n * h];
+    for r in 0..n {
+        for j in 0..h {
+            let q = r * h + j;
+            let i_g = st.gates[r * g4 + j];
+            let f_g = st.gates[r * g4 + h + j];
+            let g_g = st.gates[r * g4 + 2 * h + j];
+            let o_g = st.gates[r * g4 + 3 * h + j];
+            let tau = st.c[q].tanh();
+            let dct = dc[q] + dh[q] * o_g * (T::ONE - tau * tau);
+            dpre[r * g4 + j] = dct * g_g * i_g * (T::ONE - i_g);
+            dpre[r * g4 + h + j] = dct * st.c_prev[q] * f_g * (T::ONE - f_g);
+            dpre[r * g4 + 2 * h + j] = dct * i_g * (T::ONE - g_g * g_g);
+            dpre[r * g4 + 3 * h + j] = dh[q] * tau * o_g * (T::ONE - o_g);
+            dc_prev[q] = dct * f_g;
+        }
+    }
+    let mut dz = vec![T::ZERO; n * g4];
+    for k in 0..4 {
+        let a = &cell.a.data[k * n * n..(k + 1) * n * n];
+        let ga = &mut grad.a.data[k * n * n..(k + 1) * n * n];
+        for r in 0..n {
+            for j in 0..h {
+                let col = k * h + j;
+                let g = dpre[r * g4 + col];
+                grad.b.data[col] += g;
+                for m in 0..n {
+                    ga[r * n + m] += g * st.z[m * g4 + col];
+                    dz[m * g4 + col] += a[r * n + m] * g;
+                }
+            }
+        }
+    }
+    let w = &cell.w.data;
+    let mut dxh = vec![T::ZERO; n * k_in];
+    for m in 0..n {
+        for row in 0..k_in {
+            let xv = st.xh[m * k_in + row];
+            let mut s = T::ZERO;
+            for col in 0..g4 {
+                let g = dz[m * g4 + col];
+                grad.w.data[row * g4 + col] += xv * g;
+                s += g * w[row * g4 + col];
+            }
+            dxh[m * k_in + row] = s;
+        }
+    }
+    (dxh, dc_prev)
+}
+
+/// The backward pass through time from a forward [`Trace`] of `params` on `x`: the LLW loss
+/// against `y` and all gradients. `dropout` must be the masks the trace was made with.
+pub fn backward<T: Float>(
+    params: &Params<T>,
+    x: &[T],
+    trace: &Trace<T>,
+    y: &[T],
+    dropout: Option<&Dropout<T>>,
+) -> Result<Gradients<T>> {
+    let dims = params.dims()?;
+    if dims != trace.dims {
+        return Err(ModelError::input(
+            "trace",
+            format!("made for {:?}, the parameters are {dims:?}", trace.dims),
+        ));
+    }
+    let shape = &trace.shape;
+    let (n, fin, h, fout) = (dims.nodes, dims.input, dims.hidden, dims.output);
+    let (bsz, frames) = (shape.batch, shape.frames);
+    if x.len() != bsz * frames * n * fin {
+        return Err(ModelError::input(
+            "x",
+            format!(
+                "{} values, the trace is for {}",
+                x.len(),
+                bsz * frames * n * fin
+            ),
+        ));
+    }
+    if let Some(d) = dropout {
+        d.check(&dims, shape)?;
+    }
+    let (loss, dpred) = llw_loss_grad(&trace.pred, y, shape)?;
+    let mut grad = params.zeros_like();
+    let frame = |b: usize, t: usize| b * frames + t;
+    let nh = n * h;
+
+    // Output AAGC.
+    let mut dseq = vec![T::ZERO; bsz * frames * nh];
+    {
+        let last = trace.seqs.last().expect("trace has the input sequence");
+        let Aagc { a, w, b } = &mut grad.out;
+        for bi in 0..bsz {
+            for t in 0..shape.lengths[bi] {
+                let f = frame(bi, t);
+                aagc_backward(
+                    &params.out.a.data,
+                    &params.out.w.data,
+                    &last[f * nh..(f + 1) * nh],
+                    &trace.out_xw[f * n * fout..(f + 1) * n * fout],
+                    &dpred[f * n * fout..(f + 1) * n * fout],
+                    n,
+                    h,
+                    fout,
+                    &mut a.data,
+                    &mut w.data,
+                    &mut b.data,
+                    Some(&mut dseq[f * nh..(f + 1) * nh]),
+                );
+            }
+        }
+    }
+
+    // LSTM layers, last to first.
+    for l in (0..dims.layers).rev() {
+        let mut dinput = vec![T::ZERO; bsz * frames * nh];
+        let layer = &params.layers[l];
+        let cells: Vec<&Cell<T>> = layer.cells().collect();
+        let glayer = &mut grad.layers[l];
+        let mut gcells: Vec<&mut Cell<T>> = std::iter::once(&mut glayer.fwd)
+            .chain(glayer.bwd.as_mut())
+            .collect();
+        for (d, cell) in cells.iter().enumerate() {
+            let gcell = &mut *gcells[d];
+            let masks = dropout.map(|dr| &dr.cells[l][d]);
+            let steps = &trace.steps[l][d];
+            for bi in 0..bsz {
+                let mut dh_next = vec![T::ZERO; nh];
+                let mut dc_next = vec![T::ZERO; nh];
+                for t in shape.order(bi, d == 1).into_iter().rev() {
+                    let f = frame(bi, t);
+                    let st = &steps[f];
+                    let mut dh = dh_next;
+                    for q in 0..nh {
+                        let o = st.out[q];
+                        dh[q] += dseq[f * nh + q] * (T::ONE - o * o);
+                    }
+                    let (dxh, dc_prev) = cell_step_backward(cell, st, &dh, &dc_next, n, h, gcell);
+                    let mut next = vec![T::ZERO; nh];
+                    for m in 0..n {
+                        for j in 0..h {
+                            let (mx, mh) = match masks {
+                                Some(cm) => (
+                                    cm.x.slice(bi, t, frames, nh)[m * h + j],
+                                    cm.h.slice(bi, t, frames, nh)[m * h + j],
+                                ),
+                                None => (T::ONE, T::ONE),
+                            };
+                            dinput[f * nh + m * h + j] += dxh[m * 2 * h + j] * mx;
+                            next[m * h + j] = dxh[m * 2 * h + h + j] * mh;
+                        }
+                    }
+                    dh_next = next;
+                    dc_next = dc_prev;
+                }
+            }
+        }
+        dseq = dinput;
+    }
+
+    // Input AAGC.
+    let mut dx = vec![T::ZERO; x.len()];
+    {
+        let Aagc { a, w, b } = &mut grad.inp;
+        for bi in 0..bsz {
+            for t in 0..shape.lengths[bi] {
+                let f = frame(bi, t);
+                aagc_backward(
+                    &params.inp.a.data,
+                    &params.inp.w.data,
+                    &x[f * n * fin..(f + 1) * n * fin],
+                    &trace.inp_xw[f * nh..(f + 1) * nh],
+                    &dseq[f * nh..(f + 1) * nh],
+                    n,
+                    fin,
+                    h,
+                    &mut a.data,
+                    &mut w.data,
+                    &mut b.data,
+                    Some(&mut dx[f * n * fin..(f + 1) * n * fin]),
+                );
+            }
+        }
+    }
+    Ok(Gradients {
+        loss,
+        params: grad,
+        x: dx,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use aagc_model::ModelConfig;
+    use aagc_model::params::Tensor;
+    use aagc_model::reference::forward;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+    use std::collections::HashMap;
+
+    /// Golden gradients (independent float64 JAX) vs ours, relative to each tensor's largest
+    /// golden magnitude.
+    const GOLDEN_GRAD_REL_TOL: f64 = 1e-8;
+    /// f32 backward vs f64 golden gradients, same measure (f32 rounding over ~100 ops deep).
+    const F32_GRAD_REL_TOL: f64 = 1e-4;
+    /// Finite differences vs analytic gradient, per entry:
+    /// `|g − fd| / max(|g|, |fd|, FD_FLOOR)`.
+    const FD_REL_TOL: f64 = 1e-6;
+    /// Gradient magnitude below which the FD comparison becomes absolute: the FD stencil's
+    /// rounding error is ~ ε·|L|/h ≈ 1e-13 at h = 1e-3 and |L| ≈ 1; entries smaller than this
+    /// floor are compared to within FD_REL_TOL · FD_FLOOR = 1e-12 absolute.
+    const FD_FLOOR: f64 = 1e-6;
+    /// FD step (4th-order central stencil, truncation error O(h⁴)).
+    const FD_STEP: f64 = 1e-2;
+    /// Tensors with at most this many entries are checked in full; larger ones on
+    /// FD_SUBSET random entries.
+    const FD_FULL_MAX: usize = 128;
+    /// Random entries checked per large tensor (≥ 50 by the brief).
+    const FD_SUBSET: usize = 64;
+    /// Parameters of the FD test are uniform in ±this.
+    const FD_PARAM_RANGE: f64 = 0.4;
+    /// Sums over a handful of frames of values of order 1–100: a few ulps of the largest term.
+    const SUM_TOL: f64 = 1e-12;
+
+    fn golden_path() -> std::path::PathBuf {
+        std::path::PathBuf::from(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../../shared/golden/aagc_lstm_tiny.npz"
+        ))
+    }
+
+    fn max_rel(a: &[f64], b: &[f64]) -> f64 {
+        assert_eq!(a.len(), b.len());
+        let scale = b.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+        a.iter()
+            .zip(b)
+            .fold(0.0_f64, |m, (x, y)| m.max((x - y).abs()))
+            / scale
+    }
+
+    #[test]
+    fn golden_gradients() {
+        let path = golden_path();
+        if !path.exists() {
+            println!("skipped: {} not found", path.display());
+            return;
+        }
+        let mut npz = ndarray_npy::NpzReader::new(std::fs::File::open(&path).unwrap()).unwrap();
+        let mut read = |k: &str| -> (Vec<usize>, Vec<f64>) {
+            let a: ndarray::ArrayD<f64> = npz.by_name(k).unwrap();
+            (a.shape().to_vec(), a.iter().copied().collect())
+        };
+        let (xs, x) = read("x");
+        let (_, y) = read("y");
+        let (_, loss) = read("loss");
+        let (_, grad_x) = read("grad_x");
+        let (ws, _) = read("inp.W");
+        let config = ModelConfig::with_hidden("golden", ws[1]);
+        let mut named = HashMap::new();
+        let mut gnamed = HashMap::new();
+        for s in config.tensor_specs() {
+            let (shape, data) = read(&s.name);
+            named.insert(s.name.clone(), Tensor { shape, data });
+            let (shape, data) = read(&format!("grad.{}", s.name));
+            gnamed.insert(s.name.clone(), Tensor { shape, data });
+        }
+        let params = Params::from_named(&config, named).unwrap();
+        let want = Params::from_named(&config, gnamed).unwrap();
+        let shape = SeqShape::full(xs[0], xs[1]);
+
+        let g = loss_and_grad(&params, &x, &y, &shape, None).unwrap();
+        assert!((g.loss - loss[0]).abs() < GOLDEN_GRAD_REL_TOL * loss[0].abs());
+        let g32 = loss_and_grad(
+            &params.cast::<f32>(),
+            &x.iter().map(|v| *v as f32).collect::<Vec<_>>(),
+            &y.iter().map(|v| *v as f32).collect::<Vec<_>>(),
+            &shape,
+            None,
+        )
+        .unwrap();
+        let g32p = g32.params.cast::<f64>();
+        let mut worst: f64 = 0.0;
+        let mut worst32: f64 = 0.0;
+        for ((name, ours), ((_, theirs), (_, o32))) in g
+            .params
+            .tensors()
+            .into_iter()
+            .zip(want.tensors().into_iter().zip(g32p.tensors()))
+        {
+            let e = max_rel(&ours.data, &theirs.data);
+            let e32 = max_rel(&o32.data, &theirs.data);
+            println!("grad.{name}: rel err f64 {e:.2e}, f32 {e32:.2e}");
+            assert!(e < GOLDEN_GRAD_REL_TOL, "grad.{name}: {e}");
+            assert!(e32 < F32_GRAD_REL_TOL, "grad.{name} f32: {e32}");
+            worst = worst.max(e);
+            worst32 = worst32.max(e32);
+        }
+        let ex = max_rel(&g.x, &grad_x);
+        let g32x: Vec<f64> = g32.x.iter().map(|v| *v as f64).collect();
+        let ex32 = max_rel(&g32x, &grad_x);
+        println!("grad_x: rel err f64 {ex:.2e}, f32 {ex32:.2e}");
+        println!(
+            "golden gradients: worst rel err f64 {:.2e}, f32 {:.2e}",
+            worst.max(ex),
+            worst32.max(ex32)
+        );
+        assert!(ex < GOLDEN_GRAD_REL_TOL, "grad_x: {ex}");
+        assert!(ex32 < F32_GRAD_REL_TOL, "grad_x f32: {ex32}");
+    }
+
+    /// The entries of a tensor of `len` values to check: all, or FD_SUBSET random ones.
+    fn entries(len: usize, rng: &mut ChaCha8Rng) -> Vec<usize> {
+        if len <= FD_FULL_MAX {
+            (0..len).collect()
+        } else {
+            rand::seq::index::sample(rng, len, FD_SUBSET).into_vec()
+        }
+    }
+
+    /// 6th-order central difference of `f` at `v`:
+    /// `(f₃ − 9f₂ + 45f₁ − 45f₋₁ + 9f₋₂ − f₋₃) / 60h`, `f_k = f(v + k h)`.
+    fn fd(mut f: impl FnMut(f64) -> f64, v: f64) -> f64 {
+        let h: f64 = std::env::var("FD_H")
+            .ok()
+            .and_then(|s| s.parse().ok())
+            .unwrap_or(FD_STEP);
+        let mut at = |k: f64| f(v + k * h);
+        (at(3.0) - 9.0 * at(2.0) + 45.0 * at(1.0) - 45.0 * at(-1.0) + 9.0 * at(-2.0) - at(-3.0))
+            / (60.0 * h)
+    }
+
+    fn rel_err(g: f64, n: f64) -> f64 {
+        (g - n).abs() / g.abs().max(n.abs()).max(FD_FLOOR)
+    }
+
+    /// Central finite differences in f64 on H = 4, T = 6, B = 2, lengths 6 and 4, random
+    /// parameters, inputs and targets: every parameter tensor and the input, without dropout
+    /// and with fixed masks (per-frame and shared), bidirectional and causal.
+    #[test]
+    fn finite_differences() {
+        #[derive(Clone, Copy, Debug)]
+        enum Drop {
+            None,
+            PerStep,
+            Shared,
+        }
+        let cases = [
+            (true, Drop::None),
+            (true, Drop::PerStep),
+            (true, Drop::Shared),
+            (false, Drop::None),
+            (false, Drop::PerStep),
+        ];
+        let mut overall: f64 = 0.0;
+        for (ci, (bidirectional, drop)) in cases.into_iter().enumerate() {
+            let config = ModelConfig {
+                bidirectional,
+                ..ModelConfig::with_hidden("fd", 4)
+            };
+            let mut rng = ChaCha8Rng::seed_from_u64(100 + ci as u64);
+            // Fully random parameters (not the init, whose A rows sum to 14 and make the loss
+            // ~1e3): gates away from saturation, loss of order 1.
+            let params = Params::<f64>::zeros(&config)
+                .unwrap()
+                .map(|_| rng.random_range(-FD_PARAM_RANGE..FD_PARAM_RANGE));
+            let shape = SeqShape::padded(6, vec![6, 4]).unwrap();
+            let x: Vec<f64> = (0..2 * 6 * 15 * 12)
+                .map(|_| rng.random_range(-1.0..1.0))
+                .collect();
+            let y: Vec<f64> = (0..2 * 6 * 15 * 9)
+                .map(|_| rng.random_range(-1.0..1.0))
+                .collect();
+            let dims = params.dims().unwrap();
+            let dropout = match drop {
+                Drop::None => None,
+                Drop::PerStep => Some(Dropout::sample(&mut rng, &dims, &shape, 0.2, 0.3, true)),
+                Drop::Shared => Some(Dropout::sample(&mut rng, &dims, &shape, 0.2, 0.3, false)),
+            };
+            let dr = dropout.as_ref();
+            let g = loss_and_grad(&params, &x, &y, &shape, dr).unwrap();
+            let loss_at = |p: &Params<f64>, x: &[f64]| {
+                llw_loss(&forward(p, x, &shape, dr).unwrap(), &y, &shape).unwrap()
+            };
+            let mut worst_case: f64 = 0.0;
+            let names: Vec<String> = params.tensors().into_iter().map(|(n, _)| n).collect();
+            for name in &names {
+                let len = params.get(name).unwrap().len();
+                let mut worst: f64 = 0.0;
+                for i in entries(len, &mut rng) {
+                    let v = params.get(name).unwrap().data[i];
+                    let mut p = params.clone();
+                    let num = fd(
+                        |val| {
+                            p.get_mut(name).unwrap().data[i] = val;
+                            loss_at(&p, &x)
+                        },
+                        v,
+                    );
+                    let an = g.params.get(name).unwrap().data[i];
+                    let e = rel_err(an, num);
+                    assert!(
+                        std::env::var("FD_H").is_ok() || e < FD_REL_TOL,
+                        "{bidirectional} {drop:?} {name}[{i}]: analytic {an:e}, fd {num:e}, rel {e:e}"
+                    );
+                    worst = worst.max(e);
+                }
+                worst_case = worst_case.max(worst);
+            }
+            // The input, including padding frames (gradient exactly zero there).
+            let mut worst_x: f64 = 0.0;
+            let mut idx = entries(x.len(), &mut rng);
+            idx.extend([x.len() - 1, x.len() - 15 * 12 * 2]); // padding frames of sequence 1
+            for i in idx {
+                let mut xx = x.clone();
+                let num = fd(
+                    |val| {
+                        xx[i] = val;
+                        loss_at(&params, &xx)
+                    },
+                    x[i],
+                );
+                let e = rel_err(g.x[i], num);
+                assert!(
+                    std::env::var("FD_H").is_ok() || e < FD_REL_TOL,
+                    "{drop:?} x[{i}]: {} vs {num}, rel {e}",
+                    g.x[i]
+                );
+                worst_x = worst_x.max(e);
+            }
+            assert_eq!(g.x[x.len() - 1], 0.0);
+            println!(
+                "FD bidirectional={bidirectional} dropout={drop:?}: loss {:.4}, max rel err params {worst_case:.2e}, x {worst_x:.2e}",
+                g.loss
+            );
+            overall = overall.max(worst_case).max(worst_x);
+        }
+        println!("FD overall max rel err {overall:.2e}");
+    }
+
+    /// Padding: the gradient of a padded batch equals the gradients of each sequence alone,
+    /// combined with the frame weights `len_b / Σ len`.
+    #[test]
+    fn padded_gradient_is_the_frame_weighted_mean_of_truncated_ones() {
+        let config = ModelConfig::with_hidden("pad", 3);
+        let mut rng = ChaCha8Rng::seed_from_u64(4);
+        let params = Params::<f64>::init(&config, 4)
+            .unwrap()
+            .map(|v| v + rng.random_range(-0.2..0.2));
+        let (fx, fy) = (15 * 12, 15 * 9);
+        let x: Vec<f64> = (0..2 * 5 * fx)
+            .map(|_| rng.random_range(-1.0..1.0))
+            .collect();
+        let y: Vec<f64> = (0..2 * 5 * fy)
+            .map(|_| rng.random_range(-1.0..1.0))
+            .collect();
+        let shape = SeqShape::padded(5, vec![5, 2]).unwrap();
+        let g = loss_and_grad(&params, &x, &y, &shape, None).unwrap();
+        let g0 = loss_and_grad(
+            &params,
+            &x[..5 * fx],
+            &y[..5 * fy],
+            &SeqShape::full(1, 5),
+            None,
+        )
+        .unwrap();
+        let g1 = loss_and_grad(
+            &params,
+            &x[5 * fx..7 * fx],
+            &y[5 * fy..7 * fy],
+            &SeqShape::full(1, 2),
+            None,
+        )
+        .unwrap();
+        let (w0, w1) = (5.0 / 7.0, 2.0 / 7.0);
+        assert!((g.loss - (w0 * g0.loss + w1 * g1.loss)).abs() < SUM_TOL * g.loss);
+        for (((name, a), (_, b0)), (_, b1)) in g
+            .params
+            .tensors()
+            .into_iter()
+            .zip(g0.params.tensors())
+            .zip(g1.params.tensors())
+        {
+            for i in 0..a.len() {
+                let want = w0 * b0.data[i] + w1 * b1.data[i];
+                let scale = b0.data[i].abs() + b1.data[i].abs() + 1.0;
+                assert!((a.data[i] - want).abs() < SUM_TOL * scale, "{name}[{i}]");
+            }
+        }
+        for i in 0..2 * fx {
+            assert!((g.x[5 * fx + i] - w1 * g1.x[i]).abs() < SUM_TOL * (g1.x[i].abs() + 1.0));
+        }
+        assert!(g.x[7 * fx..].iter().all(|v| *v == 0.0));
+    }
+
+    #[test]
+    fn mismatched_inputs_are_errors() {
+        let config = ModelConfig::with_hidden("e", 2);
+        let params = Params::<f64>::init(&config, 0).unwrap();
+        let shape = SeqShape::full(1, 2);
+        let x = vec![0.1; 2 * 15 * 12];
+        let y = vec![0.0; 2 * 15 * 9];
+        assert!(loss_and_grad(&params, &x, &y[1..], &shape, None).is_err());
+        let trace = forward_trace(&params, &x, &shape, None).unwrap();
+        let other = Params::<f64>::init(&ModelConfig::with_hidden("e", 3), 0).unwrap();
+        let e = backward(&other, &x, &trace, &y, None)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("trace"), "{e}");
+    }
+}

@@ -153,7 +153,7 @@ const HIP_L: JointLimit = lim(XYZ, [-130.0, 30.0], [-45.0, 45.0], [-30.0, 50.0])
 const KNEE_L: JointLimit = lim(XYZ, [0.0, 140.0], [-15.0, 15.0], [-8.0, 8.0]);
 const ANKLE_L: JointLimit = lim(XYZ, [-35.0, 50.0], [-25.0, 25.0], [-25.0, 25.0]);
 const FOOT_L: JointLimit = lim(XYZ, [-50.0, 25.0], [-10.0, 10.0], [-10.0, 10.0]);
-const COLLAR_L: JointLimit = lim(XYZ, [-15.0, 15.0], [-20.0, 20.0], [-15.0, 30.0]);
+const COLLAR_L: JointLimit = lim(XYZ, [-15.0, 15.0], [-25.0, 25.0], [-15.0, 40.0]);
 const SHOULDER_L: JointLimit = lim(XYZ, [-170.0, 60.0], [-75.0, 75.0], [-120.0, 95.0]);
 const ELBOW_L: JointLimit = lim(
     [Axis::Y, Axis::Z, Axis::X],
@@ -171,12 +171,13 @@ const HAND_L: JointLimit = lim(XYZ, [-20.0, 20.0], [-20.0, 20.0], [-20.0, 20.0])
 /// | Pelvis (global) | YXZ | −30..60 tilt | free (heading) | −30..30 roll |
 /// | L_Hip | XYZ | −130..30 | −45..45 | −30..50 |
 /// | L_Knee | XYZ | 0..140 | −15..15 | −8..8 |
-/// | Spine1 | XYZ | −15..30 | −20..20 | −15..15 |
-/// | Spine2, Spine3 | XYZ | −10..25 | −15..15 | −12..12 |
+/// | Spine1 | XYZ | −20..40 | −20..20 | −20..20 |
+/// | Spine2 | XYZ | −15..30 | −15..15 | −15..15 |
+/// | Spine3 | XYZ | −15..30 | −20..20 | −15..15 |
 /// | L_Ankle | XYZ | −35..50 | −25..25 | −25..25 |
 /// | L_Foot | XYZ | −50..25 | −10..10 | −10..10 |
 /// | Neck | XYZ | −35..45 | −45..45 | −25..25 |
-/// | L_Collar | XYZ | −15..15 | −20..20 | −15..30 |
+/// | L_Collar | XYZ | −15..15 | −25..25 | −15..40 |
 /// | Head | XYZ | −35..35 | −45..45 | −25..25 |
 /// | L_Shoulder | XYZ | −170..60 | −75..75 | −120..95 |
 /// | L_Elbow | YZX | −60..60 | −145..0 | −15..15 |
@@ -184,6 +185,18 @@ const HAND_L: JointLimit = lim(XYZ, [-20.0, 20.0], [-20.0, 20.0], [-20.0, 20.0])
 /// | L_Hand | XYZ | −20..20 | −20..20 | −20..20 |
 ///
 /// Right joints: x the same, y and z negated and swapped (`R_Elbow` y is 0..145).
+///
+/// Where the table was widened from a first, conservative version, and why anatomy allows it:
+/// - **spine** (was Spine1 −15..30 / ±20 / ±15, Spine2–3 −10..25 / ±15 / ±12): the three joints
+///   together now allow 100° of flexion, 50° of extension, ±50° of lateral flexion and ±55° of
+///   axial rotation. Clinical ranges of the thoracolumbar spine (T1–S1, pelvis excluded) are
+///   about 80–105° flexion (lumbar 50–60°, thoracic 30–40°), 45–55° extension, 50–60° lateral
+///   flexion per side and 45–60° axial rotation per side, almost all of the rotation thoracic
+///   (hence Spine3's wider y). Flexion is weighted to Spine1 (lumbar), as in forward bending.
+///   The 12 real clips reach Spine1 x = 36° at p99, beyond the old 30°.
+/// - **collar** (was y ±20, z −15..30): the sternoclavicular joint elevates the clavicle by up to
+///   about 45° and protracts / retracts it by 15–30° each way; with the scapulohumeral rhythm
+///   the collar now takes part of every arm elevation (module doc), up to ~35° overhead.
 pub const JOINT_LIMITS: [JointLimit; NUM_JOINTS] = [
     lim(
         [Axis::Y, Axis::X, Axis::Z],
@@ -193,13 +206,13 @@ pub const JOINT_LIMITS: [JointLimit; NUM_JOINTS] = [
     ),
     HIP_L,
     mirror(HIP_L),
-    lim(XYZ, [-15.0, 30.0], [-20.0, 20.0], [-15.0, 15.0]),
+    lim(XYZ, [-20.0, 40.0], [-20.0, 20.0], [-20.0, 20.0]),
     KNEE_L,
     mirror(KNEE_L),
-    lim(XYZ, [-10.0, 25.0], [-15.0, 15.0], [-12.0, 12.0]),
+    lim(XYZ, [-15.0, 30.0], [-15.0, 15.0], [-15.0, 15.0]),
     ANKLE_L,
     mirror(ANKLE_L),
-    lim(XYZ, [-10.0, 25.0], [-15.0, 15.0], [-12.0, 12.0]),
+    lim(XYZ, [-15.0, 30.0], [-20.0, 20.0], [-15.0, 15.0]),
     FOOT_L,
     mirror(FOOT_L),
     lim(XYZ, [-35.0, 45.0], [-45.0, 45.0], [-25.0, 25.0]),
@@ -698,6 +711,17 @@ struct Style {
     knee: f64,
     stance_abd: f64,
     energy: f64,
+    /// Collar posture: elevation and protraction (rounded shoulders), degrees.
+    collar_elev: f64,
+    collar_prot: f64,
+    /// Gain of the scapulohumeral rhythm (collar share of the arm elevation).
+    rhythm: f64,
+    /// Relaxed wrist: flexion, deviation and twist, degrees.
+    wrist_flex: f64,
+    wrist_dev: f64,
+    wrist_twist: f64,
+    /// Forward head posture: neck flexion compensated by head extension, degrees.
+    head_fwd: f64,
 }
 
 impl Style {
@@ -711,6 +735,13 @@ impl Style {
             knee: uni(rng, 2.0, 8.0),
             stance_abd: uni(rng, 0.0, 5.0),
             energy: uni(rng, 0.8, 1.2),
+            collar_elev: uni(rng, -3.0, 6.0),
+            collar_prot: uni(rng, -4.0, 10.0),
+            rhythm: uni(rng, 0.75, 1.25),
+            wrist_flex: uni(rng, -5.0, 20.0),
+            wrist_dev: sym(rng, 8.0),
+            wrist_twist: sym(rng, 15.0),
+            head_fwd: uni(rng, -3.0, 12.0),
         }
     }
 }
@@ -722,13 +753,13 @@ fn rest_angles(s: &Style) -> Angles {
         a.set(L_HIP, side, [-s.knee * 0.4, s.toe_out, s.stance_abd]);
         a.set(L_KNEE, side, [s.knee, 0.0, 0.0]);
         a.set(L_ANKLE, side, [-s.knee * 0.4, 0.0, -s.stance_abd]);
-        a.set(L_SHOULDER, side, [3.0, 0.0, -90.0 + s.arm_abd]);
-        a.set(L_ELBOW, side, [0.0, -s.elbow, 0.0]);
+        apply_arm(&mut a, side, &arm_rest(s));
     }
     a.0[SPINE1][0] = s.lean * 0.4;
     a.0[SPINE2][0] = s.lean * 0.3;
     a.0[SPINE3][0] = s.lean * 0.3;
-    a.0[NECK][0] = -s.lean * 0.5;
+    a.0[NECK][0] = -s.lean * 0.5 + s.head_fwd;
+    a.0[HEAD][0] = -0.8 * s.head_fwd;
     a
 }
 
@@ -745,10 +776,16 @@ fn set_pelvis(a: &mut Angles, tilt: f64, yaw: f64, roll: f64) {
     a.0[PELVIS] = [tilt, yaw, roll];
 }
 
-/// Spreads a trunk bend `[flex, twist, side]` over the three spine joints.
+/// Spreads a trunk bend `[flex, twist, side]` (degrees; forward, to the left, to the right) over
+/// the three spine joints: flexion mostly lumbar (Spine1), axial rotation mostly thoracic
+/// (Spine3), lateral flexion even.
 fn spread_spine(a: &mut Angles, v: [f64; 3]) {
-    for (j, w) in [(SPINE1, 0.35), (SPINE2, 0.3), (SPINE3, 0.35)] {
-        a.add_center(j, v.map(|x| x * w));
+    for (j, w) in [
+        (SPINE1, [0.42, 0.28, 0.36]),
+        (SPINE2, [0.29, 0.3, 0.32]),
+        (SPINE3, [0.29, 0.42, 0.32]),
+    ] {
+        a.add_center(j, [v[0] * w[0], v[1] * w[1], v[2] * w[2]]);
     }
 }
 
@@ -758,9 +795,13 @@ fn spread_head(a: &mut Angles, v: [f64; 3]) {
     a.add_center(HEAD, v.map(|x| x * 0.55));
 }
 
+/// Looking around: key poses `[pitch (down +), yaw (left +), roll]` of the whole head, degrees.
 fn look_track(rng: &mut ChaCha8Rng, t_end: f64, yaw: f64, pitch: (f64, f64)) -> KeyTrack<3> {
     KeyTrack::random(rng, [0.0; 3], 0.0, t_end, (0.3, 0.9), (0.4, 2.5), |r| {
-        [uni(r, pitch.0, pitch.1), sym(r, yaw), sym(r, 8.0)]
+        // Glances: mostly small, sometimes far (a look over the shoulder).
+        let far = r.random_bool(0.3);
+        let y = if far { sym(r, yaw) } else { sym(r, 0.45 * yaw) };
+        [uni(r, pitch.0, pitch.1), y, sym(r, 14.0)]
     })
 }
 
@@ -768,8 +809,10 @@ fn look_track(rng: &mut ChaCha8Rng, t_end: f64, yaw: f64, pitch: (f64, f64)) -> 
 // Arm gestures.
 
 /// Arm parameters (left-side anatomical degrees): shoulder x, y, z; elbow flexion; elbow twist;
-/// wrist flexion; wrist deviation; collar elevation; collar protraction.
-type ArmPose = [f64; 9];
+/// wrist flexion; wrist deviation; collar elevation; collar protraction; wrist twist. The collar
+/// entries are the posture and shrugs on top of the scapulohumeral rhythm, which
+/// [`scapular_rhythm`] adds from the arm direction.
+type ArmPose = [f64; 10];
 
 fn arm_rest(s: &Style) -> ArmPose {
     [
@@ -778,24 +821,30 @@ fn arm_rest(s: &Style) -> ArmPose {
         -90.0 + s.arm_abd,
         s.elbow,
         0.0,
-        0.0,
-        0.0,
-        0.0,
-        0.0,
+        s.wrist_flex,
+        s.wrist_dev,
+        s.collar_elev,
+        s.collar_prot,
+        s.wrist_twist,
     ]
 }
 
 fn apply_arm(a: &mut Angles, side: Side, v: &ArmPose) {
     a.set(L_SHOULDER, side, [v[0], v[1], v[2]]);
     a.set(L_ELBOW, side, [v[4], -v[3], 0.0]);
-    a.set(L_WRIST, side, [0.0, v[6], -v[5]]);
+    a.set(L_WRIST, side, [v[9], v[6], -v[5]]);
     a.set(L_COLLAR, side, [0.0, -v[8], v[7]]);
 }
 
 /// A random gesture target: reaching, pointing, hand to face, hands on hips, waving, free poses.
 /// Returns the pose and whether it is a wave.
 fn arm_target(rng: &mut ChaCha8Rng, s: &Style) -> (ArmPose, bool) {
-    let w = [sym(rng, 25.0), sym(rng, 12.0)];
+    // Wrist flexion (+) / extension, deviation and twist: hands are rarely held neutral.
+    let w = [
+        s.wrist_flex + uni(rng, -45.0, 45.0),
+        s.wrist_dev + sym(rng, 24.0),
+        s.wrist_twist + sym(rng, 40.0),
+    ];
     let k = rng.random_range(0..10u32);
     let (sx, sy, sz, el, tw, wave) = match k {
         // Reach forward.
@@ -885,11 +934,17 @@ fn arm_target(rng: &mut ChaCha8Rng, s: &Style) -> (ArmPose, bool) {
             false,
         ),
     };
-    // Collar follows the elevation of the arm (shrug above shoulder height).
-    let elevation = (-sx - 70.0).max(0.0) * 0.2 + (sz + 20.0).max(0.0) * 0.2;
-    let protraction = (-sx).clamp(0.0, 90.0) * 0.1;
+    // The rhythm moves the collar with the arm; on top: posture, sometimes a shrug, and a
+    // protraction or retraction of the shoulder girdle.
+    let shrug = if rng.random_bool(0.25) {
+        uni(rng, 5.0, 18.0)
+    } else {
+        uni(rng, -2.0, 4.0)
+    };
+    let elevation = s.collar_elev + shrug;
+    let protraction = s.collar_prot + sym(rng, 8.0);
     (
-        [sx, sy, sz, el, tw, w[0], w[1], elevation, protraction],
+        [sx, sy, sz, el, tw, w[0], w[1], elevation, protraction, w[2]],
         wave,
     )
 }
@@ -898,9 +953,11 @@ fn arm_target(rng: &mut ChaCha8Rng, s: &Style) -> (ArmPose, bool) {
 #[derive(Clone, Debug)]
 struct ArmTrack {
     sides: Vec<Side>,
-    keys: KeyTrack<9>,
+    keys: KeyTrack<10>,
     /// Waving windows `(t0, t1, frequency Hz, amplitude deg)`.
     waves: Vec<(f64, f64, f64, f64)>,
+    /// How much the trunk follows the arm (twist towards a one-armed reach, lean into it).
+    trunk: f64,
 }
 
 /// Gestures on one or both arms over a segment (independent tracks, or one mirrored track).
@@ -926,6 +983,7 @@ impl ArmLayer {
             .into_iter()
             .map(|sides| {
                 let mut keys = KeyTrack::constant(arm_rest(s));
+                let trunk = uni(rng, 0.5, 1.2);
                 let mut waves = Vec::new();
                 let mut t = uni(rng, 0.0, 0.6);
                 while t < dur {
@@ -943,7 +1001,12 @@ impl ArmLayer {
                     }
                     t += d + hold;
                 }
-                ArmTrack { sides, keys, waves }
+                ArmTrack {
+                    sides,
+                    keys,
+                    waves,
+                    trunk,
+                }
             })
             .collect();
         ArmLayer { tracks }
@@ -958,11 +1021,26 @@ impl ArmLayer {
                     let o = (TAU * f * (t - t0)).sin() * amp * env;
                     v[3] += o;
                     v[1] += 0.6 * o;
+                    // The hand waves from the wrist too, a little behind the forearm.
+                    v[6] += 0.7 * (TAU * f * (t - t0) - 0.8).sin() * amp * env;
                 }
             }
             for &side in &tr.sides {
                 apply_arm(a, side, &v);
             }
+            // The trunk takes part: it bends forward into a forward reach and extends under an
+            // overhead one; for one arm it also twists to bring that shoulder forward and bends
+            // away from an arm raised overhead (a side stretch).
+            let fwd = (-v[0]).clamp(0.0, 170.0) / 90.0; // 1 = arm forward, ~1.9 = overhead
+            let across = ((-90.0 - v[2]) / 25.0).clamp(0.0, 1.0); // hand past the midline
+            let up = ((fwd - 1.0).max(0.0) + ((v[2] + 20.0) / 60.0).clamp(0.0, 1.5)).min(1.5);
+            let flex = 6.0 * fwd.min(1.2) - 7.0 * up;
+            let (twist, side_bend) = match tr.sides.as_slice() {
+                [Side::L] => (-(9.0 * fwd.min(1.0) + 8.0 * across), 6.0 * up),
+                [Side::R] => (9.0 * fwd.min(1.0) + 8.0 * across, -6.0 * up),
+                _ => (0.0, 0.0),
+            };
+            spread_spine(a, [flex, twist, side_bend].map(|x| x * tr.trunk));
         }
     }
 }
@@ -1006,6 +1084,15 @@ struct Gait {
     yaw_wave: Wave,
     head: KeyTrack<3>,
     arms: Option<ArmLayer>,
+    /// Trunk side bend against the pelvis obliquity (share of it), flexion bob per step (deg).
+    sway: f64,
+    bob_flex: f64,
+    /// Twist of the thorax and lead of the head into turns, degrees per rad/s of yaw rate.
+    turn_twist: f64,
+    turn_head: f64,
+    /// Relaxed arm: wrist pose and its lagging flap with the swing, collar posture (degrees).
+    rest_arm: ArmPose,
+    wrist_flap: f64,
     /// Running: mean pelvis height over the contact reference and its peak-to-peak bob, metres.
     run_height: f64,
     run_bob: f64,
@@ -1050,8 +1137,8 @@ impl Gait {
                 + run_f * uni(rng, 25.0, 35.0),
             knee_sw: walk_f * uni(rng, 50.0, 60.0) * (0.85 + 0.2 * v_rel)
                 + run_f * uni(rng, 80.0, 105.0) * (0.9 + 0.15 * v_rel),
-            ankle: uni(rng, 0.8, 1.2),
-            toe: uni(rng, 15.0, 30.0),
+            ankle: uni(rng, 0.85, 1.35),
+            toe: uni(rng, 15.0, 35.0),
             arm_swing: [
                 swing * asym * (walk_f * (8.0 + 12.0 * v_rel) + run_f * (25.0 + 10.0 * v_rel)),
                 swing / asym * (walk_f * (8.0 + 12.0 * v_rel) + run_f * (25.0 + 10.0 * v_rel)),
@@ -1068,8 +1155,14 @@ impl Gait {
             step_abd: uni(rng, 0.0, 3.0),
             yaw0,
             yaw_wave: Wave::new(rng, if run { 0.25 } else { 0.4 }, 0.05, 0.3),
-            head: look_track(rng, dur, 20.0 * walk_f + 8.0 * run_f, (-15.0, 10.0)),
+            head: look_track(rng, dur, 40.0 * walk_f + 15.0 * run_f, (-15.0, 25.0)),
             arms: None,
+            sway: uni(rng, 0.3, 1.1),
+            bob_flex: walk_f * uni(rng, 0.5, 2.5) + run_f * uni(rng, 2.0, 5.0),
+            turn_twist: uni(rng, 4.0, 12.0),
+            turn_head: uni(rng, 8.0, 25.0),
+            rest_arm: arm_rest(s),
+            wrist_flap: walk_f * uni(rng, 2.0, 8.0) + run_f * uni(rng, 3.0, 12.0),
             run_height: 0.0,
             run_bob: run_f * uni(rng, 0.06, 0.1),
         };
@@ -1129,9 +1222,22 @@ impl Gait {
             let sw = (TAU * (p - 0.5 - 0.04)).cos();
             let f = self.arm_mean + self.arm_swing[k] * sw;
             let e = self.elbow_mean + self.elbow_amp * sw;
-            a.set(L_SHOULDER, side, [-f, 0.0, -90.0 + self.arm_abd]);
-            a.set(L_ELBOW, side, [0.0, -e, 0.0]);
-            a.set(L_WRIST, side, [0.0, 0.0, -5.0]);
+            // The relaxed hand lags the forearm: flexion peaks a quarter cycle after the swing.
+            let flap = self.wrist_flap * (TAU * (p - 0.5 - 0.04) - 0.5 * PI).cos();
+            let r = &self.rest_arm;
+            let arm = [
+                -f,
+                0.0,
+                -90.0 + self.arm_abd,
+                e,
+                0.0,
+                r[5] + flap,
+                r[6],
+                r[7],
+                r[8],
+                r[9],
+            ];
+            apply_arm(&mut a, side, &arm);
         }
         let lean_turn = -(self.speed * yaw_rate / GRAVITY_MPS2).atan() / DEG;
         let lean_turn = lean_turn * if self.run { 1.0 } else { 0.5 };
@@ -1143,23 +1249,26 @@ impl Gait {
             a.0[side.joint(L_HIP)][2] -= roll;
             a.0[side.joint(L_ANKLE)][2] += roll;
         }
-        // Torso counter-rotation: the thorax turns against the pelvis.
+        // Torso counter-rotation: the thorax turns against the pelvis, bends sideways against
+        // its obliquity, dips a little at each loading response, and turns into curves.
+        let turn = (yaw_rate / 0.8).tanh() * 0.8;
+        let step = (2.0 * TAU * (pl - 0.12)).cos();
         spread_spine(
             &mut a,
             [
-                self.lean * 0.5,
-                self.pel_yaw * (1.0 + self.counter) * c,
-                0.0,
+                self.lean * 0.5 + self.bob_flex * step,
+                self.pel_yaw * (1.0 + self.counter) * c + self.turn_twist * turn,
+                -self.sway * roll,
             ],
         );
-        // The head stays level and looks along the path.
+        // The head stays level, looks along the path and leads into turns.
         let h = self.head.value(t);
         spread_head(
             &mut a,
             [
-                -self.lean * 0.7 + h[0],
-                -self.counter * self.pel_yaw * c + h[1],
-                h[2] * 0.5,
+                -self.lean * 0.7 - self.bob_flex * step + h[0],
+                -self.counter * self.pel_yaw * c + h[1] + self.turn_head * turn,
+                h[2] * 0.5 - 0.6 * (1.0 - self.sway) * roll,
             ],
         );
         if let Some(arms) = &self.arms {
@@ -1271,14 +1380,371 @@ impl Action for Gait {
     }
 }
 
-/// Standing: weight shifts, turns in place, looking around, gestures.
+/// Key poses built one move after the other: each move starts where the previous one ended.
+#[derive(Clone, Debug)]
+struct KeyBuilder<const N: usize> {
+    track: KeyTrack<N>,
+    cur: [f64; N],
+    t: f64,
+}
+
+impl<const N: usize> KeyBuilder<N> {
+    fn new(t: f64) -> Self {
+        KeyBuilder {
+            track: KeyTrack::constant([0.0; N]),
+            cur: [0.0; N],
+            t,
+        }
+    }
+
+    /// A minimum-jerk move of `d` seconds to the current values changed by `f`.
+    fn mv(&mut self, d: f64, f: impl FnOnce(&mut [f64; N])) {
+        let mut v = self.cur;
+        f(&mut v);
+        self.track.push(self.t, d, v);
+        self.cur = v;
+        self.t += d;
+    }
+
+    fn hold(&mut self, d: f64) {
+        self.t += d;
+    }
+
+    /// Back to all zeros in `d` seconds.
+    fn home(&mut self, d: f64) {
+        self.mv(d, |v| *v = [0.0; N]);
+    }
+}
+
+// Channels of the standing event track (degrees; legs in left-side anatomical terms).
+/// Pelvis forward tilt, taken up at the hips (the legs stay where they are).
+const B_TILT: usize = 0;
+/// Trunk flexion (+ forward), lateral bend (+ to the right) and twist (+ to the left).
+const B_FLEX: usize = 1;
+const B_SIDE: usize = 2;
+const B_TWIST: usize = 3;
+/// Head pitch (+ down) and yaw (+ left) relative to the trunk.
+const B_LOOK: usize = 4;
+const B_HEAD_YAW: usize = 5;
+/// Weight (0–1) of the arms reaching down to the floor.
+const B_REACH: usize = 6;
+/// Collar elevation of both sides (a shrug).
+const B_SHRUG: usize = 7;
+/// Per leg (left, then right), five channels from here: hip flexion (+ forward), hip abduction,
+/// knee flexion, ankle plantarflexion, toe extension.
+const B_LEG: usize = 8;
+const B_HIP_FLEX: usize = 0;
+const B_HIP_ABD: usize = 1;
+const B_KNEE: usize = 2;
+const B_PLANTAR: usize = 3;
+const B_TOE: usize = 4;
+const B_N: usize = B_LEG + 10;
+
+fn leg_ch(k: usize, c: usize) -> usize {
+    B_LEG + 5 * k + c
+}
+
+/// Puts leg `k` in a flat-foot crouch: thigh `thigh` degrees forward of vertical, shank `shank`
+/// degrees (knee ahead of the ankle), on top of the standing pose.
+fn crouch_keys(v: &mut [f64; B_N], k: usize, thigh: f64, shank: f64) {
+    v[leg_ch(k, B_HIP_FLEX)] = thigh;
+    v[leg_ch(k, B_KNEE)] = thigh + shank;
+    v[leg_ch(k, B_PLANTAR)] = -shank;
+}
+
+/// Bending down to pick something up or to reach the floor: pelvis tilt and spine flexion, the
+/// hips moving back, knees bending a little or a lot, arms reaching down, eyes on the floor.
+fn ev_bend(b: &mut KeyBuilder<B_N>, rng: &mut ChaCha8Rng, s: &Style) {
+    let tilt = uni(rng, 12.0, 55.0);
+    let flex = uni(rng, 10.0, 55.0);
+    let knee = uni(rng, 0.0, 1.0).powi(2) * 65.0;
+    let back = 0.12 * tilt;
+    let (side, twist) = (sym(rng, 12.0), sym(rng, 25.0));
+    let look = -uni(rng, 0.1, 0.45) * (tilt + flex);
+    let reach = if rng.random_bool(0.8) { 1.0 } else { 0.0 };
+    b.mv(uni(rng, 0.6, 1.4) / s.energy, |v| {
+        v[B_TILT] = tilt;
+        v[B_FLEX] = flex;
+        v[B_SIDE] = side;
+        v[B_TWIST] = twist;
+        v[B_LOOK] = look;
+        v[B_REACH] = reach;
+        for k in 0..2 {
+            crouch_keys(v, k, back + knee, -back + 0.3 * knee);
+        }
+    });
+    // Rummaging on the floor: a few small trunk moves while down.
+    for _ in 0..rng.random_range(0..3u32) {
+        let (dx, dz, dy) = (sym(rng, 10.0), sym(rng, 8.0), sym(rng, 15.0));
+        b.hold(uni(rng, 0.1, 0.6));
+        b.mv(uni(rng, 0.3, 0.7), |v| {
+            v[B_FLEX] = flex + dx;
+            v[B_SIDE] = side + dz;
+            v[B_TWIST] = twist + dy;
+        });
+    }
+    b.hold(uni(rng, 0.2, 1.2));
+    b.home(uni(rng, 0.6, 1.4) / s.energy);
+}
+
+/// Leaning while standing: a side bend (to one side, sometimes then the other) or a backward
+/// stretch, with some twist.
+fn ev_lean(b: &mut KeyBuilder<B_N>, rng: &mut ChaCha8Rng) {
+    let sign = if rng.random_bool(0.5) { 1.0 } else { -1.0 };
+    let reps = if rng.random_bool(0.4) { 2 } else { 1 };
+    for r in 0..reps {
+        let side = sign * if r == 0 { 1.0 } else { -1.0 } * uni(rng, 10.0, 38.0);
+        let flex = uni(rng, -25.0, 10.0);
+        let twist = sym(rng, 18.0);
+        let tilt = 0.4 * flex.min(0.0);
+        b.mv(uni(rng, 0.6, 1.4), |v| {
+            v[B_SIDE] = side;
+            v[B_FLEX] = flex;
+            v[B_TWIST] = twist;
+            v[B_TILT] = tilt;
+            v[B_HEAD_YAW] = -0.5 * twist;
+        });
+        b.hold(uni(rng, 0.3, 1.8));
+    }
+    b.home(uni(rng, 0.6, 1.3));
+}
+
+/// Twisting the trunk to look or reach behind.
+fn ev_twist(b: &mut KeyBuilder<B_N>, rng: &mut ChaCha8Rng) {
+    let sign = if rng.random_bool(0.5) { 1.0 } else { -1.0 };
+    let twist = sign * uni(rng, 20.0, 42.0);
+    let head = sign * uni(rng, 15.0, 45.0);
+    let side = sym(rng, 10.0);
+    b.mv(uni(rng, 0.5, 1.2), |v| {
+        v[B_TWIST] = twist;
+        v[B_HEAD_YAW] = head;
+        v[B_SIDE] = side;
+    });
+    b.hold(uni(rng, 0.3, 1.5));
+    b.home(uni(rng, 0.5, 1.2));
+}
+
+/// Side steps. One step to side `lead` (0 left, 1 right): the lead foot lifts, both legs abduct
+/// by `abd` (the planted trail leg carries the pelvis over), the lead foot lands in a wide
+/// stance; closing lifts the trail foot and brings both legs back to vertical (the planted lead
+/// leg carries the pelvis on). Lift, abduction and landing are separate moves, so no foot
+/// slides while both are on the floor. Either 1–3 steps, or a wide stance held and closed again.
+fn ev_side_steps(b: &mut KeyBuilder<B_N>, rng: &mut ChaCha8Rng, s: &Style) {
+    let lead = rng.random_range(0..2usize);
+    let trail = 1 - lead;
+    let abd = uni(rng, 6.0, 18.0);
+    let lift = |b: &mut KeyBuilder<B_N>, rng: &mut ChaCha8Rng, k: usize| {
+        let knee = uni(rng, 25.0, 45.0);
+        b.mv(uni(rng, 0.12, 0.22) / s.energy, |v| {
+            v[leg_ch(k, B_KNEE)] = knee;
+            v[leg_ch(k, B_HIP_FLEX)] = 0.5 * knee;
+            v[leg_ch(k, B_PLANTAR)] = 0.15 * knee;
+        });
+    };
+    let spread = |b: &mut KeyBuilder<B_N>, rng: &mut ChaCha8Rng, a: f64| {
+        b.mv(uni(rng, 0.2, 0.4) / s.energy, |v| {
+            v[leg_ch(0, B_HIP_ABD)] = a;
+            v[leg_ch(1, B_HIP_ABD)] = a;
+        });
+    };
+    let lower = |b: &mut KeyBuilder<B_N>, rng: &mut ChaCha8Rng, k: usize| {
+        b.mv(uni(rng, 0.12, 0.25) / s.energy, |v| {
+            for c in [B_KNEE, B_HIP_FLEX, B_PLANTAR] {
+                v[leg_ch(k, c)] = 0.0;
+            }
+        });
+    };
+    if rng.random_bool(0.45) {
+        // Wide stance: open, hold (knees and trunk a little busy), close.
+        lift(b, rng, lead);
+        spread(b, rng, abd);
+        lower(b, rng, lead);
+        let knee = uni(rng, 0.0, 20.0);
+        b.mv(uni(rng, 0.4, 0.9), |v| {
+            for k in 0..2 {
+                crouch_keys(v, k, 0.5 * knee, 0.5 * knee);
+            }
+        });
+        b.hold(uni(rng, 0.3, 2.5));
+        b.mv(uni(rng, 0.4, 0.9), |v| {
+            for k in 0..2 {
+                crouch_keys(v, k, 0.0, 0.0);
+            }
+        });
+        lift(b, rng, lead);
+        spread(b, rng, 0.0);
+        lower(b, rng, lead);
+    } else {
+        for _ in 0..rng.random_range(1..=3u32) {
+            lift(b, rng, lead);
+            spread(b, rng, abd);
+            lower(b, rng, lead);
+            b.hold(uni(rng, 0.0, 0.3));
+            lift(b, rng, trail);
+            spread(b, rng, 0.0);
+            lower(b, rng, trail);
+            b.hold(uni(rng, 0.05, 0.4));
+        }
+    }
+}
+
+/// A kick on one leg (front, side, back, or a soccer-like swing), the stance knee a little bent,
+/// the trunk balancing it.
+fn ev_kick(b: &mut KeyBuilder<B_N>, rng: &mut ChaCha8Rng, s: &Style) {
+    let k = rng.random_range(0..2usize);
+    let st = 1 - k;
+    // Trunk side bend away from the kicking leg: left kicks lean right (+).
+    let away = if k == 0 { 1.0 } else { -1.0 };
+    let sk = uni(rng, 4.0, 16.0);
+    let e = s.energy;
+    let kind = rng.random_range(0..4u32);
+    let set = |v: &mut [f64; B_N], hip: f64, abd: f64, knee: f64, plantar: f64| {
+        v[leg_ch(k, B_HIP_FLEX)] = hip;
+        v[leg_ch(k, B_HIP_ABD)] = abd;
+        v[leg_ch(k, B_KNEE)] = knee;
+        v[leg_ch(k, B_PLANTAR)] = plantar;
+    };
+    // Chamber (knee up, stance knee bent), then the kick.
+    let (ch_hip, ch_abd, ch_knee) = match kind {
+        0 => (uni(rng, 45.0, 75.0), 0.0, uni(rng, 70.0, 100.0)),
+        1 => (uni(rng, 30.0, 55.0), uni(rng, 15.0, 30.0), uni(rng, 70.0, 100.0)),
+        2 => (uni(rng, 20.0, 40.0), 0.0, uni(rng, 80.0, 110.0)),
+        _ => (-uni(rng, 10.0, 25.0), 0.0, uni(rng, 60.0, 90.0)),
+    };
+    b.mv(uni(rng, 0.25, 0.4) / e, |v| {
+        set(v, ch_hip, ch_abd, ch_knee, uni(rng, 0.0, 20.0));
+        crouch_keys(v, st, 0.5 * sk, 0.5 * sk);
+    });
+    let (hip, abd, knee, flex, side) = match kind {
+        0 => (
+            uni(rng, 55.0, 95.0),
+            sym(rng, 8.0),
+            uni(rng, 0.0, 20.0),
+            -uni(rng, 5.0, 15.0),
+            0.0,
+        ),
+        1 => (
+            uni(rng, 5.0, 30.0),
+            uni(rng, 30.0, 45.0),
+            uni(rng, 0.0, 15.0),
+            uni(rng, 0.0, 10.0),
+            away * uni(rng, 10.0, 25.0),
+        ),
+        2 => (
+            -uni(rng, 10.0, 25.0),
+            0.0,
+            uni(rng, 5.0, 30.0),
+            uni(rng, 10.0, 25.0),
+            0.0,
+        ),
+        _ => (
+            uni(rng, 50.0, 80.0),
+            sym(rng, 10.0),
+            uni(rng, 0.0, 15.0),
+            -uni(rng, 0.0, 12.0),
+            away * uni(rng, 0.0, 10.0),
+        ),
+    };
+    b.mv(uni(rng, 0.12, 0.25) / e, |v| {
+        set(v, hip, abd, knee, uni(rng, 10.0, 35.0));
+        v[B_FLEX] = flex;
+        v[B_SIDE] = side;
+        v[B_LOOK] = uni(rng, 5.0, 20.0);
+    });
+    b.hold(uni(rng, 0.0, 0.3));
+    if kind == 3 {
+        // Follow-through, then down.
+        b.mv(uni(rng, 0.2, 0.35) / e, |v| {
+            set(v, hip + uni(rng, 0.0, 15.0), abd, uni(rng, 15.0, 40.0), 10.0);
+        });
+    } else {
+        b.mv(uni(rng, 0.2, 0.3) / e, |v| {
+            set(v, ch_hip, ch_abd, ch_knee, 10.0);
+            v[B_FLEX] = 0.0;
+            v[B_SIDE] = 0.3 * side;
+        });
+    }
+    b.home(uni(rng, 0.3, 0.55) / e);
+}
+
+/// Rising onto the toes (heels up, toes flat), 1–3 times.
+fn ev_tiptoe(b: &mut KeyBuilder<B_N>, rng: &mut ChaCha8Rng) {
+    for _ in 0..rng.random_range(1..=3u32) {
+        let p = uni(rng, 15.0, 35.0);
+        let toe = p * uni(rng, 0.85, 1.0);
+        let knee = uni(rng, 0.0, 8.0);
+        b.mv(uni(rng, 0.35, 0.8), |v| {
+            for k in 0..2 {
+                v[leg_ch(k, B_PLANTAR)] = p;
+                v[leg_ch(k, B_TOE)] = toe;
+                v[leg_ch(k, B_KNEE)] = knee;
+                v[leg_ch(k, B_HIP_FLEX)] = 0.5 * knee;
+            }
+        });
+        b.hold(uni(rng, 0.1, 1.2));
+        b.home(uni(rng, 0.35, 0.8));
+        b.hold(uni(rng, 0.0, 0.4));
+    }
+}
+
+/// Shrugging the shoulders, once or twice.
+fn ev_shrug(b: &mut KeyBuilder<B_N>, rng: &mut ChaCha8Rng) {
+    for _ in 0..rng.random_range(1..=2u32) {
+        let up = uni(rng, 10.0, 25.0);
+        let look = sym(rng, 10.0);
+        b.mv(uni(rng, 0.2, 0.4), |v| {
+            v[B_SHRUG] = up;
+            v[B_LOOK] = look;
+        });
+        b.hold(uni(rng, 0.0, 0.8));
+        b.home(uni(rng, 0.3, 0.5));
+        b.hold(uni(rng, 0.0, 0.3));
+    }
+}
+
+/// The whole-body events of a standing segment, one after the other, all back to zero by
+/// `dur`; between them, still standing.
+fn stand_events(rng: &mut ChaCha8Rng, s: &Style, dur: f64) -> KeyTrack<B_N> {
+    let mut b = KeyBuilder::new(uni(rng, 0.2, 1.2));
+    if rng.random_bool(0.15) {
+        return b.track;
+    }
+    while b.t < dur - 1.2 {
+        let mut e = b.clone();
+        match rng.random_range(0..100u32) {
+            0..24 => ev_bend(&mut e, rng, s),
+            24..38 => ev_lean(&mut e, rng),
+            38..46 => ev_twist(&mut e, rng),
+            46..64 => ev_side_steps(&mut e, rng, s),
+            64..78 => ev_kick(&mut e, rng, s),
+            78..88 => ev_tiptoe(&mut e, rng),
+            _ => ev_shrug(&mut e, rng),
+        }
+        if e.t > dur - 0.2 {
+            break;
+        }
+        b = e;
+        b.hold(uni(rng, 0.3, 1.8));
+    }
+    b.track
+}
+
+/// Standing: weight shifts, turns in place, looking around (with nods and head shakes), trunk
+/// sway, gestures, and whole-body events: bending down, leaning, twisting, side steps and wide
+/// stances, kicks, rising on the toes, shrugs.
 #[derive(Clone, Debug)]
 struct Stand {
     base: Angles,
     shift: Wave,
     yaw: KeyTrack<1>,
     head: KeyTrack<3>,
+    /// Nods (axis 0) and head shakes (axis 1): `(t0, t1, Hz, amplitude deg, axis)`.
+    head_osc: Vec<(f64, f64, f64, f64, usize)>,
     trunk: KeyTrack<3>,
+    events: KeyTrack<B_N>,
+    /// Which arms reach down in a bend, and how far past the trunk's bend they point.
+    reach_sides: Vec<Side>,
+    reach_gain: f64,
     arms: Option<ArmLayer>,
 }
 
@@ -1297,18 +1763,36 @@ impl Stand {
             t += uni(rng, 1.0, 3.0);
         }
         let trunk = KeyTrack::random(rng, [0.0; 3], 0.0, dur, (0.6, 1.5), (0.5, 3.0), |r| {
-            [uni(r, -5.0, 15.0), sym(r, 15.0), sym(r, 6.0)]
+            [uni(r, -8.0, 22.0), sym(r, 28.0), sym(r, 16.0)]
         });
         let shift_amp = uni(rng, 1.0, 5.0);
         let shift = Wave::new(rng, shift_amp, 0.05, 0.3);
         let both = rng.random_bool(0.4);
         let arms = gestures.then(|| ArmLayer::new(rng, s, dur, both));
+        let mut head_osc = Vec::new();
+        let mut t = uni(rng, 0.5, 4.0);
+        while t < dur - 1.0 {
+            let len = uni(rng, 0.5, 1.5);
+            let axis = rng.random_range(0..2usize);
+            head_osc.push((t, t + len, uni(rng, 1.5, 3.0), uni(rng, 5.0, 14.0), axis));
+            t += len + uni(rng, 2.0, 6.0);
+        }
+        let events = stand_events(rng, s, dur);
+        let reach_sides = match rng.random_range(0..3u32) {
+            0 => vec![Side::L],
+            1 => vec![Side::R],
+            _ => vec![Side::L, Side::R],
+        };
         Stand {
             base: rest_angles(s),
             shift,
             yaw,
-            head: look_track(rng, dur, 45.0, (-20.0, 20.0)),
+            head: look_track(rng, dur, 70.0, (-25.0, 35.0)),
+            head_osc,
             trunk,
+            events,
+            reach_sides,
+            reach_gain: uni(rng, 0.75, 1.05),
             arms,
         }
     }
@@ -1329,11 +1813,65 @@ impl Action for Stand {
             a.add(L_KNEE, side, [2.0 * unload, 0.0, 0.0]);
             a.add(L_HIP, side, [-unload, 0.0, 0.0]);
         }
-        spread_spine(&mut a, self.trunk.value(t));
-        let h = self.head.value(t);
+        let ev = self.events.value(t);
+        let tilt = ev[B_TILT];
+        a.0[PELVIS][0] += tilt;
+        for (k, side) in Side::BOTH.into_iter().enumerate() {
+            let abd = ev[leg_ch(k, B_HIP_ABD)];
+            a.add(
+                L_HIP,
+                side,
+                [-(ev[leg_ch(k, B_HIP_FLEX)] + tilt), 0.0, abd],
+            );
+            a.add(L_KNEE, side, [ev[leg_ch(k, B_KNEE)], 0.0, 0.0]);
+            a.add(L_ANKLE, side, [ev[leg_ch(k, B_PLANTAR)], 0.0, -abd]);
+            a.add(L_FOOT, side, [-ev[leg_ch(k, B_TOE)], 0.0, 0.0]);
+            a.add(L_COLLAR, side, [0.0, 0.0, ev[B_SHRUG]]);
+        }
+        // Turning in place: head and thorax lead the turn (the yaw rate is in deg/s).
+        let turn = (self.yaw.rate(t)[0] / 120.0).tanh();
+        let tr = self.trunk.value(t);
+        spread_spine(
+            &mut a,
+            [
+                tr[0] + ev[B_FLEX],
+                tr[1] + ev[B_TWIST] + 12.0 * turn,
+                tr[2] + ev[B_SIDE],
+            ],
+        );
+        let mut h = self.head.value(t);
+        h[0] += ev[B_LOOK];
+        h[1] += ev[B_HEAD_YAW] + 25.0 * turn;
+        for &(t0, t1, f, amp, axis) in &self.head_osc {
+            if t > t0 && t < t1 {
+                let env = (PI * (t - t0) / (t1 - t0)).sin().powi(2);
+                h[axis] += amp * env * (TAU * f * (t - t0)).sin();
+            }
+        }
         spread_head(&mut a, h);
         if let Some(arms) = &self.arms {
             arms.apply(&mut a, t);
+        }
+        // Arms reaching down towards the floor: they point about as far forward as the trunk
+        // is bent (so they hang down), a little further, elbows nearly straight.
+        let w = ev[B_REACH];
+        if w > 0.0 {
+            let bend = tilt + ev[B_FLEX];
+            for &side in &self.reach_sides {
+                let target = [-(bend * self.reach_gain + 10.0), 0.0, -80.0];
+                let j = side.joint(L_SHOULDER);
+                let m = |v: [f64; 3]| match side {
+                    Side::L => v,
+                    Side::R => [v[0], -v[1], -v[2]],
+                };
+                let tg = m(target);
+                for c in 0..3 {
+                    a.0[j][c] = lerp(a.0[j][c], tg[c], w);
+                }
+                let el = side.joint(L_ELBOW);
+                let flex = m([0.0, -10.0, 0.0])[1];
+                a.0[el][1] = lerp(a.0[el][1], flex, w);
+            }
         }
         let mut s = Sample::new(a);
         s.yaw_rate = self.yaw.rate(t)[0] * DEG;
@@ -1379,7 +1917,7 @@ impl Squat {
             depth,
             shank_k: uni(rng, 0.25, 0.35),
             tilt_k: uni(rng, 0.2, 0.35),
-            spine_k: uni(rng, 0.05, 0.2),
+            spine_k: uni(rng, 0.08, 0.3),
             abd: uni(rng, 5.0, 15.0),
             ext: uni(rng, 5.0, 20.0),
             arms: (!arms_forward && rng.random_bool(0.5)).then(|| ArmLayer::new(rng, s, dur, true)),
@@ -1417,21 +1955,8 @@ impl Action for Squat {
             for side in Side::BOTH {
                 let r = a.0[side.joint(L_SHOULDER)];
                 let z = if side == Side::L { r[2] } else { -r[2] };
-                apply_arm(
-                    &mut a,
-                    side,
-                    &[
-                        -80.0 * u + 3.0 * (1.0 - u),
-                        0.0,
-                        z,
-                        10.0 + 10.0 * u,
-                        0.0,
-                        0.0,
-                        0.0,
-                        0.0,
-                        8.0 * u,
-                    ],
-                );
+                a.set(L_SHOULDER, side, [-80.0 * u + 3.0 * (1.0 - u), 0.0, z]);
+                a.set(L_ELBOW, side, [0.0, -(10.0 + 10.0 * u), 0.0]);
             }
         }
         if let Some(arms) = &self.arms {
@@ -1455,6 +1980,10 @@ struct Sit {
     head: KeyTrack<3>,
     arms: Option<ArmLayer>,
     legs: [Wave; 2],
+    /// Seated trunk moves (lean forward to the knees, back, sideways, twist) and knees opening
+    /// and closing.
+    trunk: KeyTrack<3>,
+    knees: [Wave; 2],
 }
 
 impl Sit {
@@ -1475,7 +2004,7 @@ impl Sit {
             lean: uni(rng, 20.0, 35.0),
             abd: uni(rng, 3.0, 15.0),
             slouch: uni(rng, 0.0, 18.0),
-            head: look_track(rng, dur, 40.0, (-20.0, 15.0)),
+            head: look_track(rng, dur, 60.0, (-25.0, 30.0)),
             arms: if rng.random_bool(0.6) {
                 let both = rng.random_bool(0.4);
                 Some(ArmLayer::new(rng, s, dur, both))
@@ -1483,6 +2012,10 @@ impl Sit {
                 None
             },
             legs: [Wave::new(rng, 6.0, 0.1, 0.4), Wave::new(rng, 6.0, 0.1, 0.4)],
+            trunk: KeyTrack::random(rng, [0.0; 3], 0.0, dur, (0.5, 1.3), (0.4, 2.5), |r| {
+                [uni(r, -15.0, 30.0), sym(r, 30.0), sym(r, 18.0)]
+            }),
+            knees: [Wave::new(rng, 8.0, 0.1, 0.5), Wave::new(rng, 8.0, 0.1, 0.5)],
         }
     }
 }
@@ -1497,10 +2030,15 @@ impl Action for Sit {
         let th = self.thigh * s;
         for (k, side) in Side::BOTH.into_iter().enumerate() {
             let shank = self.shank * s + 0.15 * th * (1.0 - s) + self.legs[k].at(t) * s;
-            crouch(&mut a, side, th, shank, tilt, self.abd * s, 8.0 * s);
+            let abd = (self.abd + self.knees[k].at(t)) * s;
+            crouch(&mut a, side, th, shank, tilt, abd, 8.0 * s);
         }
         set_pelvis(&mut a, tilt, 0.0, 0.0);
-        spread_spine(&mut a, [self.slouch * s + 0.4 * lean, 0.0, 0.0]);
+        let tr = self.trunk.value(t).map(|x| x * s);
+        spread_spine(
+            &mut a,
+            [self.slouch * s + 0.4 * lean + tr[0], tr[1], tr[2]],
+        );
         let h = self.head.value(t);
         spread_head(&mut a, [h[0] - 0.5 * (tilt + self.slouch * s), h[1], h[2]]);
         if let Some(arms) = &self.arms {
@@ -1738,19 +2276,28 @@ impl RandomMotion {
                 if lo <= -180.0 {
                     continue;
                 }
-                amp[j][k] = 0.2 * (hi - lo);
+                // Torso, neck, head, collars and wrists sway over more of their range.
+                let share = match j {
+                    SPINE1 | SPINE2 | SPINE3 => 0.35,
+                    NECK | HEAD | 20 | 21 => 0.3,
+                    13 | 14 => 0.25,
+                    _ => 0.2,
+                };
+                amp[j][k] = share * (hi - lo);
             }
         }
+        let trunk = [uni(rng, -5.0, 25.0), sym(rng, 20.0), sym(rng, 15.0)];
+        spread_spine(&mut center, trunk);
         // Comfortable centres and amplitudes (left-side anatomical degrees) for the big joints.
         for side in Side::BOTH {
-            let hip = [-uni(rng, 0.0, 35.0), sym(rng, 15.0), uni(rng, -5.0, 15.0)];
+            let hip = [-uni(rng, 0.0, 35.0), sym(rng, 15.0), uni(rng, -5.0, 22.0)];
             center.set(L_HIP, side, hip);
             center.set(L_KNEE, side, [uni(rng, 5.0, 40.0), 0.0, 0.0]);
             let (sx, sz) = (uni(rng, -110.0, 20.0), uni(rng, -95.0, 20.0));
             center.set(L_SHOULDER, side, [sx, sym(rng, 30.0), sz]);
             center.set(L_ELBOW, side, [sym(rng, 20.0), -uni(rng, 10.0, 100.0), 0.0]);
             let j = side.joint(L_HIP);
-            amp[j] = [25.0, 15.0, 12.0];
+            amp[j] = [25.0, 15.0, 16.0];
             amp[side.joint(L_KNEE)] = [25.0, 3.0, 2.0];
             amp[side.joint(L_SHOULDER)] = [45.0, 30.0, 35.0];
             amp[side.joint(L_ELBOW)] = [25.0, 40.0, 5.0];
@@ -1926,9 +2473,9 @@ fn idle_noise(rng: &mut ChaCha8Rng) -> Vec<[Wave; 3]> {
                 PELVIS => 1.0,
                 1 | 2 | 4 | 5 | 7 | 8 => 1.5,
                 10 | 11 => 2.0,
-                SPINE1 | SPINE2 | SPINE3 => 1.2,
-                NECK | HEAD => 3.0,
-                13 | 14 => 1.5,
+                SPINE1 | SPINE2 | SPINE3 => 2.0,
+                NECK | HEAD => 4.0,
+                13 | 14 => 2.5,
                 16..=19 => 3.0,
                 _ => 5.0,
             };
@@ -2006,10 +2553,52 @@ fn clamp_hard(j: usize, r: &Mat3) -> Mat3 {
     euler_to_matrix_ordered(l.order, e)
 }
 
+/// Smooth `max(x, 0)` with a knee of width `k` (softplus), same units as `x`.
+fn softplus(x: f64, k: f64) -> f64 {
+    let u = x / k;
+    if u > 30.0 {
+        x
+    } else {
+        k * u.exp().ln_1p()
+    }
+}
+
+/// Scapulohumeral rhythm: the collar (shoulder girdle) takes part of every arm elevation.
+///
+/// From the arm direction relative to the thorax (`d`, Spine3 frame; the upper arm points along
+/// `±x` in the rest pose), the collar gets an elevation of `0.2 · gain · softplus(e − 25°, 8°)`
+/// for an arm elevation `e` above hanging (~31° overhead: clavicle elevation is 30–45° over the
+/// full arm elevation, most of it above 30°), and a protraction of `10° · gain` per unit of the
+/// arm's forward component (retraction when it points back) plus up to `10° · gain` for a hand
+/// crossing the midline. The shoulder is then re-expressed under the new collar so the arm keeps
+/// its direction: the collar moves the shoulder joint (a shrug), not where the arm points.
+fn scapular_rhythm(local: &mut Pose, gain: f64) {
+    for side in Side::BOTH {
+        let (c, s) = (side.joint(L_COLLAR), side.joint(L_SHOULDER));
+        let sign = if side == Side::L { 1.0 } else { -1.0 };
+        let c0 = local[c];
+        let cs = c0 * local[s];
+        let d = cs * Vec3::new(sign, 0.0, 0.0);
+        let e = (-d.y).clamp(-1.0, 1.0).acos() / DEG;
+        let up = 0.2 * gain * softplus(e - 25.0, 8.0);
+        let medial = -sign * d.x;
+        let prot = gain * (10.0 * d.z + 10.0 * softplus(medial, 0.15).min(1.0));
+        let mut ang = matrix_to_euler_ordered(JOINT_LIMITS[c].order, &c0);
+        // Left-side anatomical: protraction −y, elevation +z; the right side is mirrored.
+        ang[1] -= sign * prot * DEG;
+        ang[2] += sign * up * DEG;
+        let c1 = euler_to_matrix_ordered(JOINT_LIMITS[c].order, ang);
+        local[s] = c1.transpose() * cs;
+        local[c] = c1;
+    }
+}
+
 /// Per-clip evaluation context: the segments, the idle noise and the skeleton's constants.
 struct Clip<'a> {
     segments: Vec<Segment>,
     noise: Vec<[Wave; 3]>,
+    /// Gain of [`scapular_rhythm`].
+    rhythm: f64,
     offsets: [Vec3; NUM_JOINTS],
     sole: SoleModel,
     skel: &'a Skeleton,
@@ -2027,6 +2616,7 @@ impl Clip<'_> {
         let seg = &self.segments[k];
         let s = seg.action.sample(t - seg.info.start_s);
         let mut local = s.angles.to_pose();
+        scapular_rhythm(&mut local, self.rhythm);
         for j in 0..NUM_JOINTS {
             let n = Vec3::new(
                 self.noise[j][0].at(t),
@@ -2068,6 +2658,7 @@ fn generate_frames(seed: u64, index: u64, frames: usize, skel: &Skeleton) -> (Mo
     let clip = Clip {
         segments,
         noise,
+        rhythm: style.rhythm,
         offsets: skel.offsets(),
         sole: SoleModel::new(skel),
         skel,

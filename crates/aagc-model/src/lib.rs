@@ -1,5 +1,5 @@
 //! The AAGC-LSTM network (Puchert & Ropinski): configuration ([`config`]), parameters and
-//! their safetensors files ([`params`]), and the plain reference forward pass ([`reference`])
+//! their safetensors files ([`params`]), and the plain reference forward pass ([`reference`](mod@reference))
 //! that every faster implementation is tested against.
 //!
 //! Conventions (stated once, here): node features are row-major `[N, F]` per frame with

@@ -717,10 +717,6 @@ mod tests {
             ..ModelConfig::with_hidden("t", 3)
         };
         let (p, x, shape) = random_setup(&config, 4, vec![4], 5);
-        let causal_cfg = ModelConfig {
-            bidirectional: false,
-            ..config.clone()
-        };
         let mut only_f = p.clone();
         only_f.layers[0].bwd = None;
         let mut only_b = only_f.clone();
@@ -740,7 +736,6 @@ mod tests {
                 assert!((tr_bi.seqs[1][t * nh + i] - want).abs() < 1e-14);
             }
         }
-        let _ = causal_cfg;
     }
 
     /// One cell step against hand-expanded scalar formulas on a 15-node, H = 1 cell with

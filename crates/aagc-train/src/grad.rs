@@ -353,11 +353,13 @@ mod tests {
     /// Finite differences vs analytic gradient, per entry:
     /// `|g − fd| / max(|g|, |fd|, FD_FLOOR)`.
     const FD_REL_TOL: f64 = 1e-6;
-    /// Gradient magnitude below which the FD comparison becomes absolute: the FD stencil's
-    /// rounding error is ~ ε·|L|/h ≈ 1e-13 at h = 1e-3 and |L| ≈ 1; entries smaller than this
-    /// floor are compared to within FD_REL_TOL · FD_FLOOR = 1e-12 absolute.
-    const FD_FLOOR: f64 = 1e-6;
-    /// FD step (4th-order central stencil, truncation error O(h⁴)).
+    /// Gradient magnitude below which the FD comparison becomes absolute (`FD_REL_TOL ·
+    /// FD_FLOOR` = 1e-10). The FD noise floor is the forward's rounding, ~ ε·|L|·(≈2)/h ≈ 1e-12
+    /// at |L| ≈ 30, h = 1e-2 (measured: at h = 1e-3 an entry of 7e-6 was off by 1.4e-11).
+    const FD_FLOOR: f64 = 1e-4;
+    /// FD step of the 6th-order central stencil (truncation O(h⁶) ≈ 1e-12 here; measured max
+    /// rel err vs h: 2e-2 → 1.9e-6, 1e-2 → 7.9e-7, 5e-3 → 3.6e-6, 2e-3 → 8.9e-6 with a 1e-6
+    /// floor, the small-h end dominated by rounding).
     const FD_STEP: f64 = 1e-2;
     /// Tensors with at most this many entries are checked in full; larger ones on
     /// FD_SUBSET random entries.
@@ -465,12 +467,9 @@ mod tests {
     }
 
     /// 6th-order central difference of `f` at `v`:
-    /// `(f₃ − 9f₂ + 45f₁ − 45f₋₁ + 9f₋₂ − f₋₃) / 60h`, `f_k = f(v + k h)`.
+    /// `(f₃ − 9f₂ + 45f₁ − 45f₋₁ + 9f₋₂ − f₋₃) / 60h`, `f_k = f(v + k h)`, h = FD_STEP.
     fn fd(mut f: impl FnMut(f64) -> f64, v: f64) -> f64 {
-        let h: f64 = std::env::var("FD_H")
-            .ok()
-            .and_then(|s| s.parse().ok())
-            .unwrap_or(FD_STEP);
+        let h = FD_STEP;
         let mut at = |k: f64| f(v + k * h);
         (at(3.0) - 9.0 * at(2.0) + 45.0 * at(1.0) - 45.0 * at(-1.0) + 9.0 * at(-2.0) - at(-3.0))
             / (60.0 * h)
@@ -480,108 +479,127 @@ mod tests {
         (g - n).abs() / g.abs().max(n.abs()).max(FD_FLOOR)
     }
 
+    #[derive(Clone, Copy, Debug)]
+    enum Drop {
+        None,
+        PerStep,
+        Shared,
+    }
+
     /// Central finite differences in f64 on H = 4, T = 6, B = 2, lengths 6 and 4, random
-    /// parameters, inputs and targets: every parameter tensor and the input, without dropout
-    /// and with fixed masks (per-frame and shared), bidirectional and causal.
-    #[test]
-    fn finite_differences() {
-        #[derive(Clone, Copy, Debug)]
-        enum Drop {
-            None,
-            PerStep,
-            Shared,
-        }
-        let cases = [
-            (true, Drop::None),
-            (true, Drop::PerStep),
-            (true, Drop::Shared),
-            (false, Drop::None),
-            (false, Drop::PerStep),
-        ];
-        let mut overall: f64 = 0.0;
-        for (ci, (bidirectional, drop)) in cases.into_iter().enumerate() {
-            let config = ModelConfig {
-                bidirectional,
-                ..ModelConfig::with_hidden("fd", 4)
-            };
-            let mut rng = ChaCha8Rng::seed_from_u64(100 + ci as u64);
-            // Fully random parameters (not the init, whose A rows sum to 14 and make the loss
-            // ~1e3): gates away from saturation, loss of order 1.
-            let params = Params::<f64>::zeros(&config)
-                .unwrap()
-                .map(|_| rng.random_range(-FD_PARAM_RANGE..FD_PARAM_RANGE));
-            let shape = SeqShape::padded(6, vec![6, 4]).unwrap();
-            let x: Vec<f64> = (0..2 * 6 * 15 * 12)
-                .map(|_| rng.random_range(-1.0..1.0))
-                .collect();
-            let y: Vec<f64> = (0..2 * 6 * 15 * 9)
-                .map(|_| rng.random_range(-1.0..1.0))
-                .collect();
-            let dims = params.dims().unwrap();
-            let dropout = match drop {
-                Drop::None => None,
-                Drop::PerStep => Some(Dropout::sample(&mut rng, &dims, &shape, 0.2, 0.3, true)),
-                Drop::Shared => Some(Dropout::sample(&mut rng, &dims, &shape, 0.2, 0.3, false)),
-            };
-            let dr = dropout.as_ref();
-            let g = loss_and_grad(&params, &x, &y, &shape, dr).unwrap();
-            let loss_at = |p: &Params<f64>, x: &[f64]| {
-                llw_loss(&forward(p, x, &shape, dr).unwrap(), &y, &shape).unwrap()
-            };
-            let mut worst_case: f64 = 0.0;
-            let names: Vec<String> = params.tensors().into_iter().map(|(n, _)| n).collect();
-            for name in &names {
-                let len = params.get(name).unwrap().len();
-                let mut worst: f64 = 0.0;
-                for i in entries(len, &mut rng) {
-                    let v = params.get(name).unwrap().data[i];
-                    let mut p = params.clone();
-                    let num = fd(
-                        |val| {
-                            p.get_mut(name).unwrap().data[i] = val;
-                            loss_at(&p, &x)
-                        },
-                        v,
-                    );
-                    let an = g.params.get(name).unwrap().data[i];
-                    let e = rel_err(an, num);
-                    assert!(
-                        std::env::var("FD_H").is_ok() || e < FD_REL_TOL,
-                        "{bidirectional} {drop:?} {name}[{i}]: analytic {an:e}, fd {num:e}, rel {e:e}"
-                    );
-                    worst = worst.max(e);
-                }
-                worst_case = worst_case.max(worst);
-            }
-            // The input, including padding frames (gradient exactly zero there).
-            let mut worst_x: f64 = 0.0;
-            let mut idx = entries(x.len(), &mut rng);
-            idx.extend([x.len() - 1, x.len() - 15 * 12 * 2]); // padding frames of sequence 1
-            for i in idx {
-                let mut xx = x.clone();
+    /// parameters, inputs and targets: every parameter tensor (all entries of tensors up to
+    /// FD_FULL_MAX values, FD_SUBSET random ones of larger tensors) and the input (FD_SUBSET
+    /// random entries plus two padding entries, whose gradient must be exactly zero).
+    fn finite_differences(bidirectional: bool, drop: Drop, seed: u64) {
+        let config = ModelConfig {
+            bidirectional,
+            ..ModelConfig::with_hidden("fd", 4)
+        };
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        // Fully random parameters (not the init, whose A rows sum to 14 and make the loss
+        // ~1e3): gates away from saturation.
+        let params = Params::<f64>::zeros(&config)
+            .unwrap()
+            .map(|_| rng.random_range(-FD_PARAM_RANGE..FD_PARAM_RANGE));
+        let shape = SeqShape::padded(6, vec![6, 4]).unwrap();
+        let x: Vec<f64> = (0..2 * 6 * 15 * 12)
+            .map(|_| rng.random_range(-1.0..1.0))
+            .collect();
+        let y: Vec<f64> = (0..2 * 6 * 15 * 9)
+            .map(|_| rng.random_range(-1.0..1.0))
+            .collect();
+        let dims = params.dims().unwrap();
+        let dropout = match drop {
+            Drop::None => None,
+            Drop::PerStep => Some(Dropout::sample(&mut rng, &dims, &shape, 0.2, 0.3, true)),
+            Drop::Shared => Some(Dropout::sample(&mut rng, &dims, &shape, 0.2, 0.3, false)),
+        };
+        let dr = dropout.as_ref();
+        let g = loss_and_grad(&params, &x, &y, &shape, dr).unwrap();
+        let loss_at = |p: &Params<f64>, x: &[f64]| {
+            llw_loss(&forward(p, x, &shape, dr).unwrap(), &y, &shape).unwrap()
+        };
+        let mut worst: f64 = 0.0;
+        let mut checked = 0;
+        let mut floored = 0;
+        let names: Vec<String> = params.tensors().into_iter().map(|(n, _)| n).collect();
+        for name in &names {
+            let len = params.get(name).unwrap().len();
+            for i in entries(len, &mut rng) {
+                let v = params.get(name).unwrap().data[i];
+                let mut p = params.clone();
                 let num = fd(
                     |val| {
-                        xx[i] = val;
-                        loss_at(&params, &xx)
+                        p.get_mut(name).unwrap().data[i] = val;
+                        loss_at(&p, &x)
                     },
-                    x[i],
+                    v,
                 );
-                let e = rel_err(g.x[i], num);
+                let an = g.params.get(name).unwrap().data[i];
+                let e = rel_err(an, num);
                 assert!(
-                    std::env::var("FD_H").is_ok() || e < FD_REL_TOL,
-                    "{drop:?} x[{i}]: {} vs {num}, rel {e}",
-                    g.x[i]
+                    e < FD_REL_TOL,
+                    "{name}[{i}]: analytic {an:e}, fd {num:e}, rel {e:e}"
                 );
-                worst_x = worst_x.max(e);
+                worst = worst.max(e);
+                checked += 1;
+                floored += usize::from(an.abs().max(num.abs()) < FD_FLOOR);
             }
-            assert_eq!(g.x[x.len() - 1], 0.0);
-            println!(
-                "FD bidirectional={bidirectional} dropout={drop:?}: loss {:.4}, max rel err params {worst_case:.2e}, x {worst_x:.2e}",
-                g.loss
-            );
-            overall = overall.max(worst_case).max(worst_x);
         }
-        println!("FD overall max rel err {overall:.2e}");
+        let mut worst_x: f64 = 0.0;
+        let mut idx = entries(x.len(), &mut rng);
+        idx.extend([x.len() - 1, x.len() - 2 * 15 * 12]); // padding frames 5 and 4 of sequence 1
+        for &i in &idx {
+            let mut xx = x.clone();
+            let num = fd(
+                |val| {
+                    xx[i] = val;
+                    loss_at(&params, &xx)
+                },
+                x[i],
+            );
+            let e = rel_err(g.x[i], num);
+            assert!(
+                e < FD_REL_TOL,
+                "x[{i}]: analytic {:e}, fd {num:e}, rel {e:e}",
+                g.x[i]
+            );
+            worst_x = worst_x.max(e);
+        }
+        assert_eq!(g.x[x.len() - 1], 0.0);
+        assert_eq!(g.x[x.len() - 2 * 15 * 12], 0.0);
+        println!(
+            "FD bidirectional={bidirectional} dropout={drop:?}: loss {:.4}, {checked} parameter \
+             entries ({floored} below the floor) max rel err {worst:.2e}, {} input entries max \
+             rel err {worst_x:.2e}",
+            g.loss,
+            idx.len()
+        );
+    }
+
+    #[test]
+    fn finite_differences_bidirectional() {
+        finite_differences(true, Drop::None, 100);
+    }
+
+    #[test]
+    fn finite_differences_bidirectional_dropout_per_frame() {
+        finite_differences(true, Drop::PerStep, 101);
+    }
+
+    #[test]
+    fn finite_differences_bidirectional_dropout_shared() {
+        finite_differences(true, Drop::Shared, 102);
+    }
+
+    #[test]
+    fn finite_differences_causal() {
+        finite_differences(false, Drop::None, 103);
+    }
+
+    #[test]
+    fn finite_differences_causal_dropout_per_frame() {
+        finite_differences(false, Drop::PerStep, 104);
     }
 
     /// Padding: the gradient of a padded batch equals the gradients of each sequence alone,

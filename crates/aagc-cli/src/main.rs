@@ -81,6 +81,60 @@ enum Command {
         #[arg(long)]
         overwrite: bool,
     },
+    /// Train an AAGC-LSTM on prepared datasets (resumable; metrics in RUN/metrics.jsonl).
+    Train {
+        /// Network configuration: paper (H = 512), small (H = 64) or causal (H = 64, forward only).
+        #[arg(long, default_value = "small")]
+        config: String,
+        /// Override the hidden size per node.
+        #[arg(long)]
+        hidden: Option<usize>,
+        /// Training dataset folders (from `aagc prepare` / `aagc synth`).
+        #[arg(long, required = true, num_args = 1..)]
+        data: Vec<PathBuf>,
+        /// Validation dataset folder(s).
+        #[arg(long, num_args = 1..)]
+        val: Vec<PathBuf>,
+        /// Run folder: checkpoints, metrics.jsonl, model.safetensors.
+        #[arg(long)]
+        out: PathBuf,
+        /// Total updates.
+        #[arg(long, default_value_t = 2000)]
+        steps: u64,
+        /// Windows per batch.
+        #[arg(long, default_value_t = 8)]
+        batch: usize,
+        /// Frames per window (random crops; shorter sequences are padded and masked).
+        #[arg(long, default_value_t = 128)]
+        window: usize,
+        /// Seed of initialisation, batches and dropout.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Worker threads.
+        #[arg(long, default_value_t = 1)]
+        threads: usize,
+        /// Validate every N updates.
+        #[arg(long, default_value_t = 100)]
+        val_every: u64,
+        /// Checkpoint every N updates.
+        #[arg(long, default_value_t = 100)]
+        checkpoint_every: u64,
+        /// Switch off contralateral augmentation (mirroring).
+        #[arg(long)]
+        no_cda: bool,
+        /// Continue the run in OUT from its newest checkpoint.
+        #[arg(long)]
+        resume: bool,
+    },
+    /// The layer table and parameter count of a network configuration.
+    Info {
+        /// paper, small or causal.
+        #[arg(long, default_value = "paper")]
+        config: String,
+        /// Override the hidden size per node.
+        #[arg(long)]
+        hidden: Option<usize>,
+    },
     /// Per-joint local rotation ranges of prepared datasets, side by side.
     Stats {
         /// Dataset folders (each holds a manifest.json).
@@ -357,6 +411,74 @@ fn run_stats(datasets: Vec<PathBuf>) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
+fn model_config(name: &str, hidden: Option<usize>) -> Result<aagc_model::ModelConfig> {
+    let mut c = aagc_model::ModelConfig::preset(name)?;
+    if let Some(h) = hidden {
+        c.hidden = h;
+        c.name = format!("{name}-h{h}");
+    }
+    c.validate()?;
+    Ok(c)
+}
+
+fn run_info(name: &str, hidden: Option<usize>) -> Result<ExitCode> {
+    let c = model_config(name, hidden)?;
+    print!("{}", aagc_model::config::format_layer_table(&c.layer_table()));
+    println!(
+        "configuration `{}`: hidden {} per node, {}, {} parameters",
+        c.name,
+        c.hidden,
+        if c.bidirectional { "bidirectional" } else { "causal (forward only)" },
+        aagc_model::config::group_thousands(c.param_count())
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
+fn run_train(
+    config: String,
+    hidden: Option<usize>,
+    data: Vec<PathBuf>,
+    val: Vec<PathBuf>,
+    out: PathBuf,
+    options: aagc_train::train::TrainOptions,
+    resume: bool,
+) -> Result<ExitCode> {
+    use aagc_train::train::{Event, train};
+    let cfg = model_config(&config, hidden)?;
+    let train_seqs = aagc_train::batch::load_sequences(&data)?;
+    let val_seqs = aagc_train::batch::load_sequences(&val)?;
+    let frames: usize = train_seqs.iter().map(|s| s.frames).sum();
+    println!(
+        "training `{}` ({} parameters) on {} sequences ({:.1} min), validating on {} sequences; run folder {}",
+        cfg.name,
+        aagc_model::config::group_thousands(cfg.param_count()),
+        train_seqs.len(),
+        frames as f64 / 3600.0,
+        val_seqs.len(),
+        out.display()
+    );
+    let pb = progress(options.steps, "train");
+    let steps = options.steps;
+    let mut on_event = |e: Event| match e {
+        Event::Step { log, .. } => {
+            pb.set_position(log.step);
+            pb.set_message(format!("loss {:.4}  lr {:.2e}  {:.0} frames/s", log.loss, log.lr, log.frames_per_s));
+        }
+        Event::Val(v) => pb.println(format!(
+            "step {:>6}/{steps}  val loss {:.4}  Ang Err {:.2}°  Pos Err {:.2} cm  DIP Err {:.2}°",
+            v.step, v.loss, v.ang_err_deg, v.pos_err_cm, v.dip_err_deg
+        )),
+        Event::Checkpoint(_) => {}
+    };
+    let (_, last) = train(&out, &cfg, &options, (&data, &train_seqs), (&val, &val_seqs), resume, &mut on_event)?;
+    pb.finish_and_clear();
+    if let Some(v) = last {
+        println!("final validation: loss {:.4}, Ang Err {:.2}°, Pos Err {:.2} cm", v.loss, v.ang_err_deg, v.pos_err_cm);
+    }
+    println!("wrote {} (metrics: {})", out.join("model.safetensors").display(), out.join("metrics.jsonl").display());
+    Ok(ExitCode::SUCCESS)
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
@@ -390,6 +512,41 @@ fn main() -> ExitCode {
             overwrite,
         } => run_synth(minutes, seed, out, body.into(), overwrite),
         Command::Stats { datasets } => run_stats(datasets),
+        Command::Info { config, hidden } => run_info(&config, hidden),
+        Command::Train {
+            config,
+            hidden,
+            data,
+            val,
+            out,
+            steps,
+            batch,
+            window,
+            seed,
+            threads,
+            val_every,
+            checkpoint_every,
+            no_cda,
+            resume,
+        } => run_train(
+            config,
+            hidden,
+            data,
+            val,
+            out,
+            aagc_train::train::TrainOptions {
+                steps,
+                batch,
+                window,
+                seed,
+                threads,
+                val_every,
+                checkpoint_every,
+                cda: !no_cda,
+                ..Default::default()
+            },
+            resume,
+        ),
     };
     match result {
         Ok(code) => code,

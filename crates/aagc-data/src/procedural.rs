@@ -153,7 +153,7 @@ const HIP_L: JointLimit = lim(XYZ, [-130.0, 30.0], [-45.0, 45.0], [-30.0, 50.0])
 const KNEE_L: JointLimit = lim(XYZ, [0.0, 140.0], [-15.0, 15.0], [-8.0, 8.0]);
 const ANKLE_L: JointLimit = lim(XYZ, [-35.0, 50.0], [-25.0, 25.0], [-25.0, 25.0]);
 const FOOT_L: JointLimit = lim(XYZ, [-50.0, 25.0], [-10.0, 10.0], [-10.0, 10.0]);
-const COLLAR_L: JointLimit = lim(XYZ, [-15.0, 15.0], [-25.0, 25.0], [-15.0, 40.0]);
+const COLLAR_L: JointLimit = lim(XYZ, [-25.0, 15.0], [-25.0, 25.0], [-15.0, 40.0]);
 const SHOULDER_L: JointLimit = lim(XYZ, [-170.0, 60.0], [-75.0, 75.0], [-120.0, 95.0]);
 const ELBOW_L: JointLimit = lim(
     [Axis::Y, Axis::Z, Axis::X],
@@ -177,7 +177,7 @@ const HAND_L: JointLimit = lim(XYZ, [-20.0, 20.0], [-20.0, 20.0], [-20.0, 20.0])
 /// | L_Ankle | XYZ | −35..50 | −25..25 | −25..25 |
 /// | L_Foot | XYZ | −50..25 | −10..10 | −10..10 |
 /// | Neck | XYZ | −35..45 | −45..45 | −25..25 |
-/// | L_Collar | XYZ | −15..15 | −25..25 | −15..40 |
+/// | L_Collar | XYZ | −25..15 | −25..25 | −15..40 |
 /// | Head | XYZ | −35..35 | −45..45 | −25..25 |
 /// | L_Shoulder | XYZ | −170..60 | −75..75 | −120..95 |
 /// | L_Elbow | YZX | −60..60 | −145..0 | −15..15 |
@@ -194,9 +194,11 @@ const HAND_L: JointLimit = lim(XYZ, [-20.0, 20.0], [-20.0, 20.0], [-20.0, 20.0])
 ///   flexion per side and 45–60° axial rotation per side, almost all of the rotation thoracic
 ///   (hence Spine3's wider y). Flexion is weighted to Spine1 (lumbar), as in forward bending.
 ///   The 12 real clips reach Spine1 x = 36° at p99, beyond the old 30°.
-/// - **collar** (was y ±20, z −15..30): the sternoclavicular joint elevates the clavicle by up to
-///   about 45° and protracts / retracts it by 15–30° each way; with the scapulohumeral rhythm
-///   the collar now takes part of every arm elevation (module doc), up to ~35° overhead.
+/// - **collar** (was x ±15, y ±20, z −15..30): the sternoclavicular joint elevates the clavicle
+///   by up to about 45°, protracts / retracts it by 15–30° each way and rotates it posteriorly
+///   about its long axis by 30–50° during full arm elevation (−x; anterior rotation is small);
+///   with the scapulohumeral rhythm the collar now takes part of every arm elevation (module
+///   doc), up to ~35° of elevation and ~15° of posterior rotation overhead.
 pub const JOINT_LIMITS: [JointLimit; NUM_JOINTS] = [
     lim(
         [Axis::Y, Axis::X, Axis::Z],
@@ -730,7 +732,7 @@ impl Style {
             arm_swing: uni(rng, 0.6, 1.4),
             arm_abd: uni(rng, 6.0, 16.0),
             elbow: uni(rng, 6.0, 25.0),
-            lean: uni(rng, -3.0, 6.0),
+            lean: uni(rng, -4.0, 10.0),
             toe_out: uni(rng, 0.0, 12.0),
             knee: uni(rng, 2.0, 8.0),
             stance_abd: uni(rng, 0.0, 5.0),
@@ -841,7 +843,7 @@ fn apply_arm(a: &mut Angles, side: Side, v: &ArmPose) {
 fn arm_target(rng: &mut ChaCha8Rng, s: &Style) -> (ArmPose, bool) {
     // Wrist flexion (+) / extension, deviation and twist: hands are rarely held neutral.
     let w = [
-        s.wrist_flex + uni(rng, -45.0, 45.0),
+        s.wrist_flex + uni(rng, -60.0, 45.0),
         s.wrist_dev + sym(rng, 24.0),
         s.wrist_twist + sym(rng, 40.0),
     ];
@@ -1093,6 +1095,12 @@ struct Gait {
     /// Relaxed arm: wrist pose and its lagging flap with the swing, collar posture (degrees).
     rest_arm: ArmPose,
     wrist_flap: f64,
+    /// Trunk posture of the segment (flexion, degrees; carrying, looking at a phone, tired) and
+    /// a slow band-limited sway `[flex, twist, side]` on top.
+    posture: f64,
+    trunk: [Wave; 3],
+    /// The relaxed foot in swing: adduction (toe-in, y) and inversion (−z), degrees.
+    swing_foot: [f64; 2],
     /// Running: mean pelvis height over the contact reference and its peak-to-peak bob, metres.
     run_height: f64,
     run_bob: f64,
@@ -1163,6 +1171,16 @@ impl Gait {
             turn_head: uni(rng, 8.0, 25.0),
             rest_arm: arm_rest(s),
             wrist_flap: walk_f * uni(rng, 2.0, 8.0) + run_f * uni(rng, 3.0, 12.0),
+            posture: if rng.random_bool(0.3) {
+                uni(rng, 5.0, 22.0)
+            } else {
+                uni(rng, -4.0, 6.0)
+            },
+            trunk: [(1.0, 6.0), (2.0, 12.0), (1.0, 6.0)].map(|(lo, hi)| {
+                let amp = uni(rng, lo, hi);
+                Wave::new(rng, amp, 0.1, 0.5)
+            }),
+            swing_foot: [uni(rng, -3.0, 10.0), uni(rng, 0.0, 12.0)],
             run_height: 0.0,
             run_bob: run_f * uni(rng, 0.06, 0.1),
         };
@@ -1206,7 +1224,15 @@ impl Gait {
         let abd = self.step_abd + 3.0 * bump(p, 0.75, 3.0);
         a.set(L_HIP, side, [-hip, self.toe_out, abd]);
         a.set(L_KNEE, side, [knee, 0.0, 0.0]);
-        a.set(L_ANKLE, side, [-dorsi, 0.0, -self.step_abd]);
+        a.set(
+            L_ANKLE,
+            side,
+            [
+                -dorsi,
+                self.swing_foot[0] * swing,
+                -self.step_abd - self.swing_foot[1] * swing,
+            ],
+        );
         a.set(L_FOOT, side, [-toe, 0.0, 0.0]);
     }
 
@@ -1253,12 +1279,13 @@ impl Gait {
         // its obliquity, dips a little at each loading response, and turns into curves.
         let turn = (yaw_rate / 0.8).tanh() * 0.8;
         let step = (2.0 * TAU * (pl - 0.12)).cos();
+        let tr: [f64; 3] = std::array::from_fn(|k| self.trunk[k].at(t));
         spread_spine(
             &mut a,
             [
-                self.lean * 0.5 + self.bob_flex * step,
-                self.pel_yaw * (1.0 + self.counter) * c + self.turn_twist * turn,
-                -self.sway * roll,
+                self.lean * 0.5 + self.posture + self.bob_flex * step + tr[0],
+                self.pel_yaw * (1.0 + self.counter) * c + self.turn_twist * turn + tr[1],
+                -self.sway * roll + tr[2],
             ],
         );
         // The head stays level, looks along the path and leads into turns.
@@ -1266,7 +1293,7 @@ impl Gait {
         spread_head(
             &mut a,
             [
-                -self.lean * 0.7 - self.bob_flex * step + h[0],
+                -self.lean * 0.7 - 0.6 * self.posture - self.bob_flex * step - tr[0] + h[0],
                 -self.counter * self.pel_yaw * c + h[1] + self.turn_head * turn,
                 h[2] * 0.5 - 0.6 * (1.0 - self.sway) * roll,
             ],
@@ -1452,6 +1479,15 @@ fn crouch_keys(v: &mut [f64; B_N], k: usize, thigh: f64, shank: f64) {
     v[leg_ch(k, B_PLANTAR)] = -shank;
 }
 
+/// Lifts foot `k` straight up off the floor: knee `knee` degrees, the hip half of it (the shank
+/// tilts back by the other half), the ankle dorsiflexed against that tilt so the toes do not
+/// drop; the foot hovers 4–10 cm up, above where it stood.
+fn hover_keys(v: &mut [f64; B_N], k: usize, knee: f64) {
+    v[leg_ch(k, B_KNEE)] = knee;
+    v[leg_ch(k, B_HIP_FLEX)] = 0.5 * knee;
+    v[leg_ch(k, B_PLANTAR)] = -0.45 * knee;
+}
+
 /// Bending down to pick something up or to reach the floor: pelvis tilt and spine flexion, the
 /// hips moving back, knees bending a little or a lot, arms reaching down, eyes on the floor.
 fn ev_bend(b: &mut KeyBuilder<B_N>, rng: &mut ChaCha8Rng, s: &Style) {
@@ -1532,57 +1568,45 @@ fn ev_twist(b: &mut KeyBuilder<B_N>, rng: &mut ChaCha8Rng) {
 fn ev_side_steps(b: &mut KeyBuilder<B_N>, rng: &mut ChaCha8Rng, s: &Style) {
     let lead = rng.random_range(0..2usize);
     let trail = 1 - lead;
-    let abd = uni(rng, 6.0, 18.0);
-    let lift = |b: &mut KeyBuilder<B_N>, rng: &mut ChaCha8Rng, k: usize| {
-        let knee = uni(rng, 25.0, 45.0);
+    let abd = uni(rng, 7.0, 22.0);
+    // Abduction that keeps a foot lifted by knee flexion `knee` at the lateral offset it has
+    // with the knee straight at abduction `a`: hip abduction is the innermost rotation, so the
+    // offset is `(L_thigh + L_shank cos knee) sin a` (thigh ≈ shank).
+    let comp = |a: f64, knee: f64| {
+        let r = 2.0 / (1.0 + (knee * DEG).cos());
+        (r * (a * DEG).sin()).clamp(-0.9, 0.9).asin() / DEG
+    };
+    // One step of leg `k`: lift it straight up, move both legs to abduction `to` (the planted
+    // one carries the pelvis), put it straight down.
+    let step = |b: &mut KeyBuilder<B_N>, rng: &mut ChaCha8Rng, k: usize, to: f64| {
+        let knee = uni(rng, 35.0, 55.0);
+        let from = b.cur[leg_ch(k, B_HIP_ABD)];
         b.mv(uni(rng, 0.12, 0.22) / s.energy, |v| {
-            v[leg_ch(k, B_KNEE)] = knee;
-            v[leg_ch(k, B_HIP_FLEX)] = 0.5 * knee;
-            v[leg_ch(k, B_PLANTAR)] = 0.15 * knee;
+            hover_keys(v, k, knee);
+            v[leg_ch(k, B_HIP_ABD)] = comp(from, knee);
         });
-    };
-    let spread = |b: &mut KeyBuilder<B_N>, rng: &mut ChaCha8Rng, a: f64| {
         b.mv(uni(rng, 0.2, 0.4) / s.energy, |v| {
-            v[leg_ch(0, B_HIP_ABD)] = a;
-            v[leg_ch(1, B_HIP_ABD)] = a;
+            v[leg_ch(k, B_HIP_ABD)] = comp(to, knee);
+            v[leg_ch(1 - k, B_HIP_ABD)] = to;
         });
-    };
-    let lower = |b: &mut KeyBuilder<B_N>, rng: &mut ChaCha8Rng, k: usize| {
         b.mv(uni(rng, 0.12, 0.25) / s.energy, |v| {
             for c in [B_KNEE, B_HIP_FLEX, B_PLANTAR] {
                 v[leg_ch(k, c)] = 0.0;
             }
+            v[leg_ch(k, B_HIP_ABD)] = to;
         });
     };
     if rng.random_bool(0.45) {
-        // Wide stance: open, hold (knees and trunk a little busy), close.
-        lift(b, rng, lead);
-        spread(b, rng, abd);
-        lower(b, rng, lead);
-        let knee = uni(rng, 0.0, 20.0);
-        b.mv(uni(rng, 0.4, 0.9), |v| {
-            for k in 0..2 {
-                crouch_keys(v, k, 0.5 * knee, 0.5 * knee);
-            }
-        });
-        b.hold(uni(rng, 0.3, 2.5));
-        b.mv(uni(rng, 0.4, 0.9), |v| {
-            for k in 0..2 {
-                crouch_keys(v, k, 0.0, 0.0);
-            }
-        });
-        lift(b, rng, lead);
-        spread(b, rng, 0.0);
-        lower(b, rng, lead);
+        // Wide stance: open, hold, close. (No knee bend in the wide stance: flexing the knee
+        // of an abducted leg about its own axis would move the planted feet sideways.)
+        step(b, rng, lead, abd);
+        b.hold(uni(rng, 0.5, 3.0));
+        step(b, rng, lead, 0.0);
     } else {
         for _ in 0..rng.random_range(1..=3u32) {
-            lift(b, rng, lead);
-            spread(b, rng, abd);
-            lower(b, rng, lead);
+            step(b, rng, lead, abd);
             b.hold(uni(rng, 0.0, 0.3));
-            lift(b, rng, trail);
-            spread(b, rng, 0.0);
-            lower(b, rng, trail);
+            step(b, rng, trail, 0.0);
             b.hold(uni(rng, 0.05, 0.4));
         }
     }
@@ -1611,7 +1635,12 @@ fn ev_kick(b: &mut KeyBuilder<B_N>, rng: &mut ChaCha8Rng, s: &Style) {
         2 => (uni(rng, 20.0, 40.0), 0.0, uni(rng, 80.0, 110.0)),
         _ => (-uni(rng, 10.0, 25.0), 0.0, uni(rng, 60.0, 90.0)),
     };
-    b.mv(uni(rng, 0.25, 0.4) / e, |v| {
+    // The foot leaves the floor vertically before it swings.
+    b.mv(uni(rng, 0.12, 0.2) / e, |v| {
+        hover_keys(v, k, uni(rng, 35.0, 50.0));
+        crouch_keys(v, st, 0.25 * sk, 0.25 * sk);
+    });
+    b.mv(uni(rng, 0.2, 0.35) / e, |v| {
         set(v, ch_hip, ch_abd, ch_knee, uni(rng, 0.0, 20.0));
         crouch_keys(v, st, 0.5 * sk, 0.5 * sk);
     });
@@ -1664,7 +1693,16 @@ fn ev_kick(b: &mut KeyBuilder<B_N>, rng: &mut ChaCha8Rng, s: &Style) {
             v[B_SIDE] = 0.3 * side;
         });
     }
-    b.home(uni(rng, 0.3, 0.55) / e);
+    // Back above where the foot stood, then straight down.
+    b.mv(uni(rng, 0.25, 0.4) / e, |v| {
+        v[leg_ch(k, B_HIP_ABD)] = 0.0;
+        hover_keys(v, k, uni(rng, 35.0, 50.0));
+        crouch_keys(v, st, 0.25 * sk, 0.25 * sk);
+        v[B_FLEX] = 0.0;
+        v[B_SIDE] = 0.0;
+        v[B_LOOK] = 0.0;
+    });
+    b.home(uni(rng, 0.15, 0.25) / e);
 }
 
 /// Rising onto the toes (heels up, toes flat), 1–3 times.
@@ -1702,6 +1740,9 @@ fn ev_shrug(b: &mut KeyBuilder<B_N>, rng: &mut ChaCha8Rng) {
     }
 }
 
+#[cfg(test)]
+static FORCE_EVENT: std::sync::atomic::AtomicU32 = std::sync::atomic::AtomicU32::new(100);
+
 /// The whole-body events of a standing segment, one after the other, all back to zero by
 /// `dur`; between them, still standing.
 fn stand_events(rng: &mut ChaCha8Rng, s: &Style, dur: f64) -> KeyTrack<B_N> {
@@ -1709,22 +1750,31 @@ fn stand_events(rng: &mut ChaCha8Rng, s: &Style, dur: f64) -> KeyTrack<B_N> {
     if rng.random_bool(0.15) {
         return b.track;
     }
-    while b.t < dur - 1.2 {
+    // Up to four draws for an event that still fits before the end.
+    let mut misses = 0;
+    while b.t < dur - 1.0 && misses < 4 {
         let mut e = b.clone();
-        match rng.random_range(0..100u32) {
-            0..24 => ev_bend(&mut e, rng, s),
-            24..38 => ev_lean(&mut e, rng),
-            38..46 => ev_twist(&mut e, rng),
-            46..64 => ev_side_steps(&mut e, rng, s),
-            64..78 => ev_kick(&mut e, rng, s),
-            78..88 => ev_tiptoe(&mut e, rng),
+        let pick = rng.random_range(0..100u32);
+        #[cfg(test)]
+        let pick = match FORCE_EVENT.load(std::sync::atomic::Ordering::Relaxed) {
+            100 => pick,
+            f => f,
+        };
+        match pick {
+            0..26 => ev_bend(&mut e, rng, s),
+            26..40 => ev_lean(&mut e, rng),
+            40..48 => ev_twist(&mut e, rng),
+            48..65 => ev_side_steps(&mut e, rng, s),
+            65..79 => ev_kick(&mut e, rng, s),
+            79..89 => ev_tiptoe(&mut e, rng),
             _ => ev_shrug(&mut e, rng),
         }
         if e.t > dur - 0.2 {
-            break;
+            misses += 1;
+            continue;
         }
         b = e;
-        b.hold(uni(rng, 0.3, 1.8));
+        b.hold(uni(rng, 0.2, 1.5));
     }
     b.track
 }
@@ -2062,9 +2112,32 @@ struct JumpEvent {
     recover: f64,
     forward: f64,
     tuck: f64,
+    /// Jumping jack: the open state (0 feet together and arms down, 1 feet apart and arms up)
+    /// before and after this jump; the legs change in flight, the arms from push-off to landing.
+    jack: [f64; 2],
 }
 
 impl JumpEvent {
+    /// Open state of the legs (0–1) of a jumping jack at local time `t`.
+    fn jack_legs(&self, t: f64) -> f64 {
+        let t_off = self.t_lift + self.ramp;
+        lerp(
+            self.jack[0],
+            self.jack[1],
+            min_jerk((t - t_off) / self.flight()),
+        )
+    }
+
+    /// Open state of the arms (0–1) of a jumping jack at local time `t`.
+    fn jack_arms(&self, t: f64) -> f64 {
+        let t0 = self.t_lift - PUSH_OFF_S;
+        lerp(
+            self.jack[0],
+            self.jack[1],
+            min_jerk((t - t0) / (self.t_land - t0)),
+        )
+    }
+
     fn flight(&self) -> f64 {
         2.0 * self.v0 / GRAVITY_MPS2
     }
@@ -2153,64 +2226,103 @@ impl JumpEvent {
 /// Leg extension before the lift ramp of a jump starts, seconds.
 const PUSH_OFF_S: f64 = 0.18;
 
-/// Jumps: crouch, push-off, ballistic flight, landing.
+/// Jumps: crouch, push-off, ballistic flight, landing; or (30 %) jumping jacks: small hops
+/// that open the legs (hip abduction) and raise the arms sideways overhead, then close again.
 #[derive(Clone, Debug)]
 struct Jump {
     base: Angles,
     jumps: Vec<JumpEvent>,
     arm_back: f64,
     arm_up: f64,
+    /// Jumping jacks: extra hip abduction of the open stance, shoulder abduction overhead
+    /// (left-side z, degrees), elbow flexion on the way.
+    jacks: bool,
+    jack_abd: f64,
+    jack_arm: f64,
+    jack_elbow: f64,
 }
 
 impl Jump {
     fn new(rng: &mut ChaCha8Rng, s: &Style, dur: f64) -> Self {
-        let mut jumps = Vec::new();
+        let jacks = rng.random_bool(0.3);
+        let mut jumps: Vec<JumpEvent> = Vec::new();
         let mut t = uni(rng, 0.3, 0.6);
+        let mut open = 0.0;
         loop {
-            let h = uni(rng, 0.06, 0.35) * s.energy;
-            let v0 = (2.0 * GRAVITY_MPS2 * h).sqrt();
-            let crouch_dur = uni(rng, 0.35, 0.65);
-            let ramp = uni(rng, 0.14, 0.2);
-            let t_lift = t + crouch_dur + PUSH_OFF_S;
-            let e = JumpEvent {
-                t_crouch: t,
-                depth: uni(rng, 35.0, 70.0),
-                t_lift,
-                ramp,
-                v0,
-                t_land: t_lift + ramp + 2.0 * v0 / GRAVITY_MPS2,
-                land_depth: uni(rng, 20.0, 50.0),
-                recover: uni(rng, 0.4, 0.8),
-                forward: if rng.random_bool(0.5) {
-                    uni(rng, 0.3, 1.8)
-                } else {
-                    0.0
-                },
-                tuck: uni(rng, 0.0, 30.0),
+            let e = if jacks {
+                let h = uni(rng, 0.05, 0.12) * s.energy;
+                let v0 = (2.0 * GRAVITY_MPS2 * h).sqrt();
+                let ramp = uni(rng, 0.1, 0.14);
+                let t_lift = t + uni(rng, 0.12, 0.22) + PUSH_OFF_S;
+                JumpEvent {
+                    t_crouch: t,
+                    depth: uni(rng, 8.0, 22.0),
+                    t_lift,
+                    ramp,
+                    v0,
+                    t_land: t_lift + ramp + 2.0 * v0 / GRAVITY_MPS2,
+                    land_depth: uni(rng, 8.0, 20.0),
+                    recover: uni(rng, 0.12, 0.3),
+                    forward: 0.0,
+                    tuck: 0.0,
+                    jack: [open, 1.0 - open],
+                }
+            } else {
+                let h = uni(rng, 0.06, 0.35) * s.energy;
+                let v0 = (2.0 * GRAVITY_MPS2 * h).sqrt();
+                let crouch_dur = uni(rng, 0.35, 0.65);
+                let ramp = uni(rng, 0.14, 0.2);
+                let t_lift = t + crouch_dur + PUSH_OFF_S;
+                JumpEvent {
+                    t_crouch: t,
+                    depth: uni(rng, 35.0, 70.0),
+                    t_lift,
+                    ramp,
+                    v0,
+                    t_land: t_lift + ramp + 2.0 * v0 / GRAVITY_MPS2,
+                    land_depth: uni(rng, 20.0, 50.0),
+                    recover: uni(rng, 0.4, 0.8),
+                    forward: if rng.random_bool(0.5) {
+                        uni(rng, 0.3, 1.8)
+                    } else {
+                        0.0
+                    },
+                    tuck: uni(rng, 0.0, 30.0),
+                    jack: [0.0; 2],
+                }
             };
             if e.end() > dur - 0.3 && !jumps.is_empty() {
                 break;
             }
-            t = e.end() + uni(rng, 0.1, 0.5);
+            t = e.end() + uni(rng, 0.1, 0.5) * if jacks { 0.3 } else { 1.0 };
+            open = e.jack[1];
             jumps.push(e);
             if t > dur - 1.8 {
                 break;
             }
+        }
+        // Jacks end closed: the last opening hop becomes a plain hop.
+        if let Some(e) = jumps.last_mut() {
+            e.jack[1] = 0.0;
         }
         Jump {
             base: rest_angles(s),
             jumps,
             arm_back: uni(rng, 20.0, 45.0),
             arm_up: uni(rng, 40.0, 100.0),
+            jacks,
+            jack_abd: uni(rng, 10.0, 20.0),
+            jack_arm: uni(rng, 55.0, 85.0) - (-90.0 + s.arm_abd),
+            jack_elbow: uni(rng, 5.0, 30.0),
         }
     }
 
     fn event(&self, t: f64) -> Option<&JumpEvent> {
-        self.jumps
-            .iter()
-            .rev()
-            .find(|e| t >= e.t_crouch - 0.01)
-            .filter(|e| t <= e.end() + 0.01)
+        self.last_started(t).filter(|e| t <= e.end() + 0.01)
+    }
+
+    fn last_started(&self, t: f64) -> Option<&JumpEvent> {
+        self.jumps.iter().rev().find(|e| t >= e.t_crouch - 0.01)
     }
 }
 
@@ -2226,8 +2338,12 @@ impl Action for Jump {
             None => (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
         };
         let tilt = 0.35 * th;
+        let (legs_open, arms_open) = self
+            .last_started(t)
+            .map_or((0.0, 0.0), |e| (e.jack_legs(t), e.jack_arms(t)));
+        let abd = 4.0 + self.jack_abd * legs_open;
         for side in Side::BOTH {
-            crouch(&mut a, side, th, 0.35 * th, tilt, 4.0, 8.0);
+            crouch(&mut a, side, th, 0.35 * th, tilt, abd, 8.0);
             a.add(L_ANKLE, side, [plant, 0.0, 0.0]);
             a.add(L_FOOT, side, [plant * 0.3, 0.0, 0.0]);
         }
@@ -2235,7 +2351,9 @@ impl Action for Jump {
         spread_spine(&mut a, [0.2 * th, 0.0, 0.0]);
         spread_head(&mut a, [-0.6 * (tilt + 0.2 * th), 0.0, 0.0]);
         // Arms swing back in the crouch (+x), forward and up at take-off (−x).
-        let f = if arms < 0.0 {
+        let f = if self.jacks {
+            0.0
+        } else if arms < 0.0 {
             arms * self.arm_back
         } else {
             arms * self.arm_up * 0.67
@@ -2248,6 +2366,10 @@ impl Action for Jump {
                 side,
                 [0.0, -0.2 * ((f * f + 100.0).sqrt() - 10.0), 0.0],
             );
+            // Jacks: the arms go up sideways, elbows bending on the way.
+            let bend = self.jack_elbow * (PI * arms_open).sin();
+            a.add(L_SHOULDER, side, [0.0, 0.0, self.jack_arm * arms_open]);
+            a.add(L_ELBOW, side, [0.0, -bend, 0.0]);
         }
         let mut s = Sample::new(a);
         s.lift = lift;
@@ -2278,7 +2400,7 @@ impl RandomMotion {
                 }
                 // Torso, neck, head, collars and wrists sway over more of their range.
                 let share = match j {
-                    SPINE1 | SPINE2 | SPINE3 => 0.35,
+                    SPINE1 | SPINE2 | SPINE3 => 0.45,
                     NECK | HEAD | 20 | 21 => 0.3,
                     13 | 14 => 0.25,
                     _ => 0.2,
@@ -2304,9 +2426,9 @@ impl RandomMotion {
         }
         center.0[PELVIS] = [uni(rng, -5.0, 20.0), 0.0, 0.0];
         amp[PELVIS] = [10.0, 15.0, 8.0];
-        let energy = uni(rng, 0.5, 1.0);
+        let energy = uni(rng, 0.5, 1.1);
         let waves = (0..NUM_JOINTS)
-            .map(|j| std::array::from_fn(|k| Wave::new(rng, amp[j][k] * energy, 0.08, 0.7)))
+            .map(|j| std::array::from_fn(|k| Wave::new(rng, amp[j][k] * energy, 0.1, 1.0)))
             .collect();
         let yaw_amp = uni(rng, 0.0, 0.7);
         let yaw = Wave::new(rng, yaw_amp, 0.05, 0.3);
@@ -2336,13 +2458,13 @@ struct Segment {
 fn draw_segment(rng: &mut ChaCha8Rng, style: &Style, start: f64, skel: &Skeleton) -> Segment {
     let u: f64 = rng.random();
     let kind = match u {
-        x if x < 0.22 => SegmentKind::Walk,
-        x if x < 0.32 => SegmentKind::Run,
+        x if x < 0.19 => SegmentKind::Walk,
+        x if x < 0.28 => SegmentKind::Run,
         x if x < 0.50 => SegmentKind::Stand,
         x if x < 0.60 => SegmentKind::Walk, // with gestures
-        x if x < 0.68 => SegmentKind::Squat,
-        x if x < 0.76 => SegmentKind::Sit,
-        x if x < 0.86 => SegmentKind::Jump,
+        x if x < 0.67 => SegmentKind::Squat,
+        x if x < 0.74 => SegmentKind::Sit,
+        x if x < 0.84 => SegmentKind::Jump,
         _ => SegmentKind::Random,
     };
     let gesture_walk = (0.50..0.60).contains(&u);
@@ -2351,6 +2473,7 @@ fn draw_segment(rng: &mut ChaCha8Rng, style: &Style, start: f64, skel: &Skeleton
         SegmentKind::Jump => (2.5, 6.0),
         SegmentKind::Squat => (3.0, 8.0),
         SegmentKind::Random => (3.0, 8.0),
+        SegmentKind::Stand => (3.0, 10.0),
         _ => (2.0, 8.0),
     };
     let dur = uni(rng, lo, hi);
@@ -2570,7 +2693,8 @@ fn softplus(x: f64, k: f64) -> f64 {
 /// for an arm elevation `e` above hanging (~31° overhead: clavicle elevation is 30–45° over the
 /// full arm elevation, most of it above 30°), and a protraction of `10° · gain` per unit of the
 /// arm's forward component (retraction when it points back) plus up to `10° · gain` for a hand
-/// crossing the midline. The shoulder is then re-expressed under the new collar so the arm keeps
+/// crossing the midline, and a posterior axial rotation (−x) of `0.1 · gain · softplus(e − 30°,
+/// 8°)` (~15° overhead). The shoulder is then re-expressed under the new collar so the arm keeps
 /// its direction: the collar moves the shoulder joint (a shrug), not where the arm points.
 fn scapular_rhythm(local: &mut Pose, gain: f64) {
     for side in Side::BOTH {
@@ -2581,10 +2705,13 @@ fn scapular_rhythm(local: &mut Pose, gain: f64) {
         let d = cs * Vec3::new(sign, 0.0, 0.0);
         let e = (-d.y).clamp(-1.0, 1.0).acos() / DEG;
         let up = 0.2 * gain * softplus(e - 25.0, 8.0);
+        let post = 0.1 * gain * softplus(e - 30.0, 8.0);
         let medial = -sign * d.x;
         let prot = gain * (10.0 * d.z + 10.0 * softplus(medial, 0.15).min(1.0));
         let mut ang = matrix_to_euler_ordered(JOINT_LIMITS[c].order, &c0);
-        // Left-side anatomical: protraction −y, elevation +z; the right side is mirrored.
+        // Left-side anatomical: protraction −y, elevation +z, posterior rotation −x; the right
+        // side is mirrored.
+        ang[0] -= post * DEG;
         ang[1] -= sign * prot * DEG;
         ang[2] += sign * up * DEG;
         let c1 = euler_to_matrix_ordered(JOINT_LIMITS[c].order, ang);
@@ -3420,4 +3547,147 @@ mod tests {
             )])
         );
     }
+}
+
+#[cfg(test)]
+mod diag_tmp {
+    use super::*;
+    #[test]
+    #[ignore]
+    fn diag_kinds() {
+        let skel = Skeleton::default();
+        let set = generate(&ProceduralOptions {
+            seconds: 600.0,
+            ..ProceduralOptions::default()
+        });
+        let mut per: std::collections::BTreeMap<&str, Vec<Motion>> = Default::default();
+        for k in 0..set.len() {
+            let (m, info) = generate_clip_with_info(1, k as u64, set[k].1.seconds(), &skel);
+            for s in &info.segments {
+                let a = ((s.start_s + FADE_SECONDS) * TARGET_FPS) as usize;
+                let b = (((s.end_s - FADE_SECONDS) * TARGET_FPS) as usize).min(m.frames());
+                if b > a + 2 {
+                    per.entry(s.kind.name()).or_default().push(m.slice(a..b));
+                }
+            }
+        }
+        let rows: Vec<(&str, _)> = per
+            .iter()
+            .map(|(k, v)| {
+                let r: Vec<&Motion> = v.iter().collect();
+                (*k, crate::stats::joint_angle_ranges(&r))
+            })
+            .collect();
+        for ch in rows.chunks(4) {
+            let t = crate::stats::format_table(ch);
+            for l in t.lines() {
+                if l.starts_with("Spine") || l.starts_with("L_") || l.starts_with("Neck") || l.starts_with("Head") || l.starts_with("joint") || l.starts_with(" ") {
+                    println!("{l}");
+                }
+            }
+        }
+    }
+}
+#[cfg(test)]
+mod diag_tmp2 {
+    use super::*;
+    #[test]
+    #[ignore]
+    fn diag_events() {
+        let s = Style::new(&mut ChaCha8Rng::seed_from_u64(3));
+        for seed in 0..10u64 {
+            let mut rng = ChaCha8Rng::seed_from_u64(seed);
+            let dur = uni(&mut rng, 2.0, 8.0);
+            let st = Stand::new(&mut rng, &s, dur, false);
+            let n = st.events.start.len();
+            let mx: Vec<String> = (0..B_N).map(|c| format!("{:.0}", st.events.vals.iter().map(|v| v[c].abs()).fold(0.0, f64::max))).collect();
+            println!("dur {dur:.1}: {n} keys, last end {:.1}; max |ch| {}", st.events.start.last().map_or(0.0, |&x| x) , mx.join(" "));
+        }
+    }
+}
+#[cfg(test)]
+mod diag_tmp3 {
+    use super::*;
+    #[test]
+    #[ignore]
+    fn diag_slide() {
+        for (name, f) in [("none", 100u32), ("bend", 0), ("lean", 30), ("twist", 45), ("steps", 50), ("kick", 70), ("tiptoe", 80), ("shrug", 95)] {
+            FORCE_EVENT.store(f, std::sync::atomic::Ordering::Relaxed);
+            println!("== {name}");
+            diag_slide_one();
+        }
+    }
+    fn diag_slide_one() {
+        let skel = Skeleton::default();
+        let mut per: std::collections::BTreeMap<&str, Vec<f64>> = Default::default();
+        for seed in 1..=3u64 {
+            for k in 0..6u64 {
+                let (m, info) = generate_clip_with_info(seed, k, 30.0, &skel);
+                let jp = m.joint_positions();
+                let soles: Vec<_> = (0..m.frames()).map(|t| sole_points(&skel, &m.global[t], &jp[t])).collect();
+                for s in &info.segments {
+                    let a = ((s.start_s + FADE_SECONDS) * TARGET_FPS) as usize;
+                    let b = (((s.end_s - FADE_SECONDS) * TARGET_FPS) as usize).min(m.frames());
+                    for t in a..b.saturating_sub(1) {
+                        if info.airborne[t] { continue; }
+                        for f in 0..2 {
+                            // heel and ball both on the floor in both frames
+                            let on = |u: usize| { let lo = soles[u].iter().map(|q| q.y).fold(f64::INFINITY, f64::min); soles[u][3*f].y < lo + 0.004 && soles[u][3*f+1].y < lo + 0.004 };
+                            if on(t) && on(t + 1) {
+                                let d = soles[t + 1][3*f] - soles[t][3*f];
+                                per.entry(s.kind.name()).or_default().push((d.x * d.x + d.z * d.z).sqrt() * TARGET_FPS);
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        for (k, v) in per.iter_mut() {
+            v.sort_by(|a, b| a.partial_cmp(b).unwrap());
+            let q = |p: f64| v[((v.len() - 1) as f64 * p) as usize];
+            if *k != "stand" { continue; }
+            println!("{k:7} n {:6}  flat-foot heel speed m/s p50 {:.3} p90 {:.3} p99 {:.3} max {:.3}", v.len(), q(0.5), q(0.9), q(0.99), q(1.0));
+        }
+    }
+}
+#[cfg(test)]
+mod diag_tmp4 {
+    use super::*;
+    #[test]
+    #[ignore]
+    fn diag_trace() {
+        let f: u32 = std::env::var("EV").map(|s| s.parse().unwrap()).unwrap_or(50);
+        FORCE_EVENT.store(f, std::sync::atomic::Ordering::Relaxed);
+        let skel = Skeleton::default();
+        let mut shown = 0;
+        for seed in 1..=3u64 {
+            for k in 0..6u64 {
+                let (m, info) = generate_clip_with_info(seed, k, 30.0, &skel);
+                let jp = m.joint_positions();
+                let soles: Vec<_> = (0..m.frames()).map(|t| sole_points(&skel, &m.global[t], &jp[t])).collect();
+                for s in &info.segments {
+                    if s.kind != SegmentKind::Stand { continue; }
+                    let a = ((s.start_s + FADE_SECONDS) * TARGET_FPS) as usize;
+                    let b = (((s.end_s - FADE_SECONDS) * TARGET_FPS) as usize).min(m.frames());
+                    for t in a..b.saturating_sub(1) {
+                        let lo = soles[t].iter().map(|q| q.y).fold(f64::INFINITY, f64::min);
+                        for f in 0..2 {
+                            let on = |u: usize| { let lo = soles[u].iter().map(|q| q.y).fold(f64::INFINITY, f64::min); soles[u][3*f].y < lo + 0.004 && soles[u][3*f+1].y < lo + 0.004 };
+                            if on(t) && on(t + 1) {
+                                let d = soles[t + 1][3*f] - soles[t][3*f];
+                                let v = (d.x * d.x + d.z * d.z).sqrt() * TARGET_FPS;
+                                let yaw = geo(&m.global[t][0], &m.global[t+1][0]) * TARGET_FPS;
+                                if v > std::env::var("VMIN").map(|s| s.parse().unwrap()).unwrap_or(0.3) && yaw < 0.3 && shown < 40 && (seed, k) == (3, 3) && (t as f64 / 60.0 - 25.7).abs() < 0.4 {
+                                    shown += 1;
+                                    let h: Vec<String> = soles[t].iter().map(|q| format!("{:.3}", q.y - lo)).collect();
+                                    println!("s{seed} c{k} t {:.2} (seg {:.2}) foot {f} v {v:.2} pelvis rot {yaw:.2} rad/s  sole heights {}", t as f64 / 60.0, t as f64/60.0 - s.start_s, h.join(" "));
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+    fn geo(a: &Mat3, b: &Mat3) -> f64 { aagc_body::rotation::geodesic_angle(a, b) }
 }

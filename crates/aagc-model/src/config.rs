@@ -35,6 +35,26 @@ pub enum AdjacencyInit {
     Hop,
 }
 
+/// How the initial adjacency rows are scaled.
+///
+/// Paper Eq. 2 gives rows that sum to `N − 1 = 14`, so every AAGC amplifies by about 14 and the
+/// gradient explodes through the recurrence: on a batch of procedural motion at init
+/// (`small`, 2 × 64 frames) the LLW loss was 7,557 and the per-tensor gradient norms ran from
+/// 1e4 (`out.W`) to 6e10 (`l1b.W`), so after global clipping the output layer's updates fall
+/// below Adam's ε. Dividing each row by its sum (rows sum to 1, as Kipf's normalised
+/// propagation rule that Eq. 1 follows) gave a loss of 24.7 and gradient norms of 2–60 for
+/// every tensor. The default is therefore [`AdjacencyScale::Rows`]; `paper` keeps Eq. 2 as
+/// printed.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum AdjacencyScale {
+    /// Eq. 2 divided by its row sum: every row sums to 1 (default).
+    #[default]
+    Rows,
+    /// Eq. 2 exactly as printed (rows sum to `N − 1`).
+    Paper,
+}
+
 /// The network configuration, stored as `config.json` beside a checkpoint.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -61,6 +81,9 @@ pub struct ModelConfig {
     /// Adjacency initialisation.
     #[serde(default)]
     pub adjacency: AdjacencyInit,
+    /// Scaling of the initial adjacency rows.
+    #[serde(default)]
+    pub adjacency_scale: AdjacencyScale,
     /// Dropout probability on each cell's input `x_t` (training only).
     #[serde(default = "default_dropout_input")]
     pub dropout_input: f64,
@@ -165,6 +188,7 @@ impl ModelConfig {
             input_features: default_input(),
             output_features: default_output(),
             adjacency: AdjacencyInit::Distance,
+            adjacency_scale: AdjacencyScale::Rows,
             dropout_input: default_dropout_input(),
             dropout_hidden: default_dropout_hidden(),
         }
@@ -205,13 +229,21 @@ impl ModelConfig {
         if self.bidirectional { 2 } else { 1 }
     }
 
-    /// The initial adjacency `[15][15]` (paper Eq. 2 with the configured distance).
+    /// The initial adjacency `[15][15]`: paper Eq. 2 with the configured distance, rows
+    /// scaled as [`ModelConfig::adjacency_scale`] says.
     pub fn adjacency_init(&self) -> [[f64; NUM_NODES]; NUM_NODES] {
-        match self.adjacency {
+        let a = match self.adjacency {
             AdjacencyInit::Distance => adjacency_init(&rest_distances(&aagc_body::Skeleton::smpl(
                 aagc_body::Body::Neutral,
             ))),
             AdjacencyInit::Hop => adjacency_init(&hop_distances()),
+        };
+        match self.adjacency_scale {
+            AdjacencyScale::Paper => a,
+            AdjacencyScale::Rows => a.map(|row| {
+                let s: f64 = row.iter().sum();
+                row.map(|v| v / s)
+            }),
         }
     }
 

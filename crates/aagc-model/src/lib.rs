@@ -11,11 +11,12 @@
 
 pub mod config;
 pub mod error;
+pub mod fast;
 pub mod float;
 pub mod params;
 pub mod reference;
 
-pub use config::{AdjacencyInit, LayerRow, ModelConfig};
+pub use config::{AdjacencyInit, AdjacencyScale, LayerRow, ModelConfig};
 pub use error::{ModelError, Result};
 pub use float::Float;
 pub use params::{Aagc, Cell, Dims, Layer, Params, Tensor};

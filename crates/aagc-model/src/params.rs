@@ -667,6 +667,17 @@ mod tests {
                 }
             }
         }
+        // Rows of the default init sum to 1; the paper's as printed to N − 1.
+        for row in adj {
+            assert!((row.iter().sum::<f64>() - 1.0).abs() < 1e-12);
+        }
+        let paper = ModelConfig {
+            adjacency_scale: crate::AdjacencyScale::Paper,
+            ..c.clone()
+        };
+        for row in paper.adjacency_init() {
+            assert!((row.iter().sum::<f64>() - 14.0).abs() < 1e-12);
+        }
         // Biases: zero except the forget-gate block.
         let b = &p.layers[1].bwd.as_ref().unwrap().b.data;
         for (i, v) in b.iter().enumerate() {
@@ -687,6 +698,7 @@ mod tests {
     fn hop_adjacency_option() {
         let c = ModelConfig {
             adjacency: crate::config::AdjacencyInit::Hop,
+            adjacency_scale: crate::AdjacencyScale::Paper,
             ..ModelConfig::with_hidden("t", 2)
         };
         let p = Params::<f32>::init(&c, 0).unwrap();

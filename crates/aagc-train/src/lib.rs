@@ -1,4 +1,13 @@
-//! The AAGC-LSTM trainer: the hand-written backward pass through time ([`grad`]); loss,
-//! optimiser, batching, augmentation and the training loop follow in later modules.
+//! The AAGC-LSTM trainer: backward through time ([`grad`]), Adam with decay and clipping
+//! ([`optim`]), random-window batches with contralateral augmentation ([`batch`]), resumable
+//! checkpoints ([`checkpoint`]) and the training loop ([`train`]).
 
+pub mod batch;
+pub mod checkpoint;
+mod error;
+pub mod fast_grad;
 pub mod grad;
+pub mod optim;
+pub mod train;
+
+pub use error::{Result, TrainError};

@@ -1,0 +1,1049 @@
+//! The fast CPU forward pass (f32, faer GEMM, threads over the batch), with the semantics of
+//! the reference forward ([`crate::reference`]): same parameters, same padding rule (padding
+//! frames are never visited, the prediction there is zero), same dropout masks applied at the
+//! same places. It also records the [`FastTrace`] that the fast backward of
+//! `aagc_train::fast_grad` consumes.
+//!
+//! # Shapes
+//! - input `x [B, T, N, F_in]` (row-major flat; pelvis-normalised IMU features, DESIGN.md),
+//! - output `[B, T, N, F_out]`, zero on padding frames `t ≥ lengths[b]`,
+//! - every cell has `In = H` input features (the input AAGC maps `F_in → H`), so a cell's
+//!   `W [2H, 4H]` splits into `W_x = W[0..H, :]` and `W_h = W[H..2H, :]`.
+//!
+//! # How it is computed (one sequence `b` of `L = lengths[b]` valid frames)
+//! 1. Input AAGC: one GEMM `X W` over all valid frames (`[L·N, F_in] × [F_in, H]`), then
+//!    `A (X_t W) + b` per frame (the adjacency acts after the projection, so this is exact).
+//! 2. Per cell, the input projection of **all** steps is hoisted out of the recurrence:
+//!    `Z = (X ⊙ M_x) W_x` as one GEMM `[L·N, H] × [H, 4H]`. Per step only the recurrent part
+//!    is added, `z_t += (h_{t−1} ⊙ m_h) W_h` (`[N, H] × [H, 4H]`, skipped at the direction's
+//!    first frame where `h_{t−1} = 0`); then the per-gate adjacency mixing
+//!    `pre_k = A[k] z_t[:, kH..(k+1)H] + b_k` ([`Mixing`]: a tight axpy loop or one small faer
+//!    GEMM per gate) and the elementwise LSTM update. Since `A[k] ([x, h] W)_k =
+//!    A[k] (x W_x)_k + A[k] (h W_h)_k`, this equals the reference's `A[k] (xh W)_k` up to
+//!    rounding.
+//! 3. Output AAGC: one GEMM over all valid frames, then the per-frame mixing.
+//!
+//! Only valid frames are computed and stored (padding rows never enter a GEMM), so values on
+//! padding frames of `x` cannot leak into the result, not even NaN.
+//!
+//! # Threads and determinism
+//! Sequences are independent through the whole forward pass, so `threads` workers take whole
+//! sequences from a shared counter ([`par_map`]); every sequence is computed by the same
+//! sequential code (faer with `Par::Seq`) whichever worker runs it, so the result is
+//! **bitwise identical for every thread count** on a given machine and build. `threads = 1`
+//! spawns no thread; `threads > B` is clamped to `B`; `threads = 0` is an error.
+//!
+//! # Rounding
+//! All arithmetic is f32; GEMMs accumulate in f32 in faer's blocked order, so results differ
+//! from the reference in the last bits (tests: < 1e-5 relative to the f64 reference, paper
+//! size included).
+
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use faer::linalg::matmul::matmul;
+use faer::{Accum, MatMut, MatRef, Par};
+
+use crate::error::{ModelError, Result};
+use crate::float::sigmoid;
+use crate::params::{Cell, Dims, Params};
+use crate::reference::{CellMasks, Dropout, SeqShape};
+
+/// How the per-gate adjacency products `A[k] Z_k` (`[N, N] × [N, H]`, and their transposes in
+/// the backward pass) are computed. Both give the same values up to rounding.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Mixing {
+    /// A tight loop: for every output row `r` and source row `m`, `out[r] += A[r, m] · z[m]`
+    /// over the `H` contiguous features (auto-vectorised axpy). The default: faster than the
+    /// GEMM at N = 15 (see the `train_step` bench).
+    #[default]
+    Loop,
+    /// One faer GEMM (`Par::Seq`) per gate and step.
+    Gemm,
+}
+
+/// Options of the fast kernels.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct FastOptions {
+    /// Worker threads over the batch (1 = run on the calling thread). Results do not depend on
+    /// it.
+    pub threads: usize,
+    /// How the adjacency mixing is computed.
+    pub mixing: Mixing,
+}
+
+impl Default for FastOptions {
+    /// One thread, [`Mixing::Loop`].
+    fn default() -> Self {
+        FastOptions {
+            threads: 1,
+            mixing: Mixing::default(),
+        }
+    }
+}
+
+/// What one cell (layer, direction) computed on one sequence, for the backward pass. Indexed by
+/// **frame** `t < L` (not by visiting order), row-major.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct CellTrace {
+    /// `[L, N, 4H]`: `z_t = (x_t ⊙ m_x) W_x + (h_{t−1} ⊙ m_h) W_h` (the reference's `xh W`).
+    pub z: Vec<f32>,
+    /// `[L, N, 4H]`: activated gates `i, f, g, o` (σ, σ, tanh, σ).
+    pub gates: Vec<f32>,
+    /// `[L, N, H]`: cell state `c_t`.
+    pub c: Vec<f32>,
+    /// `[L, N, H]`: hidden state `h_t = tanh(c_t) ⊙ o` (unmasked).
+    pub h: Vec<f32>,
+}
+
+/// Everything the fast forward computed on one sequence (its `L` valid frames only).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct ItemTrace {
+    /// Valid frames `L`.
+    pub len: usize,
+    /// `[L, N, H]`: `X W` of the input AAGC.
+    pub inp_xw: Vec<f32>,
+    /// `layers + 1` sequences `[L, N, H]`: `seqs[0]` = input-AAGC output, `seqs[l + 1]` = output
+    /// of LSTM layer `l` (sum of directions).
+    pub seqs: Vec<Vec<f32>>,
+    /// `cells[layer][direction]` (0 = forward, 1 = backward).
+    pub cells: Vec<Vec<CellTrace>>,
+    /// `[L, N, F_out]`: `L W` of the output AAGC.
+    pub out_xw: Vec<f32>,
+}
+
+/// The fast forward's record of a batch, consumed by the fast backward pass.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FastTrace {
+    /// The batch shape.
+    pub shape: SeqShape,
+    /// The sizes.
+    pub dims: Dims,
+    /// The mixing the forward used (the backward uses the same).
+    pub mixing: Mixing,
+    /// One per sequence, in batch order.
+    pub items: Vec<ItemTrace>,
+    /// `[B, T, N, F_out]`: the prediction (zero on padding).
+    pub pred: Vec<f32>,
+}
+
+/// A row-major `[rows, cols]` view of `data` whose rows start `stride` values apart.
+///
+/// # Panics
+/// If `data` is too short for the view (an internal bug, never bad user input).
+pub fn view(data: &[f32], rows: usize, cols: usize, stride: usize) -> MatRef<'_, f32> {
+    MatRef::from_row_major_slice_with_stride(data, rows, cols, stride)
+}
+
+/// The mutable form of [`view`].
+///
+/// Built as the transpose of a column-major view: faer 0.24.4's
+/// `MatMut::from_row_major_slice_with_stride_mut` passes its strides in the wrong order (it
+/// returns a *column*-major view, and GEMMs into it write out of bounds), so it is not used.
+pub fn view_mut(data: &mut [f32], rows: usize, cols: usize, stride: usize) -> MatMut<'_, f32> {
+    MatMut::from_column_major_slice_with_stride_mut(data, cols, rows, stride).transpose_mut()
+}
+
+/// `dst = lhs · rhs` (`accumulate = false`) or `dst += lhs · rhs`, sequential faer GEMM.
+pub fn gemm(dst: MatMut<'_, f32>, accumulate: bool, lhs: MatRef<'_, f32>, rhs: MatRef<'_, f32>) {
+    let beta = if accumulate {
+        Accum::Add
+    } else {
+        Accum::Replace
+    };
+    matmul(dst, beta, lhs, rhs, 1.0, Par::Seq);
+}
+
+/// `dst[r, 0..w] += Σ_m a[r, m] · src[m, 0..w]` (`transpose = false`) or
+/// `dst[m, 0..w] += Σ_r a[r, m] · src[r, 0..w]` (`transpose = true`, i.e. `Aᵀ src`).
+///
+/// # Shapes
+/// `a [N, N]` row-major; `src`, `dst`: `N` rows of `w` features, rows `src_stride` /
+/// `dst_stride` values apart (so a gate block of a `[N, 4H]` row can be addressed in place).
+pub fn mix(
+    mixing: Mixing,
+    transpose: bool,
+    a: &[f32],
+    n: usize,
+    w: usize,
+    src: &[f32],
+    src_stride: usize,
+    dst: &mut [f32],
+    dst_stride: usize,
+) {
+    match mixing {
+        Mixing::Loop => {
+            for r in 0..n {
+                for m in 0..n {
+                    let (coef, from, to) = if transpose {
+                        (a[r * n + m], r, m)
+                    } else {
+                        (a[r * n + m], m, r)
+                    };
+                    let s = &src[from * src_stride..from * src_stride + w];
+                    let d = &mut dst[to * dst_stride..to * dst_stride + w];
+                    for (dv, sv) in d.iter_mut().zip(s) {
+                        *dv += coef * *sv;
+                    }
+                }
+            }
+        }
+        Mixing::Gemm => {
+            let am = view(a, n, n, n);
+            let am = if transpose { am.transpose() } else { am };
+            gemm(
+                view_mut(dst, n, w, dst_stride),
+                true,
+                am,
+                view(src, n, w, src_stride),
+            );
+        }
+    }
+}
+
+/// `ga[r, m] += Σ_j d[r, j] · z[m, j]` over `w` features: the adjacency gradient `δ zᵀ`.
+///
+/// # Shapes
+/// `ga [N, N]`; `d`, `z`: `N` rows of `w` features, rows `d_stride` / `z_stride` apart.
+pub fn outer_acc(
+    mixing: Mixing,
+    ga: &mut [f32],
+    n: usize,
+    w: usize,
+    d: &[f32],
+    d_stride: usize,
+    z: &[f32],
+    z_stride: usize,
+) {
+    match mixing {
+        Mixing::Loop => {
+            for r in 0..n {
+                let dr = &d[r * d_stride..r * d_stride + w];
+                for m in 0..n {
+                    let zm = &z[m * z_stride..m * z_stride + w];
+                    ga[r * n + m] += dot(dr, zm);
+                }
+            }
+        }
+        Mixing::Gemm => gemm(
+            view_mut(ga, n, n, n),
+            true,
+            view(d, n, w, d_stride),
+            view(z, n, w, z_stride).transpose(),
+        ),
+    }
+}
+
+/// Dot product with 8 independent partial sums (vectorisable, fixed summation order).
+pub fn dot(a: &[f32], b: &[f32]) -> f32 {
+    let mut acc = [0.0_f32; 8];
+    let ca = a.chunks_exact(8);
+    let cb = b.chunks_exact(8);
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    for (x, y) in ca.zip(cb) {
+        for k in 0..8 {
+            acc[k] += x[k] * y[k];
+        }
+    }
+    let mut tail = 0.0;
+    for (x, y) in ra.iter().zip(rb) {
+        tail += x * y;
+    }
+    ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7])) + tail
+}
+
+/// A deterministic parallel map: `f(i, inputs[i])` for every `i`, results in input order.
+/// `threads` workers (clamped to `1..=inputs.len()`; 1 = on the calling thread) take indices
+/// from a shared counter. The result does not depend on `threads` as long as `f` itself is
+/// deterministic. A panic in `f` is re-raised on the calling thread.
+pub fn par_map<I: Send, R: Send>(
+    inputs: Vec<I>,
+    threads: usize,
+    f: impl Fn(usize, I) -> R + Sync,
+) -> Vec<R> {
+    let count = inputs.len();
+    let threads = threads.clamp(1, count.max(1));
+    if threads == 1 {
+        return inputs
+            .into_iter()
+            .enumerate()
+            .map(|(i, v)| f(i, v))
+            .collect();
+    }
+    let slots: Vec<Mutex<Option<I>>> = inputs.into_iter().map(|v| Mutex::new(Some(v))).collect();
+    let next = AtomicUsize::new(0);
+    let mut out: Vec<Option<R>> = (0..count).map(|_| None).collect();
+    std::thread::scope(|s| {
+        let workers: Vec<_> = (0..threads)
+            .map(|_| {
+                s.spawn(|| {
+                    let mut done = Vec::new();
+                    loop {
+                        let i = next.fetch_add(1, Ordering::Relaxed);
+                        if i >= count {
+                            break;
+                        }
+                        let v = slots[i]
+                            .lock()
+                            .unwrap_or_else(|e| e.into_inner())
+                            .take()
+                            .expect("each index is taken once");
+                        done.push((i, f(i, v)));
+                    }
+                    done
+                })
+            })
+            .collect();
+        for w in workers {
+            match w.join() {
+                Ok(done) => {
+                    for (i, r) in done {
+                        out[i] = Some(r);
+                    }
+                }
+                Err(panic) => std::panic::resume_unwind(panic),
+            }
+        }
+    });
+    out.into_iter()
+        .map(|r| r.expect("every index ran"))
+        .collect()
+}
+
+/// Checks the arguments shared by the fast forward and backward; returns the sizes.
+pub fn check_inputs(
+    params: &Params<f32>,
+    x: &[f32],
+    shape: &SeqShape,
+    dropout: Option<&Dropout<f32>>,
+    threads: usize,
+) -> Result<Dims> {
+    let dims = params.dims()?;
+    shape.check()?;
+    if threads == 0 {
+        return Err(ModelError::input("threads", "must be at least 1"));
+    }
+    let (n, fin) = (dims.nodes, dims.input);
+    let (bsz, frames) = (shape.batch, shape.frames);
+    if x.len() != bsz * frames * n * fin {
+        return Err(ModelError::input(
+            "x",
+            format!(
+                "{} values, expected [B={bsz}, T={frames}, N={n}, F={fin}] = {}",
+                x.len(),
+                bsz * frames * n * fin
+            ),
+        ));
+    }
+    if let Some(d) = dropout {
+        d.check(&dims, shape)?;
+    }
+    Ok(dims)
+}
+
+/// The fast forward: prediction `[B, T, N, F_out]` for `x [B, T, N, F_in]`, zero on padding
+/// frames, same semantics and dropout as [`crate::reference::forward`]. Keeps no trace (the
+/// memory of one cell's hoisted projection per sequence and worker). `threads ≥ 1` workers
+/// over the batch; the result does not depend on `threads`.
+pub fn forward(
+    params: &Params<f32>,
+    x: &[f32],
+    shape: &SeqShape,
+    dropout: Option<&Dropout<f32>>,
+    threads: usize,
+) -> Result<Vec<f32>> {
+    let opts = FastOptions {
+        threads,
+        ..FastOptions::default()
+    };
+    Ok(run(params, x, shape, dropout, opts, false)?.pred)
+}
+
+/// The fast forward keeping the [`FastTrace`] for the backward pass, default [`Mixing`].
+pub fn forward_trace(
+    params: &Params<f32>,
+    x: &[f32],
+    shape: &SeqShape,
+    dropout: Option<&Dropout<f32>>,
+    threads: usize,
+) -> Result<FastTrace> {
+    let opts = FastOptions {
+        threads,
+        ..FastOptions::default()
+    };
+    run(params, x, shape, dropout, opts, true)
+}
+
+/// [`forward_trace`] with explicit [`FastOptions`] (the mixing kernel, for tests and benches).
+pub fn forward_trace_with(
+    params: &Params<f32>,
+    x: &[f32],
+    shape: &SeqShape,
+    dropout: Option<&Dropout<f32>>,
+    opts: FastOptions,
+) -> Result<FastTrace> {
+    run(params, x, shape, dropout, opts, true)
+}
+
+fn run(
+    params: &Params<f32>,
+    x: &[f32],
+    shape: &SeqShape,
+    dropout: Option<&Dropout<f32>>,
+    opts: FastOptions,
+    keep: bool,
+) -> Result<FastTrace> {
+    let dims = check_inputs(params, x, shape, dropout, opts.threads)?;
+    let (n, fin, fout) = (dims.nodes, dims.input, dims.output);
+    let frames = shape.frames;
+    let per_in = frames * n * fin;
+    let outs = par_map((0..shape.batch).collect(), opts.threads, |_, b| {
+        let len = shape.lengths[b];
+        let xb = &x[b * per_in..b * per_in + len * n * fin];
+        forward_item(params, &dims, xb, b, shape, dropout, opts.mixing, keep)
+    });
+    let per_out = frames * n * fout;
+    let mut pred = vec![0.0; shape.batch * per_out];
+    let mut items = Vec::with_capacity(shape.batch);
+    for (b, (item, p)) in outs.into_iter().enumerate() {
+        pred[b * per_out..b * per_out + p.len()].copy_from_slice(&p);
+        items.push(item);
+    }
+    Ok(FastTrace {
+        shape: shape.clone(),
+        dims,
+        mixing: opts.mixing,
+        items,
+        pred,
+    })
+}
+
+/// An AAGC on the `L` frames of one sequence: `xw = X W` (one GEMM), `z_t = A xw_t + b`.
+///
+/// # Shapes
+/// `x [L·N, F_in]`, `a [N, N]`, `w [F_in, F_out]`, `b [F_out]`; returns (`xw`, `z`), both
+/// `[L, N, F_out]`.
+pub fn aagc_seq(
+    mixing: Mixing,
+    a: &[f32],
+    w: &[f32],
+    b: &[f32],
+    x: &[f32],
+    len: usize,
+    n: usize,
+    f_in: usize,
+    f_out: usize,
+) -> (Vec<f32>, Vec<f32>) {
+    let rows = len * n;
+    let mut xw = vec![0.0; rows * f_out];
+    let mut z = vec![0.0; rows * f_out];
+    if rows == 0 {
+        return (xw, z);
+    }
+    gemm(
+        view_mut(&mut xw, rows, f_out, f_out),
+        false,
+        view(x, rows, f_in, f_in),
+        view(w, f_in, f_out, f_out),
+    );
+    let nf = n * f_out;
+    for t in 0..len {
+        let zt = &mut z[t * nf..(t + 1) * nf];
+        for row in zt.chunks_exact_mut(f_out) {
+            row.copy_from_slice(b);
+        }
+        mix(
+            mixing,
+            false,
+            a,
+            n,
+            f_out,
+            &xw[t * nf..(t + 1) * nf],
+            f_out,
+            zt,
+            f_out,
+        );
+    }
+    (xw, z)
+}
+
+/// The frames of a sequence of `len` frames in the order a direction visits them.
+pub fn visit_order(len: usize, backward: bool) -> Vec<usize> {
+    if backward {
+        (0..len).rev().collect()
+    } else {
+        (0..len).collect()
+    }
+}
+
+/// The masked cell input `x_t ⊙ m_x` of one sequence (`[L, N, H]`), or `None` without dropout.
+pub fn masked_input(
+    input: &[f32],
+    masks: Option<&CellMasks<f32>>,
+    b: usize,
+    len: usize,
+    frames: usize,
+    nh: usize,
+) -> Option<Vec<f32>> {
+    let m = masks?;
+    let mut out = vec![0.0; len * nh];
+    for t in 0..len {
+        let mx = m.x.slice(b, t, frames, nh);
+        for ((o, v), k) in out[t * nh..(t + 1) * nh]
+            .iter_mut()
+            .zip(&input[t * nh..(t + 1) * nh])
+            .zip(mx)
+        {
+            *o = v * k;
+        }
+    }
+    Some(out)
+}
+
+fn forward_item(
+    params: &Params<f32>,
+    dims: &Dims,
+    xb: &[f32],
+    b: usize,
+    shape: &SeqShape,
+    dropout: Option<&Dropout<f32>>,
+    mixing: Mixing,
+    keep: bool,
+) -> (ItemTrace, Vec<f32>) {
+    let (n, fin, h, fout) = (dims.nodes, dims.input, dims.hidden, dims.output);
+    let len = shape.lengths[b];
+    let nh = n * h;
+    let (inp_xw, u) = aagc_seq(
+        mixing,
+        &params.inp.a.data,
+        &params.inp.w.data,
+        &params.inp.b.data,
+        xb,
+        len,
+        n,
+        fin,
+        h,
+    );
+    let mut seqs = vec![u];
+    let mut cells = Vec::with_capacity(dims.layers);
+    for (l, layer) in params.layers.iter().enumerate() {
+        let mut output = vec![0.0; len * nh];
+        let mut layer_cells = Vec::new();
+        for (d, cell) in layer.cells().enumerate() {
+            let masks = dropout.map(|dr| &dr.cells[l][d]);
+            let input = seqs.last().expect("seqs starts non-empty");
+            let ct = cell_forward(
+                cell,
+                n,
+                h,
+                len,
+                input,
+                masks,
+                b,
+                shape.frames,
+                d == 1,
+                &mut output,
+                mixing,
+                keep,
+            );
+            if keep {
+                layer_cells.push(ct);
+            }
+        }
+        if keep {
+            cells.push(layer_cells);
+            seqs.push(output);
+        } else {
+            seqs = vec![output];
+        }
+    }
+    let last = seqs.last().expect("seqs starts non-empty");
+    let (out_xw, pred) = aagc_seq(
+        mixing,
+        &params.out.a.data,
+        &params.out.w.data,
+        &params.out.b.data,
+        last,
+        len,
+        n,
+        h,
+        fout,
+    );
+    let item = if keep {
+        ItemTrace {
+            len,
+            inp_xw,
+            seqs,
+            cells,
+            out_xw,
+        }
+    } else {
+        ItemTrace {
+            len,
+            ..ItemTrace::default()
+        }
+    };
+    (item, pred)
+}
+
+/// One direction of one AAGC-LSTM cell over the `len` valid frames of sequence `b`; adds the
+/// cell output `tanh(h_t)` into `output [L, N, H]`. With `keep = false` only two frames of
+/// state are kept and the returned trace holds scratch values.
+fn cell_forward(
+    cell: &Cell<f32>,
+    n: usize,
+    h: usize,
+    len: usize,
+    input: &[f32],
+    masks: Option<&CellMasks<f32>>,
+    b: usize,
+    frames: usize,
+    backward: bool,
+    output: &mut [f32],
+    mixing: Mixing,
+    keep: bool,
+) -> CellTrace {
+    let (nh, g4) = (n * h, 4 * h);
+    let ng = n * g4;
+    let rows = len * n;
+    if len == 0 {
+        return CellTrace::default();
+    }
+    // Hoisted input projection of all steps: Z = (X ⊙ M_x) W_x.
+    let xin = masked_input(input, masks, b, len, frames, nh);
+    let xin = xin.as_deref().unwrap_or(input);
+    let w = &cell.w.data;
+    let mut z = vec![0.0; rows * g4];
+    gemm(
+        view_mut(&mut z, rows, g4, g4),
+        false,
+        view(xin, rows, h, h),
+        view(w, h, g4, g4),
+    );
+    let w_h = view(&w[h * g4..], h, g4, g4);
+    let state_frames = if keep { len } else { 2 };
+    let mut gates = vec![0.0; if keep { len } else { 1 } * ng];
+    let mut c = vec![0.0; state_frames * nh];
+    let mut hs = vec![0.0; state_frames * nh];
+    let mut hm = vec![0.0; nh];
+    let order = visit_order(len, backward);
+    // Storage slot of the state of frame `t` visited at step `s`.
+    let slot = |s: usize, t: usize| if keep { t } else { s % 2 };
+    for (s, &t) in order.iter().enumerate() {
+        let prev = (s > 0).then(|| slot(s - 1, order[s - 1]));
+        let zt = &mut z[t * ng..(t + 1) * ng];
+        if let Some(p) = prev {
+            let hp = &hs[p * nh..(p + 1) * nh];
+            match masks {
+                Some(m) => {
+                    let mh = m.h.slice(b, t, frames, nh);
+                    for ((o, v), k) in hm.iter_mut().zip(hp).zip(mh) {
+                        *o = v * k;
+                    }
+                }
+                None => hm.copy_from_slice(hp),
+            }
+            gemm(view_mut(zt, n, g4, g4), true, view(&hm, n, h, h), w_h);
+        }
+        let gs = if keep { t } else { 0 };
+        let gt = &mut gates[gs * ng..(gs + 1) * ng];
+        for row in gt.chunks_exact_mut(g4) {
+            row.copy_from_slice(&cell.b.data);
+        }
+        for k in 0..4 {
+            mix(
+                mixing,
+                false,
+                &cell.a.data[k * n * n..(k + 1) * n * n],
+                n,
+                h,
+                &zt[k * h..],
+                g4,
+                &mut gt[k * h..],
+                g4,
+            );
+        }
+        let cur = slot(s, t);
+        let (c_prev, c_cur) = split_prev_cur(&mut c, prev, cur, nh);
+        let (_, h_cur) = split_prev_cur(&mut hs, None, cur, nh);
+        let out_t = &mut output[t * nh..(t + 1) * nh];
+        for r in 0..n {
+            let row = &mut gt[r * g4..(r + 1) * g4];
+            let (ig, rest) = row.split_at_mut(h);
+            let (fg, rest) = rest.split_at_mut(h);
+            let (gg, og) = rest.split_at_mut(h);
+            let q = r * h..(r + 1) * h;
+            let cr = &mut c_cur[q.clone()];
+            let hr = &mut h_cur[q.clone()];
+            let or = &mut out_t[q.clone()];
+            for j in 0..h {
+                let i_v = sigmoid(ig[j]);
+                let f_v = sigmoid(fg[j]);
+                let g_v = gg[j].tanh();
+                let o_v = sigmoid(og[j]);
+                ig[j] = i_v;
+                fg[j] = f_v;
+                gg[j] = g_v;
+                og[j] = o_v;
+                let cp = c_prev.map_or(0.0, |cp| cp[r * h + j]);
+                let cv = f_v * cp + i_v * g_v;
+                cr[j] = cv;
+                let hv = cv.tanh() * o_v;
+                hr[j] = hv;
+                or[j] += hv.tanh();
+            }
+        }
+    }
+    if keep {
+        CellTrace { z, gates, c, h: hs }
+    } else {
+        CellTrace::default()
+    }
+}
+
+/// Splits `buf` (frames of `nh` values) into the read-only frame `prev` (if any) and the
+/// writable frame `cur` (`prev ≠ cur`).
+fn split_prev_cur(
+    buf: &mut [f32],
+    prev: Option<usize>,
+    cur: usize,
+    nh: usize,
+) -> (Option<&[f32]>, &mut [f32]) {
+    match prev {
+        None => (None, &mut buf[cur * nh..(cur + 1) * nh]),
+        Some(p) if p < cur => {
+            let (lo, hi) = buf.split_at_mut(cur * nh);
+            (Some(&lo[p * nh..(p + 1) * nh]), &mut hi[..nh])
+        }
+        Some(p) => {
+            let (lo, hi) = buf.split_at_mut(p * nh);
+            (Some(&hi[..nh]), &mut lo[cur * nh..(cur + 1) * nh])
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    //! The shared fast-vs-reference suite (CONVENTIONS.md item 2): every case runs the f32 fast
+    //! forward and the f64 reference forward on the same parameters (the f32 values widened
+    //! exactly), the same input and the same dropout masks.
+    use super::*;
+    use crate::config::ModelConfig;
+    use crate::reference::{self, Mask};
+    use proptest::prelude::*;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    /// Fast f32 forward vs f64 reference: max abs error / max abs reference value (the brief's
+    /// bound).
+    const FORWARD_REL_TOL: f64 = 1e-5;
+    /// Loop vs GEMM mixing inside the fast forward (both f32, different summation order).
+    const MIXING_REL_TOL: f64 = 1e-5;
+
+    #[derive(Clone, Copy, Debug, PartialEq, Eq)]
+    enum Drop {
+        None,
+        Shared,
+        PerStep,
+    }
+
+    struct Case {
+        params: Params<f32>,
+        x: Vec<f32>,
+        shape: SeqShape,
+        dropout: Option<Dropout<f32>>,
+    }
+
+    fn cast_mask(m: &Mask<f32>) -> Mask<f64> {
+        Mask {
+            data: m.data.iter().map(|v| *v as f64).collect(),
+            per_step: m.per_step,
+        }
+    }
+
+    fn cast_dropout(d: &Dropout<f32>) -> Dropout<f64> {
+        Dropout {
+            cells: d
+                .cells
+                .iter()
+                .map(|l| {
+                    l.iter()
+                        .map(|c| CellMasks {
+                            x: cast_mask(&c.x),
+                            h: cast_mask(&c.h),
+                        })
+                        .collect()
+                })
+                .collect(),
+        }
+    }
+
+    /// Parameters: the paper's init (`perturb = 0`) or init plus U(±perturb) noise, so that
+    /// adjacencies and biases are not the symmetric init values.
+    fn case(
+        config: &ModelConfig,
+        frames: usize,
+        lengths: Vec<usize>,
+        drop: Drop,
+        perturb: f32,
+        seed: u64,
+    ) -> Case {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let params = Params::<f32>::init(config, seed).unwrap().map(|v| {
+            if perturb > 0.0 {
+                v + rng.random_range(-perturb..perturb)
+            } else {
+                v
+            }
+        });
+        let shape = SeqShape::padded(frames, lengths).unwrap();
+        let x = (0..shape.batch * frames * 15 * config.input_features)
+            .map(|_| rng.random_range(-1.0..1.0))
+            .collect();
+        let dims = params.dims().unwrap();
+        let dropout = match drop {
+            Drop::None => None,
+            Drop::Shared => Some(Dropout::sample(&mut rng, &dims, &shape, 0.2, 0.3, false)),
+            Drop::PerStep => Some(Dropout::sample(&mut rng, &dims, &shape, 0.2, 0.3, true)),
+        };
+        Case {
+            params,
+            x,
+            shape,
+            dropout,
+        }
+    }
+
+    fn reference64(c: &Case) -> Vec<f64> {
+        let x: Vec<f64> = c.x.iter().map(|v| *v as f64).collect();
+        let d = c.dropout.as_ref().map(cast_dropout);
+        reference::forward(&c.params.cast::<f64>(), &x, &c.shape, d.as_ref()).unwrap()
+    }
+
+    fn max_rel(fast: &[f32], reference: &[f64]) -> f64 {
+        assert_eq!(fast.len(), reference.len());
+        let scale = reference.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+        let err = fast
+            .iter()
+            .zip(reference)
+            .fold(0.0_f64, |m, (a, b)| m.max((*a as f64 - b).abs()));
+        if scale == 0.0 { err } else { err / scale }
+    }
+
+    fn fast(c: &Case, mixing: Mixing, threads: usize) -> FastTrace {
+        forward_trace_with(
+            &c.params,
+            &c.x,
+            &c.shape,
+            c.dropout.as_ref(),
+            FastOptions { threads, mixing },
+        )
+        .unwrap()
+    }
+
+    /// Runs one case both ways with both mixings; returns the worst relative error.
+    fn check(name: &str, c: &Case) -> f64 {
+        let want = reference64(c);
+        let mut worst: f64 = 0.0;
+        let loop1 = fast(c, Mixing::Loop, 1);
+        for mixing in [Mixing::Loop, Mixing::Gemm] {
+            let tr = fast(c, mixing, 1);
+            let e = max_rel(&tr.pred, &want);
+            println!("{name} {mixing:?}: fast vs reference max rel err {e:.2e}");
+            assert!(e < FORWARD_REL_TOL, "{name} {mixing:?}: {e:e}");
+            worst = worst.max(e);
+            let em = max_rel(
+                &tr.pred,
+                &loop1.pred.iter().map(|v| *v as f64).collect::<Vec<_>>(),
+            );
+            assert!(em < MIXING_REL_TOL, "{name}: loop vs gemm {em:e}");
+        }
+        // Padding frames are exactly zero.
+        let per = 15 * c.params.out.b.len();
+        for (b, &len) in c.shape.lengths.iter().enumerate() {
+            let o = b * c.shape.frames * per;
+            assert!(
+                loop1.pred[o + len * per..o + c.shape.frames * per]
+                    .iter()
+                    .all(|v| *v == 0.0)
+            );
+        }
+        worst
+    }
+
+    /// The paper network (H = 512) at its own init, with padding and per-frame dropout (the
+    /// no-dropout path is the same code with unit masks; `small` covers it at every size).
+    #[test]
+    fn paper_matches_reference() {
+        let config = ModelConfig::preset("paper").unwrap();
+        let c = case(&config, 3, vec![3, 1], Drop::PerStep, 0.0, 1);
+        check("paper B=2 T=3 lengths [3,1] dropout PerStep", &c);
+    }
+
+    /// `small` and `causal` presets, table of paddings and dropout forms, init and perturbed
+    /// parameters.
+    #[test]
+    fn presets_match_reference() {
+        let cases = [
+            ("small", 12, vec![12, 7, 1], Drop::None, 0.0),
+            ("small", 12, vec![12, 7, 1], Drop::Shared, 0.0),
+            ("small", 9, vec![5, 9], Drop::PerStep, 0.1),
+            ("causal", 8, vec![8, 0, 3], Drop::PerStep, 0.1),
+            ("causal", 8, vec![8], Drop::None, 0.0),
+        ];
+        for (i, (preset, frames, lengths, drop, perturb)) in cases.into_iter().enumerate() {
+            let config = ModelConfig::preset(preset).unwrap();
+            let name = format!("{preset} T={frames} lengths {lengths:?} dropout {drop:?}");
+            let c = case(&config, frames, lengths, drop, perturb, 10 + i as u64);
+            check(&name, &c);
+        }
+    }
+
+    /// Thread counts give bitwise identical traces, and the trace-free forward the same
+    /// prediction.
+    #[test]
+    fn threads_are_bitwise_identical() {
+        let config = ModelConfig::preset("small").unwrap();
+        let c = case(&config, 10, vec![10, 4, 7, 9, 1], Drop::PerStep, 0.1, 3);
+        for mixing in [Mixing::Loop, Mixing::Gemm] {
+            let one = fast(&c, mixing, 1);
+            for threads in [2, 3, 8] {
+                assert_eq!(fast(&c, mixing, threads), one, "{mixing:?} {threads}");
+            }
+        }
+        let one = fast(&c, Mixing::default(), 1);
+        for threads in [1, 2] {
+            let p = forward(&c.params, &c.x, &c.shape, c.dropout.as_ref(), threads).unwrap();
+            assert_eq!(p, one.pred);
+        }
+    }
+
+    /// Padding values never enter a GEMM: NaN on padding frames changes nothing.
+    #[test]
+    fn nan_padding_does_not_leak() {
+        let config = ModelConfig::with_hidden("t", 8);
+        let mut c = case(&config, 6, vec![6, 3], Drop::None, 0.1, 4);
+        let before = fast(&c, Mixing::Loop, 1).pred;
+        let per = 15 * 12;
+        for v in &mut c.x[6 * per + 3 * per..] {
+            *v = f32::NAN;
+        }
+        assert_eq!(fast(&c, Mixing::Loop, 2).pred, before);
+        assert_eq!(
+            fast(&c, Mixing::Gemm, 1)
+                .pred
+                .iter()
+                .filter(|v| v.is_nan())
+                .count(),
+            0
+        );
+    }
+
+    #[test]
+    fn bad_inputs_are_errors() {
+        let config = ModelConfig::with_hidden("t", 2);
+        let c = case(&config, 3, vec![3, 2], Drop::Shared, 0.0, 5);
+        let e = forward(&c.params, &c.x, &c.shape, None, 0)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("threads"), "{e}");
+        let e = forward(&c.params, &c.x[1..], &c.shape, None, 1)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("`x`"), "{e}");
+        let mut bad = c.dropout.clone().unwrap();
+        bad.cells[1][1].x.data.pop();
+        let e = forward(&c.params, &c.x, &c.shape, Some(&bad), 2)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("dropout.l2b.x"), "{e}");
+    }
+
+    #[test]
+    fn kernels_match_plain_loops() {
+        let mut rng = ChaCha8Rng::seed_from_u64(6);
+        let (n, w, stride) = (5, 3, 7);
+        let a: Vec<f32> = (0..n * n).map(|_| rng.random_range(-1.0..1.0)).collect();
+        let src: Vec<f32> = (0..n * stride)
+            .map(|_| rng.random_range(-1.0..1.0))
+            .collect();
+        let d0: Vec<f32> = (0..n * stride)
+            .map(|_| rng.random_range(-1.0..1.0))
+            .collect();
+        for transpose in [false, true] {
+            let mut want = d0.clone();
+            for r in 0..n {
+                for j in 0..w {
+                    let mut s = 0.0;
+                    for m in 0..n {
+                        let coef = if transpose {
+                            a[m * n + r]
+                        } else {
+                            a[r * n + m]
+                        };
+                        s += coef * src[m * stride + j];
+                    }
+                    want[r * stride + j] += s;
+                }
+            }
+            for mixing in [Mixing::Loop, Mixing::Gemm] {
+                let mut got = d0.clone();
+                mix(mixing, transpose, &a, n, w, &src, stride, &mut got, stride);
+                for (g, v) in got.iter().zip(&want) {
+                    assert!((g - v).abs() < 1e-6, "{mixing:?} {transpose}");
+                }
+                let mut ga = a.clone();
+                outer_acc(mixing, &mut ga, n, w, &src, stride, &d0, stride);
+                for r in 0..n {
+                    for m in 0..n {
+                        let s: f32 = (0..w)
+                            .map(|j| src[r * stride + j] * d0[m * stride + j])
+                            .sum();
+                        assert!((ga[r * n + m] - a[r * n + m] - s).abs() < 1e-6);
+                    }
+                }
+            }
+        }
+        let v: Vec<f32> = (0..19).map(|i| i as f32).collect();
+        assert_eq!(dot(&v, &v), (0..19).map(|i| (i * i) as f32).sum::<f32>());
+        assert_eq!(
+            par_map(vec![3, 1, 2], 2, |i, v| i * 10 + v),
+            vec![3, 11, 22]
+        );
+        assert!(par_map(Vec::<u8>::new(), 4, |_, v| v).is_empty());
+    }
+
+    fn arb_drop() -> impl Strategy<Value = Drop> {
+        prop_oneof![Just(Drop::None), Just(Drop::Shared), Just(Drop::PerStep)]
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 48, ..ProptestConfig::default() })]
+        /// Random small networks, batches, paddings, masks, mixings and thread counts.
+        #[test]
+        fn random_networks_match_reference(
+            hidden in 1usize..12,
+            layers in 1usize..4,
+            bidirectional in any::<bool>(),
+            frames in 1usize..7,
+            raw_lengths in proptest::collection::vec(0usize..7, 1..4),
+            drop in arb_drop(),
+            gemm_mixing in any::<bool>(),
+            threads in 1usize..4,
+            seed in 0u64..1000,
+        ) {
+            let config = ModelConfig {
+                layers,
+                bidirectional,
+                ..ModelConfig::with_hidden("prop", hidden)
+            };
+            let lengths = raw_lengths.iter().map(|l| l % (frames + 1)).collect();
+            let c = case(&config, frames, lengths, drop, 0.3, seed);
+            let mixing = if gemm_mixing { Mixing::Gemm } else { Mixing::Loop };
+            let tr = fast(&c, mixing, threads);
+            let e = max_rel(&tr.pred, &reference64(&c));
+            prop_assert!(e < FORWARD_REL_TOL, "rel err {e:e}");
+            prop_assert_eq!(&tr, &fast(&c, mixing, 1));
+        }
+    }
+}

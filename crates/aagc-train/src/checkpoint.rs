@@ -1,0 +1,133 @@
+//! Resumable checkpoints in a run folder.
+//!
+//! Layout of `RUN/`:
+//! - `config.json`, `model.safetensors`: the latest parameters (what `aagc export` reads);
+//! - `metrics.jsonl`: one JSON object per logged step and per validation;
+//! - `checkpoints/step-NNNNNNNN/`: `params.safetensors`, `adam_m.safetensors`,
+//!   `adam_v.safetensors`, `config.json`, `state.json` (step, options, data folders);
+//! - `checkpoints/latest`: the name of the newest complete checkpoint.
+//!
+//! A checkpoint is written into a temporary folder that is renamed into place when complete,
+//! then `latest` is replaced atomically; a crash at any moment leaves the previous checkpoint
+//! intact and named by `latest`. The two newest checkpoints are kept.
+
+use crate::error::{Result, TrainError};
+use crate::optim::Adam;
+use crate::train::TrainOptions;
+use aagc_model::{ModelConfig, Params};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// Checkpoints kept in `checkpoints/`.
+pub const KEEP: usize = 2;
+
+/// What a checkpoint records besides tensors.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TrainState {
+    /// Updates made.
+    pub step: u64,
+    /// The options of the run.
+    pub options: TrainOptions,
+    /// Training dataset folders.
+    pub data: Vec<PathBuf>,
+    /// Validation dataset folders.
+    pub val: Vec<PathBuf>,
+    /// The program that wrote it.
+    pub created_by: String,
+}
+
+/// A loaded checkpoint.
+#[derive(Clone, Debug)]
+pub struct Checkpoint {
+    /// Network configuration.
+    pub config: ModelConfig,
+    /// Parameters.
+    pub params: Params<f32>,
+    /// Optimiser state.
+    pub adam: Adam,
+    /// Step, options, data.
+    pub state: TrainState,
+}
+
+/// Writes `bytes` to `path` through a temporary file in the same folder (fsync, rename).
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    use std::io::Write;
+    let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let tmp = dir.join(format!(".{name}.{}.tmp", std::process::id()));
+    let res = (|| {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+        std::fs::rename(&tmp, path)
+    })();
+    res.map_err(|e| {
+        let _ = std::fs::remove_file(&tmp);
+        TrainError::io(path, e)
+    })
+}
+
+fn checkpoints_dir(run: &Path) -> PathBuf {
+    run.join("checkpoints")
+}
+
+fn step_name(step: u64) -> String {
+    format!("step-{step:08}")
+}
+
+/// Saves a checkpoint of `step` into `run/checkpoints/` and updates `run/model.safetensors`.
+pub fn save(run: &Path, config: &ModelConfig, params: &Params<f32>, adam: &Adam, state: &TrainState) -> Result<PathBuf> {
+    let root = checkpoints_dir(run);
+    std::fs::create_dir_all(&root).map_err(|e| TrainError::io(&root, e))?;
+    let name = step_name(state.step);
+    let tmp = root.join(format!(".{name}.{}.tmp", std::process::id()));
+    if tmp.exists() {
+        std::fs::remove_dir_all(&tmp).map_err(|e| TrainError::io(&tmp, e))?;
+    }
+    std::fs::create_dir_all(&tmp).map_err(|e| TrainError::io(&tmp, e))?;
+    params.save(&tmp.join("params.safetensors"), config)?;
+    adam.m.save(&tmp.join("adam_m.safetensors"), config)?;
+    adam.v.save(&tmp.join("adam_v.safetensors"), config)?;
+    let json = serde_json::to_vec_pretty(state).expect("state serialises");
+    write_atomic(&tmp.join("state.json"), &json)?;
+    let dst = root.join(&name);
+    if dst.exists() {
+        std::fs::remove_dir_all(&dst).map_err(|e| TrainError::io(&dst, e))?;
+    }
+    std::fs::rename(&tmp, &dst).map_err(|e| TrainError::io(&dst, e))?;
+    write_atomic(&root.join("latest"), name.as_bytes())?;
+    params.save(&run.join("model.safetensors"), config)?;
+    // Keep the newest KEEP checkpoints.
+    let mut all: Vec<String> = std::fs::read_dir(&root)
+        .map_err(|e| TrainError::io(&root, e))?
+        .filter_map(|e| e.ok().map(|e| e.file_name().to_string_lossy().into_owned()))
+        .filter(|n| n.starts_with("step-"))
+        .collect();
+    all.sort();
+    for old in all.iter().rev().skip(KEEP) {
+        let _ = std::fs::remove_dir_all(root.join(old));
+    }
+    Ok(dst)
+}
+
+/// Loads the newest complete checkpoint of `run`.
+pub fn load_latest(run: &Path) -> Result<Checkpoint> {
+    let root = checkpoints_dir(run);
+    let latest = root.join("latest");
+    let name = std::fs::read_to_string(&latest).map_err(|e| {
+        if e.kind() == std::io::ErrorKind::NotFound {
+            TrainError::run(run, "no checkpoint to resume from (checkpoints/latest is missing)")
+        } else {
+            TrainError::io(&latest, e)
+        }
+    })?;
+    let dir = root.join(name.trim());
+    let state_path = dir.join("state.json");
+    let text = std::fs::read_to_string(&state_path).map_err(|e| TrainError::io(&state_path, e))?;
+    let state: TrainState = serde_json::from_str(&text).map_err(|e| TrainError::run(&state_path, e.to_string()))?;
+    let (config, params) = Params::<f32>::load(&dir.join("params.safetensors"))?;
+    let m = Params::load_with_config(&dir.join("adam_m.safetensors"), &config)?;
+    let v = Params::load_with_config(&dir.join("adam_v.safetensors"), &config)?;
+    let adam = Adam { config: state.options.adam.clone(), m, v, t: state.step };
+    Ok(Checkpoint { config, params, adam, state })
+}

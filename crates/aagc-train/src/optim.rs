@@ -1,0 +1,165 @@
+//! Adam with exponential learning-rate decay and global gradient-norm clipping (paper §4).
+//!
+//! Decisions: the update is Keras's Adam (the paper used TensorFlow 2.3):
+//! `lr_t = lr(step) · √(1 − β₂ᵗ) / (1 − β₁ᵗ)`, `m ← β₁ m + (1 − β₁) g`, `v ← β₂ v + (1 − β₂) g²`,
+//! `θ ← θ − lr_t · m / (√v + ε)` with ε = 1e-7 (Keras's default). The learning rate decays
+//! continuously, `lr(step) = lr₀ · 0.96^(step / 2000)` (Keras `ExponentialDecay`, not
+//! staircase). Gradients are scaled by `min(1, clip / ‖g‖)` with ‖g‖ the global norm over every
+//! parameter tensor.
+
+use aagc_model::Params;
+use serde::{Deserialize, Serialize};
+
+/// Optimiser settings (defaults: the paper's).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct AdamConfig {
+    /// Initial learning rate.
+    pub lr: f64,
+    /// First-moment decay β₁.
+    pub beta1: f64,
+    /// Second-moment decay β₂.
+    pub beta2: f64,
+    /// ε added to √v.
+    pub eps: f64,
+    /// Learning-rate decay factor per `decay_steps`.
+    pub decay_rate: f64,
+    /// Steps per decay factor.
+    pub decay_steps: f64,
+    /// Global gradient-norm clip (∞ disables).
+    pub clip_norm: f64,
+}
+
+impl Default for AdamConfig {
+    fn default() -> Self {
+        AdamConfig {
+            lr: 1e-3,
+            beta1: 0.9,
+            beta2: 0.999,
+            eps: 1e-7,
+            decay_rate: 0.96,
+            decay_steps: 2000.0,
+            clip_norm: 1.0,
+        }
+    }
+}
+
+impl AdamConfig {
+    /// The learning rate at `step` (0-based count of updates already made).
+    pub fn lr_at(&self, step: u64) -> f64 {
+        self.lr * self.decay_rate.powf(step as f64 / self.decay_steps)
+    }
+}
+
+/// What one update did.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct UpdateInfo {
+    /// Learning rate used.
+    pub lr: f64,
+    /// Global gradient norm before clipping.
+    pub grad_norm: f64,
+}
+
+/// Adam state: the moments (same names and shapes as the parameters) and the update count.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Adam {
+    /// Settings.
+    pub config: AdamConfig,
+    /// First moments.
+    pub m: Params<f32>,
+    /// Second moments.
+    pub v: Params<f32>,
+    /// Updates made so far.
+    pub t: u64,
+}
+
+/// The global L2 norm over every tensor of `g`, accumulated in f64 in canonical tensor order.
+pub fn global_norm(g: &Params<f32>) -> f64 {
+    g.tensors()
+        .iter()
+        .flat_map(|(_, t)| t.data.iter())
+        .map(|&x| f64::from(x) * f64::from(x))
+        .sum::<f64>()
+        .sqrt()
+}
+
+impl Adam {
+    /// Fresh state for parameters shaped like `params`.
+    pub fn new(config: AdamConfig, params: &Params<f32>) -> Self {
+        Adam { config, m: params.zeros_like(), v: params.zeros_like(), t: 0 }
+    }
+
+    /// Clips `grads` to the global norm and applies one update to `params`.
+    pub fn update(&mut self, params: &mut Params<f32>, grads: &Params<f32>) -> UpdateInfo {
+        let c = &self.config;
+        let grad_norm = global_norm(grads);
+        let scale = if grad_norm > c.clip_norm { c.clip_norm / grad_norm } else { 1.0 };
+        let lr = c.lr_at(self.t);
+        self.t += 1;
+        let t = self.t as f64;
+        let lr_t = lr * (1.0 - c.beta2.powf(t)).sqrt() / (1.0 - c.beta1.powf(t));
+        let (b1, b2, eps) = (c.beta1, c.beta2, c.eps);
+        let mut ps = params.tensors_mut();
+        let gs = grads.tensors();
+        let mut ms = self.m.tensors_mut();
+        let mut vs = self.v.tensors_mut();
+        for i in 0..ps.len() {
+            debug_assert_eq!(ps[i].0, gs[i].0);
+            let p = &mut ps[i].1.data;
+            let g = &gs[i].1.data;
+            let m = &mut ms[i].1.data;
+            let v = &mut vs[i].1.data;
+            for k in 0..p.len() {
+                let gk = f64::from(g[k]) * scale;
+                let mk = b1 * f64::from(m[k]) + (1.0 - b1) * gk;
+                let vk = b2 * f64::from(v[k]) + (1.0 - b2) * gk * gk;
+                m[k] = mk as f32;
+                v[k] = vk as f32;
+                p[k] = (f64::from(p[k]) - lr_t * mk / (vk.sqrt() + eps)) as f32;
+            }
+        }
+        UpdateInfo { lr, grad_norm }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use aagc_model::ModelConfig;
+
+    #[test]
+    fn learning_rate_decays_by_0_96_per_2000_steps() {
+        let c = AdamConfig::default();
+        assert_eq!(c.lr_at(0), 1e-3);
+        assert!((c.lr_at(2000) - 0.96e-3).abs() < 1e-15);
+        assert!((c.lr_at(4000) - 0.96 * 0.96e-3).abs() < 1e-15);
+        assert!(c.lr_at(1000) < 1e-3 && c.lr_at(1000) > 0.96e-3);
+    }
+
+    /// The first Adam step moves every parameter with a non-zero gradient by ≈ lr against the
+    /// sign of its (clipped) gradient, whatever the gradient's size.
+    #[test]
+    fn first_step_moves_by_lr_against_the_gradient_and_clips() {
+        let cfg = ModelConfig::with_hidden("tiny", 4);
+        let p0 = aagc_model::Params::<f32>::init(&cfg, 1).unwrap();
+        let mut i = 0.0f32;
+        let g = p0.map(|_| {
+            i += 1.0;
+            if (i as i32) % 3 == 0 { -5.0 } else { 0.25 }
+        });
+        let mut adam = Adam::new(AdamConfig::default(), &p0);
+        let mut p = p0.clone();
+        let info = adam.update(&mut p, &g);
+        assert!(info.grad_norm > 1.0, "the test gradient is above the clip norm");
+        for ((_, a), ((_, b), (_, gg))) in p0.tensors().iter().zip(p.tensors().iter().zip(g.tensors().iter())) {
+            for k in 0..a.data.len() {
+                let step = f64::from(b.data[k]) - f64::from(a.data[k]);
+                let want = -1e-3 * f64::from(gg.data[k].signum());
+                assert!((step - want).abs() < 1e-6, "{step} vs {want}");
+            }
+        }
+        // Clipping: the moments saw the gradient scaled to norm 1.
+        let m_norm = global_norm(&adam.m) / (1.0 - 0.9);
+        assert!((m_norm - 1.0).abs() < 1e-5, "{m_norm}");
+    }
+}

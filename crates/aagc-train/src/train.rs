@@ -1,0 +1,375 @@
+//! The training loop: seeded batches and dropout, LLW loss, Adam with decay and clipping,
+//! validation, JSONL metrics and resumable checkpoints.
+//!
+//! Reproducibility: the parameters are initialised from `seed`; the batch and the dropout masks
+//! of update `k` come from a ChaCha8 stream `(seed, k)`, so they depend on nothing but the seed
+//! and the step. With one thread the computation is deterministic, so a run resumed from a
+//! checkpoint continues exactly as the uninterrupted run would.
+//!
+//! Dropout masks are shared over the frames of a window (the Keras LSTM `dropout` /
+//! `recurrent_dropout` form, which the paper's TensorFlow code used).
+
+use crate::batch::{BatchSpec, Sequence, sample_batch};
+use crate::checkpoint::{self, TrainState};
+use crate::error::{Result, TrainError};
+use crate::optim::{Adam, AdamConfig};
+use aagc_body::graph::NUM_NODES;
+use aagc_body::metrics::{MeanStd, paper_errors};
+use aagc_body::normalize::{OUTPUT_FEATURES, mat_from_row_major};
+use aagc_body::rotation::project_so3;
+use aagc_body::{Mat3, Skeleton};
+use aagc_model::reference::{Dropout, SeqShape, llw_loss};
+use aagc_model::{ModelConfig, Params};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// Options of a training run (`RUN/checkpoints/*/state.json` keeps them).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TrainOptions {
+    /// Total updates.
+    pub steps: u64,
+    /// Windows per batch.
+    pub batch: usize,
+    /// Frames per window.
+    pub window: usize,
+    /// Seed of initialisation, batches and dropout.
+    pub seed: u64,
+    /// Worker threads for the gradient (results are identical for a given count).
+    pub threads: usize,
+    /// Validate every this many updates (and at the end).
+    pub val_every: u64,
+    /// Checkpoint every this many updates (and at the end).
+    pub checkpoint_every: u64,
+    /// Log a training line every this many updates.
+    pub log_every: u64,
+    /// Contralateral augmentation.
+    pub cda: bool,
+    /// Optimiser.
+    pub adam: AdamConfig,
+}
+
+impl Default for TrainOptions {
+    fn default() -> Self {
+        TrainOptions {
+            steps: 2000,
+            batch: 8,
+            window: 128,
+            seed: 1,
+            threads: 1,
+            val_every: 100,
+            checkpoint_every: 100,
+            log_every: 10,
+            cda: true,
+            adam: AdamConfig::default(),
+        }
+    }
+}
+
+/// One logged training update.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct StepLog {
+    /// Updates made (1-based: the update just done).
+    pub step: u64,
+    /// LLW loss of the batch.
+    pub loss: f64,
+    /// Learning rate used.
+    pub lr: f64,
+    /// Global gradient norm before clipping.
+    pub grad_norm: f64,
+    /// Training frames per second over the last logged interval.
+    pub frames_per_s: f64,
+}
+
+/// One validation.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ValLog {
+    /// Updates made.
+    pub step: u64,
+    /// LLW loss over the validation sequences (mean over frames).
+    pub loss: f64,
+    /// Ang Err, degrees (mean over sequences of the per-sequence frame means).
+    pub ang_err_deg: f64,
+    /// Pos Err, centimetres.
+    pub pos_err_cm: f64,
+    /// DIP Err, degrees.
+    pub dip_err_deg: f64,
+}
+
+/// What the loop reports as it goes.
+#[derive(Clone, Debug)]
+pub enum Event {
+    /// A training update (every update; `logged` when it went to the log).
+    Step {
+        /// The update.
+        log: StepLog,
+        /// Whether it was written to `metrics.jsonl`.
+        logged: bool,
+    },
+    /// A validation.
+    Val(ValLog),
+    /// A checkpoint was written.
+    Checkpoint(PathBuf),
+}
+
+#[derive(Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "lowercase")]
+enum Line {
+    Train(StepLog),
+    Val(ValLog),
+}
+
+fn rng_for(seed: u64, step: u64) -> ChaCha8Rng {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    rng.set_stream(step);
+    rng
+}
+
+/// Validation metrics of `params` on whole sequences (no dropout).
+pub fn validate(params: &Params<f32>, seqs: &[Sequence], skeleton: &Skeleton) -> Result<ValLog> {
+    let (mut loss_sum, mut frames) = (0.0, 0usize);
+    let (mut ang, mut pos, mut dip) = (vec![], vec![], vec![]);
+    for s in seqs {
+        let shape = SeqShape::full(1, s.frames);
+        let pred = aagc_model::reference::forward(params, &s.x, &shape, None)?;
+        loss_sum += f64::from(llw_loss(&pred, &s.y, &shape)?) * s.frames as f64;
+        frames += s.frames;
+        let rots = |v: &[f32]| -> Vec<[Mat3; NUM_NODES]> {
+            v.chunks_exact(NUM_NODES * OUTPUT_FEATURES)
+                .map(|f| std::array::from_fn(|n| project_so3(&mat_from_row_major(&f[n * 9..n * 9 + 9]))))
+                .collect()
+        };
+        let m = paper_errors(&rots(&pred), &rots(&s.y), skeleton, 60.0).means();
+        ang.push(m.ang_err_deg);
+        pos.push(m.pos_err_cm);
+        dip.push(m.dip_err_deg);
+    }
+    Ok(ValLog {
+        step: 0,
+        loss: loss_sum / frames.max(1) as f64,
+        ang_err_deg: MeanStd::of(ang).mean,
+        pos_err_cm: MeanStd::of(pos).mean,
+        dip_err_deg: MeanStd::of(dip).mean,
+    })
+}
+
+/// Keeps the lines of `metrics.jsonl` up to `step` (used on resume), atomically.
+fn truncate_log(path: &Path, step: u64) -> Result<()> {
+    let Ok(text) = std::fs::read_to_string(path) else { return Ok(()) };
+    let mut kept = String::new();
+    for line in text.lines() {
+        let keep = match serde_json::from_str::<Line>(line) {
+            Ok(Line::Train(l)) => l.step <= step,
+            Ok(Line::Val(l)) => l.step <= step,
+            Err(_) => false, // a line cut by a crash
+        };
+        if keep {
+            kept.push_str(line);
+            kept.push('\n');
+        }
+    }
+    checkpoint::write_atomic(path, kept.as_bytes())
+}
+
+/// Trains in `run` (created if needed). With `resume`, continues from the newest checkpoint of
+/// `run` (its options win, except `steps` and `threads` from `options`); without, `run` must not
+/// hold a checkpoint yet.
+pub fn train(
+    run: &Path,
+    config: &ModelConfig,
+    options: &TrainOptions,
+    data: (&[PathBuf], &[Sequence]),
+    val: (&[PathBuf], &[Sequence]),
+    resume: bool,
+    on_event: &mut dyn FnMut(Event),
+) -> Result<(Params<f32>, Option<ValLog>)> {
+    if options.batch == 0 || options.window < 4 || options.steps == 0 {
+        return Err(TrainError::Options(format!(
+            "need --steps ≥ 1, --batch ≥ 1 and --window ≥ 4 (got {}, {}, {})",
+            options.steps, options.batch, options.window
+        )));
+    }
+    if data.1.is_empty() {
+        return Err(TrainError::Options("no training sequences".into()));
+    }
+    std::fs::create_dir_all(run).map_err(|e| TrainError::io(run, e))?;
+    let log_path = run.join("metrics.jsonl");
+    let (config, mut params, mut adam, mut opts, start) = if resume {
+        let ck = checkpoint::load_latest(run)?;
+        let mut opts = ck.state.options.clone();
+        opts.steps = options.steps;
+        opts.threads = options.threads;
+        truncate_log(&log_path, ck.state.step)?;
+        (ck.config, ck.params, ck.adam, opts, ck.state.step)
+    } else {
+        if run.join("checkpoints").join("latest").exists() {
+            return Err(TrainError::run(run, "holds a training run already: pass --resume to continue it, or choose another --out"));
+        }
+        config.validate()?;
+        let params = Params::<f32>::init(config, options.seed)?;
+        let adam = Adam::new(options.adam.clone(), &params);
+        let _ = std::fs::remove_file(&log_path);
+        (config.clone(), params, adam, options.clone(), 0)
+    };
+    opts.adam = adam.config.clone();
+    let dims = params.dims()?;
+    let skeleton = Skeleton::default();
+    let mut log = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(&log_path)
+        .map_err(|e| TrainError::io(&log_path, e))?;
+    let mut write_line = |line: &Line| -> Result<()> {
+        let mut s = serde_json::to_string(line).expect("log line serialises");
+        s.push('\n');
+        log.write_all(s.as_bytes()).and_then(|_| log.flush()).map_err(|e| TrainError::io(&log_path, e))
+    };
+    let state = |step: u64| TrainState {
+        step,
+        options: opts.clone(),
+        data: data.0.to_vec(),
+        val: val.0.to_vec(),
+        created_by: format!("aagc-train {}", env!("CARGO_PKG_VERSION")),
+    };
+    let spec = BatchSpec { batch: opts.batch, window: opts.window, cda: opts.cda };
+    let mut last_val = None;
+    let mut interval = (Instant::now(), 0usize);
+    for step in start..opts.steps {
+        let mut rng = rng_for(opts.seed, step);
+        let batch = sample_batch(data.1, spec, &mut rng);
+        let dropout = Dropout::<f32>::sample(&mut rng, &dims, &batch.shape, config.dropout_input, config.dropout_hidden, false);
+        let g = crate::grad::loss_and_grad(&params, &batch.x, &batch.y, &batch.shape, Some(&dropout))?;
+        let info = adam.update(&mut params, &g.params);
+        interval.1 += batch.shape.valid_frames();
+        let done = step + 1;
+        let logged = done % opts.log_every.max(1) == 0 || done == opts.steps;
+        let elapsed = interval.0.elapsed().as_secs_f64().max(1e-9);
+        let entry = StepLog {
+            step: done,
+            loss: f64::from(g.loss),
+            lr: info.lr,
+            grad_norm: info.grad_norm,
+            frames_per_s: interval.1 as f64 / elapsed,
+        };
+        if !entry.loss.is_finite() {
+            return Err(TrainError::run(run, format!("loss is {} at step {done}; stopping (last checkpoint kept)", entry.loss)));
+        }
+        if logged {
+            write_line(&Line::Train(entry.clone()))?;
+            interval = (Instant::now(), 0);
+        }
+        on_event(Event::Step { log: entry, logged });
+        if !val.1.is_empty() && (done % opts.val_every.max(1) == 0 || done == opts.steps) {
+            let mut v = validate(&params, val.1, &skeleton)?;
+            v.step = done;
+            write_line(&Line::Val(v.clone()))?;
+            on_event(Event::Val(v.clone()));
+            last_val = Some(v);
+        }
+        if done % opts.checkpoint_every.max(1) == 0 || done == opts.steps {
+            let path = checkpoint::save(run, &config, &params, &adam, &state(done))?;
+            on_event(Event::Checkpoint(path));
+        }
+    }
+    Ok((params, last_val))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::Rng;
+
+    fn toy_sequences(n: usize, frames: usize, seed: u64) -> Vec<Sequence> {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        (0..n)
+            .map(|i| Sequence {
+                name: format!("toy{i}"),
+                frames,
+                x: (0..frames * NUM_NODES * 12).map(|_| rng.random_range(-1.0..1.0)).collect(),
+                y: (0..frames * NUM_NODES * 9).map(|_| rng.random_range(-1.0..1.0)).collect(),
+            })
+            .collect()
+    }
+
+    fn opts(steps: u64) -> TrainOptions {
+        TrainOptions {
+            steps,
+            batch: 2,
+            window: 12,
+            val_every: 3,
+            checkpoint_every: 3,
+            log_every: 1,
+            ..TrainOptions::default()
+        }
+    }
+
+    fn train_lines(run: &Path) -> Vec<(u64, f64, f64, f64)> {
+        std::fs::read_to_string(run.join("metrics.jsonl"))
+            .unwrap()
+            .lines()
+            .filter_map(|l| match serde_json::from_str::<Line>(l).unwrap() {
+                Line::Train(s) => Some((s.step, s.loss, s.lr, s.grad_norm)),
+                Line::Val(_) => None,
+            })
+            .collect()
+    }
+
+    /// A run stopped after a checkpoint and resumed continues exactly as the uninterrupted run:
+    /// same losses, gradient norms and final parameters, bit for bit (one thread).
+    #[test]
+    fn resumed_run_continues_identically() {
+        let cfg = ModelConfig::with_hidden("tiny", 4);
+        let data = toy_sequences(3, 20, 1);
+        let val = toy_sequences(1, 15, 2);
+        let tmp = tempfile::tempdir().unwrap();
+        let (a, b) = (tmp.path().join("a"), tmp.path().join("b"));
+        let none: &[PathBuf] = &[];
+        let (pa, _) = train(&a, &cfg, &opts(9), (none, &data), (none, &val), false, &mut |_| {}).unwrap();
+        train(&b, &cfg, &opts(4), (none, &data), (none, &val), false, &mut |_| {}).unwrap();
+        // Steps 4 was checkpointed (the end); drop it to resume from the step-3 checkpoint as a
+        // killed run would, with a log line (step 4) past the checkpoint.
+        let ck = b.join("checkpoints");
+        std::fs::remove_dir_all(ck.join("step-00000004")).unwrap();
+        std::fs::write(ck.join("latest"), "step-00000003").unwrap();
+        let (pb, _) = train(&b, &cfg, &opts(9), (none, &data), (none, &val), true, &mut |_| {}).unwrap();
+        assert!(pa == pb, "final parameters differ");
+        assert_eq!(train_lines(&a), train_lines(&b));
+        assert_eq!(train_lines(&b).len(), 9);
+        // Without --resume an existing run is refused.
+        let err = train(&b, &cfg, &opts(9), (none, &data), (none, &val), false, &mut |_| {}).unwrap_err();
+        assert!(err.to_string().contains("--resume"), "{err}");
+    }
+
+    /// The loss on a fixed, learnable toy problem falls.
+    #[test]
+    fn loss_falls_on_a_learnable_problem() {
+        let cfg = ModelConfig { dropout_input: 0.0, dropout_hidden: 0.0, ..ModelConfig::with_hidden("tiny", 6) };
+        // Target: the input's rotation block on sensor nodes, identity elsewhere (learnable).
+        let mut data = toy_sequences(2, 16, 5);
+        for s in &mut data {
+            for t in 0..s.frames {
+                for n in 0..NUM_NODES {
+                    for f in 0..9 {
+                        s.y[(t * NUM_NODES + n) * 9 + f] = 0.5 * s.x[(t * NUM_NODES + n) * 12 + f];
+                    }
+                }
+            }
+        }
+        let tmp = tempfile::tempdir().unwrap();
+        let none: &[PathBuf] = &[];
+        let o = TrainOptions { steps: 60, batch: 2, window: 16, val_every: 1000, checkpoint_every: 1000, log_every: 1, cda: false, adam: AdamConfig { lr: 1e-2, ..AdamConfig::default() }, ..TrainOptions::default() };
+        let mut losses = vec![];
+        train(tmp.path(), &cfg, &o, (none, &data), (none, &[]), false, &mut |e| {
+            if let Event::Step { log, .. } = e {
+                losses.push(log.loss);
+            }
+        })
+        .unwrap();
+        let first: f64 = losses[..5].iter().sum::<f64>() / 5.0;
+        let last: f64 = losses[losses.len() - 5..].iter().sum::<f64>() / 5.0;
+        assert!(last < 0.5 * first, "loss {first} -> {last}");
+    }
+}

@@ -1674,6 +1674,13 @@ fn ev_kick(b: &mut KeyBuilder<B_N>, rng: &mut ChaCha8Rng, s: &Style) {
             away * uni(rng, 0.0, 10.0),
         ),
     };
+    if kind == 3 {
+        // The swing passes under the hip with the knee still bent (the foot clears the
+        // floor); the knee snaps straight only once the thigh is forward.
+        b.mv(uni(rng, 0.1, 0.15) / e, |v| {
+            set(v, uni(rng, 15.0, 30.0), 0.5 * abd, uni(rng, 70.0, 90.0), 15.0);
+        });
+    }
     b.mv(uni(rng, 0.12, 0.25) / e, |v| {
         set(v, hip, abd, knee, uni(rng, 10.0, 35.0));
         v[B_FLEX] = flex;
@@ -3633,7 +3640,8 @@ mod diag_tmp3 {
                         for f in 0..2 {
                             // heel and ball both on the floor in both frames
                             let on = |u: usize| { let lo = soles[u].iter().map(|q| q.y).fold(f64::INFINITY, f64::min); soles[u][3*f].y < lo + 0.004 && soles[u][3*f+1].y < lo + 0.004 };
-                            if on(t) && on(t + 1) {
+                            let yaw = aagc_body::rotation::geodesic_angle(&m.global[t][0], &m.global[t + 1][0]) * TARGET_FPS;
+                            if on(t) && on(t + 1) && yaw < 0.3 {
                                 let d = soles[t + 1][3*f] - soles[t][3*f];
                                 per.entry(s.kind.name()).or_default().push((d.x * d.x + d.z * d.z).sqrt() * TARGET_FPS);
                             }
@@ -3645,7 +3653,7 @@ mod diag_tmp3 {
         for (k, v) in per.iter_mut() {
             v.sort_by(|a, b| a.partial_cmp(b).unwrap());
             let q = |p: f64| v[((v.len() - 1) as f64 * p) as usize];
-            if *k != "stand" { continue; }
+            if *k != "stand" && std::env::var("ALLK").is_err() { continue; }
             println!("{k:7} n {:6}  flat-foot heel speed m/s p50 {:.3} p90 {:.3} p99 {:.3} max {:.3}", v.len(), q(0.5), q(0.9), q(0.99), q(1.0));
         }
     }
@@ -3666,7 +3674,7 @@ mod diag_tmp4 {
                 let jp = m.joint_positions();
                 let soles: Vec<_> = (0..m.frames()).map(|t| sole_points(&skel, &m.global[t], &jp[t])).collect();
                 for s in &info.segments {
-                    if s.kind != SegmentKind::Stand { continue; }
+                    if s.kind.name() != std::env::var("KIND").unwrap_or("stand".into()) { continue; }
                     let a = ((s.start_s + FADE_SECONDS) * TARGET_FPS) as usize;
                     let b = (((s.end_s - FADE_SECONDS) * TARGET_FPS) as usize).min(m.frames());
                     for t in a..b.saturating_sub(1) {
@@ -3677,7 +3685,7 @@ mod diag_tmp4 {
                                 let d = soles[t + 1][3*f] - soles[t][3*f];
                                 let v = (d.x * d.x + d.z * d.z).sqrt() * TARGET_FPS;
                                 let yaw = geo(&m.global[t][0], &m.global[t+1][0]) * TARGET_FPS;
-                                if v > std::env::var("VMIN").map(|s| s.parse().unwrap()).unwrap_or(0.3) && yaw < 0.3 && shown < 40 && (seed, k) == (3, 3) && (t as f64 / 60.0 - 25.7).abs() < 0.4 {
+                                if v > std::env::var("VMIN").map(|s| s.parse().unwrap()).unwrap_or(0.3) && yaw < 0.3 && shown < 40 {
                                     shown += 1;
                                     let h: Vec<String> = soles[t].iter().map(|q| format!("{:.3}", q.y - lo)).collect();
                                     println!("s{seed} c{k} t {:.2} (seg {:.2}) foot {f} v {v:.2} pelvis rot {yaw:.2} rad/s  sole heights {}", t as f64 / 60.0, t as f64/60.0 - s.start_s, h.join(" "));

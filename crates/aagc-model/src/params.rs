@@ -17,8 +17,9 @@
 //!   the usual LSTM choice (Jozefowicz et al. 2015; Keras `unit_forget_bias`) so that early
 //!   training keeps the cell state.
 //!
-//! Files: [`Params::save`] writes `<path>` (safetensors, dtype of `T`, metadata `format =
-//! aagc-model`, `version`, `config` = the config JSON) and `config.json` in the same directory,
+//! Files: [`Params::save`] writes `<path>` (safetensors, dtype of `T`, one metadata entry
+//! `aagc-model` = `{"format", "version", "config"}` as JSON, so equal parameters give equal
+//! bytes) and `config.json` in the same directory,
 //! each atomically (temp file + rename). [`Params::load`] reads both and checks every tensor
 //! (present, shape, dtype F32 or F64, finite) and that no unexpected tensor is present; every
 //! error names the file and the tensor.
@@ -506,12 +507,14 @@ impl<T: Float> Params<T> {
             .collect();
         let config_json = serde_json::to_string(config)
             .map_err(|e| ModelError::invalid(&path, format!("serialising the config: {e}")))?;
-        let info: HashMap<String, String> = [
-            ("format".to_string(), FILE_FORMAT.to_string()),
-            ("version".to_string(), FILE_VERSION.to_string()),
-            ("config".to_string(), config_json),
-        ]
-        .into();
+        // One metadata entry: safetensors takes a HashMap, and with several entries their
+        // order (so the file's bytes) would change from run to run.
+        let meta = serde_json::json!({
+            "format": FILE_FORMAT,
+            "version": FILE_VERSION,
+            "config": serde_json::from_str::<serde_json::Value>(&config_json).expect("valid JSON"),
+        });
+        let info: HashMap<String, String> = [(FILE_FORMAT.to_string(), meta.to_string())].into();
         safetensors::serialize(raws.iter().map(|(n, r)| (n.as_str(), r)), Some(info))
             .map_err(|e| ModelError::invalid(&path, format!("serialising safetensors: {e}")))
     }

@@ -1,1 +1,531 @@
-//! placeholder
+//! The fast backward pass through time (f32, faer GEMM, threads over the batch) of the fast
+//! forward ([`aagc_model::fast`]): the same loss and the same [`Gradients`] as
+//! [`crate::grad::loss_and_grad`] (LLW loss, every parameter gradient, the input gradient),
+//! same padding rule, same dropout masks.
+//!
+//! # How it is computed
+//! The derivation is the one in [`crate::grad`]; what changes is the grouping of the work.
+//! Phase 1, per sequence (one worker per sequence at a time, like the forward):
+//! 1. output AAGC backward: `∂b`, `∂A = Σ_t δZ_t (XW)_tᵀ`, `δ(XW)_t = Aᵀ δZ_t`, then one GEMM
+//!    each for `∂W = Lᵀ δ(XW)` and `δL = δ(XW) Wᵀ` over all frames;
+//! 2. per LSTM layer (last to first), per direction, the recursion in reverse visiting order:
+//!    elementwise gate gradients (written over the trace's `gates`), `∂b_k`, `∂A_k += δ_k z_kᵀ`,
+//!    `δz_k = A_kᵀ δ_k` (written over the trace's `z`, which thus becomes `δZ` of all steps),
+//!    and the only per-step GEMM `δh_{t−1} = (δz_t W_hᵀ) ⊙ m_h` (`[N, 4H] × [4H, H]`). After
+//!    the recursion the input gradient of all steps is one GEMM, `δX = (δZ W_xᵀ) ⊙ m_x`;
+//! 3. input AAGC backward, like the output AAGC, giving `∂L/∂x`.
+//!
+//! Phase 2: the cell weight gradients, accumulated over all steps **and** sequences by GEMMs:
+//! `∂W_x = Σ_b (X_b ⊙ M_x)ᵀ δZ_b`, `∂W_h = Σ_b (H_prev,b ⊙ M_h)ᵀ δZ_b` (`[H, L·N] × [L·N, 4H]`
+//! per sequence), split into tasks of [`W_COL_BLOCK`] columns of one half (x or h rows) of one
+//! cell's `W`; workers take whole tasks.
+//!
+//! The trace is consumed: its buffers are overwritten with gradients (no second copy of the
+//! `[L, N, 4H]` tensors).
+//!
+//! # Threads and determinism (what is guaranteed)
+//! For a given machine and build, the loss, every gradient tensor and `∂L/∂x` are **bitwise
+//! identical for every `threads ≥ 1`**, because no floating-point sum is ever split or ordered
+//! by thread:
+//! - phase 1 work for sequence `b` is done by one worker with sequential code (faer
+//!   `Par::Seq`), whichever worker it is; its per-sequence gradients (`A`, `b` of every layer,
+//!   `W` of the AAGCs) are kept separately and summed on the calling thread in batch order
+//!   `b = 0, 1, …, B−1`;
+//! - a phase 2 task (fixed shape: [`W_COL_BLOCK`] columns, independent of `threads`) is done
+//!   by one worker, accumulating sequences in batch order;
+//! - the loss and `∂L/∂pred` are computed on the calling thread.
+//!
+//! Not guaranteed: identity with [`crate::grad`] (different summation order; tests bound the
+//! difference), identity across machines (faer picks SIMD kernels at run time), identity
+//! across batch compositions (a sequence's contribution is the same, but the sum over
+//! sequences rounds differently when sequences are added or reordered).
+
+use aagc_model::fast::{
+    self, CellTrace, FastOptions, FastTrace, ItemTrace, Mixing, check_inputs, gemm, masked_input,
+    mix, outer_acc, par_map, view, view_mut, visit_order,
+};
+use aagc_model::params::{Cell, Params};
+use aagc_model::reference::{CellMasks, Dropout, SeqShape};
+use aagc_model::{ModelError, Result};
+
+use crate::grad::{Gradients, llw_loss_grad};
+
+/// Columns of `W` per weight-gradient task (phase 2). A constant, so that the tasks, and hence
+/// the results, do not depend on the thread count.
+pub const W_COL_BLOCK: usize = 256;
+
+/// Runs the fast forward (with a trace) and the fast backward pass: the LLW loss of the
+/// prediction against `y [B, T, 15, F_out]` and its gradients, `threads ≥ 1` workers (results
+/// do not depend on it; see the module doc).
+pub fn loss_and_grad(
+    params: &Params<f32>,
+    x: &[f32],
+    y: &[f32],
+    shape: &SeqShape,
+    dropout: Option<&Dropout<f32>>,
+    threads: usize,
+) -> Result<Gradients<f32>> {
+    let trace = fast::forward_trace(params, x, shape, dropout, threads)?;
+    backward(params, x, trace, y, dropout, threads)
+}
+
+/// [`loss_and_grad`] with explicit [`FastOptions`] (the mixing kernel, for tests and benches).
+pub fn loss_and_grad_with(
+    params: &Params<f32>,
+    x: &[f32],
+    y: &[f32],
+    shape: &SeqShape,
+    dropout: Option<&Dropout<f32>>,
+    opts: FastOptions,
+) -> Result<Gradients<f32>> {
+    let trace = fast::forward_trace_with(params, x, shape, dropout, opts)?;
+    backward(params, x, trace, y, dropout, opts.threads)
+}
+
+/// Gradients of one AAGC layer.
+struct AagcGrad {
+    a: Vec<f32>,
+    w: Vec<f32>,
+    b: Vec<f32>,
+}
+
+/// Per-sequence gradients of phase 1 (everything but the cells' `W`).
+struct ItemGrad {
+    inp: AagcGrad,
+    out: AagcGrad,
+    /// `cells[layer][direction]` = (`∂A [4, N, N]`, `∂b [4H]`).
+    cells: Vec<Vec<(Vec<f32>, Vec<f32>)>>,
+    /// `[L, N, F_in]`.
+    dx: Vec<f32>,
+}
+
+/// The fast backward pass from a [`FastTrace`] of `params` on `x` (consumed: its buffers are
+/// reused for gradients): the LLW loss against `y` and all gradients. `dropout` must be the
+/// masks the trace was made with.
+pub fn backward(
+    params: &Params<f32>,
+    x: &[f32],
+    trace: FastTrace,
+    y: &[f32],
+    dropout: Option<&Dropout<f32>>,
+    threads: usize,
+) -> Result<Gradients<f32>> {
+    let FastTrace {
+        shape,
+        dims: tdims,
+        mixing,
+        items,
+        pred,
+    } = trace;
+    let dims = check_inputs(params, x, &shape, dropout, threads)?;
+    if dims != tdims
+        || items.len() != shape.batch
+        || items.iter().zip(&shape.lengths).any(|(it, l)| it.len != *l)
+    {
+        return Err(ModelError::input(
+            "trace",
+            format!(
+                "made for {tdims:?} and {} sequences, the parameters are {dims:?} and the \
+                 batch has {}",
+                items.len(),
+                shape.batch
+            ),
+        ));
+    }
+    let (loss, dpred) = llw_loss_grad(&pred, y, &shape)?;
+    let (n, fin, h, fout) = (dims.nodes, dims.input, dims.hidden, dims.output);
+    let frames = shape.frames;
+
+    // Phase 1: per sequence.
+    let done = par_map(items, threads, |b, mut item| {
+        let len = item.len;
+        let xb = &x[b * frames * n * fin..][..len * n * fin];
+        let db = &dpred[b * frames * n * fout..][..len * n * fout];
+        let g = backward_item(params, &mut item, xb, db, b, &shape, dropout, mixing);
+        (item, g)
+    });
+    let (items, item_grads): (Vec<ItemTrace>, Vec<Option<ItemGrad>>) = done.into_iter().unzip();
+
+    // Sum the per-sequence gradients in batch order.
+    let mut grad = params.zeros_like();
+    let add = |dst: &mut [f32], src: &[f32]| {
+        for (d, s) in dst.iter_mut().zip(src) {
+            *d += *s;
+        }
+    };
+    let mut dx = vec![0.0; x.len()];
+    for (b, g) in item_grads.iter().enumerate() {
+        let Some(g) = g else { continue };
+        for (dst, src) in [(&mut grad.inp, &g.inp), (&mut grad.out, &g.out)] {
+            add(&mut dst.a.data, &src.a);
+            add(&mut dst.w.data, &src.w);
+            add(&mut dst.b.data, &src.b);
+        }
+        for (gl, il) in grad.layers.iter_mut().zip(&g.cells) {
+            let gcells = std::iter::once(&mut gl.fwd).chain(gl.bwd.as_mut());
+            for (gc, (ga, gb)) in gcells.zip(il) {
+                add(&mut gc.a.data, ga);
+                add(&mut gc.b.data, gb);
+            }
+        }
+        dx[b * frames * n * fin..][..g.dx.len()].copy_from_slice(&g.dx);
+    }
+
+    // Phase 2: cell weight gradients, tasks of W_COL_BLOCK columns of one half of one W.
+    let g4 = 4 * h;
+    let dirs = if dims.bidirectional { 2 } else { 1 };
+    let blocks = g4.div_ceil(W_COL_BLOCK);
+    let tasks: Vec<(usize, usize, usize, usize)> = (0..dims.layers)
+        .flat_map(|l| {
+            (0..dirs).flat_map(move |d| {
+                (0..2).flat_map(move |part| (0..blocks).map(move |blk| (l, d, part, blk)))
+            })
+        })
+        .collect();
+    let masked = dropout.is_some();
+    let results = par_map(tasks.clone(), threads, |_, (l, d, part, blk)| {
+        let c0 = blk * W_COL_BLOCK;
+        let bw = W_COL_BLOCK.min(g4 - c0);
+        let mut acc = vec![0.0_f32; h * bw];
+        for item in &items {
+            if item.len == 0 {
+                continue;
+            }
+            let rows = item.len * n;
+            let ct = &item.cells[l][d];
+            let lhs = match (part, masked) {
+                (0, true) => &ct.c,
+                (0, false) => &item.seqs[l],
+                _ => &ct.h,
+            };
+            gemm(
+                view_mut(&mut acc, h, bw, bw),
+                true,
+                view(lhs, rows, h, h).transpose(),
+                view(&ct.z[c0..], rows, bw, g4),
+            );
+        }
+        acc
+    });
+    for ((l, d, part, blk), acc) in tasks.into_iter().zip(results) {
+        let gl = &mut grad.layers[l];
+        let gc = if d == 0 {
+            &mut gl.fwd
+        } else {
+            gl.bwd.as_mut().expect("bidirectional")
+        };
+        let c0 = blk * W_COL_BLOCK;
+        let bw = W_COL_BLOCK.min(g4 - c0);
+        for i in 0..h {
+            let row = (part * h + i) * g4 + c0;
+            gc.w.data[row..row + bw].copy_from_slice(&acc[i * bw..(i + 1) * bw]);
+        }
+    }
+    Ok(Gradients {
+        loss,
+        params: grad,
+        x: dx,
+    })
+}
+
+/// Backward of an AAGC over the `L` frames of one sequence (see [`fast::aagc_seq`]); returns
+/// the gradients and, if `want_dx`, `∂L/∂x [L·N, F_in]`.
+fn aagc_seq_backward(
+    mixing: Mixing,
+    a: &[f32],
+    w: &[f32],
+    x: &[f32],
+    xw: &[f32],
+    dz: &[f32],
+    len: usize,
+    n: usize,
+    f_in: usize,
+    f_out: usize,
+    want_dx: bool,
+) -> (AagcGrad, Vec<f32>) {
+    let rows = len * n;
+    let nf = n * f_out;
+    let mut g = AagcGrad {
+        a: vec![0.0; n * n],
+        w: vec![0.0; f_in * f_out],
+        b: vec![0.0; f_out],
+    };
+    let mut dxw = vec![0.0; rows * f_out];
+    for t in 0..len {
+        let dzt = &dz[t * nf..(t + 1) * nf];
+        for row in dzt.chunks_exact(f_out) {
+            for (gb, v) in g.b.iter_mut().zip(row) {
+                *gb += *v;
+            }
+        }
+        outer_acc(
+            mixing,
+            &mut g.a,
+            n,
+            f_out,
+            dzt,
+            f_out,
+            &xw[t * nf..(t + 1) * nf],
+            f_out,
+        );
+        mix(
+            mixing,
+            true,
+            a,
+            n,
+            f_out,
+            dzt,
+            f_out,
+            &mut dxw[t * nf..(t + 1) * nf],
+            f_out,
+        );
+    }
+    gemm(
+        view_mut(&mut g.w, f_in, f_out, f_out),
+        false,
+        view(x, rows, f_in, f_in).transpose(),
+        view(&dxw, rows, f_out, f_out),
+    );
+    let mut dx = Vec::new();
+    if want_dx {
+        dx = vec![0.0; rows * f_in];
+        gemm(
+            view_mut(&mut dx, rows, f_in, f_in),
+            false,
+            view(&dxw, rows, f_out, f_out),
+            view(w, f_in, f_out, f_out).transpose(),
+        );
+    }
+    (g, dx)
+}
+
+/// Phase 1 for sequence `b`; `None` for an empty sequence.
+fn backward_item(
+    params: &Params<f32>,
+    item: &mut ItemTrace,
+    xb: &[f32],
+    dpred: &[f32],
+    b: usize,
+    shape: &SeqShape,
+    dropout: Option<&Dropout<f32>>,
+    mixing: Mixing,
+) -> Option<ItemGrad> {
+    let len = item.len;
+    if len == 0 {
+        return None;
+    }
+    let (n, h) = (params.inp.a.shape[0], params.inp.w.shape[1]);
+    let (fin, fout) = (params.inp.w.shape[0], params.out.b.len());
+    let nh = n * h;
+    let last = item.seqs.last().expect("trace has the input sequence");
+    let (out, mut dseq) = aagc_seq_backward(
+        mixing,
+        &params.out.a.data,
+        &params.out.w.data,
+        last,
+        &item.out_xw,
+        dpred,
+        len,
+        n,
+        h,
+        fout,
+        true,
+    );
+    let mut cells = vec![Vec::new(); params.layers.len()];
+    for (l, layer) in params.layers.iter().enumerate().rev() {
+        let mut dinput = vec![0.0; len * nh];
+        for (d, cell) in layer.cells().enumerate() {
+            let masks = dropout.map(|dr| &dr.cells[l][d]);
+            let g = cell_backward(
+                cell,
+                &mut item.cells[l][d],
+                &item.seqs[l],
+                &dseq,
+                &mut dinput,
+                masks,
+                b,
+                len,
+                shape.frames,
+                d == 1,
+                n,
+                h,
+                mixing,
+            );
+            cells[l].push(g);
+        }
+        dseq = dinput;
+    }
+    let (inp, dx) = aagc_seq_backward(
+        mixing,
+        &params.inp.a.data,
+        &params.inp.w.data,
+        xb,
+        &item.inp_xw,
+        &dseq,
+        len,
+        n,
+        fin,
+        h,
+        true,
+    );
+    Some(ItemGrad {
+        inp,
+        out,
+        cells,
+        dx,
+    })
+}
+
+/// The backward recursion of one direction of one cell on one sequence. Adds the gradient of
+/// the cell input into `dinput [L, N, H]`; returns (`∂A [4, N, N]`, `∂b [4H]`). Leaves in `ct`
+/// what phase 2 needs: `z` = `δZ [L, N, 4H]`, `h` = the masked recurrent inputs
+/// `h_{t−1} ⊙ m_h` of every step (zero at the first visited frame), `c` = the masked inputs
+/// `x_t ⊙ m_x` (with dropout; otherwise emptied, phase 2 reads the layer input); `gates`
+/// emptied.
+fn cell_backward(
+    cell: &Cell<f32>,
+    ct: &mut CellTrace,
+    input: &[f32],
+    dseq: &[f32],
+    dinput: &mut [f32],
+    masks: Option<&CellMasks<f32>>,
+    b: usize,
+    len: usize,
+    frames: usize,
+    backward: bool,
+    n: usize,
+    h: usize,
+    mixing: Mixing,
+) -> (Vec<f32>, Vec<f32>) {
+    let (nh, g4) = (n * h, 4 * h);
+    let ng = n * g4;
+    let rows = len * n;
+    let w = &cell.w.data;
+    let w_h_t = view(&w[h * g4..], h, g4, g4).transpose();
+    let mut ga = vec![0.0_f32; 4 * n * n];
+    let mut gb = vec![0.0_f32; g4];
+    let mut dh_next = vec![0.0_f32; nh];
+    let mut dc_next = vec![0.0_f32; nh];
+    let mut dh = vec![0.0_f32; nh];
+    let mut dz = vec![0.0_f32; ng];
+    let order = visit_order(len, backward);
+    for s in (0..len).rev() {
+        let t = order[s];
+        let prev = (s > 0).then(|| order[s - 1]);
+        let ht = &ct.h[t * nh..(t + 1) * nh];
+        let dst = &dseq[t * nh..(t + 1) * nh];
+        for q in 0..nh {
+            let o = ht[q].tanh();
+            dh[q] = dh_next[q] + dst[q] * (1.0 - o * o);
+        }
+        let ct_c = &ct.c;
+        let c_t = &ct_c[t * nh..(t + 1) * nh];
+        let c_prev = prev.map(|p| &ct_c[p * nh..(p + 1) * nh]);
+        let gt = &mut ct.gates[t * ng..(t + 1) * ng];
+        for r in 0..n {
+            let row = &mut gt[r * g4..(r + 1) * g4];
+            let (ig, rest) = row.split_at_mut(h);
+            let (fg, rest) = rest.split_at_mut(h);
+            let (gg, og) = rest.split_at_mut(h);
+            for j in 0..h {
+                let q = r * h + j;
+                let (i_v, f_v, g_v, o_v) = (ig[j], fg[j], gg[j], og[j]);
+                let tau = c_t[q].tanh();
+                let dct = dc_next[q] + dh[q] * o_v * (1.0 - tau * tau);
+                let cp = c_prev.map_or(0.0, |cp| cp[q]);
+                ig[j] = dct * g_v * i_v * (1.0 - i_v);
+                fg[j] = dct * cp * f_v * (1.0 - f_v);
+                gg[j] = dct * i_v * (1.0 - g_v * g_v);
+                og[j] = dh[q] * tau * o_v * (1.0 - o_v);
+                dc_next[q] = dct * f_v;
+            }
+        }
+        let gt = &ct.gates[t * ng..(t + 1) * ng];
+        for row in gt.chunks_exact(g4) {
+            for (acc, v) in gb.iter_mut().zip(row) {
+                *acc += *v;
+            }
+        }
+        let zt = &mut ct.z[t * ng..(t + 1) * ng];
+        dz.fill(0.0);
+        for k in 0..4 {
+            let a = &cell.a.data[k * n * n..(k + 1) * n * n];
+            outer_acc(
+                mixing,
+                &mut ga[k * n * n..(k + 1) * n * n],
+                n,
+                h,
+                &gt[k * h..],
+                g4,
+                &zt[k * h..],
+                g4,
+            );
+            mix(
+                mixing,
+                true,
+                a,
+                n,
+                h,
+                &gt[k * h..],
+                g4,
+                &mut dz[k * h..],
+                g4,
+            );
+        }
+        zt.copy_from_slice(&dz);
+        if prev.is_some() {
+            gemm(view_mut(&mut dh_next, n, h, h), false, view(&dz, n, g4, g4), w_h_t);
+            if let Some(m) = masks {
+                let mh = m.h.slice(b, t, frames, nh);
+                for (v, k) in dh_next.iter_mut().zip(mh) {
+                    *v *= *k;
+                }
+            }
+        }
+    }
+    ct.gates = Vec::new();
+
+    // Input gradient of all steps: (δZ W_xᵀ) ⊙ m_x.
+    let w_x_t = view(&w[..h * g4], h, g4, g4).transpose();
+    let dz_all = view(&ct.z, rows, g4, g4);
+    match masks {
+        None => gemm(view_mut(dinput, rows, h, h), true, dz_all, w_x_t),
+        Some(m) => {
+            let mut tmp = vec![0.0; rows * h];
+            gemm(view_mut(&mut tmp, rows, h, h), false, dz_all, w_x_t);
+            for t in 0..len {
+                let mx = m.x.slice(b, t, frames, nh);
+                let seg = t * nh..(t + 1) * nh;
+                for ((d, v), k) in dinput[seg.clone()].iter_mut().zip(&tmp[seg]).zip(mx) {
+                    *d += v * k;
+                }
+            }
+        }
+    }
+
+    // Phase 2 operands: masked h_{t−1} in place of h, masked x_t in place of c.
+    let hs = &mut ct.h;
+    let shift = |hs: &mut Vec<f32>, t: usize, from: Option<usize>| match from {
+        Some(p) => hs.copy_within(p * nh..(p + 1) * nh, t * nh),
+        None => hs[t * nh..(t + 1) * nh].fill(0.0),
+    };
+    if backward {
+        for t in 0..len {
+            shift(hs, t, (t + 1 < len).then_some(t + 1));
+        }
+    } else {
+        for t in (0..len).rev() {
+            shift(hs, t, t.checked_sub(1));
+        }
+    }
+    if let Some(m) = masks {
+        for t in 0..len {
+            let mh = m.h.slice(b, t, frames, nh);
+            for (v, k) in hs[t * nh..(t + 1) * nh].iter_mut().zip(mh) {
+                *v *= *k;
+            }
+        }
+    }
+    ct.c = masked_input(input, masks, b, len, frames, nh).unwrap_or_default();
+    (ga, gb)
+}

@@ -11,22 +11,52 @@
 //!   segment so the flat stance foot moves backwards under the pelvis at the gait speed, knee /
 //!   ankle / toe curves shaped like normal gait (two knee peaks when walking, flat foot from
 //!   loading to heel-off, toe clearance in swing), pelvis rotation and obliquity taken up at the
-//!   hips, torso counter-rotation, a stabilised head, arm swing in counter-phase with elbows
-//!   flexing on the forward swing, curved paths (band-limited yaw rate) with a lean into turns;
-//!   walking may carry arm gestures on one or both arms;
-//! - **stand**: weight shifts, turning in place, looking around, trunk bends, and (75 %) arm
+//!   hips, torso counter-rotation, a trunk side bend against the pelvis obliquity and a small
+//!   flexion dip per step, a segment posture (30 %: bent forward 5–22°, as when carrying or
+//!   looking at a phone) with slow trunk sway, a stabilised head, arm swing in counter-phase with
+//!   elbows flexing on the forward swing and the relaxed wrist lagging it, the swing foot
+//!   relaxing into inversion, curved paths (band-limited yaw rate) with a lean into turns and the
+//!   thorax and head turning into them; walking may carry arm gestures on one or both arms;
+//! - **stand**: weight shifts, turning in place (head and thorax leading), looking around with
+//!   nods and head shakes, trunk sway (flexion, twist, side bend over Spine1–3), (75 %) arm
 //!   gestures and reaching (shoulder / elbow / wrist / collar key poses — reach forward, up, to
 //!   the side, hand to face, across the chest, hand on hip, point, wave, free poses — joined by
-//!   minimum-jerk moves; one arm or both, mirrored or independent);
+//!   minimum-jerk moves; one arm or both, mirrored or independent; wrists flexed, extended,
+//!   deviated and twisted; the trunk leaning and twisting into one-armed reaches), and
+//!   whole-body events one after another: bending down to pick up (pelvis tilt 12–55° plus spine
+//!   flexion 10–55°, hips back, knees straight or bent, arms reaching to the floor), leaning
+//!   sideways (10–38°) or back, twisting to look behind, side steps and wide stances (hip
+//!   abduction 7–22°), kicks (front, side with 30–45° abduction, back, soccer swing), rising on
+//!   the toes (plantarflexion 15–35°, toes extended) and shrugs (collars up 10–25°);
 //! - **squat** (1–4 repetitions, hip and knee flexion with forward trunk lean, feet flat) and
-//!   **sit** (sit down, stay seated with gestures, stand up with the forward lean of seat-off);
+//!   **sit** (sit down, stay seated with gestures, trunk moves, knees opening and closing, stand
+//!   up with the forward lean of seat-off);
 //! - **jump** (crouch, push-off, ballistic flight of the pelvis under g = 9.81 m/s², landing with
-//!   absorption; vertical or forward, jump height 5–40 cm, 1–2 jumps);
-//! - **random**: band-limited noise (three sinusoids of 0.08–0.7 Hz with random phases per Euler
-//!   component) on every joint around a random comfortable pose.
+//!   absorption; vertical or forward, jump height 5–40 cm, 1–2 jumps), or (30 %) jumping jacks:
+//!   small hops whose flight opens the legs (hip abduction +10–20°) while the arms go up sideways
+//!   to overhead, and the next hop closes them;
+//! - **random**: band-limited noise (three sinusoids of 0.1–1.0 Hz with random phases per Euler
+//!   component) on every joint around a random comfortable pose (trunk, neck, collars and wrists
+//!   over a larger share of their range).
 //!
 //! Every segment also gets a small idle noise layer on every joint (1–5°, 0.15–1.2 Hz), and all
-//! segments of a clip share one random style (arm swing, posture, toe-out, knee bend, energy).
+//! segments of a clip share one random style (arm swing, posture, toe-out, knee bend, energy,
+//! collar posture, relaxed wrist, forward head posture, gain of the scapulohumeral rhythm).
+//!
+//! # Shoulder girdle
+//! After a segment's pose is built, `scapular_rhythm` lets the collar take part of every arm
+//! elevation (clavicle elevation up to ~31°, protraction with the arm forward, posterior axial
+//! rotation overhead) and re-expresses the shoulder under the moved collar, so the arm points
+//! where the segment put it while the shoulder joint rises and moves forward with it. Gestures
+//! add shrugs and protraction on top.
+//!
+//! # Feet planted in standing events
+//! A foot that steps or kicks first lifts straight up (knee flexion, half of it at the hip, the
+//! ankle dorsiflexed so the toes do not drop; 4–10 cm), then moves, then comes straight down
+//! from above its landing spot; the abduction of a lifted leg is corrected for the bent knee
+//! (`asin(2 sin a / (1 + cos knee))`, thigh ≈ shank), so lowering it does not pull the foot
+//! sideways. Otherwise the soft floor contact would share the anchor between the planted foot
+//! and a low, moving one, and the planted foot would slide.
 //!
 //! # Root motion and the floor
 //! The world floor is the plane `y = 0` (SMPL axes: +Y up, +Z front, +X the subject's left).
@@ -783,18 +813,19 @@ fn set_pelvis(a: &mut Angles, tilt: f64, yaw: f64, roll: f64) {
 /// (Spine3), lateral flexion even.
 fn spread_spine(a: &mut Angles, v: [f64; 3]) {
     for (j, w) in [
-        (SPINE1, [0.42, 0.28, 0.36]),
-        (SPINE2, [0.29, 0.3, 0.32]),
-        (SPINE3, [0.29, 0.42, 0.32]),
+        (SPINE1, [0.38, 0.28, 0.36]),
+        (SPINE2, [0.3, 0.3, 0.32]),
+        (SPINE3, [0.32, 0.42, 0.32]),
     ] {
         a.add_center(j, [v[0] * w[0], v[1] * w[1], v[2] * w[2]]);
     }
 }
 
-/// Spreads a head motion `[pitch, yaw, roll]` over neck and head.
+/// Spreads a head motion `[pitch, yaw, roll]` over neck and head: flexion and lateral bend
+/// mostly in the lower cervical spine (Neck), rotation mostly at the atlas and axis (Head).
 fn spread_head(a: &mut Angles, v: [f64; 3]) {
-    a.add_center(NECK, v.map(|x| x * 0.45));
-    a.add_center(HEAD, v.map(|x| x * 0.55));
+    a.add_center(NECK, [v[0] * 0.55, v[1] * 0.45, v[2] * 0.55]);
+    a.add_center(HEAD, [v[0] * 0.45, v[1] * 0.55, v[2] * 0.45]);
 }
 
 /// Looking around: key poses `[pitch (down +), yaw (left +), roll]` of the whole head, degrees.
@@ -803,7 +834,7 @@ fn look_track(rng: &mut ChaCha8Rng, t_end: f64, yaw: f64, pitch: (f64, f64)) -> 
         // Glances: mostly small, sometimes far (a look over the shoulder).
         let far = r.random_bool(0.3);
         let y = if far { sym(r, yaw) } else { sym(r, 0.45 * yaw) };
-        [uni(r, pitch.0, pitch.1), y, sym(r, 14.0)]
+        [uni(r, pitch.0, pitch.1), y, sym(r, 20.0)]
     })
 }
 
@@ -813,7 +844,7 @@ fn look_track(rng: &mut ChaCha8Rng, t_end: f64, yaw: f64, pitch: (f64, f64)) -> 
 /// Arm parameters (left-side anatomical degrees): shoulder x, y, z; elbow flexion; elbow twist;
 /// wrist flexion; wrist deviation; collar elevation; collar protraction; wrist twist. The collar
 /// entries are the posture and shrugs on top of the scapulohumeral rhythm, which
-/// [`scapular_rhythm`] adds from the arm direction.
+/// `scapular_rhythm` adds from the arm direction.
 type ArmPose = [f64; 10];
 
 fn arm_rest(s: &Style) -> ArmPose {
@@ -1631,7 +1662,11 @@ fn ev_kick(b: &mut KeyBuilder<B_N>, rng: &mut ChaCha8Rng, s: &Style) {
     // Chamber (knee up, stance knee bent), then the kick.
     let (ch_hip, ch_abd, ch_knee) = match kind {
         0 => (uni(rng, 45.0, 75.0), 0.0, uni(rng, 70.0, 100.0)),
-        1 => (uni(rng, 30.0, 55.0), uni(rng, 15.0, 30.0), uni(rng, 70.0, 100.0)),
+        1 => (
+            uni(rng, 30.0, 55.0),
+            uni(rng, 15.0, 30.0),
+            uni(rng, 70.0, 100.0),
+        ),
         2 => (uni(rng, 20.0, 40.0), 0.0, uni(rng, 80.0, 110.0)),
         _ => (-uni(rng, 10.0, 25.0), 0.0, uni(rng, 60.0, 90.0)),
     };
@@ -1678,7 +1713,13 @@ fn ev_kick(b: &mut KeyBuilder<B_N>, rng: &mut ChaCha8Rng, s: &Style) {
         // The swing passes under the hip with the knee still bent (the foot clears the
         // floor); the knee snaps straight only once the thigh is forward.
         b.mv(uni(rng, 0.1, 0.15) / e, |v| {
-            set(v, uni(rng, 15.0, 30.0), 0.5 * abd, uni(rng, 70.0, 90.0), 15.0);
+            set(
+                v,
+                uni(rng, 15.0, 30.0),
+                0.5 * abd,
+                uni(rng, 70.0, 90.0),
+                15.0,
+            );
         });
     }
     b.mv(uni(rng, 0.12, 0.25) / e, |v| {
@@ -1691,7 +1732,13 @@ fn ev_kick(b: &mut KeyBuilder<B_N>, rng: &mut ChaCha8Rng, s: &Style) {
     if kind == 3 {
         // Follow-through, then down.
         b.mv(uni(rng, 0.2, 0.35) / e, |v| {
-            set(v, hip + uni(rng, 0.0, 15.0), abd, uni(rng, 15.0, 40.0), 10.0);
+            set(
+                v,
+                hip + uni(rng, 0.0, 15.0),
+                abd,
+                uni(rng, 15.0, 40.0),
+                10.0,
+            );
         });
     } else {
         b.mv(uni(rng, 0.2, 0.3) / e, |v| {
@@ -1747,9 +1794,6 @@ fn ev_shrug(b: &mut KeyBuilder<B_N>, rng: &mut ChaCha8Rng) {
     }
 }
 
-#[cfg(test)]
-static FORCE_EVENT: std::sync::atomic::AtomicU32 = std::sync::atomic::AtomicU32::new(100);
-
 /// The whole-body events of a standing segment, one after the other, all back to zero by
 /// `dur`; between them, still standing.
 fn stand_events(rng: &mut ChaCha8Rng, s: &Style, dur: f64) -> KeyTrack<B_N> {
@@ -1761,13 +1805,7 @@ fn stand_events(rng: &mut ChaCha8Rng, s: &Style, dur: f64) -> KeyTrack<B_N> {
     let mut misses = 0;
     while b.t < dur - 1.0 && misses < 4 {
         let mut e = b.clone();
-        let pick = rng.random_range(0..100u32);
-        #[cfg(test)]
-        let pick = match FORCE_EVENT.load(std::sync::atomic::Ordering::Relaxed) {
-            100 => pick,
-            f => f,
-        };
-        match pick {
+        match rng.random_range(0..100u32) {
             0..26 => ev_bend(&mut e, rng, s),
             26..40 => ev_lean(&mut e, rng),
             40..48 => ev_twist(&mut e, rng),
@@ -1820,7 +1858,7 @@ impl Stand {
             t += uni(rng, 1.0, 3.0);
         }
         let trunk = KeyTrack::random(rng, [0.0; 3], 0.0, dur, (0.6, 1.5), (0.5, 3.0), |r| {
-            [uni(r, -8.0, 22.0), sym(r, 28.0), sym(r, 16.0)]
+            [uni(r, -10.0, 28.0), sym(r, 30.0), sym(r, 18.0)]
         });
         let shift_amp = uni(rng, 1.0, 5.0);
         let shift = Wave::new(rng, shift_amp, 0.05, 0.3);
@@ -1875,11 +1913,7 @@ impl Action for Stand {
         a.0[PELVIS][0] += tilt;
         for (k, side) in Side::BOTH.into_iter().enumerate() {
             let abd = ev[leg_ch(k, B_HIP_ABD)];
-            a.add(
-                L_HIP,
-                side,
-                [-(ev[leg_ch(k, B_HIP_FLEX)] + tilt), 0.0, abd],
-            );
+            a.add(L_HIP, side, [-(ev[leg_ch(k, B_HIP_FLEX)] + tilt), 0.0, abd]);
             a.add(L_KNEE, side, [ev[leg_ch(k, B_KNEE)], 0.0, 0.0]);
             a.add(L_ANKLE, side, [ev[leg_ch(k, B_PLANTAR)], 0.0, -abd]);
             a.add(L_FOOT, side, [-ev[leg_ch(k, B_TOE)], 0.0, 0.0]);
@@ -2060,7 +2094,7 @@ impl Sit {
             seat_tilt: uni(rng, -10.0, 8.0),
             lean: uni(rng, 20.0, 35.0),
             abd: uni(rng, 3.0, 15.0),
-            slouch: uni(rng, 0.0, 18.0),
+            slouch: uni(rng, 0.0, 25.0),
             head: look_track(rng, dur, 60.0, (-25.0, 30.0)),
             arms: if rng.random_bool(0.6) {
                 let both = rng.random_bool(0.4);
@@ -2092,10 +2126,7 @@ impl Action for Sit {
         }
         set_pelvis(&mut a, tilt, 0.0, 0.0);
         let tr = self.trunk.value(t).map(|x| x * s);
-        spread_spine(
-            &mut a,
-            [self.slouch * s + 0.4 * lean + tr[0], tr[1], tr[2]],
-        );
+        spread_spine(&mut a, [self.slouch * s + 0.4 * lean + tr[0], tr[1], tr[2]]);
         let h = self.head.value(t);
         spread_head(&mut a, [h[0] - 0.5 * (tilt + self.slouch * s), h[1], h[2]]);
         if let Some(arms) = &self.arms {
@@ -2686,11 +2717,7 @@ fn clamp_hard(j: usize, r: &Mat3) -> Mat3 {
 /// Smooth `max(x, 0)` with a knee of width `k` (softplus), same units as `x`.
 fn softplus(x: f64, k: f64) -> f64 {
     let u = x / k;
-    if u > 30.0 {
-        x
-    } else {
-        k * u.exp().ln_1p()
-    }
+    if u > 30.0 { x } else { k * u.exp().ln_1p() }
 }
 
 /// Scapulohumeral rhythm: the collar (shoulder girdle) takes part of every arm elevation.
@@ -3348,7 +3375,8 @@ mod tests {
                     ((s.start_s + FADE_SECONDS) * TARGET_FPS) as usize,
                     ((s.end_s - FADE_SECONDS) * TARGET_FPS) as usize,
                 );
-                if b > m.frames() || b <= a + 30 {
+                // `pelvis[t + 1]` is read for t < b, so b must be a frame index.
+                if b >= m.frames() || b <= a + 30 {
                     continue;
                 }
                 let path: f64 = (a..b)
@@ -3458,6 +3486,165 @@ mod tests {
         }
     }
 
+    /// A flat foot (heel and ball within this height of the lowest sole point), metres.
+    const FLAT_FOOT_M: f64 = 0.01;
+    /// Turning in place pivots the feet; frames turning faster than this are left out, rad/s.
+    const TURN_RATE_RAD_S: f64 = 0.3;
+    /// Horizontal heel speed of a flat foot while standing: 99th percentile and maximum, m/s.
+    /// (A first version of the side steps, lifting the foot 2 cm with the toes down and without
+    /// the abduction compensation, reached 0.65 m/s.)
+    const SLIDE_P99_MPS: f64 = 0.15;
+    const SLIDE_MAX_MPS: f64 = 0.5;
+
+    /// Heading of the pelvis (its forward axis projected on the floor), radians.
+    fn heading_of(g: &Mat3) -> f64 {
+        let f = g * Vec3::z();
+        f.x.atan2(f.z)
+    }
+
+    /// Side steps, kicks, bends and tiptoes keep the planted feet where they are: a foot lifts
+    /// clear before it moves sideways and comes straight down, so a flat foot does not slide.
+    #[test]
+    fn standing_flat_feet_do_not_slide() {
+        let skel = Skeleton::default();
+        let mut speeds = Vec::new();
+        for (m, info) in pool() {
+            let jp = m.joint_positions();
+            let soles: Vec<_> = (0..m.frames())
+                .map(|t| sole_points(&skel, &m.global[t], &jp[t]))
+                .collect();
+            let flat = |t: usize, f: usize| {
+                let lo = soles[t].iter().map(|q| q.y).fold(f64::INFINITY, f64::min);
+                soles[t][3 * f].y < lo + FLAT_FOOT_M && soles[t][3 * f + 1].y < lo + FLAT_FOOT_M
+            };
+            for s in info
+                .segments
+                .iter()
+                .filter(|s| s.kind == SegmentKind::Stand)
+            {
+                let a = ((s.start_s + FADE_SECONDS) * TARGET_FPS) as usize;
+                let b = (((s.end_s - FADE_SECONDS) * TARGET_FPS) as usize).min(m.frames() - 1);
+                for t in a..b {
+                    if info.airborne[t] || info.airborne[t + 1] {
+                        continue;
+                    }
+                    let mut turn =
+                        heading_of(&m.global[t + 1][PELVIS]) - heading_of(&m.global[t][PELVIS]);
+                    turn = (turn + PI).rem_euclid(TAU) - PI;
+                    if turn.abs() * TARGET_FPS > TURN_RATE_RAD_S {
+                        continue;
+                    }
+                    for f in 0..2 {
+                        if flat(t, f) && flat(t + 1, f) {
+                            let d = soles[t + 1][3 * f] - soles[t][3 * f];
+                            speeds.push((d.x * d.x + d.z * d.z).sqrt() * TARGET_FPS);
+                        }
+                    }
+                }
+            }
+        }
+        speeds.sort_by(f64::total_cmp);
+        let n = speeds.len();
+        assert!(n > 300, "only {n} flat-foot frames");
+        let (p99, max) = (speeds[(n - 1) * 99 / 100], speeds[n - 1]);
+        eprintln!(
+            "{n} flat-foot frames standing: heel speed p50 {:.3}, p99 {p99:.3}, max {max:.3} m/s",
+            speeds[n / 2]
+        );
+        assert!(p99 < SLIDE_P99_MPS && max < SLIDE_MAX_MPS);
+    }
+
+    /// Arm direction kept by the scapulohumeral rhythm, radians.
+    const ARM_DIR_TOL_RAD: f64 = 1e-9;
+
+    /// The rhythm lifts the shoulder joint with the arm's elevation and leaves the arm pointing
+    /// where it pointed: checked on joint positions by forward kinematics.
+    #[test]
+    fn scapular_rhythm_moves_the_shoulder_not_the_arm() {
+        let skel = Skeleton::default();
+        // (left shoulder z: −85 hanging, 0 T-pose, +80 overhead; shoulder rise, metres).
+        // Clavicle elevation is ~0 with the arm down and 30–45° overhead; the collar–shoulder
+        // bone is ~0.12 m long.
+        let cases = [(-85.0, 0.0, 0.003), (0.0, 0.01, 0.05), (80.0, 0.03, 0.09)];
+        let mut last_rise = -1.0;
+        for (z, lo, hi) in cases {
+            let mut local = fk::identity_pose();
+            local[L_SHOULDER] = euler_to_matrix_ordered(XYZ, [0.0, 0.0, z * DEG]);
+            local[L_SHOULDER + 1] = euler_to_matrix_ordered(XYZ, [0.0, 0.0, -z * DEG]);
+            let mut after = local;
+            scapular_rhythm(&mut after, 1.0);
+            let p0 = fk::joint_positions(&fk::local_to_global(&local), Vec3::zeros(), &skel);
+            let p1 = fk::joint_positions(&fk::local_to_global(&after), Vec3::zeros(), &skel);
+            for k in 0..2 {
+                let (sh, el) = (L_SHOULDER + k, L_ELBOW + k);
+                let d0 = (p0[el] - p0[sh]).normalize();
+                let d1 = (p1[el] - p1[sh]).normalize();
+                assert!(d0.cross(&d1).norm() < ARM_DIR_TOL_RAD && d0.dot(&d1) > 0.0);
+                let rise = p1[sh].y - p0[sh].y;
+                assert!(
+                    (lo..=hi).contains(&rise),
+                    "{}: arm z {z}: shoulder rises {rise:.4} m",
+                    JOINT_NAMES[sh]
+                );
+                assert!(within_limits(
+                    L_COLLAR + k,
+                    &after[L_COLLAR + k],
+                    LIMIT_TOL_DEG
+                ));
+                if k == 0 {
+                    assert!(rise > last_rise);
+                    last_rise = rise;
+                }
+            }
+        }
+    }
+
+    /// Coverage floor: on the 240 s pool, the p1..p99 range of these Euler components must span
+    /// at least `COVERAGE_SHARE` of the range in the 12 real clips of `shared/data` (CMU walking,
+    /// jumping jacks, soccer and dance moves, Meta dab / jump / wave, AIST++ break dance) as
+    /// printed by `aagc stats` — (joint, axis, real p1, real p99), degrees. Components dominated
+    /// by retargeting offsets (ankle y/z, collar z, hands) are left out.
+    const REAL_RANGES: [(usize, usize, f64, f64); 16] = [
+        (SPINE1, 0, -11.0, 36.0),
+        (SPINE1, 1, -15.0, 13.0),
+        (SPINE1, 2, -11.0, 14.0),
+        (SPINE2, 0, -12.0, 15.0),
+        (SPINE3, 0, -18.0, 30.0),
+        (SPINE3, 1, -20.0, 7.0),
+        (NECK, 0, -22.0, 35.0),
+        (NECK, 1, -32.0, 14.0),
+        (HEAD, 1, -23.0, 21.0),
+        (L_HIP, 2, -15.0, 41.0),
+        (L_ANKLE, 0, -49.0, 22.0),
+        (L_COLLAR, 1, -27.0, 21.0),
+        (L_SHOULDER, 0, -67.0, 34.0),
+        (L_ELBOW, 1, -128.0, 12.0),
+        (L_WRIST, 0, -25.0, 42.0),
+        (L_WRIST, 2, -40.0, 66.0),
+    ];
+    const COVERAGE_SHARE: f64 = 0.5;
+
+    #[test]
+    fn covers_half_of_the_real_ranges() {
+        let ms: Vec<&Motion> = pool().iter().map(|(m, _)| m).collect();
+        let r = crate::stats::joint_angle_ranges(&ms);
+        let mut short = Vec::new();
+        for (j, k, lo, hi) in REAL_RANGES {
+            let [a, b] = r[j].euler_deg[k];
+            let share = (b - a) / (hi - lo);
+            eprintln!(
+                "  {:<10} {}: synth {a:6.1}..{b:6.1}, real {lo:6.1}..{hi:6.1}: {:3.0} %",
+                JOINT_NAMES[j],
+                ["x", "y", "z"][k],
+                100.0 * share
+            );
+            if share < COVERAGE_SHARE {
+                short.push(format!("{} {}", JOINT_NAMES[j], ["x", "y", "z"][k]));
+            }
+        }
+        assert!(short.is_empty(), "too narrow: {short:?}");
+    }
+
     /// A report, not a check: timing of 10 minutes, IMU statistics per segment kind against the
     /// real TransPose example recording, speeds and angle ranges. Run with
     /// `cargo test -p aagc-data --release report_ten_minutes -- --ignored --nocapture`.
@@ -3554,148 +3741,4 @@ mod tests {
             )])
         );
     }
-}
-
-#[cfg(test)]
-mod diag_tmp {
-    use super::*;
-    #[test]
-    #[ignore]
-    fn diag_kinds() {
-        let skel = Skeleton::default();
-        let set = generate(&ProceduralOptions {
-            seconds: 600.0,
-            ..ProceduralOptions::default()
-        });
-        let mut per: std::collections::BTreeMap<&str, Vec<Motion>> = Default::default();
-        for k in 0..set.len() {
-            let (m, info) = generate_clip_with_info(1, k as u64, set[k].1.seconds(), &skel);
-            for s in &info.segments {
-                let a = ((s.start_s + FADE_SECONDS) * TARGET_FPS) as usize;
-                let b = (((s.end_s - FADE_SECONDS) * TARGET_FPS) as usize).min(m.frames());
-                if b > a + 2 {
-                    per.entry(s.kind.name()).or_default().push(m.slice(a..b));
-                }
-            }
-        }
-        let rows: Vec<(&str, _)> = per
-            .iter()
-            .map(|(k, v)| {
-                let r: Vec<&Motion> = v.iter().collect();
-                (*k, crate::stats::joint_angle_ranges(&r))
-            })
-            .collect();
-        for ch in rows.chunks(4) {
-            let t = crate::stats::format_table(ch);
-            for l in t.lines() {
-                if l.starts_with("Spine") || l.starts_with("L_") || l.starts_with("Neck") || l.starts_with("Head") || l.starts_with("joint") || l.starts_with(" ") {
-                    println!("{l}");
-                }
-            }
-        }
-    }
-}
-#[cfg(test)]
-mod diag_tmp2 {
-    use super::*;
-    #[test]
-    #[ignore]
-    fn diag_events() {
-        let s = Style::new(&mut ChaCha8Rng::seed_from_u64(3));
-        for seed in 0..10u64 {
-            let mut rng = ChaCha8Rng::seed_from_u64(seed);
-            let dur = uni(&mut rng, 2.0, 8.0);
-            let st = Stand::new(&mut rng, &s, dur, false);
-            let n = st.events.start.len();
-            let mx: Vec<String> = (0..B_N).map(|c| format!("{:.0}", st.events.vals.iter().map(|v| v[c].abs()).fold(0.0, f64::max))).collect();
-            println!("dur {dur:.1}: {n} keys, last end {:.1}; max |ch| {}", st.events.start.last().map_or(0.0, |&x| x) , mx.join(" "));
-        }
-    }
-}
-#[cfg(test)]
-mod diag_tmp3 {
-    use super::*;
-    #[test]
-    #[ignore]
-    fn diag_slide() {
-        for (name, f) in [("none", 100u32), ("bend", 0), ("lean", 30), ("twist", 45), ("steps", 50), ("kick", 70), ("tiptoe", 80), ("shrug", 95)] {
-            FORCE_EVENT.store(f, std::sync::atomic::Ordering::Relaxed);
-            println!("== {name}");
-            diag_slide_one();
-        }
-    }
-    fn diag_slide_one() {
-        let skel = Skeleton::default();
-        let mut per: std::collections::BTreeMap<&str, Vec<f64>> = Default::default();
-        for seed in 1..=3u64 {
-            for k in 0..6u64 {
-                let (m, info) = generate_clip_with_info(seed, k, 30.0, &skel);
-                let jp = m.joint_positions();
-                let soles: Vec<_> = (0..m.frames()).map(|t| sole_points(&skel, &m.global[t], &jp[t])).collect();
-                for s in &info.segments {
-                    let a = ((s.start_s + FADE_SECONDS) * TARGET_FPS) as usize;
-                    let b = (((s.end_s - FADE_SECONDS) * TARGET_FPS) as usize).min(m.frames());
-                    for t in a..b.saturating_sub(1) {
-                        if info.airborne[t] { continue; }
-                        for f in 0..2 {
-                            // heel and ball both on the floor in both frames
-                            let on = |u: usize| { let lo = soles[u].iter().map(|q| q.y).fold(f64::INFINITY, f64::min); soles[u][3*f].y < lo + 0.004 && soles[u][3*f+1].y < lo + 0.004 };
-                            let yaw = aagc_body::rotation::geodesic_angle(&m.global[t][0], &m.global[t + 1][0]) * TARGET_FPS;
-                            if on(t) && on(t + 1) && yaw < 0.3 {
-                                let d = soles[t + 1][3*f] - soles[t][3*f];
-                                per.entry(s.kind.name()).or_default().push((d.x * d.x + d.z * d.z).sqrt() * TARGET_FPS);
-                            }
-                        }
-                    }
-                }
-            }
-        }
-        for (k, v) in per.iter_mut() {
-            v.sort_by(|a, b| a.partial_cmp(b).unwrap());
-            let q = |p: f64| v[((v.len() - 1) as f64 * p) as usize];
-            if *k != "stand" && std::env::var("ALLK").is_err() { continue; }
-            println!("{k:7} n {:6}  flat-foot heel speed m/s p50 {:.3} p90 {:.3} p99 {:.3} max {:.3}", v.len(), q(0.5), q(0.9), q(0.99), q(1.0));
-        }
-    }
-}
-#[cfg(test)]
-mod diag_tmp4 {
-    use super::*;
-    #[test]
-    #[ignore]
-    fn diag_trace() {
-        let f: u32 = std::env::var("EV").map(|s| s.parse().unwrap()).unwrap_or(50);
-        FORCE_EVENT.store(f, std::sync::atomic::Ordering::Relaxed);
-        let skel = Skeleton::default();
-        let mut shown = 0;
-        for seed in 1..=3u64 {
-            for k in 0..6u64 {
-                let (m, info) = generate_clip_with_info(seed, k, 30.0, &skel);
-                let jp = m.joint_positions();
-                let soles: Vec<_> = (0..m.frames()).map(|t| sole_points(&skel, &m.global[t], &jp[t])).collect();
-                for s in &info.segments {
-                    if s.kind.name() != std::env::var("KIND").unwrap_or("stand".into()) { continue; }
-                    let a = ((s.start_s + FADE_SECONDS) * TARGET_FPS) as usize;
-                    let b = (((s.end_s - FADE_SECONDS) * TARGET_FPS) as usize).min(m.frames());
-                    for t in a..b.saturating_sub(1) {
-                        let lo = soles[t].iter().map(|q| q.y).fold(f64::INFINITY, f64::min);
-                        for f in 0..2 {
-                            let on = |u: usize| { let lo = soles[u].iter().map(|q| q.y).fold(f64::INFINITY, f64::min); soles[u][3*f].y < lo + 0.004 && soles[u][3*f+1].y < lo + 0.004 };
-                            if on(t) && on(t + 1) {
-                                let d = soles[t + 1][3*f] - soles[t][3*f];
-                                let v = (d.x * d.x + d.z * d.z).sqrt() * TARGET_FPS;
-                                let yaw = geo(&m.global[t][0], &m.global[t+1][0]) * TARGET_FPS;
-                                if v > std::env::var("VMIN").map(|s| s.parse().unwrap()).unwrap_or(0.3) && yaw < 0.3 && shown < 40 {
-                                    shown += 1;
-                                    let h: Vec<String> = soles[t].iter().map(|q| format!("{:.3}", q.y - lo)).collect();
-                                    println!("s{seed} c{k} t {:.2} (seg {:.2}) foot {f} v {v:.2} pelvis rot {yaw:.2} rad/s  sole heights {}", t as f64 / 60.0, t as f64/60.0 - s.start_s, h.join(" "));
-                                }
-                            }
-                        }
-                    }
-                }
-            }
-        }
-    }
-    fn geo(a: &Mat3, b: &Mat3) -> f64 { aagc_body::rotation::geodesic_angle(a, b) }
 }

@@ -40,10 +40,18 @@ pub fn load_sequences(dirs: &[impl AsRef<Path>]) -> aagc_data::Result<Vec<Sequen
     for dir in dirs {
         let dir = dir.as_ref();
         let ds = Dataset::open(dir)?;
-        let label = dir.file_name().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+        let label = dir
+            .file_name()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_default();
         for (i, meta) in ds.manifest().sequences.iter().enumerate() {
             let d = ds.load(i)?;
-            out.push(Sequence { name: format!("{label}/{}", meta.name), frames: d.frames, x: d.x, y: d.y });
+            out.push(Sequence {
+                name: format!("{label}/{}", meta.name),
+                frames: d.frames,
+                x: d.x,
+                y: d.y,
+            });
         }
     }
     Ok(out)
@@ -96,17 +104,34 @@ pub fn sample_batch(seqs: &[Sequence], spec: BatchSpec, rng: &mut impl Rng) -> B
             .expect("pick < total");
         let s = &seqs[si];
         let len = s.frames.min(t_max);
-        let start = if s.frames > t_max { rng.random_range(0..=s.frames - t_max) } else { 0 };
+        let start = if s.frames > t_max {
+            rng.random_range(0..=s.frames - t_max)
+        } else {
+            0
+        };
         let mirrored = spec.cda && rng.random::<bool>();
         let xs = &s.x[start * X_FRAME..(start + len) * X_FRAME];
         let ys = &s.y[start * Y_FRAME..(start + len) * Y_FRAME];
-        let (xw, yw) = if mirrored { (mirror_input(xs), mirror_target(ys)) } else { (xs.to_vec(), ys.to_vec()) };
+        let (xw, yw) = if mirrored {
+            (mirror_input(xs), mirror_target(ys))
+        } else {
+            (xs.to_vec(), ys.to_vec())
+        };
         x[b * t_max * X_FRAME..b * t_max * X_FRAME + xw.len()].copy_from_slice(&xw);
         y[b * t_max * Y_FRAME..b * t_max * Y_FRAME + yw.len()].copy_from_slice(&yw);
         lengths.push(len);
         windows.push((si, start, mirrored));
     }
-    Batch { x, y, shape: SeqShape { batch: spec.batch, frames: t_max, lengths }, windows }
+    Batch {
+        x,
+        y,
+        shape: SeqShape {
+            batch: spec.batch,
+            frames: t_max,
+            lengths,
+        },
+        windows,
+    }
 }
 
 #[cfg(test)]
@@ -127,7 +152,11 @@ mod tests {
     #[test]
     fn windows_are_copied_from_their_source_and_short_ones_padded() {
         let seqs = vec![seq("long", 50, 0.0), seq("short", 5, 1e6)];
-        let spec = BatchSpec { batch: 64, window: 10, cda: true };
+        let spec = BatchSpec {
+            batch: 64,
+            window: 10,
+            cda: true,
+        };
         let b = sample_batch(&seqs, spec, &mut ChaCha8Rng::seed_from_u64(3));
         let (mut saw_short, mut saw_mirror, mut saw_plain) = (false, false, false);
         for (k, &(si, start, mirrored)) in b.windows.iter().enumerate() {
@@ -135,10 +164,18 @@ mod tests {
             let len = b.shape.lengths[k];
             assert_eq!(len, s.frames.min(10));
             let xs = &s.x[start * X_FRAME..(start + len) * X_FRAME];
-            let want = if mirrored { mirror_input(xs) } else { xs.to_vec() };
+            let want = if mirrored {
+                mirror_input(xs)
+            } else {
+                xs.to_vec()
+            };
             let got = &b.x[k * 10 * X_FRAME..(k * 10 + len) * X_FRAME];
             assert_eq!(got, &want[..]);
-            assert!(b.x[(k * 10 + len) * X_FRAME..(k + 1) * 10 * X_FRAME].iter().all(|v| *v == 0.0));
+            assert!(
+                b.x[(k * 10 + len) * X_FRAME..(k + 1) * 10 * X_FRAME]
+                    .iter()
+                    .all(|v| *v == 0.0)
+            );
             saw_short |= si == 1;
             saw_mirror |= mirrored;
             saw_plain |= !mirrored;
@@ -149,7 +186,11 @@ mod tests {
     #[test]
     fn sequences_are_drawn_in_proportion_to_their_length() {
         let seqs = vec![seq("a", 300, 0.0), seq("b", 100, 0.0)];
-        let spec = BatchSpec { batch: 4000, window: 8, cda: false };
+        let spec = BatchSpec {
+            batch: 4000,
+            window: 8,
+            cda: false,
+        };
         let b = sample_batch(&seqs, spec, &mut ChaCha8Rng::seed_from_u64(9));
         let share_a = b.windows.iter().filter(|w| w.0 == 0).count() as f64 / 4000.0;
         // Binomial standard deviation at n = 4000, p = 0.75 is 0.007: ±0.03 is over 4 sigma.

@@ -52,8 +52,14 @@ pub struct Checkpoint {
 /// Writes `bytes` to `path` through a temporary file in the same folder (fsync, rename).
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     use std::io::Write;
-    let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
-    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let dir = path
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
     let tmp = dir.join(format!(".{name}.{}.tmp", std::process::id()));
     let res = (|| {
         let mut f = std::fs::File::create(&tmp)?;
@@ -76,7 +82,13 @@ fn step_name(step: u64) -> String {
 }
 
 /// Saves a checkpoint of `step` into `run/checkpoints/` and updates `run/model.safetensors`.
-pub fn save(run: &Path, config: &ModelConfig, params: &Params<f32>, adam: &Adam, state: &TrainState) -> Result<PathBuf> {
+pub fn save(
+    run: &Path,
+    config: &ModelConfig,
+    params: &Params<f32>,
+    adam: &Adam,
+    state: &TrainState,
+) -> Result<PathBuf> {
     let root = checkpoints_dir(run);
     std::fs::create_dir_all(&root).map_err(|e| TrainError::io(&root, e))?;
     let name = step_name(state.step);
@@ -116,7 +128,10 @@ pub fn load_latest(run: &Path) -> Result<Checkpoint> {
     let latest = root.join("latest");
     let name = std::fs::read_to_string(&latest).map_err(|e| {
         if e.kind() == std::io::ErrorKind::NotFound {
-            TrainError::run(run, "no checkpoint to resume from (checkpoints/latest is missing)")
+            TrainError::run(
+                run,
+                "no checkpoint to resume from (checkpoints/latest is missing)",
+            )
         } else {
             TrainError::io(&latest, e)
         }
@@ -124,10 +139,21 @@ pub fn load_latest(run: &Path) -> Result<Checkpoint> {
     let dir = root.join(name.trim());
     let state_path = dir.join("state.json");
     let text = std::fs::read_to_string(&state_path).map_err(|e| TrainError::io(&state_path, e))?;
-    let state: TrainState = serde_json::from_str(&text).map_err(|e| TrainError::run(&state_path, e.to_string()))?;
+    let state: TrainState =
+        serde_json::from_str(&text).map_err(|e| TrainError::run(&state_path, e.to_string()))?;
     let (config, params) = Params::<f32>::load(&dir.join("params.safetensors"))?;
     let m = Params::load_with_config(&dir.join("adam_m.safetensors"), &config)?;
     let v = Params::load_with_config(&dir.join("adam_v.safetensors"), &config)?;
-    let adam = Adam { config: state.options.adam.clone(), m, v, t: state.step };
-    Ok(Checkpoint { config, params, adam, state })
+    let adam = Adam {
+        config: state.options.adam.clone(),
+        m,
+        v,
+        t: state.step,
+    };
+    Ok(Checkpoint {
+        config,
+        params,
+        adam,
+        state,
+    })
 }

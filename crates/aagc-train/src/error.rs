@@ -37,9 +37,15 @@ pub enum TrainError {
 
 impl TrainError {
     pub(crate) fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
-        TrainError::Io { path: path.into(), source }
+        TrainError::Io {
+            path: path.into(),
+            source,
+        }
     }
     pub(crate) fn run(path: impl Into<PathBuf>, msg: impl Into<String>) -> Self {
-        TrainError::Run { path: path.into(), msg: msg.into() }
+        TrainError::Run {
+            path: path.into(),
+            msg: msg.into(),
+        }
     }
 }

@@ -474,7 +474,12 @@ fn cell_backward(
         }
         zt.copy_from_slice(&dz);
         if prev.is_some() {
-            gemm(view_mut(&mut dh_next, n, h, h), false, view(&dz, n, g4, g4), w_h_t);
+            gemm(
+                view_mut(&mut dh_next, n, h, h),
+                false,
+                view(&dz, n, g4, g4),
+                w_h_t,
+            );
             if let Some(m) = masks {
                 let mh = m.h.slice(b, t, frames, nh);
                 for (v, k) in dh_next.iter_mut().zip(mh) {
@@ -528,4 +533,357 @@ fn cell_backward(
     }
     ct.c = masked_input(input, masks, b, len, frames, nh).unwrap_or_default();
     (ga, gb)
+}
+
+#[cfg(test)]
+mod tests {
+    //! Fast backward vs the reference backward ([`crate::grad`], run in f64 on the same
+    //! parameters widened exactly), the shared suite of CONVENTIONS.md item 2 for gradients.
+    use super::*;
+    use crate::grad;
+    use aagc_model::ModelConfig;
+    use aagc_model::params::Tensor;
+    use aagc_model::reference::Mask;
+    use proptest::prelude::*;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+    use std::collections::HashMap;
+
+    /// Fast f32 gradient vs f64 reference gradient, per tensor: max abs error / max abs
+    /// reference value (the brief's bound).
+    const GRAD_REL_TOL: f64 = 1e-4;
+    /// Fast f32 loss vs f64 reference loss, relative.
+    const LOSS_REL_TOL: f64 = 1e-5;
+    /// Loop vs GEMM mixing, per tensor, same measure (both f32).
+    const MIXING_REL_TOL: f64 = 1e-4;
+
+    #[derive(Clone, Copy, Debug, PartialEq, Eq)]
+    enum Drop {
+        None,
+        Shared,
+        PerStep,
+    }
+
+    struct Case {
+        params: Params<f32>,
+        x: Vec<f32>,
+        y: Vec<f32>,
+        shape: SeqShape,
+        dropout: Option<Dropout<f32>>,
+    }
+
+    fn cast_dropout(d: &Dropout<f32>) -> Dropout<f64> {
+        let m = |m: &Mask<f32>| Mask {
+            data: m.data.iter().map(|v| *v as f64).collect(),
+            per_step: m.per_step,
+        };
+        Dropout {
+            cells: d
+                .cells
+                .iter()
+                .map(|l| {
+                    l.iter()
+                        .map(|c| CellMasks {
+                            x: m(&c.x),
+                            h: m(&c.h),
+                        })
+                        .collect()
+                })
+                .collect(),
+        }
+    }
+
+    /// Parameters uniform in ±`range` (`range = 0`: the paper init), inputs and targets
+    /// uniform in ±1.
+    fn case(
+        config: &ModelConfig,
+        frames: usize,
+        lengths: Vec<usize>,
+        drop: Drop,
+        range: f32,
+        seed: u64,
+    ) -> Case {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let params = if range > 0.0 {
+            Params::<f32>::zeros(config)
+                .unwrap()
+                .map(|_| rng.random_range(-range..range))
+        } else {
+            Params::<f32>::init(config, seed).unwrap()
+        };
+        let shape = SeqShape::padded(frames, lengths).unwrap();
+        let mut uniform = |count: usize| -> Vec<f32> {
+            (0..count).map(|_| rng.random_range(-1.0..1.0)).collect()
+        };
+        let x = uniform(shape.batch * frames * 15 * config.input_features);
+        let y = uniform(shape.batch * frames * 15 * config.output_features);
+        let dims = params.dims().unwrap();
+        let dropout = match drop {
+            Drop::None => None,
+            Drop::Shared => Some(Dropout::sample(&mut rng, &dims, &shape, 0.2, 0.3, false)),
+            Drop::PerStep => Some(Dropout::sample(&mut rng, &dims, &shape, 0.2, 0.3, true)),
+        };
+        Case {
+            params,
+            x,
+            y,
+            shape,
+            dropout,
+        }
+    }
+
+    fn reference64(c: &Case) -> Gradients<f64> {
+        let w = |v: &[f32]| v.iter().map(|v| *v as f64).collect::<Vec<_>>();
+        let d = c.dropout.as_ref().map(cast_dropout);
+        grad::loss_and_grad(
+            &c.params.cast::<f64>(),
+            &w(&c.x),
+            &w(&c.y),
+            &c.shape,
+            d.as_ref(),
+        )
+        .unwrap()
+    }
+
+    fn fast(c: &Case, mixing: Mixing, threads: usize) -> Gradients<f32> {
+        loss_and_grad_with(
+            &c.params,
+            &c.x,
+            &c.y,
+            &c.shape,
+            c.dropout.as_ref(),
+            FastOptions { threads, mixing },
+        )
+        .unwrap()
+    }
+
+    fn max_rel(fast: &[f32], reference: &[f64]) -> f64 {
+        assert_eq!(fast.len(), reference.len());
+        let scale = reference.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+        let err = fast
+            .iter()
+            .zip(reference)
+            .fold(0.0_f64, |m, (a, b)| m.max((*a as f64 - b).abs()));
+        if scale == 0.0 { err } else { err / scale }
+    }
+
+    /// Worst per-tensor relative error of `g` against `want` (parameters and `x`), with the
+    /// name of the worst tensor; asserts the loss.
+    fn compare(g: &Gradients<f32>, want: &Gradients<f64>) -> Result<(f64, String), String> {
+        let el = (g.loss as f64 - want.loss).abs() / want.loss.abs();
+        if el >= LOSS_REL_TOL {
+            return Err(format!("loss {} vs {}: rel {el:e}", g.loss, want.loss));
+        }
+        let mut worst = (max_rel(&g.x, &want.x), "x".to_string());
+        for ((name, a), (_, b)) in g.params.tensors().into_iter().zip(want.params.tensors()) {
+            let e = max_rel(&a.data, &b.data);
+            if e > worst.0 {
+                worst = (e, name);
+            }
+        }
+        if worst.0 >= GRAD_REL_TOL {
+            return Err(format!("grad.{}: rel err {:e}", worst.1, worst.0));
+        }
+        Ok(worst)
+    }
+
+    fn check(name: &str, c: &Case) {
+        let want = reference64(c);
+        let loop1 = fast(c, Mixing::Loop, 1);
+        for mixing in [Mixing::Loop, Mixing::Gemm] {
+            let g = fast(c, mixing, 1);
+            match compare(&g, &want) {
+                Ok((e, worst)) => println!(
+                    "{name} {mixing:?}: loss {:.5}, worst tensor grad.{worst} rel err {e:.2e}",
+                    g.loss
+                ),
+                Err(msg) => panic!("{name} {mixing:?}: {msg}"),
+            }
+            for ((tn, a), (_, b)) in g.params.tensors().into_iter().zip(loop1.params.tensors()) {
+                let b64: Vec<f64> = b.data.iter().map(|v| *v as f64).collect();
+                let e = max_rel(&a.data, &b64);
+                assert!(e < MIXING_REL_TOL, "{name} loop vs gemm grad.{tn}: {e:e}");
+            }
+        }
+        // Padding frames get exactly zero input gradient.
+        let per = 15 * 12;
+        for (b, &len) in c.shape.lengths.iter().enumerate() {
+            let o = b * c.shape.frames * per;
+            assert!(
+                loop1.x[o + len * per..o + c.shape.frames * per]
+                    .iter()
+                    .all(|v| *v == 0.0)
+            );
+        }
+    }
+
+    /// Table: hidden sizes, directions, layers, paddings, both dropout forms; random
+    /// parameters (gates away from saturation) and the `small` preset at its own init.
+    #[test]
+    fn gradients_match_reference() {
+        let bi = |h: usize| ModelConfig::with_hidden("t", h);
+        let causal = |h: usize| ModelConfig {
+            bidirectional: false,
+            ..ModelConfig::with_hidden("t", h)
+        };
+        let three = ModelConfig {
+            layers: 3,
+            ..ModelConfig::with_hidden("t", 5)
+        };
+        let small = ModelConfig::preset("small").unwrap();
+        let cases = [
+            ("H=4 bi", bi(4), 6, vec![6, 4], Drop::None, 0.4),
+            ("H=4 bi", bi(4), 6, vec![6, 4], Drop::PerStep, 0.4),
+            ("H=8 bi", bi(8), 7, vec![3, 7, 0], Drop::Shared, 0.3),
+            ("H=6 causal", causal(6), 5, vec![5, 2], Drop::PerStep, 0.4),
+            ("H=5 bi 3 layers", three, 4, vec![4, 3], Drop::Shared, 0.4),
+            ("small init", small.clone(), 6, vec![6, 3], Drop::None, 0.0),
+            (
+                "small init",
+                small.clone(),
+                6,
+                vec![6, 3],
+                Drop::PerStep,
+                0.0,
+            ),
+            ("small random", small, 5, vec![5, 5], Drop::Shared, 0.1),
+        ];
+        for (i, (name, config, frames, lengths, drop, range)) in cases.into_iter().enumerate() {
+            let label = format!("{name} T={frames} lengths {lengths:?} dropout {drop:?}");
+            let c = case(&config, frames, lengths, drop, range, 20 + i as u64);
+            check(&label, &c);
+        }
+    }
+
+    /// Every thread count gives bitwise identical loss and gradients, for both mixings, with
+    /// W_COL_BLOCK splitting `W` into several tasks (4H = 512 > 256 columns).
+    #[test]
+    fn threads_are_bitwise_identical() {
+        let config = ModelConfig::with_hidden("t", 128);
+        let c = case(&config, 5, vec![5, 2, 4, 0, 3], Drop::PerStep, 0.1, 7);
+        for mixing in [Mixing::Loop, Mixing::Gemm] {
+            let one = fast(&c, mixing, 1);
+            for threads in [2, 3, 7] {
+                assert_eq!(
+                    fast(&c, mixing, threads),
+                    one,
+                    "{mixing:?} threads {threads}"
+                );
+            }
+        }
+    }
+
+    /// The golden file (independent float64 JAX gradients of a tiny network) against the fast
+    /// f32 backward.
+    #[test]
+    fn golden_gradients() {
+        let path = std::path::PathBuf::from(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../../shared/golden/aagc_lstm_tiny.npz"
+        ));
+        if !path.exists() {
+            println!("skipped: {} not found", path.display());
+            return;
+        }
+        let mut npz = ndarray_npy::NpzReader::new(std::fs::File::open(&path).unwrap()).unwrap();
+        let mut read = |k: &str| -> (Vec<usize>, Vec<f64>) {
+            let a: ndarray::ArrayD<f64> = npz.by_name(k).unwrap();
+            (a.shape().to_vec(), a.iter().copied().collect())
+        };
+        let (xs, x) = read("x");
+        let (_, y) = read("y");
+        let (_, loss) = read("loss");
+        let (_, grad_x) = read("grad_x");
+        let (ws, _) = read("inp.W");
+        let config = ModelConfig::with_hidden("golden", ws[1]);
+        let mut named = HashMap::new();
+        let mut gnamed = HashMap::new();
+        for s in config.tensor_specs() {
+            let (shape, data) = read(&s.name);
+            named.insert(s.name.clone(), Tensor { shape, data });
+            let (shape, data) = read(&format!("grad.{}", s.name));
+            gnamed.insert(s.name.clone(), Tensor { shape, data });
+        }
+        let params = Params::<f64>::from_named(&config, named).unwrap();
+        let want = Gradients {
+            loss: loss[0],
+            params: Params::from_named(&config, gnamed).unwrap(),
+            x: grad_x,
+        };
+        let narrow = |v: &[f64]| v.iter().map(|v| *v as f32).collect::<Vec<_>>();
+        let shape = SeqShape::full(xs[0], xs[1]);
+        let g = loss_and_grad(
+            &params.cast::<f32>(),
+            &narrow(&x),
+            &narrow(&y),
+            &shape,
+            None,
+            2,
+        )
+        .unwrap();
+        let (e, worst) = compare(&g, &want).unwrap();
+        println!("golden vs fast f32: worst tensor grad.{worst} rel err {e:.2e}");
+    }
+
+    #[test]
+    fn mismatched_inputs_are_errors() {
+        let c = case(
+            &ModelConfig::with_hidden("e", 2),
+            3,
+            vec![3, 1],
+            Drop::None,
+            0.3,
+            8,
+        );
+        let trace = fast::forward_trace(&c.params, &c.x, &c.shape, None, 1).unwrap();
+        let other = Params::<f32>::init(&ModelConfig::with_hidden("e", 3), 0).unwrap();
+        let e = backward(&other, &c.x, trace.clone(), &c.y, None, 1)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("trace"), "{e}");
+        let e = backward(&c.params, &c.x, trace.clone(), &c.y[1..], None, 1)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("`y`"), "{e}");
+        let e = backward(&c.params, &c.x, trace, &c.y, None, 0)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("threads"), "{e}");
+    }
+
+    fn arb_drop() -> impl Strategy<Value = Drop> {
+        prop_oneof![Just(Drop::None), Just(Drop::Shared), Just(Drop::PerStep)]
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 32, ..ProptestConfig::default() })]
+        /// Random small networks, batches (at least one valid frame), masks, mixings, threads.
+        #[test]
+        fn random_networks_match_reference(
+            hidden in 1usize..9,
+            layers in 1usize..4,
+            bidirectional in any::<bool>(),
+            frames in 1usize..6,
+            raw_lengths in proptest::collection::vec(0usize..6, 1..4),
+            drop in arb_drop(),
+            gemm_mixing in any::<bool>(),
+            threads in 1usize..4,
+            seed in 0u64..1000,
+        ) {
+            let config = ModelConfig {
+                layers,
+                bidirectional,
+                ..ModelConfig::with_hidden("prop", hidden)
+            };
+            let mut lengths: Vec<usize> = raw_lengths.iter().map(|l| l % (frames + 1)).collect();
+            lengths[0] = lengths[0].max(1);
+            let c = case(&config, frames, lengths, drop, 0.4, seed);
+            let mixing = if gemm_mixing { Mixing::Gemm } else { Mixing::Loop };
+            let g = fast(&c, mixing, threads);
+            if let Err(msg) = compare(&g, &reference64(&c)) {
+                return Err(TestCaseError::fail(msg));
+            }
+            prop_assert_eq!(&g, &fast(&c, mixing, 1));
+        }
+    }
 }

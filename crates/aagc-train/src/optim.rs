@@ -86,14 +86,23 @@ pub fn global_norm(g: &Params<f32>) -> f64 {
 impl Adam {
     /// Fresh state for parameters shaped like `params`.
     pub fn new(config: AdamConfig, params: &Params<f32>) -> Self {
-        Adam { config, m: params.zeros_like(), v: params.zeros_like(), t: 0 }
+        Adam {
+            config,
+            m: params.zeros_like(),
+            v: params.zeros_like(),
+            t: 0,
+        }
     }
 
     /// Clips `grads` to the global norm and applies one update to `params`.
     pub fn update(&mut self, params: &mut Params<f32>, grads: &Params<f32>) -> UpdateInfo {
         let c = &self.config;
         let grad_norm = global_norm(grads);
-        let scale = if grad_norm > c.clip_norm { c.clip_norm / grad_norm } else { 1.0 };
+        let scale = if grad_norm > c.clip_norm {
+            c.clip_norm / grad_norm
+        } else {
+            1.0
+        };
         let lr = c.lr_at(self.t);
         self.t += 1;
         let t = self.t as f64;
@@ -150,8 +159,15 @@ mod tests {
         let mut adam = Adam::new(AdamConfig::default(), &p0);
         let mut p = p0.clone();
         let info = adam.update(&mut p, &g);
-        assert!(info.grad_norm > 1.0, "the test gradient is above the clip norm");
-        for ((_, a), ((_, b), (_, gg))) in p0.tensors().iter().zip(p.tensors().iter().zip(g.tensors().iter())) {
+        assert!(
+            info.grad_norm > 1.0,
+            "the test gradient is above the clip norm"
+        );
+        for ((_, a), ((_, b), (_, gg))) in p0
+            .tensors()
+            .iter()
+            .zip(p.tensors().iter().zip(g.tensors().iter()))
+        {
             for k in 0..a.data.len() {
                 let step = f64::from(b.data[k]) - f64::from(a.data[k]);
                 let want = -1e-3 * f64::from(gg.data[k].signum());

@@ -139,7 +139,9 @@ pub fn validate(params: &Params<f32>, seqs: &[Sequence], skeleton: &Skeleton) ->
         frames += s.frames;
         let rots = |v: &[f32]| -> Vec<[Mat3; NUM_NODES]> {
             v.chunks_exact(NUM_NODES * OUTPUT_FEATURES)
-                .map(|f| std::array::from_fn(|n| project_so3(&mat_from_row_major(&f[n * 9..n * 9 + 9]))))
+                .map(|f| {
+                    std::array::from_fn(|n| project_so3(&mat_from_row_major(&f[n * 9..n * 9 + 9])))
+                })
                 .collect()
         };
         let m = paper_errors(&rots(&pred), &rots(&s.y), skeleton, 60.0).means();
@@ -158,7 +160,9 @@ pub fn validate(params: &Params<f32>, seqs: &[Sequence], skeleton: &Skeleton) ->
 
 /// Keeps the lines of `metrics.jsonl` up to `step` (used on resume), atomically.
 fn truncate_log(path: &Path, step: u64) -> Result<()> {
-    let Ok(text) = std::fs::read_to_string(path) else { return Ok(()) };
+    let Ok(text) = std::fs::read_to_string(path) else {
+        return Ok(());
+    };
     let mut kept = String::new();
     for line in text.lines() {
         let keep = match serde_json::from_str::<Line>(line) {
@@ -206,7 +210,10 @@ pub fn train(
         (ck.config, ck.params, ck.adam, opts, ck.state.step)
     } else {
         if run.join("checkpoints").join("latest").exists() {
-            return Err(TrainError::run(run, "holds a training run already: pass --resume to continue it, or choose another --out"));
+            return Err(TrainError::run(
+                run,
+                "holds a training run already: pass --resume to continue it, or choose another --out",
+            ));
         }
         config.validate()?;
         let params = Params::<f32>::init(config, options.seed)?;
@@ -225,7 +232,9 @@ pub fn train(
     let mut write_line = |line: &Line| -> Result<()> {
         let mut s = serde_json::to_string(line).expect("log line serialises");
         s.push('\n');
-        log.write_all(s.as_bytes()).and_then(|_| log.flush()).map_err(|e| TrainError::io(&log_path, e))
+        log.write_all(s.as_bytes())
+            .and_then(|_| log.flush())
+            .map_err(|e| TrainError::io(&log_path, e))
     };
     let state = |step: u64| TrainState {
         step,
@@ -234,14 +243,26 @@ pub fn train(
         val: val.0.to_vec(),
         created_by: format!("aagc-train {}", env!("CARGO_PKG_VERSION")),
     };
-    let spec = BatchSpec { batch: opts.batch, window: opts.window, cda: opts.cda };
+    let spec = BatchSpec {
+        batch: opts.batch,
+        window: opts.window,
+        cda: opts.cda,
+    };
     let mut last_val = None;
     let mut interval = (Instant::now(), 0usize);
     for step in start..opts.steps {
         let mut rng = rng_for(opts.seed, step);
         let batch = sample_batch(data.1, spec, &mut rng);
-        let dropout = Dropout::<f32>::sample(&mut rng, &dims, &batch.shape, config.dropout_input, config.dropout_hidden, false);
-        let g = crate::grad::loss_and_grad(&params, &batch.x, &batch.y, &batch.shape, Some(&dropout))?;
+        let dropout = Dropout::<f32>::sample(
+            &mut rng,
+            &dims,
+            &batch.shape,
+            config.dropout_input,
+            config.dropout_hidden,
+            false,
+        );
+        let g =
+            crate::grad::loss_and_grad(&params, &batch.x, &batch.y, &batch.shape, Some(&dropout))?;
         let info = adam.update(&mut params, &g.params);
         interval.1 += batch.shape.valid_frames();
         let done = step + 1;
@@ -255,7 +276,13 @@ pub fn train(
             frames_per_s: interval.1 as f64 / elapsed,
         };
         if !entry.loss.is_finite() {
-            return Err(TrainError::run(run, format!("loss is {} at step {done}; stopping (last checkpoint kept)", entry.loss)));
+            return Err(TrainError::run(
+                run,
+                format!(
+                    "loss is {} at step {done}; stopping (last checkpoint kept)",
+                    entry.loss
+                ),
+            ));
         }
         if logged {
             write_line(&Line::Train(entry.clone()))?;
@@ -288,8 +315,12 @@ mod tests {
             .map(|i| Sequence {
                 name: format!("toy{i}"),
                 frames,
-                x: (0..frames * NUM_NODES * 12).map(|_| rng.random_range(-1.0..1.0)).collect(),
-                y: (0..frames * NUM_NODES * 9).map(|_| rng.random_range(-1.0..1.0)).collect(),
+                x: (0..frames * NUM_NODES * 12)
+                    .map(|_| rng.random_range(-1.0..1.0))
+                    .collect(),
+                y: (0..frames * NUM_NODES * 9)
+                    .map(|_| rng.random_range(-1.0..1.0))
+                    .collect(),
             })
             .collect()
     }
@@ -327,26 +358,66 @@ mod tests {
         let tmp = tempfile::tempdir().unwrap();
         let (a, b) = (tmp.path().join("a"), tmp.path().join("b"));
         let none: &[PathBuf] = &[];
-        let (pa, _) = train(&a, &cfg, &opts(9), (none, &data), (none, &val), false, &mut |_| {}).unwrap();
-        train(&b, &cfg, &opts(4), (none, &data), (none, &val), false, &mut |_| {}).unwrap();
+        let (pa, _) = train(
+            &a,
+            &cfg,
+            &opts(9),
+            (none, &data),
+            (none, &val),
+            false,
+            &mut |_| {},
+        )
+        .unwrap();
+        train(
+            &b,
+            &cfg,
+            &opts(4),
+            (none, &data),
+            (none, &val),
+            false,
+            &mut |_| {},
+        )
+        .unwrap();
         // Steps 4 was checkpointed (the end); drop it to resume from the step-3 checkpoint as a
         // killed run would, with a log line (step 4) past the checkpoint.
         let ck = b.join("checkpoints");
         std::fs::remove_dir_all(ck.join("step-00000004")).unwrap();
         std::fs::write(ck.join("latest"), "step-00000003").unwrap();
-        let (pb, _) = train(&b, &cfg, &opts(9), (none, &data), (none, &val), true, &mut |_| {}).unwrap();
+        let (pb, _) = train(
+            &b,
+            &cfg,
+            &opts(9),
+            (none, &data),
+            (none, &val),
+            true,
+            &mut |_| {},
+        )
+        .unwrap();
         assert!(pa == pb, "final parameters differ");
         assert_eq!(train_lines(&a), train_lines(&b));
         assert_eq!(train_lines(&b).len(), 9);
         // Without --resume an existing run is refused.
-        let err = train(&b, &cfg, &opts(9), (none, &data), (none, &val), false, &mut |_| {}).unwrap_err();
+        let err = train(
+            &b,
+            &cfg,
+            &opts(9),
+            (none, &data),
+            (none, &val),
+            false,
+            &mut |_| {},
+        )
+        .unwrap_err();
         assert!(err.to_string().contains("--resume"), "{err}");
     }
 
     /// The loss on a fixed, learnable toy problem falls.
     #[test]
     fn loss_falls_on_a_learnable_problem() {
-        let cfg = ModelConfig { dropout_input: 0.0, dropout_hidden: 0.0, ..ModelConfig::with_hidden("tiny", 6) };
+        let cfg = ModelConfig {
+            dropout_input: 0.0,
+            dropout_hidden: 0.0,
+            ..ModelConfig::with_hidden("tiny", 6)
+        };
         // Target: the input's rotation block on sensor nodes, identity elsewhere (learnable).
         let mut data = toy_sequences(2, 16, 5);
         for s in &mut data {
@@ -360,13 +431,34 @@ mod tests {
         }
         let tmp = tempfile::tempdir().unwrap();
         let none: &[PathBuf] = &[];
-        let o = TrainOptions { steps: 60, batch: 2, window: 16, val_every: 1000, checkpoint_every: 1000, log_every: 1, cda: false, adam: AdamConfig { lr: 1e-2, ..AdamConfig::default() }, ..TrainOptions::default() };
+        let o = TrainOptions {
+            steps: 60,
+            batch: 2,
+            window: 16,
+            val_every: 1000,
+            checkpoint_every: 1000,
+            log_every: 1,
+            cda: false,
+            adam: AdamConfig {
+                lr: 1e-2,
+                ..AdamConfig::default()
+            },
+            ..TrainOptions::default()
+        };
         let mut losses = vec![];
-        train(tmp.path(), &cfg, &o, (none, &data), (none, &[]), false, &mut |e| {
-            if let Event::Step { log, .. } = e {
-                losses.push(log.loss);
-            }
-        })
+        train(
+            tmp.path(),
+            &cfg,
+            &o,
+            (none, &data),
+            (none, &[]),
+            false,
+            &mut |e| {
+                if let Event::Step { log, .. } = e {
+                    losses.push(log.loss);
+                }
+            },
+        )
         .unwrap();
         let first: f64 = losses[..5].iter().sum::<f64>() / 5.0;
         let last: f64 = losses[losses.len() - 5..].iter().sum::<f64>() / 5.0;

@@ -423,12 +423,19 @@ fn model_config(name: &str, hidden: Option<usize>) -> Result<aagc_model::ModelCo
 
 fn run_info(name: &str, hidden: Option<usize>) -> Result<ExitCode> {
     let c = model_config(name, hidden)?;
-    print!("{}", aagc_model::config::format_layer_table(&c.layer_table()));
+    print!(
+        "{}",
+        aagc_model::config::format_layer_table(&c.layer_table())
+    );
     println!(
         "configuration `{}`: hidden {} per node, {}, {} parameters",
         c.name,
         c.hidden,
-        if c.bidirectional { "bidirectional" } else { "causal (forward only)" },
+        if c.bidirectional {
+            "bidirectional"
+        } else {
+            "causal (forward only)"
+        },
         aagc_model::config::group_thousands(c.param_count())
     );
     Ok(ExitCode::SUCCESS)
@@ -462,7 +469,10 @@ fn run_train(
     let mut on_event = |e: Event| match e {
         Event::Step { log, .. } => {
             pb.set_position(log.step);
-            pb.set_message(format!("loss {:.4}  lr {:.2e}  {:.0} frames/s", log.loss, log.lr, log.frames_per_s));
+            pb.set_message(format!(
+                "loss {:.4}  lr {:.2e}  {:.0} frames/s",
+                log.loss, log.lr, log.frames_per_s
+            ));
         }
         Event::Val(v) => pb.println(format!(
             "step {:>6}/{steps}  val loss {:.4}  Ang Err {:.2}°  Pos Err {:.2} cm  DIP Err {:.2}°",
@@ -470,12 +480,27 @@ fn run_train(
         )),
         Event::Checkpoint(_) => {}
     };
-    let (_, last) = train(&out, &cfg, &options, (&data, &train_seqs), (&val, &val_seqs), resume, &mut on_event)?;
+    let (_, last) = train(
+        &out,
+        &cfg,
+        &options,
+        (&data, &train_seqs),
+        (&val, &val_seqs),
+        resume,
+        &mut on_event,
+    )?;
     pb.finish_and_clear();
     if let Some(v) = last {
-        println!("final validation: loss {:.4}, Ang Err {:.2}°, Pos Err {:.2} cm", v.loss, v.ang_err_deg, v.pos_err_cm);
+        println!(
+            "final validation: loss {:.4}, Ang Err {:.2}°, Pos Err {:.2} cm",
+            v.loss, v.ang_err_deg, v.pos_err_cm
+        );
     }
-    println!("wrote {} (metrics: {})", out.join("model.safetensors").display(), out.join("metrics.jsonl").display());
+    println!(
+        "wrote {} (metrics: {})",
+        out.join("model.safetensors").display(),
+        out.join("metrics.jsonl").display()
+    );
     Ok(ExitCode::SUCCESS)
 }
 

@@ -219,7 +219,13 @@ fn train_curve(run: &Path) -> Vec<(u64, String, String)> {
         .lines()
         .filter_map(|l| {
             let v: serde_json::Value = serde_json::from_str(l).ok()?;
-            (v["kind"] == "train").then(|| (v["step"].as_u64().unwrap(), v["loss"].to_string(), v["grad_norm"].to_string()))
+            (v["kind"] == "train").then(|| {
+                (
+                    v["step"].as_u64().unwrap(),
+                    v["loss"].to_string(),
+                    v["grad_norm"].to_string(),
+                )
+            })
         })
         .collect()
 }
@@ -230,16 +236,31 @@ fn train_curve(run: &Path) -> Vec<(u64, String, String)> {
 fn killed_training_resumes_identically() {
     let tmp = tempfile::tempdir().unwrap();
     let data = tmp.path().join("data");
-    let o = aagc().args(["synth", "--minutes", "0.3", "--seed", "3", "--out"]).arg(&data).output().unwrap();
+    let o = aagc()
+        .args(["synth", "--minutes", "0.3", "--seed", "3", "--out"])
+        .arg(&data)
+        .output()
+        .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let train = |run: &Path, extra: &[&str]| {
         let mut c = aagc();
-        c.args(["train", "--config", "small", "--hidden", "4", "--batch", "2", "--window", "16", "--steps", "60"])
-            .args(["--checkpoint-every", "5", "--val-every", "1000", "--threads", "1", "--data"])
-            .arg(&data)
-            .arg("--out")
-            .arg(run)
-            .args(extra);
+        c.args([
+            "train", "--config", "small", "--hidden", "4", "--batch", "2", "--window", "16",
+            "--steps", "60",
+        ])
+        .args([
+            "--checkpoint-every",
+            "5",
+            "--val-every",
+            "1000",
+            "--threads",
+            "1",
+            "--data",
+        ])
+        .arg(&data)
+        .arg("--out")
+        .arg(run)
+        .args(extra);
         c
     };
     let whole = tmp.path().join("whole");
@@ -247,18 +268,27 @@ fn killed_training_resumes_identically() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 
     let killed = tmp.path().join("killed");
-    let mut child = train(&killed, &[]).stdout(std::process::Stdio::null()).stderr(std::process::Stdio::null()).spawn().unwrap();
+    let mut child = train(&killed, &[])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
     let latest = killed.join("checkpoints").join("latest");
     let started = std::time::Instant::now();
     loop {
-        let step = std::fs::read_to_string(&latest).ok().and_then(|s| s.trim().trim_start_matches("step-").parse::<u64>().ok());
+        let step = std::fs::read_to_string(&latest)
+            .ok()
+            .and_then(|s| s.trim().trim_start_matches("step-").parse::<u64>().ok());
         if step.is_some_and(|s| s >= 15) {
             break;
         }
         if let Some(status) = child.try_wait().unwrap() {
             panic!("training ended ({status}) before it could be killed");
         }
-        assert!(started.elapsed().as_secs() < 120, "no checkpoint after 120 s");
+        assert!(
+            started.elapsed().as_secs() < 120,
+            "no checkpoint after 120 s"
+        );
         std::thread::sleep(std::time::Duration::from_millis(20));
     }
     child.kill().unwrap(); // SIGKILL on Unix
@@ -269,5 +299,8 @@ fn killed_training_resumes_identically() {
     assert_eq!(a.len(), 6, "log every 10 steps");
     assert_eq!(a, b);
     let model = |r: &Path| std::fs::read(r.join("model.safetensors")).unwrap();
-    assert!(model(&whole) == model(&killed), "final parameters are the same");
+    assert!(
+        model(&whole) == model(&killed),
+        "final parameters are the same"
+    );
 }

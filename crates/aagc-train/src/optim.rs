@@ -145,8 +145,9 @@ mod tests {
         assert!(c.lr_at(1000) < 1e-3 && c.lr_at(1000) > 0.96e-3);
     }
 
-    /// The first Adam step moves every parameter with a non-zero gradient by ≈ lr against the
-    /// sign of its (clipped) gradient, whatever the gradient's size.
+    /// The first Adam step: with `m = (1 − β₁) g`, `v = (1 − β₂) g²` and Keras's bias
+    /// correction, every parameter moves by `−lr · sign(g) · s|g| / (s|g| + ε)` with
+    /// `s = √(1 − β₂)`, i.e. by ≈ lr against its (clipped) gradient whatever its size.
     #[test]
     fn first_step_moves_by_lr_against_the_gradient_and_clips() {
         let cfg = ModelConfig::with_hidden("tiny", 4);
@@ -156,13 +157,18 @@ mod tests {
             i += 1.0;
             if (i as i32) % 3 == 0 { -5.0 } else { 0.25 }
         });
-        let mut adam = Adam::new(AdamConfig::default(), &p0);
+        let c = AdamConfig::default();
+        let mut adam = Adam::new(c.clone(), &p0);
         let mut p = p0.clone();
         let info = adam.update(&mut p, &g);
         assert!(
             info.grad_norm > 1.0,
             "the test gradient is above the clip norm"
         );
+        let scale = c.clip_norm / info.grad_norm;
+        let s = (1.0 - c.beta2).sqrt();
+        // f32 parameters: the step is computed in f64 and rounded once into a value of |p| < 2.
+        const F32_STEP_TOL: f64 = 5e-7 * 1e-3 + 2.5e-7;
         for ((_, a), ((_, b), (_, gg))) in p0
             .tensors()
             .iter()
@@ -170,8 +176,10 @@ mod tests {
         {
             for k in 0..a.data.len() {
                 let step = f64::from(b.data[k]) - f64::from(a.data[k]);
-                let want = -1e-3 * f64::from(gg.data[k].signum());
-                assert!((step - want).abs() < 1e-6, "{step} vs {want}");
+                let gk = f64::from(gg.data[k]) * scale;
+                let want = -c.lr * gk.signum() * s * gk.abs() / (s * gk.abs() + c.eps);
+                assert!((step - want).abs() < F32_STEP_TOL, "{step} vs {want}");
+                assert!((want / -c.lr / gk.signum() - 1.0).abs() < 0.01, "≈ lr");
             }
         }
         // Clipping: the moments saw the gradient scaled to norm 1.

@@ -23,6 +23,11 @@
 //!    rounding.
 //! 3. Output AAGC: one GEMM over all valid frames, then the per-frame mixing.
 //!
+//! The hoisted GEMMs are per sequence (`[L·N, In]`), not one `[B·T·N, In]` GEMM for the whole
+//! batch: the same flops (M = L·N is already 1,920 rows at T = 128), but sequences stay
+//! independent through the whole network, so one worker can run a sequence end to end, the
+//! result cannot depend on how the batch is split, and padding rows never enter a GEMM.
+//!
 //! Only valid frames are computed and stored (padding rows never enter a GEMM), so values on
 //! padding frames of `x` cannot leak into the result, not even NaN.
 //!
@@ -34,9 +39,17 @@
 //! spawns no thread; `threads > B` is clamped to `B`; `threads = 0` is an error.
 //!
 //! # Rounding
-//! All arithmetic is f32; GEMMs accumulate in f32 in faer's blocked order, so results differ
-//! from the reference in the last bits (tests: < 1e-5 relative to the f64 reference, paper
-//! size included).
+//! All arithmetic is f32; GEMMs accumulate in f32 in faer's blocked order, and σ / tanh are
+//! this module's branch-free [`sigmoid_fast`] / [`tanh_fast`] (≤ 3 ulp, tested; glibc's
+//! `tanhf` was half the forward's time), so results differ from the reference in the last
+//! bits (tests: < 1e-5 relative to the f64 reference, paper size included). One documented
+//! difference beyond rounding: `sigmoid_fast(x)` for `x < −80` is `≈ 1.8e−35` where the
+//! reference gives a value in `[0, 1.8e−35)`, which keeps subnormals out of the recurrence.
+//!
+//! # Performance note (x86-64)
+//! faer's AVX-512 kernels leave the upper vector-register state dirty; every GEMM here is
+//! followed by `vzeroupper` ([`clear_upper_simd_state`]), without which this crate's SSE code
+//! ran up to 12× slower.
 
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -45,7 +58,6 @@ use faer::linalg::matmul::matmul;
 use faer::{Accum, MatMut, MatRef, Par};
 
 use crate::error::{ModelError, Result};
-use crate::float::sigmoid;
 use crate::params::{Cell, Dims, Params};
 use crate::reference::{CellMasks, Dropout, SeqShape};
 
@@ -54,11 +66,12 @@ use crate::reference::{CellMasks, Dropout, SeqShape};
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum Mixing {
     /// A tight loop: for every output row `r` and source row `m`, `out[r] += A[r, m] · z[m]`
-    /// over the `H` contiguous features (auto-vectorised axpy). The default: faster than the
-    /// GEMM at N = 15 (see the `train_step` bench).
-    #[default]
+    /// over the `H` contiguous features (auto-vectorised axpy, baseline SSE2).
     Loop,
-    /// One faer GEMM (`Par::Seq`) per gate and step.
+    /// One faer GEMM (`Par::Seq`) per gate and step. The default: faster than the loop in the
+    /// `train_step` bench (small 1 thread: 3,818 vs 2,993 frames/s; paper: 105 vs 99), since
+    /// faer uses AVX-512 / AVX2 where this crate is compiled for baseline x86-64.
+    #[default]
     Gemm,
 }
 
@@ -73,7 +86,7 @@ pub struct FastOptions {
 }
 
 impl Default for FastOptions {
-    /// One thread, [`Mixing::Loop`].
+    /// One thread, [`Mixing::Gemm`].
     fn default() -> Self {
         FastOptions {
             threads: 1,
@@ -144,7 +157,8 @@ pub fn view_mut(data: &mut [f32], rows: usize, cols: usize, stride: usize) -> Ma
     MatMut::from_column_major_slice_with_stride_mut(data, cols, rows, stride).transpose_mut()
 }
 
-/// `dst = lhs · rhs` (`accumulate = false`) or `dst += lhs · rhs`, sequential faer GEMM.
+/// `dst = lhs · rhs` (`accumulate = false`) or `dst += lhs · rhs`, sequential faer GEMM,
+/// followed by [`clear_upper_simd_state`].
 pub fn gemm(dst: MatMut<'_, f32>, accumulate: bool, lhs: MatRef<'_, f32>, rhs: MatRef<'_, f32>) {
     let beta = if accumulate {
         Accum::Add
@@ -152,6 +166,22 @@ pub fn gemm(dst: MatMut<'_, f32>, accumulate: bool, lhs: MatRef<'_, f32>, rhs: M
         Accum::Replace
     };
     matmul(dst, beta, lhs, rhs, 1.0, Par::Seq);
+    clear_upper_simd_state();
+}
+
+/// Executes `vzeroupper` on x86-64 CPUs with AVX (a no-op elsewhere).
+///
+/// faer 0.24's AVX-512 GEMM kernels (crate `private-gemm-x86`, hand-written assembly) return
+/// without `vzeroupper`, leaving the upper halves of the vector registers "dirty". Until the
+/// next `vzeroupper`, every legacy-SSE instruction (all of this crate's code, compiled for
+/// baseline x86-64, and glibc's `tanhf`) pays a state-transition penalty: measured here, a
+/// sigmoid + tanh went from 12 ns to 150 ns per element, and the whole fast forward of `small`
+/// ran 5× slower. Every GEMM of this module is followed by this call (through [`gemm`]).
+pub fn clear_upper_simd_state() {
+    #[cfg(target_arch = "x86_64")]
+    if let Some(v3) = faer::traits::pulp::x86::V3::try_new() {
+        v3.avx._mm256_zeroupper();
+    }
 }
 
 /// `dst[r, 0..w] += Σ_m a[r, m] · src[m, 0..w]` (`transpose = false`) or
@@ -626,6 +656,7 @@ fn cell_forward(
     let mut c = vec![0.0; state_frames * nh];
     let mut hs = vec![0.0; state_frames * nh];
     let mut hm = vec![0.0; nh];
+    let zeros = vec![0.0; nh];
     let order = visit_order(len, backward);
     // Storage slot of the state of frame `t` visited at step `s`.
     let slot = |s: usize, t: usize| if keep { t } else { s % 2 };
@@ -665,33 +696,18 @@ fn cell_forward(
         }
         let cur = slot(s, t);
         let (c_prev, c_cur) = split_prev_cur(&mut c, prev, cur, nh);
+        let c_prev = c_prev.unwrap_or(&zeros);
         let (_, h_cur) = split_prev_cur(&mut hs, None, cur, nh);
         let out_t = &mut output[t * nh..(t + 1) * nh];
         for r in 0..n {
-            let row = &mut gt[r * g4..(r + 1) * g4];
-            let (ig, rest) = row.split_at_mut(h);
-            let (fg, rest) = rest.split_at_mut(h);
-            let (gg, og) = rest.split_at_mut(h);
             let q = r * h..(r + 1) * h;
-            let cr = &mut c_cur[q.clone()];
-            let hr = &mut h_cur[q.clone()];
-            let or = &mut out_t[q.clone()];
-            for j in 0..h {
-                let i_v = sigmoid(ig[j]);
-                let f_v = sigmoid(fg[j]);
-                let g_v = gg[j].tanh();
-                let o_v = sigmoid(og[j]);
-                ig[j] = i_v;
-                fg[j] = f_v;
-                gg[j] = g_v;
-                og[j] = o_v;
-                let cp = c_prev.map_or(0.0, |cp| cp[r * h + j]);
-                let cv = f_v * cp + i_v * g_v;
-                cr[j] = cv;
-                let hv = cv.tanh() * o_v;
-                hr[j] = hv;
-                or[j] += hv.tanh();
-            }
+            lstm_update(
+                &mut gt[r * g4..(r + 1) * g4],
+                &c_prev[q.clone()],
+                &mut c_cur[q.clone()],
+                &mut h_cur[q.clone()],
+                &mut out_t[q],
+            );
         }
     }
     if keep {
@@ -722,6 +738,88 @@ fn split_prev_cur(
     }
 }
 
+/// The elementwise LSTM update of one node: activates the gate pre-activations in `gates`
+/// (`[4H]` = i, f, g, o, overwritten with σ, σ, tanh, σ), then `c = f ⊙ c_prev + i ⊙ g`,
+/// `h = tanh(c) ⊙ o`, `out += tanh(h)` (all `[H]`).
+#[inline]
+fn lstm_update(gates: &mut [f32], c_prev: &[f32], c: &mut [f32], h: &mut [f32], out: &mut [f32]) {
+    // Separate simple passes: each vectorises (one fused loop with six transcendental calls
+    // did not).
+    let hn = c.len();
+    let (ifg, rest) = gates.split_at_mut(2 * hn);
+    let (gg, og) = rest.split_at_mut(hn);
+    for v in ifg.iter_mut() {
+        *v = sigmoid_fast(*v);
+    }
+    for v in og.iter_mut() {
+        *v = sigmoid_fast(*v);
+    }
+    for v in gg.iter_mut() {
+        *v = tanh_fast(*v);
+    }
+    let (ig, fg) = ifg.split_at(hn);
+    for (((cv, f), cp), (i, g)) in c.iter_mut().zip(fg).zip(c_prev).zip(ig.iter().zip(&*gg)) {
+        *cv = f * cp + i * g;
+    }
+    for ((hv, cv), o) in h.iter_mut().zip(&*c).zip(&*og) {
+        *hv = tanh_fast(*cv) * o;
+    }
+    for (ov, hv) in out.iter_mut().zip(&*h) {
+        *ov += tanh_fast(*hv);
+    }
+}
+
+/// `e^x` for `x ≤ 80` in f32, branch-free (vectorisable): Cody–Waite reduction
+/// `x = n ln 2 + r`, `|r| ≤ ln 2 / 2`, and the Cephes `expf` polynomial (≈ 1 ulp). The
+/// argument is clamped to `[−87, 80]`, so the result is never infinite nor subnormal
+/// (`e^−87 ≈ 1.6e−38`, `e^80 ≈ 5.5e34`); NaN stays NaN.
+#[inline(always)]
+pub fn exp_sat(x: f32) -> f32 {
+    const LOG2E: f32 = std::f32::consts::LOG2_E;
+    // 1.5 · 2^23: adding and subtracting it rounds to the nearest integer.
+    const ROUND: f32 = 12_582_912.0;
+    const LN2_HI: f32 = 0.693_359_4; // = 355 / 512 exactly
+    const LN2_LO: f32 = -2.121_944_4e-4;
+    let x = x.clamp(-87.0, 80.0);
+    let t = x * LOG2E + ROUND;
+    let n = t - ROUND;
+    let r = x - n * LN2_HI - n * LN2_LO;
+    let p = ((((1.987_569_1e-4 * r + 1.398_199_9e-3) * r + 8.333_452e-3) * r + 4.166_579_6e-2) * r
+        + 1.666_666_5e-1)
+        * r
+        + 0.5;
+    let y = p * r * r + r + 1.0;
+    // n (in −126..=115) sits in the low mantissa bits of t: read it as an integer without a
+    // float-to-int conversion (which would not vectorise), then build 2^n.
+    let n_int = t.to_bits().wrapping_sub(ROUND.to_bits());
+    y * f32::from_bits(n_int.wrapping_add(127) << 23)
+}
+
+/// The logistic sigmoid `1 / (1 + e^{−x})` with [`exp_sat`]: for `x < −80` it returns
+/// `1 / (1 + e^80) ≈ 1.8e−35` instead of a value in `[0, 1.8e−35)` (never subnormal).
+#[inline(always)]
+pub fn sigmoid_fast(x: f32) -> f32 {
+    1.0 / (1.0 + exp_sat(-x))
+}
+
+/// `tanh x` in f32, branch-free (vectorisable; glibc's `tanhf` costs ≈ 14 ns): the Cephes
+/// `tanhf` scheme, an odd polynomial for `|x| < 0.625`, else `1 − 2 / (e^{2|x|} + 1)` with
+/// [`exp_sat`] and the sign of x (which saturates it to exactly ±1 from `|x| ≈ 9`); NaN stays
+/// NaN.
+#[inline(always)]
+pub fn tanh_fast(x: f32) -> f32 {
+    let a = x.abs();
+    let s = x * x;
+    let small =
+        ((((-5.704_988_7e-3 * s + 2.063_909e-2) * s - 5.373_971_6e-2) * s + 1.333_144_2e-1) * s
+            - 3.333_328e-1)
+            * s
+            * x
+            + x;
+    let large = (1.0 - 2.0 / (exp_sat(2.0 * a) + 1.0)).copysign(x);
+    if a < 0.625 { small } else { large }
+}
+
 #[cfg(test)]
 mod tests {
     //! The shared fast-vs-reference suite (CONVENTIONS.md item 2): every case runs the f32 fast
@@ -739,6 +837,14 @@ mod tests {
     const FORWARD_REL_TOL: f64 = 1e-5;
     /// Loop vs GEMM mixing inside the fast forward (both f32, different summation order).
     const MIXING_REL_TOL: f64 = 1e-5;
+    /// `exp_sat` vs f64 `exp`, relative: 3 f32 ulps (2⁻²³ ≈ 1.19e−7 each).
+    const EXP_REL_TOL: f64 = 3.6e-7;
+    /// `sigmoid_fast` vs f64, relative, for x ≥ −80: 3 ulps.
+    const SIGMOID_REL_TOL: f64 = 3.6e-7;
+    /// `sigmoid_fast` below −80: positive and at most `1 / (1 + e^80)` (documented floor).
+    const SIGMOID_FLOOR: f64 = 1.9e-35;
+    /// `tanh_fast` vs f64 `tanh`, relative: 3 ulps.
+    const TANH_REL_TOL: f64 = 3.6e-7;
 
     #[derive(Clone, Copy, Debug, PartialEq, Eq)]
     enum Drop {
@@ -1011,6 +1117,61 @@ mod tests {
             vec![3, 11, 22]
         );
         assert!(par_map(Vec::<u8>::new(), 4, |_, v| v).is_empty());
+    }
+
+    /// The elementwise functions against f64 `std` on a dense grid of [−100, 100], tiny and
+    /// special values: relative error, except where documented (sigmoid below −80).
+    #[test]
+    fn elementwise_functions_are_accurate() {
+        let mut xs: Vec<f32> = (-1_000_000..=1_000_000).map(|i| i as f32 * 1e-4).collect();
+        xs.extend((-400..=400).map(|i| i as f32 * 0.25));
+        xs.extend([
+            1e-30,
+            -1e-30,
+            1e-10,
+            1e-40,
+            0.0,
+            -0.0,
+            0.625,
+            -0.625,
+            0.624_999_9,
+        ]);
+        let (mut e_exp, mut e_sig, mut e_tanh) = (0.0_f64, 0.0_f64, 0.0_f64);
+        for &x in &xs {
+            let xd = x as f64;
+            if (-87.0..=80.0).contains(&x) {
+                let want = xd.exp();
+                e_exp = e_exp.max((exp_sat(x) as f64 - want).abs() / want);
+            }
+            let want = 1.0 / (1.0 + (-xd).exp());
+            let got = sigmoid_fast(x) as f64;
+            if x >= -80.0 {
+                e_sig = e_sig.max((got - want).abs() / want);
+            } else {
+                assert!(got > 0.0 && got <= SIGMOID_FLOOR, "sigmoid({x}) = {got}");
+            }
+            let want = xd.tanh();
+            let got = tanh_fast(x) as f64;
+            let e = if want == 0.0 {
+                got.abs()
+            } else {
+                (got - want).abs() / want.abs()
+            };
+            e_tanh = e_tanh.max(e);
+        }
+        println!("max rel err: exp {e_exp:.2e}, sigmoid {e_sig:.2e}, tanh {e_tanh:.2e}");
+        assert!(e_exp < EXP_REL_TOL, "exp {e_exp:e}");
+        assert!(e_sig < SIGMOID_REL_TOL, "sigmoid {e_sig:e}");
+        assert!(e_tanh < TANH_REL_TOL, "tanh {e_tanh:e}");
+        for x in [f32::INFINITY, 1e30, 100.0] {
+            assert_eq!(tanh_fast(x), 1.0);
+            assert_eq!(tanh_fast(-x), -1.0);
+            assert_eq!(sigmoid_fast(x), 1.0);
+        }
+        assert!(tanh_fast(f32::NAN).is_nan() && sigmoid_fast(f32::NAN).is_nan());
+        assert!(exp_sat(f32::NAN).is_nan());
+        assert_eq!(exp_sat(1000.0), exp_sat(80.0));
+        assert!(exp_sat(-1000.0) > 0.0 && exp_sat(-1000.0).is_normal());
     }
 
     fn arb_drop() -> impl Strategy<Value = Drop> {

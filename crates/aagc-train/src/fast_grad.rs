@@ -42,7 +42,7 @@
 
 use aagc_model::fast::{
     self, CellTrace, FastOptions, FastTrace, ItemTrace, Mixing, check_inputs, gemm, masked_input,
-    mix, outer_acc, par_map, view, view_mut, visit_order,
+    mix, outer_acc, par_map, tanh_fast, view, view_mut, visit_order,
 };
 use aagc_model::params::{Cell, Params};
 use aagc_model::reference::{CellMasks, Dropout, SeqShape};
@@ -408,37 +408,32 @@ fn cell_backward(
     let mut dc_next = vec![0.0_f32; nh];
     let mut dh = vec![0.0_f32; nh];
     let mut dz = vec![0.0_f32; ng];
+    let zeros = vec![0.0_f32; nh];
+    let mut tau = vec![0.0_f32; h];
     let order = visit_order(len, backward);
     for s in (0..len).rev() {
         let t = order[s];
         let prev = (s > 0).then(|| order[s - 1]);
         let ht = &ct.h[t * nh..(t + 1) * nh];
         let dst = &dseq[t * nh..(t + 1) * nh];
-        for q in 0..nh {
-            let o = ht[q].tanh();
-            dh[q] = dh_next[q] + dst[q] * (1.0 - o * o);
+        for ((d, (hv, sv)), dn) in dh.iter_mut().zip(ht.iter().zip(dst)).zip(&dh_next) {
+            let o = tanh_fast(*hv);
+            *d = dn + sv * (1.0 - o * o);
         }
         let ct_c = &ct.c;
         let c_t = &ct_c[t * nh..(t + 1) * nh];
-        let c_prev = prev.map(|p| &ct_c[p * nh..(p + 1) * nh]);
+        let c_prev = prev.map_or(&zeros[..], |p| &ct_c[p * nh..(p + 1) * nh]);
         let gt = &mut ct.gates[t * ng..(t + 1) * ng];
         for r in 0..n {
-            let row = &mut gt[r * g4..(r + 1) * g4];
-            let (ig, rest) = row.split_at_mut(h);
-            let (fg, rest) = rest.split_at_mut(h);
-            let (gg, og) = rest.split_at_mut(h);
-            for j in 0..h {
-                let q = r * h + j;
-                let (i_v, f_v, g_v, o_v) = (ig[j], fg[j], gg[j], og[j]);
-                let tau = c_t[q].tanh();
-                let dct = dc_next[q] + dh[q] * o_v * (1.0 - tau * tau);
-                let cp = c_prev.map_or(0.0, |cp| cp[q]);
-                ig[j] = dct * g_v * i_v * (1.0 - i_v);
-                fg[j] = dct * cp * f_v * (1.0 - f_v);
-                gg[j] = dct * i_v * (1.0 - g_v * g_v);
-                og[j] = dh[q] * tau * o_v * (1.0 - o_v);
-                dc_next[q] = dct * f_v;
-            }
+            let q = r * h..(r + 1) * h;
+            lstm_update_backward(
+                &mut gt[r * g4..(r + 1) * g4],
+                &c_t[q.clone()],
+                &c_prev[q.clone()],
+                &dh[q.clone()],
+                &mut dc_next[q],
+                &mut tau,
+            );
         }
         let gt = &ct.gates[t * ng..(t + 1) * ng];
         for row in gt.chunks_exact(g4) {
@@ -533,6 +528,45 @@ fn cell_backward(
     }
     ct.c = masked_input(input, masks, b, len, frames, nh).unwrap_or_default();
     (ga, gb)
+}
+
+/// Backward of the elementwise LSTM update of one node: `gates [4H]` holds the activated
+/// i, f, g, o and is overwritten with the pre-activation gradients; `c`, `c_prev` the cell
+/// states, `dh = ∂L/∂h_t`; `dc` holds `∂L/∂c_t` from the next visited step on entry and
+/// `∂L/∂c_{t−1}` on return (all `[H]`).
+#[inline]
+fn lstm_update_backward(
+    gates: &mut [f32],
+    c: &[f32],
+    c_prev: &[f32],
+    dh: &[f32],
+    dc: &mut [f32],
+    tau: &mut [f32],
+) {
+    let hn = c.len();
+    for (t, cv) in tau.iter_mut().zip(c) {
+        *t = tanh_fast(*cv);
+    }
+    let (ig, rest) = gates.split_at_mut(hn);
+    let (fg, rest) = rest.split_at_mut(hn);
+    let (gg, og) = rest.split_at_mut(hn);
+    let (og, c_prev, dh, dc, tau) = (
+        &mut og[..hn],
+        &c_prev[..hn],
+        &dh[..hn],
+        &mut dc[..hn],
+        &tau[..hn],
+    );
+    for j in 0..hn {
+        let (i_v, f_v, g_v, o_v) = (ig[j], fg[j], gg[j], og[j]);
+        let t = tau[j];
+        let dct = dc[j] + dh[j] * o_v * (1.0 - t * t);
+        ig[j] = dct * g_v * i_v * (1.0 - i_v);
+        fg[j] = dct * c_prev[j] * f_v * (1.0 - f_v);
+        gg[j] = dct * i_v * (1.0 - g_v * g_v);
+        og[j] = dh[j] * t * o_v * (1.0 - o_v);
+        dc[j] = dct * f_v;
+    }
 }
 
 #[cfg(test)]

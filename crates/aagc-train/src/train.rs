@@ -6,6 +6,10 @@
 //! and the step. With one thread the computation is deterministic, so a run resumed from a
 //! checkpoint continues exactly as the uninterrupted run would.
 //!
+//! Gradients come from the fast implementation (`fast_grad`, tested against the reference
+//! backward), validation from `aagc_model::fast::forward`; both give bitwise-identical results
+//! for any thread count.
+//!
 //! Dropout masks are shared over the frames of a window (the Keras LSTM `dropout` /
 //! `recurrent_dropout` form, which the paper's TensorFlow code used).
 
@@ -129,12 +133,17 @@ fn rng_for(seed: u64, step: u64) -> ChaCha8Rng {
 }
 
 /// Validation metrics of `params` on whole sequences (no dropout).
-pub fn validate(params: &Params<f32>, seqs: &[Sequence], skeleton: &Skeleton) -> Result<ValLog> {
+pub fn validate(
+    params: &Params<f32>,
+    seqs: &[Sequence],
+    skeleton: &Skeleton,
+    threads: usize,
+) -> Result<ValLog> {
     let (mut loss_sum, mut frames) = (0.0, 0usize);
     let (mut ang, mut pos, mut dip) = (vec![], vec![], vec![]);
     for s in seqs {
         let shape = SeqShape::full(1, s.frames);
-        let pred = aagc_model::reference::forward(params, &s.x, &shape, None)?;
+        let pred = aagc_model::fast::forward(params, &s.x, &shape, None, threads.max(1))?;
         loss_sum += f64::from(llw_loss(&pred, &s.y, &shape)?) * s.frames as f64;
         frames += s.frames;
         let rots = |v: &[f32]| -> Vec<[Mat3; NUM_NODES]> {
@@ -261,8 +270,14 @@ pub fn train(
             config.dropout_hidden,
             false,
         );
-        let g =
-            crate::grad::loss_and_grad(&params, &batch.x, &batch.y, &batch.shape, Some(&dropout))?;
+        let g = crate::fast_grad::loss_and_grad(
+            &params,
+            &batch.x,
+            &batch.y,
+            &batch.shape,
+            Some(&dropout),
+            opts.threads.max(1),
+        )?;
         let info = adam.update(&mut params, &g.params);
         interval.1 += batch.shape.valid_frames();
         let done = step + 1;
@@ -290,7 +305,7 @@ pub fn train(
         }
         on_event(Event::Step { log: entry, logged });
         if !val.1.is_empty() && (done % opts.val_every.max(1) == 0 || done == opts.steps) {
-            let mut v = validate(&params, val.1, &skeleton)?;
+            let mut v = validate(&params, val.1, &skeleton, opts.threads)?;
             v.step = done;
             write_line(&Line::Val(v.clone()))?;
             on_event(Event::Val(v.clone()));

@@ -827,7 +827,7 @@ mod tests {
     //! exactly), the same input and the same dropout masks.
     use super::*;
     use crate::config::ModelConfig;
-    use crate::reference::{self, Mask};
+    use crate::reference;
     use proptest::prelude::*;
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
@@ -858,30 +858,6 @@ mod tests {
         x: Vec<f32>,
         shape: SeqShape,
         dropout: Option<Dropout<f32>>,
-    }
-
-    fn cast_mask(m: &Mask<f32>) -> Mask<f64> {
-        Mask {
-            data: m.data.iter().map(|v| *v as f64).collect(),
-            per_step: m.per_step,
-        }
-    }
-
-    fn cast_dropout(d: &Dropout<f32>) -> Dropout<f64> {
-        Dropout {
-            cells: d
-                .cells
-                .iter()
-                .map(|l| {
-                    l.iter()
-                        .map(|c| CellMasks {
-                            x: cast_mask(&c.x),
-                            h: cast_mask(&c.h),
-                        })
-                        .collect()
-                })
-                .collect(),
-        }
     }
 
     /// Parameters: the paper's init (`perturb = 0`) or init plus U(±perturb) noise, so that
@@ -922,7 +898,7 @@ mod tests {
 
     fn reference64(c: &Case) -> Vec<f64> {
         let x: Vec<f64> = c.x.iter().map(|v| *v as f64).collect();
-        let d = c.dropout.as_ref().map(cast_dropout);
+        let d = c.dropout.as_ref().map(Dropout::cast::<f64>);
         reference::forward(&c.params.cast::<f64>(), &x, &c.shape, d.as_ref()).unwrap()
     }
 

@@ -124,6 +124,14 @@ pub struct Mask<T> {
 }
 
 impl<T: Float> Mask<T> {
+    /// The same mask in another float type.
+    pub fn cast<U: Float>(&self) -> Mask<U> {
+        Mask {
+            data: self.data.iter().map(|v| U::from_f64(v.to_f64())).collect(),
+            per_step: self.per_step,
+        }
+    }
+
     /// The `[N·F]` slice that multiplies frame `t` of sequence `b`.
     pub fn slice(&self, b: usize, t: usize, frames: usize, size: usize) -> &[T] {
         let o = if self.per_step {
@@ -190,6 +198,24 @@ pub struct Dropout<T> {
 }
 
 impl<T: Float> Dropout<T> {
+    /// The same masks in another float type.
+    pub fn cast<U: Float>(&self) -> Dropout<U> {
+        Dropout {
+            cells: self
+                .cells
+                .iter()
+                .map(|l| {
+                    l.iter()
+                        .map(|c| CellMasks {
+                            x: c.x.cast(),
+                            h: c.h.cast(),
+                        })
+                        .collect()
+                })
+                .collect(),
+        }
+    }
+
     /// Draws inverted-dropout masks for every cell of a network of `dims`: probability `p_x`
     /// on cell inputs, `p_h` on recurrent inputs.
     pub fn sample(

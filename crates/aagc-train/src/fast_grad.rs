@@ -576,12 +576,9 @@ mod tests {
     use super::*;
     use crate::grad;
     use aagc_model::ModelConfig;
-    use aagc_model::params::Tensor;
-    use aagc_model::reference::Mask;
     use proptest::prelude::*;
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
-    use std::collections::HashMap;
 
     /// Fast f32 gradient vs f64 reference gradient, per tensor: max abs error / max abs
     /// reference value (the brief's bound).
@@ -604,27 +601,6 @@ mod tests {
         y: Vec<f32>,
         shape: SeqShape,
         dropout: Option<Dropout<f32>>,
-    }
-
-    fn cast_dropout(d: &Dropout<f32>) -> Dropout<f64> {
-        let m = |m: &Mask<f32>| Mask {
-            data: m.data.iter().map(|v| *v as f64).collect(),
-            per_step: m.per_step,
-        };
-        Dropout {
-            cells: d
-                .cells
-                .iter()
-                .map(|l| {
-                    l.iter()
-                        .map(|c| CellMasks {
-                            x: m(&c.x),
-                            h: m(&c.h),
-                        })
-                        .collect()
-                })
-                .collect(),
-        }
     }
 
     /// Parameters uniform in ±`range` (`range = 0`: the paper init), inputs and targets
@@ -668,7 +644,7 @@ mod tests {
 
     fn reference64(c: &Case) -> Gradients<f64> {
         let w = |v: &[f32]| v.iter().map(|v| *v as f64).collect::<Vec<_>>();
-        let d = c.dropout.as_ref().map(cast_dropout);
+        let d = c.dropout.as_ref().map(Dropout::cast::<f64>);
         grad::loss_and_grad(
             &c.params.cast::<f64>(),
             &w(&c.x),
@@ -811,41 +787,17 @@ mod tests {
     /// f32 backward.
     #[test]
     fn golden_gradients() {
-        let path = std::path::PathBuf::from(concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/../../../shared/golden/aagc_lstm_tiny.npz"
-        ));
-        if !path.exists() {
-            println!("skipped: {} not found", path.display());
+        let Some(grad::golden::Golden {
+            params,
+            x,
+            y,
+            shape,
+            want,
+        }) = grad::golden::load()
+        else {
             return;
-        }
-        let mut npz = ndarray_npy::NpzReader::new(std::fs::File::open(&path).unwrap()).unwrap();
-        let mut read = |k: &str| -> (Vec<usize>, Vec<f64>) {
-            let a: ndarray::ArrayD<f64> = npz.by_name(k).unwrap();
-            (a.shape().to_vec(), a.iter().copied().collect())
-        };
-        let (xs, x) = read("x");
-        let (_, y) = read("y");
-        let (_, loss) = read("loss");
-        let (_, grad_x) = read("grad_x");
-        let (ws, _) = read("inp.W");
-        let config = ModelConfig::with_hidden("golden", ws[1]);
-        let mut named = HashMap::new();
-        let mut gnamed = HashMap::new();
-        for s in config.tensor_specs() {
-            let (shape, data) = read(&s.name);
-            named.insert(s.name.clone(), Tensor { shape, data });
-            let (shape, data) = read(&format!("grad.{}", s.name));
-            gnamed.insert(s.name.clone(), Tensor { shape, data });
-        }
-        let params = Params::<f64>::from_named(&config, named).unwrap();
-        let want = Gradients {
-            loss: loss[0],
-            params: Params::from_named(&config, gnamed).unwrap(),
-            x: grad_x,
         };
         let narrow = |v: &[f64]| v.iter().map(|v| *v as f32).collect::<Vec<_>>();
-        let shape = SeqShape::full(xs[0], xs[1]);
         let g = loss_and_grad(
             &params.cast::<f32>(),
             &narrow(&x),

@@ -335,15 +335,74 @@ pub fn backward<T: Float>(
     })
 }
 
+/// Test helper shared by the reference and fast backward tests: the golden file
+/// (`../shared/golden/aagc_lstm_tiny.npz`, independent float64 JAX values) in our layout.
+#[cfg(test)]
+pub(crate) mod golden {
+    use super::Gradients;
+    use aagc_model::params::Tensor;
+    use aagc_model::reference::SeqShape;
+    use aagc_model::{ModelConfig, Params};
+    use std::collections::HashMap;
+
+    /// The golden network, its input, target and expected loss and gradients.
+    pub(crate) struct Golden {
+        pub params: Params<f64>,
+        pub x: Vec<f64>,
+        pub y: Vec<f64>,
+        pub shape: SeqShape,
+        pub want: Gradients<f64>,
+    }
+
+    /// The golden case, or `None` (after printing `skipped: …`) without `../shared`.
+    pub(crate) fn load() -> Option<Golden> {
+        let path = std::path::PathBuf::from(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../../shared/golden/aagc_lstm_tiny.npz"
+        ));
+        if !path.exists() {
+            println!("skipped: {} not found", path.display());
+            return None;
+        }
+        let mut npz = ndarray_npy::NpzReader::new(std::fs::File::open(&path).unwrap()).unwrap();
+        let mut read = |k: &str| -> (Vec<usize>, Vec<f64>) {
+            let a: ndarray::ArrayD<f64> = npz.by_name(k).unwrap();
+            (a.shape().to_vec(), a.iter().copied().collect())
+        };
+        let (xs, x) = read("x");
+        let (_, y) = read("y");
+        let (_, loss) = read("loss");
+        let (_, grad_x) = read("grad_x");
+        let (ws, _) = read("inp.W");
+        let config = ModelConfig::with_hidden("golden", ws[1]);
+        let (mut named, mut gnamed) = (HashMap::new(), HashMap::new());
+        for s in config.tensor_specs() {
+            let (shape, data) = read(&s.name);
+            named.insert(s.name.clone(), Tensor { shape, data });
+            let (shape, data) = read(&format!("grad.{}", s.name));
+            gnamed.insert(s.name.clone(), Tensor { shape, data });
+        }
+        Some(Golden {
+            params: Params::from_named(&config, named).unwrap(),
+            x,
+            y,
+            shape: SeqShape::full(xs[0], xs[1]),
+            want: Gradients {
+                loss: loss[0],
+                params: Params::from_named(&config, gnamed).unwrap(),
+                x: grad_x,
+            },
+        })
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use aagc_model::ModelConfig;
-    use aagc_model::params::Tensor;
     use aagc_model::reference::forward;
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
-    use std::collections::HashMap;
 
     /// Golden gradients (independent float64 JAX) vs ours, relative to each tensor's largest
     /// golden magnitude.
@@ -371,13 +430,6 @@ mod tests {
     /// Sums over a handful of frames of values of order 1–100: a few ulps of the largest term.
     const SUM_TOL: f64 = 1e-12;
 
-    fn golden_path() -> std::path::PathBuf {
-        std::path::PathBuf::from(concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/../../../shared/golden/aagc_lstm_tiny.npz"
-        ))
-    }
-
     fn max_rel(a: &[f64], b: &[f64]) -> f64 {
         assert_eq!(a.len(), b.len());
         let scale = b.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
@@ -389,34 +441,17 @@ mod tests {
 
     #[test]
     fn golden_gradients() {
-        let path = golden_path();
-        if !path.exists() {
-            println!("skipped: {} not found", path.display());
+        let Some(golden::Golden {
+            params,
+            x,
+            y,
+            shape,
+            want,
+        }) = golden::load()
+        else {
             return;
-        }
-        let mut npz = ndarray_npy::NpzReader::new(std::fs::File::open(&path).unwrap()).unwrap();
-        let mut read = |k: &str| -> (Vec<usize>, Vec<f64>) {
-            let a: ndarray::ArrayD<f64> = npz.by_name(k).unwrap();
-            (a.shape().to_vec(), a.iter().copied().collect())
         };
-        let (xs, x) = read("x");
-        let (_, y) = read("y");
-        let (_, loss) = read("loss");
-        let (_, grad_x) = read("grad_x");
-        let (ws, _) = read("inp.W");
-        let config = ModelConfig::with_hidden("golden", ws[1]);
-        let mut named = HashMap::new();
-        let mut gnamed = HashMap::new();
-        for s in config.tensor_specs() {
-            let (shape, data) = read(&s.name);
-            named.insert(s.name.clone(), Tensor { shape, data });
-            let (shape, data) = read(&format!("grad.{}", s.name));
-            gnamed.insert(s.name.clone(), Tensor { shape, data });
-        }
-        let params = Params::from_named(&config, named).unwrap();
-        let want = Params::from_named(&config, gnamed).unwrap();
-        let shape = SeqShape::full(xs[0], xs[1]);
-
+        let (loss, grad_x, want) = (vec![want.loss], want.x, want.params);
         let g = loss_and_grad(&params, &x, &y, &shape, None).unwrap();
         assert!((g.loss - loss[0]).abs() < GOLDEN_GRAD_REL_TOL * loss[0].abs());
         let g32 = loss_and_grad(

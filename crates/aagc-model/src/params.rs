@@ -146,8 +146,9 @@ pub struct Params<T> {
     pub out: Aagc<T>,
 }
 
-/// `write_atomic(path, bytes)`: writes to a temp file in the same directory, then renames.
-pub(crate) fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+/// Writes `bytes` to `path` atomically: a temporary file in the same directory, fsynced, then
+/// renamed over `path` (used for every parameter, config and checkpoint file).
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     use std::io::Write;
     let dir = match path.parent() {
         Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),

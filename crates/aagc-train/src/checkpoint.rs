@@ -14,6 +14,7 @@
 use crate::error::{Result, TrainError};
 use crate::optim::Adam;
 use crate::train::TrainOptions;
+pub use aagc_model::params::write_atomic;
 use aagc_model::{ModelConfig, Params};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -47,30 +48,6 @@ pub struct Checkpoint {
     pub adam: Adam,
     /// Step, options, data.
     pub state: TrainState,
-}
-
-/// Writes `bytes` to `path` through a temporary file in the same folder (fsync, rename).
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    use std::io::Write;
-    let dir = path
-        .parent()
-        .filter(|d| !d.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let tmp = dir.join(format!(".{name}.{}.tmp", std::process::id()));
-    let res = (|| {
-        let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(bytes)?;
-        f.sync_all()?;
-        std::fs::rename(&tmp, path)
-    })();
-    res.map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        TrainError::io(path, e)
-    })
 }
 
 fn checkpoints_dir(run: &Path) -> PathBuf {

@@ -184,7 +184,7 @@ fn truncate_log(path: &Path, step: u64) -> Result<()> {
             kept.push('\n');
         }
     }
-    checkpoint::write_atomic(path, kept.as_bytes())
+    Ok(checkpoint::write_atomic(path, kept.as_bytes())?)
 }
 
 /// Trains in `run` (created if needed). With `resume`, continues from the newest checkpoint of

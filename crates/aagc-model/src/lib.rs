@@ -13,6 +13,8 @@ pub mod config;
 pub mod error;
 pub mod fast;
 pub mod float;
+#[cfg(any(test, feature = "golden"))]
+pub mod golden;
 pub mod params;
 pub mod reference;
 

@@ -598,7 +598,6 @@ mod tests {
     use super::*;
     use crate::config::ModelConfig;
     use rand::SeedableRng;
-    use std::collections::HashMap;
 
     /// Golden values (independent float64 JAX implementation) vs our float64 reference:
     /// relative to the largest magnitude of each reference tensor.
@@ -606,14 +605,7 @@ mod tests {
     /// f32 vs f64 forward on the same parameters (f32 rounding through ~10 layers of ops).
     const F32_REL_TOL: f64 = 1e-4;
 
-    fn golden_path() -> std::path::PathBuf {
-        std::path::PathBuf::from(concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/../../../shared/golden/aagc_lstm_tiny.npz"
-        ))
-    }
-
-    /// Reads the golden file: (config, params, x, y, pred, loss, shape).
+    /// The golden case: (config, params, x, y, pred, loss, shape).
     #[allow(clippy::type_complexity)]
     fn golden() -> Option<(
         ModelConfig,
@@ -624,33 +616,8 @@ mod tests {
         f64,
         SeqShape,
     )> {
-        let path = golden_path();
-        if !path.exists() {
-            println!("skipped: {} not found", path.display());
-            return None;
-        }
-        let mut npz = ndarray_npy::NpzReader::new(std::fs::File::open(&path).unwrap()).unwrap();
-        let mut read = |k: &str| -> (Vec<usize>, Vec<f64>) {
-            let a: ndarray::ArrayD<f64> = npz.by_name(k).unwrap();
-            (a.shape().to_vec(), a.iter().copied().collect())
-        };
-        let (xs, x) = read("x");
-        let (_, y) = read("y");
-        let (_, pred) = read("pred");
-        let (_, loss) = read("loss");
-        let (ws, _) = read("inp.W");
-        let config = ModelConfig::with_hidden("golden", ws[1]);
-        let named: HashMap<String, crate::params::Tensor<f64>> = config
-            .tensor_specs()
-            .into_iter()
-            .map(|s| {
-                let (shape, data) = read(&s.name);
-                (s.name, crate::params::Tensor { shape, data })
-            })
-            .collect();
-        let params = Params::from_named(&config, named).unwrap();
-        let shape = SeqShape::full(xs[0], xs[1]);
-        Some((config, params, x, y, pred, loss[0], shape))
+        let g = crate::golden::load()?;
+        Some((g.config, g.params, g.x, g.y, g.pred, g.loss, g.shape))
     }
 
     fn max_rel(a: &[f64], b: &[f64]) -> f64 {

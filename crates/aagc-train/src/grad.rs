@@ -335,15 +335,13 @@ pub fn backward<T: Float>(
     })
 }
 
-/// Test helper shared by the reference and fast backward tests: the golden file
-/// (`../shared/golden/aagc_lstm_tiny.npz`, independent float64 JAX values) in our layout.
+/// Test helper shared by the reference and fast backward tests: the golden case in the shape
+/// those tests use (from `aagc_model::golden`).
 #[cfg(test)]
 pub(crate) mod golden {
     use super::Gradients;
-    use aagc_model::params::Tensor;
+    use aagc_model::Params;
     use aagc_model::reference::SeqShape;
-    use aagc_model::{ModelConfig, Params};
-    use std::collections::HashMap;
 
     /// The golden network, its input, target and expected loss and gradients.
     pub(crate) struct Golden {
@@ -356,41 +354,16 @@ pub(crate) mod golden {
 
     /// The golden case, or `None` (after printing `skipped: …`) without `../shared`.
     pub(crate) fn load() -> Option<Golden> {
-        let path = std::path::PathBuf::from(concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/../../../shared/golden/aagc_lstm_tiny.npz"
-        ));
-        if !path.exists() {
-            println!("skipped: {} not found", path.display());
-            return None;
-        }
-        let mut npz = ndarray_npy::NpzReader::new(std::fs::File::open(&path).unwrap()).unwrap();
-        let mut read = |k: &str| -> (Vec<usize>, Vec<f64>) {
-            let a: ndarray::ArrayD<f64> = npz.by_name(k).unwrap();
-            (a.shape().to_vec(), a.iter().copied().collect())
-        };
-        let (xs, x) = read("x");
-        let (_, y) = read("y");
-        let (_, loss) = read("loss");
-        let (_, grad_x) = read("grad_x");
-        let (ws, _) = read("inp.W");
-        let config = ModelConfig::with_hidden("golden", ws[1]);
-        let (mut named, mut gnamed) = (HashMap::new(), HashMap::new());
-        for s in config.tensor_specs() {
-            let (shape, data) = read(&s.name);
-            named.insert(s.name.clone(), Tensor { shape, data });
-            let (shape, data) = read(&format!("grad.{}", s.name));
-            gnamed.insert(s.name.clone(), Tensor { shape, data });
-        }
+        let g = aagc_model::golden::load()?;
         Some(Golden {
-            params: Params::from_named(&config, named).unwrap(),
-            x,
-            y,
-            shape: SeqShape::full(xs[0], xs[1]),
+            params: g.params,
+            x: g.x,
+            y: g.y,
+            shape: g.shape,
             want: Gradients {
-                loss: loss[0],
-                params: Params::from_named(&config, gnamed).unwrap(),
-                x: grad_x,
+                loss: g.loss,
+                params: g.grads,
+                x: g.grad_x,
             },
         })
     }

@@ -353,21 +353,7 @@ pub fn check_inputs(
     if threads == 0 {
         return Err(ModelError::input("threads", "must be at least 1"));
     }
-    let (n, fin) = (dims.nodes, dims.input);
-    let (bsz, frames) = (shape.batch, shape.frames);
-    if x.len() != bsz * frames * n * fin {
-        return Err(ModelError::input(
-            "x",
-            format!(
-                "{} values, expected [B={bsz}, T={frames}, N={n}, F={fin}] = {}",
-                x.len(),
-                bsz * frames * n * fin
-            ),
-        ));
-    }
-    if let Some(d) = dropout {
-        d.check(&dims, shape)?;
-    }
+    crate::reference::check_input(&dims, shape, x, dropout)?;
     Ok(dims)
 }
 

@@ -407,6 +407,32 @@ pub fn cell_step<T: Float>(
     }
 }
 
+/// Checks that `x` is `[B, T, N, F_in]` for `shape` and `dims`, and that the dropout masks fit
+/// (shared by every forward and backward implementation).
+pub fn check_input<T: Float>(
+    dims: &Dims,
+    shape: &SeqShape,
+    x: &[T],
+    dropout: Option<&Dropout<T>>,
+) -> Result<()> {
+    let (n, fin) = (dims.nodes, dims.input);
+    let (bsz, frames) = (shape.batch, shape.frames);
+    if x.len() != bsz * frames * n * fin {
+        return Err(ModelError::input(
+            "x",
+            format!(
+                "{} values, expected [B={bsz}, T={frames}, N={n}, F={fin}] = {}",
+                x.len(),
+                bsz * frames * n * fin
+            ),
+        ));
+    }
+    if let Some(d) = dropout {
+        d.check(dims, shape)?;
+    }
+    Ok(())
+}
+
 /// The reference forward: prediction `[B, T, N, F_out]` for `x [B, T, N, F_in]`, zero on
 /// padding frames. See the module doc for the semantics and where `dropout` applies.
 pub fn forward<T: Float>(
@@ -427,21 +453,9 @@ pub fn forward_trace<T: Float>(
 ) -> Result<Trace<T>> {
     let dims = params.dims()?;
     shape.check()?;
+    check_input(&dims, shape, x, dropout)?;
     let (n, fin, h, fout) = (dims.nodes, dims.input, dims.hidden, dims.output);
     let (bsz, frames) = (shape.batch, shape.frames);
-    if x.len() != bsz * frames * n * fin {
-        return Err(ModelError::input(
-            "x",
-            format!(
-                "{} values, expected [B={bsz}, T={frames}, N={n}, F={fin}] = {}",
-                x.len(),
-                bsz * frames * n * fin
-            ),
-        ));
-    }
-    if let Some(d) = dropout {
-        d.check(&dims, shape)?;
-    }
     let frame = |b: usize, t: usize| b * frames + t;
 
     // Input AAGC.

@@ -24,7 +24,7 @@ use aagc_body::graph::{LLW_WEIGHTS, NUM_NODES};
 use aagc_model::float::Float;
 use aagc_model::params::{Aagc, Cell, Params};
 use aagc_model::reference::{
-    Dropout, SeqShape, StepTrace, Trace, check_targets, forward_trace, llw_loss,
+    Dropout, SeqShape, StepTrace, Trace, check_input, check_targets, forward_trace, llw_loss,
 };
 use aagc_model::{ModelError, Result};
 
@@ -211,21 +211,9 @@ pub fn backward<T: Float>(
         ));
     }
     let shape = &trace.shape;
+    check_input(&dims, shape, x, dropout)?;
     let (n, fin, h, fout) = (dims.nodes, dims.input, dims.hidden, dims.output);
     let (bsz, frames) = (shape.batch, shape.frames);
-    if x.len() != bsz * frames * n * fin {
-        return Err(ModelError::input(
-            "x",
-            format!(
-                "{} values, the trace is for {}",
-                x.len(),
-                bsz * frames * n * fin
-            ),
-        ));
-    }
-    if let Some(d) = dropout {
-        d.check(&dims, shape)?;
-    }
     let (loss, dpred) = llw_loss_grad(&trace.pred, y, shape)?;
     let mut grad = params.zeros_like();
     let frame = |b: usize, t: usize| b * frames + t;

@@ -558,10 +558,12 @@ fn forward_item(
                 b,
                 shape.frames,
                 d == 1,
+                None,
                 &mut output,
                 mixing,
                 keep,
-            );
+            )
+            .trace;
             if keep {
                 layer_cells.push(ct);
             }
@@ -602,9 +604,95 @@ fn forward_item(
     (item, pred)
 }
 
+/// The initial state of a cell direction: `(h_0, c_0)`, each `[N, H]` row-major (the state
+/// "before" the direction's first visited frame; zero when absent).
+pub type CellInit<'a> = (&'a [f32], &'a [f32]);
+
+/// What [`cell_forward`] returns: the trace (empty unless `keep`) and the state after the
+/// direction's last visited frame.
+struct CellOut {
+    trace: CellTrace,
+    h_last: Vec<f32>,
+    c_last: Vec<f32>,
+}
+
+/// The result of [`cell_sequence`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct CellRun {
+    /// `[L, N, H]`: the cell output `tanh(h_t)` at each frame (stored at its own frame index
+    /// whatever the direction).
+    pub out: Vec<f32>,
+    /// `[N, H]`: `h` after the last visited frame (frame `L − 1` forward, frame 0 backward); the
+    /// initial `h_0` when `L = 0`.
+    pub h_last: Vec<f32>,
+    /// `[N, H]`: `c` after the last visited frame, likewise.
+    pub c_last: Vec<f32>,
+}
+
+/// One direction of one AAGC-LSTM cell over a whole sequence without dropout, from an optional
+/// initial state: the kernel the inference runtime calls (the forward pass above runs the same
+/// code).
+///
+/// # Shapes
+/// `input [L, N, H]` (the cell's input sequence, `In = H`), `init` `(h_0, c_0)` each `[N, H]`;
+/// the cell's `W [2H, 4H]`, `A [4, N, N]`, `b [4H]`. `backward` visits `t = L−1 … 0`.
+///
+/// # Errors
+/// A length mismatch of `input` or of the initial state, named.
+pub fn cell_sequence(
+    cell: &Cell<f32>,
+    n: usize,
+    h: usize,
+    input: &[f32],
+    backward: bool,
+    init: Option<CellInit<'_>>,
+    mixing: Mixing,
+) -> Result<CellRun> {
+    let nh = n * h;
+    if cell.w.shape != [2 * h, 4 * h] || cell.a.shape != [4, n, n] || cell.b.shape != [4 * h] {
+        return Err(ModelError::input(
+            "cell",
+            format!(
+                "W {:?}, A {:?}, b {:?} do not fit N = {n}, H = {h}",
+                cell.w.shape, cell.a.shape, cell.b.shape
+            ),
+        ));
+    }
+    if nh == 0 || !input.len().is_multiple_of(nh) {
+        return Err(ModelError::input(
+            "input",
+            format!(
+                "{} values is not a whole number of [{n}, {h}] frames",
+                input.len()
+            ),
+        ));
+    }
+    if let Some((h0, c0)) = init {
+        for (what, v) in [("h_0", h0), ("c_0", c0)] {
+            if v.len() != nh {
+                return Err(ModelError::input(
+                    what,
+                    format!("{} values, expected N·H = {nh}", v.len()),
+                ));
+            }
+        }
+    }
+    let len = input.len() / nh;
+    let mut out = vec![0.0; len * nh];
+    let r = cell_forward(
+        cell, n, h, len, input, None, 0, len, backward, init, &mut out, mixing, false,
+    );
+    Ok(CellRun {
+        out,
+        h_last: r.h_last,
+        c_last: r.c_last,
+    })
+}
+
 /// One direction of one AAGC-LSTM cell over the `len` valid frames of sequence `b`; adds the
-/// cell output `tanh(h_t)` into `output [L, N, H]`. With `keep = false` only two frames of
-/// state are kept and the returned trace holds scratch values.
+/// cell output `tanh(h_t)` into `output [L, N, H]`, starting from `init` (zero when `None`).
+/// With `keep = false` only two frames of state are kept and the returned trace holds scratch
+/// values.
 fn cell_forward(
     cell: &Cell<f32>,
     n: usize,
@@ -615,15 +703,24 @@ fn cell_forward(
     b: usize,
     frames: usize,
     backward: bool,
+    init: Option<CellInit<'_>>,
     output: &mut [f32],
     mixing: Mixing,
     keep: bool,
-) -> CellTrace {
+) -> CellOut {
     let (nh, g4) = (n * h, 4 * h);
     let ng = n * g4;
     let rows = len * n;
     if len == 0 {
-        return CellTrace::default();
+        let (h_last, c_last) = match init {
+            Some((h0, c0)) => (h0.to_vec(), c0.to_vec()),
+            None => (vec![0.0; nh], vec![0.0; nh]),
+        };
+        return CellOut {
+            trace: CellTrace::default(),
+            h_last,
+            c_last,
+        };
     }
     // Hoisted input projection of all steps: Z = (X ⊙ M_x) W_x.
     let xin = masked_input(input, masks, b, len, frames, nh);
@@ -649,8 +746,11 @@ fn cell_forward(
     for (s, &t) in order.iter().enumerate() {
         let prev = (s > 0).then(|| slot(s - 1, order[s - 1]));
         let zt = &mut z[t * ng..(t + 1) * ng];
-        if let Some(p) = prev {
-            let hp = &hs[p * nh..(p + 1) * nh];
+        let h_prev = match prev {
+            Some(p) => Some(&hs[p * nh..(p + 1) * nh]),
+            None => init.map(|(h0, _)| h0),
+        };
+        if let Some(hp) = h_prev {
             match masks {
                 Some(m) => {
                     let mh = m.h.slice(b, t, frames, nh);
@@ -682,7 +782,7 @@ fn cell_forward(
         }
         let cur = slot(s, t);
         let (c_prev, c_cur) = split_prev_cur(&mut c, prev, cur, nh);
-        let c_prev = c_prev.unwrap_or(&zeros);
+        let c_prev = c_prev.or(init.map(|(_, c0)| c0)).unwrap_or(&zeros);
         let (_, h_cur) = split_prev_cur(&mut hs, None, cur, nh);
         let out_t = &mut output[t * nh..(t + 1) * nh];
         for r in 0..n {
@@ -696,10 +796,18 @@ fn cell_forward(
             );
         }
     }
-    if keep {
+    let last = slot(len - 1, order[len - 1]);
+    let h_last = hs[last * nh..(last + 1) * nh].to_vec();
+    let c_last = c[last * nh..(last + 1) * nh].to_vec();
+    let trace = if keep {
         CellTrace { z, gates, c, h: hs }
     } else {
         CellTrace::default()
+    };
+    CellOut {
+        trace,
+        h_last,
+        c_last,
     }
 }
 
@@ -1138,6 +1246,101 @@ mod tests {
 
     fn arb_drop() -> impl Strategy<Value = Drop> {
         prop_oneof![Just(Drop::None), Just(Drop::Shared), Just(Drop::PerStep)]
+    }
+
+    /// A random cell (`In = H`) and a random `[L, N, H]` input.
+    fn cell_case(h: usize, len: usize, seed: u64) -> (Cell<f32>, Vec<f32>, Vec<f32>, Vec<f32>) {
+        let c = case(
+            &ModelConfig::with_hidden("cell", h),
+            1,
+            vec![1],
+            Drop::None,
+            0.3,
+            seed,
+        );
+        let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed);
+        let mut rand =
+            |k: usize| -> Vec<f32> { (0..k).map(|_| rng.random_range(-1.0..1.0)).collect() };
+        let (input, h0, c0) = (rand(len * 15 * h), rand(15 * h), rand(15 * h));
+        (c.params.layers[0].fwd.clone(), input, h0, c0)
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 32, ..ProptestConfig::default() })]
+        /// `cell_sequence` (fast, f32) vs `reference::cell_sequence` (f64) with and without an
+        /// initial state, both directions, both mixings: outputs and final states.
+        #[test]
+        fn cell_sequence_matches_reference(
+            h in 1usize..10,
+            len in 0usize..6,
+            backward in any::<bool>(),
+            with_init in any::<bool>(),
+            gemm_mixing in any::<bool>(),
+            seed in 0u64..1000,
+        ) {
+            let (cell, input, h0, c0) = cell_case(h, len, seed);
+            let init = with_init.then_some((&h0[..], &c0[..]));
+            let mixing = if gemm_mixing { Mixing::Gemm } else { Mixing::Loop };
+            let run = cell_sequence(&cell, 15, h, &input, backward, init, mixing).unwrap();
+            let w = |v: &[f32]| v.iter().map(|x| f64::from(*x)).collect::<Vec<f64>>();
+            let (h064, c064) = (w(&h0), w(&c0));
+            let init64 = with_init.then_some((&h064[..], &c064[..]));
+            let (out, hl, cl) =
+                reference::cell_sequence(&cell.cast::<f64>(), 15, h, &w(&input), backward, init64);
+            prop_assert!(max_rel(&run.out, &out) < FORWARD_REL_TOL);
+            prop_assert!(max_rel(&run.h_last, &hl) < FORWARD_REL_TOL);
+            prop_assert!(max_rel(&run.c_last, &cl) < FORWARD_REL_TOL);
+        }
+
+        /// Carrying the state: running frames `[0, k)` then `[k, L)` from the first part's final
+        /// state equals one run over `[0, L)` (the backward direction: `[k, L)` first).
+        #[test]
+        fn cell_sequence_carries_state(
+            h in 1usize..8,
+            len in 1usize..8,
+            split in 0usize..8,
+            backward in any::<bool>(),
+            seed in 0u64..1000,
+        ) {
+            let k = split % (len + 1);
+            let (cell, input, _, _) = cell_case(h, len, seed);
+            let nh = 15 * h;
+            let whole = cell_sequence(&cell, 15, h, &input, backward, None, Mixing::Gemm).unwrap();
+            let (first, second) = input.split_at(k * nh);
+            let (a, b) = if backward { (second, first) } else { (first, second) };
+            let ra = cell_sequence(&cell, 15, h, a, backward, None, Mixing::Gemm).unwrap();
+            let init = (&ra.h_last[..], &ra.c_last[..]);
+            let rb = cell_sequence(&cell, 15, h, b, backward, Some(init), Mixing::Gemm).unwrap();
+            let joined: Vec<f32> = if backward {
+                [rb.out, ra.out].concat()
+            } else {
+                [ra.out, rb.out].concat()
+            };
+            let w = |v: &[f32]| v.iter().map(|x| f64::from(*x)).collect::<Vec<f64>>();
+            prop_assert!(max_rel(&joined, &w(&whole.out)) < FORWARD_REL_TOL);
+            prop_assert!(max_rel(&rb.h_last, &w(&whole.h_last)) < FORWARD_REL_TOL);
+        }
+    }
+
+    #[test]
+    fn cell_sequence_rejects_bad_lengths() {
+        let (cell, input, h0, _) = cell_case(3, 2, 1);
+        let e = cell_sequence(&cell, 15, 3, &input[1..], false, None, Mixing::Gemm).unwrap_err();
+        assert!(e.to_string().contains("input"), "{e}");
+        let short = &h0[1..];
+        let e = cell_sequence(
+            &cell,
+            15,
+            3,
+            &input,
+            false,
+            Some((short, &h0)),
+            Mixing::Gemm,
+        )
+        .unwrap_err();
+        assert!(e.to_string().contains("h_0"), "{e}");
+        let e = cell_sequence(&cell, 15, 4, &input, false, None, Mixing::Gemm).unwrap_err();
+        assert!(e.to_string().contains("do not fit"), "{e}");
     }
 
     proptest! {

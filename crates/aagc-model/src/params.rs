@@ -101,6 +101,17 @@ pub struct Cell<T> {
     pub b: Tensor<T>,
 }
 
+impl<T: Float> Cell<T> {
+    /// Converts every value to `U`.
+    pub fn cast<U: Float>(&self) -> Cell<U> {
+        Cell {
+            a: self.a.cast(),
+            w: self.w.cast(),
+            b: self.b.cast(),
+        }
+    }
+}
+
 /// One AAGC-LSTM layer.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Layer<T> {
@@ -465,11 +476,7 @@ impl<T: Float> Params<T> {
             w: a.w.cast(),
             b: a.b.cast(),
         };
-        let cell = |c: &Cell<T>| Cell {
-            a: c.a.cast(),
-            w: c.w.cast(),
-            b: c.b.cast(),
-        };
+        let cell = |c: &Cell<T>| c.cast();
         Params {
             inp: aagc(&self.inp),
             layers: self

@@ -407,6 +407,53 @@ pub fn cell_step<T: Float>(
     }
 }
 
+/// One direction of one AAGC-LSTM cell over a whole sequence from an optional initial state,
+/// by plain [`cell_step`] calls: the reference of `fast::cell_sequence` and of the runtime's
+/// recurrent op.
+///
+/// # Shapes
+/// `input [L, N, In]`, `init` `(h_0, c_0)` each `[N, H]` (zero when `None`). Returns
+/// (`out [L, N, H]` = `tanh(h_t)` at each frame's own index, `h_last [N, H]`, `c_last [N, H]`),
+/// the state after the last visited frame (frame `L − 1` forward, frame 0 when `backward`).
+///
+/// # Panics
+/// If `input` or `init` do not have those lengths (a reference for tests, not an API).
+pub fn cell_sequence<T: Float>(
+    cell: &Cell<T>,
+    n: usize,
+    h: usize,
+    input: &[T],
+    backward: bool,
+    init: Option<(&[T], &[T])>,
+) -> (Vec<T>, Vec<T>, Vec<T>) {
+    let k_in = cell.w.shape[0] - h;
+    assert_eq!(input.len() % (n * k_in), 0, "input is not [L, N, In]");
+    let len = input.len() / (n * k_in);
+    let (mut hh, mut cc) = match init {
+        Some((h0, c0)) => (h0.to_vec(), c0.to_vec()),
+        None => (vec![T::ZERO; n * h], vec![T::ZERO; n * h]),
+    };
+    assert_eq!((hh.len(), cc.len()), (n * h, n * h), "init is not [N, H]");
+    let mut out = vec![T::ZERO; len * n * h];
+    let order: Vec<usize> = if backward {
+        (0..len).rev().collect()
+    } else {
+        (0..len).collect()
+    };
+    for t in order {
+        let mut xh = Vec::with_capacity(n * (k_in + h));
+        for m in 0..n {
+            xh.extend_from_slice(&input[(t * n + m) * k_in..(t * n + m + 1) * k_in]);
+            xh.extend_from_slice(&hh[m * h..(m + 1) * h]);
+        }
+        let st = cell_step(cell, n, h, &xh, &cc);
+        out[t * n * h..(t + 1) * n * h].copy_from_slice(&st.out);
+        hh = st.h;
+        cc = st.c;
+    }
+    (out, hh, cc)
+}
+
 /// Checks that `x` is `[B, T, N, F_in]` for `shape` and `dims`, and that the dropout masks fit
 /// (shared by every forward and backward implementation).
 pub fn check_input<T: Float>(
@@ -584,7 +631,7 @@ pub fn llw_loss<T: Float>(pred: &[T], y: &[T], shape: &SeqShape) -> Result<T> {
 pub fn check_targets<T: Float>(pred: &[T], y: &[T], shape: &SeqShape) -> Result<usize> {
     shape.check()?;
     let frames = shape.batch * shape.frames;
-    if frames == 0 || pred.len() % (frames * NUM_NODES) != 0 {
+    if frames == 0 || !pred.len().is_multiple_of(frames * NUM_NODES) {
         return Err(ModelError::input(
             "pred",
             format!(

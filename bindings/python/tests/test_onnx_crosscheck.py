@@ -1,0 +1,102 @@
+"""onnxruntime and onnx.checker on the files exported by the Rust cross-check test.
+
+`cargo test -p aagc-tests --test onnx_cross` writes, per preset (`small`, `paper`),
+`target/tmp/onnx-cases/<preset>/model.onnx`, `cases.npz` (`<case>_x` float32 [T, 15, 12] and
+`<case>_ref` float64 [T, 15, 9], the f64 reference forward of aagc_model) and `cases.json`.
+This file checks the model with `onnx.checker.check_model(full_check=True)` and runs it in
+onnxruntime (CPU, graph optimisation disabled and fully enabled) against the reference.
+
+Run: `tools/check` (which runs cargo test first), or
+`cargo test -p aagc-tests --test onnx_cross && python -m pytest bindings/python -s`.
+The directory can be moved with AAGC_ONNX_CASES; with AAGC_REQUIRE_CASES=1 (set by
+tools/check) missing cases fail instead of skipping.
+"""
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+import onnx
+import onnxruntime as ort
+import pytest
+
+# onnxruntime (f32) vs the f64 reference forward, max abs error (issue 4).
+ORT_ABS_TOL = 1e-4
+
+ROOT = Path(__file__).resolve().parents[3]
+CASES = Path(os.environ.get("AAGC_ONNX_CASES", ROOT / "target" / "tmp" / "onnx-cases"))
+PRESETS = ["small", "paper"]
+LEVELS = {
+    "disabled": ort.GraphOptimizationLevel.ORT_DISABLE_ALL,
+    "all": ort.GraphOptimizationLevel.ORT_ENABLE_ALL,
+}
+METADATA_KEYS = [
+    "aagc.format", "aagc.format_version", "aagc.config", "aagc.nodes", "aagc.sensors",
+    "aagc.input", "aagc.output", "aagc.units", "aagc.normalization", "aagc.training",
+]
+
+
+def preset_dir(preset):
+    d = CASES / preset
+    if not (d / "model.onnx").is_file():
+        msg = f"{d}/model.onnx not found: run `cargo test -p aagc-tests --test onnx_cross`"
+        if os.environ.get("AAGC_REQUIRE_CASES") == "1":
+            pytest.fail(msg)
+        pytest.skip(msg)
+    return d
+
+
+def cases(preset):
+    d = preset_dir(preset)
+    names = [c["name"] for c in json.loads((d / "cases.json").read_text())["cases"]]
+    data = np.load(d / "cases.npz")
+    return [(n, data[f"{n}_x"], data[f"{n}_ref"]) for n in names]
+
+
+@pytest.mark.parametrize("preset", PRESETS)
+def test_checker_full_check(preset):
+    model = onnx.load(preset_dir(preset) / "model.onnx")
+    onnx.checker.check_model(model, full_check=True)
+    assert [f.name for f in model.functions] == ["AagcLstm"]
+    assert {o.domain: o.version for o in model.opset_import} == {"": 18, "ai.aagc": 1}
+
+
+@pytest.mark.parametrize("preset", PRESETS)
+def test_metadata(preset):
+    model = onnx.load(preset_dir(preset) / "model.onnx")
+    props = {p.key: p.value for p in model.metadata_props}
+    assert sorted(props) == sorted(METADATA_KEYS)
+    config = json.loads(props["aagc.config"])
+    assert config["name"] == preset
+    sensors = json.loads(props["aagc.sensors"])
+    assert sensors["smpl_joints"] == [18, 19, 4, 5, 15, 0]
+    assert json.loads(props["aagc.nodes"])["smpl_joints"] == [
+        1, 2, 3, 4, 5, 6, 9, 12, 13, 14, 15, 16, 17, 18, 19]
+
+
+@pytest.mark.parametrize("level", sorted(LEVELS))
+@pytest.mark.parametrize("preset", PRESETS)
+def test_onnxruntime_matches_reference(preset, level):
+    options = ort.SessionOptions()
+    options.graph_optimization_level = LEVELS[level]
+    options.intra_op_num_threads = 1
+    session = ort.InferenceSession(
+        str(preset_dir(preset) / "model.onnx"), options, providers=["CPUExecutionProvider"])
+    assert [i.name for i in session.get_inputs()] == ["imu"]
+    assert session.get_inputs()[0].shape == ["T", 15, 12]
+    found = cases(preset)
+    assert len(found) >= 2, "random input and at least one real clip"
+    for name, x, ref in found:
+        (pose,) = session.run(["pose"], {"imu": x})
+        assert pose.shape == ref.shape
+        err = float(np.max(np.abs(pose.astype(np.float64) - ref)))
+        print(f"{preset} {name} ({x.shape[0]} frames) onnxruntime {level}: max abs err {err:.2e}")
+        assert err < ORT_ABS_TOL, f"{preset} {name}: {err}"
+
+
+def test_a_wrong_input_shape_is_refused_by_onnxruntime():
+    session = ort.InferenceSession(
+        str(preset_dir("small") / "model.onnx"), providers=["CPUExecutionProvider"])
+    with pytest.raises(Exception, match="imu"):
+        session.run(["pose"], {"imu": np.zeros((4, 15, 11), np.float32)})

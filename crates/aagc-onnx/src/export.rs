@@ -1,0 +1,409 @@
+//! The exported graph, and reading it back.
+//!
+//! # Graph (IR 8, default-domain opset 18, `ai.aagc` version 1)
+//! ```text
+//! imu [T,15,12] ─ MatMul inp.W ─ MatMul inp.A (left) ─ Add inp.b ─► u0 [T,15,H]
+//! u0 ─┬─ AagcLstm l1f (direction=1) ──┐
+//!     └─ AagcLstm l1b (direction=−1) ─┴─ Add ─► u1 … (layer 2 alike) ─► u2
+//! u2 ─ MatMul out.W ─ MatMul out.A (left) ─ Add out.b ─► pose [T,15,9]
+//! ```
+//! `MatMul(A [N,N], Z [T,N,F])` broadcasts A over time: `A (X W) = (A X) W` per frame, the
+//! AAGC of the paper. Each cell's initial state is one shared zero tensor `[N, H]`
+//! (`ConstantOfShape`). Initializers carry the parameter names of `aagc_model` (`inp.A`,
+//! `l1f.W`, …), float32, so the safetensors file and the ONNX file name the same tensors.
+//! The time axis is the symbolic dimension `T`; there is no batch axis (one sequence per
+//! call; docs/decisions.md).
+
+use std::collections::HashMap;
+use std::path::Path;
+
+use aagc_model::{Params, Tensor};
+use prost::Message;
+use tract_onnx::pb::{GraphProto, ModelProto, NodeProto, StringStringEntryProto};
+
+use crate::error::{OnnxError, Result};
+use crate::metadata::ModelMetadata;
+use crate::op::{
+    self, ATTR_DIRECTION, ATTR_HIDDEN, BACKWARD, DOMAIN, DOMAIN_VERSION, FORWARD, OP_TYPE, OPSET,
+};
+use crate::proto::{Dim, attr_int, attr_tensor, float_value, node, node_with, opset, tensor_f32};
+
+/// Name of the graph input.
+pub const INPUT: &str = "imu";
+/// Name of the graph output.
+pub const OUTPUT: &str = "pose";
+/// The symbolic time dimension.
+pub const TIME: &str = "T";
+/// The ONNX IR version written.
+pub const IR_VERSION: i64 = 8;
+/// `producer_name` of exported files.
+pub const PRODUCER: &str = "libaagc";
+
+/// An AAGC `Z = A (X W) + b` over a `[T, N, F]` sequence: three nodes, output `{prefix}.Z` or
+/// `output`.
+fn aagc_nodes(prefix: &str, input: &str, output: &str) -> Vec<NodeProto> {
+    let xw = format!("{prefix}.XW");
+    let axw = format!("{prefix}.AXW");
+    vec![
+        node("MatMul", &xw, &[input, &format!("{prefix}.W")], &[&xw]),
+        node("MatMul", &axw, &[&format!("{prefix}.A"), &xw], &[&axw]),
+        node("Add", output, &[&axw, &format!("{prefix}.b")], &[output]),
+    ]
+}
+
+/// Builds the ONNX model of `params` (the graph in the module doc), with `meta` in
+/// `metadata_props` and the `AagcLstm` function.
+///
+/// # Errors
+/// If `meta.config` does not describe `params` (hidden size, layers, directions, features).
+pub fn export(params: &Params<f32>, meta: &ModelMetadata) -> Result<ModelProto> {
+    let dims = params.dims()?;
+    let c = &meta.config;
+    if (
+        c.hidden,
+        c.layers,
+        c.bidirectional,
+        c.input_features,
+        c.output_features,
+    ) != (
+        dims.hidden,
+        dims.layers,
+        dims.bidirectional,
+        dims.input,
+        dims.output,
+    ) {
+        return Err(OnnxError::metadata(
+            "aagc.config",
+            format!("config {c:?} does not describe the parameters ({dims:?})"),
+        ));
+    }
+    let (n, h) = (dims.nodes as i64, dims.hidden as i64);
+    let mut nodes = aagc_nodes("inp", INPUT, "u0");
+    nodes.push(node_with(
+        "ConstantOfShape",
+        "zero_state",
+        &["zero_state.shape"],
+        &["zero_state"],
+        vec![attr_tensor("value", tensor_f32("", &[1], &[0.0]))],
+    ));
+    let mut initializers = vec![crate::proto::tensor_i64("zero_state.shape", &[2], &[n, h])];
+    let mut current = "u0".to_string();
+    for l in 0..dims.layers {
+        let mut outs = Vec::new();
+        for backward in [false, true] {
+            if backward && !dims.bidirectional {
+                continue;
+            }
+            let p = aagc_model::config::cell_prefix(l, backward);
+            let y = format!("{p}.Y");
+            let mut lstm = node_with(
+                OP_TYPE,
+                &p,
+                &[
+                    &current,
+                    &format!("{p}.W"),
+                    &format!("{p}.A"),
+                    &format!("{p}.b"),
+                    "zero_state",
+                    "zero_state",
+                ],
+                &[&y, &format!("{p}.Y_h"), &format!("{p}.Y_c")],
+                vec![
+                    attr_int(ATTR_HIDDEN, h),
+                    attr_int(ATTR_DIRECTION, if backward { BACKWARD } else { FORWARD }),
+                ],
+            );
+            lstm.domain = DOMAIN.into();
+            nodes.push(lstm);
+            outs.push(y);
+        }
+        let next = format!("u{}", l + 1);
+        if outs.len() == 2 {
+            nodes.push(node("Add", &next, &[&outs[0], &outs[1]], &[&next]));
+        } else {
+            nodes.push(node("Identity", &next, &[&outs[0]], &[&next]));
+        }
+        current = next;
+    }
+    nodes.extend(aagc_nodes("out", &current, OUTPUT));
+    for (name, t) in params.tensors() {
+        initializers.push(tensor_f32(&name, &t.shape, &t.data));
+    }
+    let (nn, fin, fout) = (dims.nodes, dims.input, dims.output);
+    let graph = GraphProto {
+        node: nodes,
+        name: format!("aagc_lstm_{}", c.name),
+        initializer: initializers,
+        doc_string: format!(
+            "AAGC-LSTM ({}, H = {}, {} layers, {}): IMU features to node rotations.",
+            c.name,
+            dims.hidden,
+            dims.layers,
+            if dims.bidirectional {
+                "bidirectional"
+            } else {
+                "causal"
+            }
+        ),
+        input: vec![float_value(
+            INPUT,
+            Some(&[Dim::Symbol(TIME), Dim::Fixed(nn), Dim::Fixed(fin)]),
+            crate::metadata::INPUT_LAYOUT,
+        )],
+        output: vec![float_value(
+            OUTPUT,
+            Some(&[Dim::Symbol(TIME), Dim::Fixed(nn), Dim::Fixed(fout)]),
+            crate::metadata::OUTPUT_LAYOUT,
+        )],
+        ..GraphProto::default()
+    };
+    Ok(ModelProto {
+        ir_version: IR_VERSION,
+        opset_import: vec![opset("", OPSET), opset(DOMAIN, DOMAIN_VERSION)],
+        producer_name: PRODUCER.into(),
+        producer_version: env!("CARGO_PKG_VERSION").into(),
+        domain: "ai.aagc".into(),
+        model_version: 1,
+        doc_string: "Full-body pose from six IMUs (AAGC-LSTM, Puchert & Ropinski); see \
+                     metadata_props for the input and output layout."
+            .into(),
+        graph: Some(graph),
+        metadata_props: meta
+            .to_props()?
+            .into_iter()
+            .map(|(key, value)| StringStringEntryProto { key, value })
+            .collect(),
+        functions: vec![op::function()],
+        ..ModelProto::default()
+    })
+}
+
+/// The protobuf bytes of `model`.
+pub fn encode(model: &ModelProto) -> Vec<u8> {
+    model.encode_to_vec()
+}
+
+/// Writes `model` to `path` atomically (temporary file, then rename).
+pub fn write(path: &Path, model: &ModelProto) -> Result<()> {
+    aagc_model::params::write_atomic(path, &encode(model))?;
+    Ok(())
+}
+
+/// Decodes a model from `bytes` (`path` names the source in errors) and checks that it has a
+/// graph.
+pub fn decode(bytes: &[u8], path: &Path) -> Result<ModelProto> {
+    let model = ModelProto::decode(bytes).map_err(|e| OnnxError::Decode {
+        path: path.to_path_buf(),
+        msg: e.to_string(),
+    })?;
+    if model.graph.is_none() {
+        return Err(OnnxError::Decode {
+            path: path.to_path_buf(),
+            msg: "the model has no graph".into(),
+        });
+    }
+    Ok(model)
+}
+
+/// Reads and decodes the model file `path`.
+pub fn read(path: &Path) -> Result<ModelProto> {
+    let bytes = std::fs::read(path).map_err(|source| OnnxError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    decode(&bytes, path)
+}
+
+/// The metadata of a model (see [`crate::metadata`]).
+pub fn metadata(model: &ModelProto) -> Result<ModelMetadata> {
+    let props: Vec<(String, String)> = model
+        .metadata_props
+        .iter()
+        .map(|e| (e.key.clone(), e.value.clone()))
+        .collect();
+    ModelMetadata::from_props(&props)
+}
+
+/// Checks the operator-set imports (default domain ≤ 18 and ≥ 13, `ai.aagc` version 1) and that
+/// every `AagcLstm` node is in the `ai.aagc` domain with integer attributes `hidden_size ≥ 1`
+/// and `direction ∈ {1, −1}`. Errors name the node.
+pub fn check_graph(model: &ModelProto) -> Result<()> {
+    let version = |domain: &str| {
+        model
+            .opset_import
+            .iter()
+            .find(|o| o.domain == domain || (domain.is_empty() && o.domain == "ai.onnx"))
+            .map(|o| o.version)
+    };
+    match version("") {
+        Some(v) if (13..=OPSET).contains(&v) => {}
+        other => {
+            return Err(OnnxError::Graph(format!(
+                "default-domain opset {other:?}; this runtime reads 13 to {OPSET}"
+            )));
+        }
+    }
+    match version(DOMAIN) {
+        Some(DOMAIN_VERSION) => {}
+        other => {
+            return Err(OnnxError::Graph(format!(
+                "operator set `{DOMAIN}` version {other:?}; this runtime reads version \
+                 {DOMAIN_VERSION}"
+            )));
+        }
+    }
+    let graph = model
+        .graph
+        .as_ref()
+        .ok_or_else(|| OnnxError::Graph("no graph".into()))?;
+    for n in graph.node.iter().filter(|n| n.op_type == OP_TYPE) {
+        if n.domain != DOMAIN {
+            return Err(OnnxError::Graph(format!(
+                "node `{}`: op {OP_TYPE} is in domain `{}`, expected `{DOMAIN}`",
+                n.name, n.domain
+            )));
+        }
+        let attr = |name: &str| n.attribute.iter().find(|a| a.name == name).map(|a| a.i);
+        if attr(ATTR_HIDDEN).is_none_or(|v| v < 1) {
+            return Err(OnnxError::Graph(format!(
+                "node `{}`: attribute `{ATTR_HIDDEN}` missing or < 1",
+                n.name
+            )));
+        }
+        if !matches!(attr(ATTR_DIRECTION), Some(FORWARD | BACKWARD)) {
+            return Err(OnnxError::Graph(format!(
+                "node `{}`: attribute `{ATTR_DIRECTION}` must be {FORWARD} or {BACKWARD}",
+                n.name
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// The network parameters stored as initializers (names of `aagc_model`), for the
+/// configuration in the model's metadata. Errors name the missing or misshapen tensor.
+pub fn params(model: &ModelProto) -> Result<Params<f32>> {
+    let meta = metadata(model)?;
+    let graph = model
+        .graph
+        .as_ref()
+        .ok_or_else(|| OnnxError::Graph("no graph".into()))?;
+    let wanted: Vec<String> = meta
+        .config
+        .tensor_specs()
+        .into_iter()
+        .map(|s| s.name)
+        .collect();
+    let mut named = HashMap::new();
+    for t in graph
+        .initializer
+        .iter()
+        .filter(|t| wanted.contains(&t.name))
+    {
+        let (shape, data) = crate::proto::read_f32(t).ok_or_else(|| {
+            OnnxError::Graph(format!(
+                "initializer `{}` is not an inline float32 tensor",
+                t.name
+            ))
+        })?;
+        named.insert(t.name.clone(), Tensor { shape, data });
+    }
+    Ok(Params::from_named(&meta.config, named)?)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use aagc_model::ModelConfig;
+    use serde_json::json;
+
+    fn small() -> (Params<f32>, ModelMetadata) {
+        let config = ModelConfig::preset("small").unwrap();
+        let params = Params::<f32>::init(&config, 7).unwrap();
+        (params, ModelMetadata::new(config, json!({"data": "test"})))
+    }
+
+    #[test]
+    fn round_trip_through_bytes() {
+        for preset in ["small", "causal"] {
+            let config = ModelConfig::preset(preset).unwrap();
+            let params = Params::<f32>::init(&config, 3).unwrap();
+            let meta = ModelMetadata::new(config, json!({"steps": 5}));
+            let model = export(&params, &meta).unwrap();
+            let back = decode(&encode(&model), Path::new("mem.onnx")).unwrap();
+            check_graph(&back).unwrap();
+            assert_eq!(metadata(&back).unwrap(), meta);
+            assert_eq!(super::params(&back).unwrap(), params);
+            if let Ok(dir) = std::env::var("AAGC_ONNX_DUMP") {
+                write(&Path::new(&dir).join(format!("{preset}.onnx")), &model).unwrap();
+            }
+        }
+    }
+
+    #[test]
+    fn config_must_describe_the_parameters() {
+        let (params, mut meta) = small();
+        meta.config.hidden = 32;
+        let e = export(&params, &meta).unwrap_err();
+        assert!(e.to_string().contains("aagc.config"), "{e}");
+    }
+
+    #[test]
+    fn truncated_bytes_are_a_decode_error() {
+        let (params, meta) = small();
+        let bytes = encode(&export(&params, &meta).unwrap());
+        let e = decode(&bytes[..bytes.len() / 2], Path::new("cut.onnx")).unwrap_err();
+        assert!(matches!(e, OnnxError::Decode { .. }), "{e}");
+        assert!(e.to_string().contains("cut.onnx"), "{e}");
+    }
+
+    #[test]
+    fn graph_checks_name_the_problem() {
+        let (params, meta) = small();
+        let good = export(&params, &meta).unwrap();
+        type Edit = fn(&mut ModelProto);
+        let cases: [(Edit, &str); 4] = [
+            (
+                |m| m.graph.as_mut().unwrap().node[5].domain = "com.example".into(),
+                "com.example",
+            ),
+            (|m| m.opset_import.retain(|o| o.domain != DOMAIN), "ai.aagc"),
+            (|m| m.opset_import[0].version = 19, "opset"),
+            (
+                |m| {
+                    let n = m.graph.as_mut().unwrap().node.iter_mut();
+                    let lstm = n.filter(|n| n.op_type == OP_TYPE).last().unwrap();
+                    lstm.attribute.retain(|a| a.name != ATTR_DIRECTION);
+                },
+                "direction",
+            ),
+        ];
+        for (edit, needle) in cases {
+            let mut m = good.clone();
+            edit(&mut m);
+            let e = check_graph(&m).unwrap_err();
+            assert!(e.to_string().contains(needle), "{needle}: {e}");
+        }
+    }
+
+    #[test]
+    fn missing_or_bad_metadata_is_named() {
+        let (params, meta) = small();
+        let good = export(&params, &meta).unwrap();
+        for key in crate::metadata::KEYS {
+            let mut m = good.clone();
+            m.metadata_props.retain(|e| e.key != key);
+            let e = metadata(&m).unwrap_err();
+            assert!(e.to_string().contains(key), "{key}: {e}");
+        }
+        let mut m = good.clone();
+        let nodes = m
+            .metadata_props
+            .iter_mut()
+            .find(|e| e.key == "aagc.nodes")
+            .unwrap();
+        nodes.value = nodes.value.replacen("[1,2,", "[2,1,", 1);
+        let e = metadata(&m).unwrap_err();
+        assert!(e.to_string().contains("differ"), "{e}");
+    }
+}

@@ -1,0 +1,52 @@
+//! The error type of the runtime.
+
+use std::path::PathBuf;
+
+/// Result of this crate.
+pub type Result<T, E = RuntimeError> = std::result::Result<T, E>;
+
+/// Errors of loading and running a model. Load errors name the file; input errors name the
+/// argument and the expected shape.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum RuntimeError {
+    /// The file is not a model this runtime reads (unreadable, truncated, wrong domain or
+    /// version, missing or bad metadata).
+    #[error("{}: {source}", path.display())]
+    Load {
+        /// The model file (`<memory>` for bytes).
+        path: PathBuf,
+        /// What is wrong.
+        #[source]
+        source: aagc_onnx::OnnxError,
+    },
+    /// tract could not analyse, optimise or run the graph.
+    #[error("{}: tract: {msg}", path.display())]
+    Tract {
+        /// The model file.
+        path: PathBuf,
+        /// tract's error chain.
+        msg: String,
+    },
+    /// An input has the wrong length or shape, or holds a non-finite value.
+    #[error("input `{what}`: {msg}")]
+    Input {
+        /// The argument.
+        what: String,
+        /// What is wrong and what was expected.
+        msg: String,
+    },
+    /// An error of the model crate (kernel argument checks).
+    #[error(transparent)]
+    Model(#[from] aagc_model::ModelError),
+}
+
+impl RuntimeError {
+    /// A [`RuntimeError::Input`].
+    pub fn input(what: impl Into<String>, msg: impl Into<String>) -> Self {
+        RuntimeError::Input {
+            what: what.into(),
+            msg: msg.into(),
+        }
+    }
+}

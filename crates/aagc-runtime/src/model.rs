@@ -1,0 +1,258 @@
+//! Loading an exported model with tract and running it on whole sequences.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use aagc_model::Params;
+use aagc_onnx::export::{INPUT, OUTPUT};
+use aagc_onnx::pb::ModelProto;
+use aagc_onnx::pb::tensor_shape_proto::dimension;
+use aagc_onnx::pb::type_proto;
+use aagc_onnx::{ModelMetadata, OnnxError};
+use tract_onnx::prelude::*;
+use tract_onnx::tract_hir::internal::Framework;
+
+use crate::error::{Result, RuntimeError};
+
+/// How the `AagcLstm` calls are executed.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Kernel {
+    /// The native op ([`crate::op`], the kernel of [`crate::kernel::aagc_lstm`]). The default:
+    /// faster in the `aagc infer --bench` comparison (docs/benchmarks.md).
+    #[default]
+    Native,
+    /// The model-local function bodies, inlined ([`crate::inline`]) and run by tract's own
+    /// ops (`Scan` of `MatMul`s with constant weights).
+    Function,
+}
+
+/// How far tract transforms the graph before running it.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Optimization {
+    /// The typed model as translated.
+    Plain,
+    /// Decluttered (tract's graph simplifications).
+    Decluttered,
+    /// Decluttered and mapped to tract's optimised kernels. The default.
+    #[default]
+    Optimized,
+}
+
+/// Options of [`Model::load`].
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct LoadOptions {
+    /// Native op or function bodies.
+    pub kernel: Kernel,
+    /// Graph transformation level.
+    pub optimization: Optimization,
+}
+
+/// A loaded model: its metadata, its parameters and a tract plan. Immutable and `Send + Sync`:
+/// one model serves any number of threads.
+#[derive(Clone, Debug)]
+pub struct Model {
+    path: PathBuf,
+    meta: ModelMetadata,
+    params: Arc<Params<f32>>,
+    plan: Arc<TypedRunnableModel>,
+    options: LoadOptions,
+}
+
+fn load_err(path: &Path, source: OnnxError) -> RuntimeError {
+    RuntimeError::Load {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+fn tract_err(path: &Path, e: impl std::fmt::Debug) -> RuntimeError {
+    RuntimeError::Tract {
+        path: path.to_path_buf(),
+        msg: format!("{e:?}"),
+    }
+}
+
+/// Checks that the graph input is `imu [T, N, F_in]` and the output `pose [T, N, F_out]` for
+/// the metadata's configuration.
+fn check_io(model: &ModelProto, meta: &ModelMetadata) -> std::result::Result<(), OnnxError> {
+    let graph = model
+        .graph
+        .as_ref()
+        .ok_or_else(|| OnnxError::Graph("no graph".into()))?;
+    let c = &meta.config;
+    for (values, name, features) in [
+        (&graph.input, INPUT, c.input_features),
+        (&graph.output, OUTPUT, c.output_features),
+    ] {
+        let [v] = values.as_slice() else {
+            return Err(OnnxError::Graph(format!(
+                "expected one graph {} `{name}`, found {}",
+                if name == INPUT { "input" } else { "output" },
+                values.len()
+            )));
+        };
+        if v.name != name {
+            return Err(OnnxError::Graph(format!(
+                "graph value `{}`, expected `{name}`",
+                v.name
+            )));
+        }
+        let dims: Option<Vec<Option<i64>>> = match v.r#type.as_ref().and_then(|t| t.value.as_ref())
+        {
+            Some(type_proto::Value::TensorType(t)) => t.shape.as_ref().map(|s| {
+                s.dim
+                    .iter()
+                    .map(|d| match d.value {
+                        Some(dimension::Value::DimValue(v)) => Some(v),
+                        _ => None,
+                    })
+                    .collect()
+            }),
+            None => None,
+        };
+        let want = [None, Some(c.nodes as i64), Some(features as i64)];
+        if dims.as_deref() != Some(&want[..]) {
+            return Err(OnnxError::Graph(format!(
+                "`{name}` is declared {dims:?}, expected [T, {}, {features}] for config `{}`",
+                c.nodes, c.name
+            )));
+        }
+    }
+    Ok(())
+}
+
+impl Model {
+    /// Loads `path` (an `aagc export` file).
+    ///
+    /// # Errors
+    /// [`RuntimeError::Load`] naming the file and the problem (unreadable, truncated, missing
+    /// or bad metadata, wrong op domain or version, wrong input or output shape, missing
+    /// parameter); [`RuntimeError::Tract`] if tract cannot type or optimise the graph.
+    pub fn load(path: &Path, options: LoadOptions) -> Result<Model> {
+        let bytes = std::fs::read(path).map_err(|source| {
+            load_err(
+                path,
+                OnnxError::Io {
+                    path: path.to_path_buf(),
+                    source,
+                },
+            )
+        })?;
+        Model::from_bytes(&bytes, path, options)
+    }
+
+    /// Loads a model from its bytes; `path` names it in errors.
+    pub fn from_bytes(bytes: &[u8], path: &Path, options: LoadOptions) -> Result<Model> {
+        let proto = aagc_onnx::export::decode(bytes, path).map_err(|e| load_err(path, e))?;
+        Model::from_proto(&proto, path, options)
+    }
+
+    /// Loads a decoded model; `path` names it in errors.
+    pub fn from_proto(proto: &ModelProto, path: &Path, options: LoadOptions) -> Result<Model> {
+        let meta = aagc_onnx::export::metadata(proto).map_err(|e| load_err(path, e))?;
+        aagc_onnx::export::check_graph(proto).map_err(|e| load_err(path, e))?;
+        check_io(proto, &meta).map_err(|e| load_err(path, e))?;
+        let params = aagc_onnx::export::params(proto).map_err(|e| load_err(path, e))?;
+        let mut onnx = tract_onnx::onnx();
+        let inferred = match options.kernel {
+            Kernel::Native => {
+                crate::op::register(&mut onnx.op_register);
+                onnx.model_for_proto_model(proto)
+            }
+            Kernel::Function => {
+                let inlined = crate::inline::inline_functions(proto)
+                    .map_err(|m| load_err(path, OnnxError::Graph(m)))?;
+                onnx.model_for_proto_model(&inlined)
+            }
+        }
+        .map_err(|e| tract_err(path, e))?;
+        let typed = inferred.into_typed().map_err(|e| tract_err(path, e))?;
+        let typed = match options.optimization {
+            Optimization::Plain => Ok(typed),
+            Optimization::Decluttered => typed.into_decluttered(),
+            Optimization::Optimized => typed.into_optimized(),
+        }
+        .map_err(|e| tract_err(path, e))?;
+        let plan = typed.into_runnable().map_err(|e| tract_err(path, e))?;
+        Ok(Model {
+            path: path.to_path_buf(),
+            meta,
+            params: Arc::new(params),
+            plan,
+            options,
+        })
+    }
+
+    /// The metadata read from the file.
+    pub fn metadata(&self) -> &ModelMetadata {
+        &self.meta
+    }
+
+    /// The parameters read from the file's initializers.
+    pub fn params(&self) -> &Arc<Params<f32>> {
+        &self.params
+    }
+
+    /// The options it was loaded with.
+    pub fn options(&self) -> LoadOptions {
+        self.options
+    }
+
+    /// The file it was loaded from.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Runs the network on one whole sequence.
+    ///
+    /// # Shapes
+    /// `imu [T, 15, 12]` row-major (the layout of `aagc.input`: pelvis-sensor frame, m/s²),
+    /// returns `pose [T, 15, 9]` (row-major rotations, not projected to SO(3)). `T = 0` gives
+    /// an empty output.
+    ///
+    /// # Errors
+    /// A length that is not a whole number of frames, or a non-finite value (named by frame,
+    /// node and feature); a tract failure.
+    pub fn run(&self, imu: &[f32]) -> Result<Vec<f32>> {
+        let c = &self.meta.config;
+        let per_frame = c.nodes * c.input_features;
+        if !imu.len().is_multiple_of(per_frame) {
+            return Err(RuntimeError::input(
+                INPUT,
+                format!(
+                    "{} values is not [T, {}, {}] for any T ({per_frame} values per frame)",
+                    imu.len(),
+                    c.nodes,
+                    c.input_features
+                ),
+            ));
+        }
+        if let Some(i) = imu.iter().position(|v| !v.is_finite()) {
+            return Err(RuntimeError::input(
+                INPUT,
+                format!(
+                    "value {} at frame {}, node {}, feature {} is not finite",
+                    imu[i],
+                    i / per_frame,
+                    i % per_frame / c.input_features,
+                    i % c.input_features
+                ),
+            ));
+        }
+        let frames = imu.len() / per_frame;
+        if frames == 0 {
+            return Ok(Vec::new());
+        }
+        let input = Tensor::from_shape(&[frames, c.nodes, c.input_features], imu)
+            .map_err(|e| tract_err(&self.path, e))?;
+        let out = self
+            .plan
+            .run(tvec![input.into_tvalue()])
+            .map_err(|e| tract_err(&self.path, e))?;
+        let pose = out[0]
+            .try_as_plain_ram()
+            .and_then(|v| v.as_slice::<f32>().map(<[f32]>::to_vec))
+            .map_err(|e| tract_err(&self.path, e))?;
+        Ok(pose)
+    }
+}

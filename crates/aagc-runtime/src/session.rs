@@ -1,0 +1,516 @@
+//! Stateful per-frame inference: push one frame of six sensors, get the pose of frame `t − L`.
+//!
+//! # How a bidirectional network streams (DESIGN.md, "Streaming a bidirectional network")
+//! With lookahead `L`, the pose of frame `t` is emitted when frame `t + L` arrives, from the
+//! window `W = [t, t + L]`:
+//! - the input AAGC and layer 1's forward direction run once per frame as it arrives, carrying
+//!   their state;
+//! - layer 1's backward direction runs over `W` from a zero state at `t + L`; layer 1's output
+//!   on `W` is the sum of both;
+//! - each later layer's forward direction steps from its carried state (after `t − 1`) over
+//!   the window's inputs (only frame `t`'s step is kept), its backward direction runs over the
+//!   window from zero, and so on up to the output AAGC, which gives frame `t`.
+//!
+//! [`Session::flush`] ends the stream: the frames still waiting are emitted with the shorter
+//! windows `[t, T − 1]`. With `L ≥ T − 1` every window reaches the end of the sequence, and the
+//! result equals the offline model (tested to 1e-5). The causal variant has no backward
+//! direction and streams with `L = 0` exactly.
+//!
+//! Every recurrent step is the kernel of the `AagcLstm` op ([`crate::kernel::aagc_lstm`]) with
+//! an explicit initial state; the session holds the model's parameters and no tract plan.
+//!
+//! # Frames and units
+//! Inputs are calibrated sensor data in the SMPL world frame (+Y up, +Z facing, +X the
+//! subject's left, metres): per sensor (order left forearm, right forearm, left shank, right
+//! shank, head, pelvis) the global rotation of the bone it is attached to (sensor → world) and
+//! its free acceleration (gravity removed) in m/s², world frame. Raw sensors go through
+//! [`crate::calibration`] first.
+
+use std::collections::VecDeque;
+use std::sync::Arc;
+
+use aagc_body::fk::{self, Pose};
+use aagc_body::graph::{NODE_JOINTS, NUM_NODES};
+use aagc_body::normalize::normalize_frame;
+use aagc_body::rotation::{is_rotation, project_so3};
+use aagc_body::sensors::{NUM_SENSORS, PELVIS_SENSOR, SENSOR_NODES};
+use aagc_body::skeleton::{NUM_JOINTS, PARENTS};
+use aagc_body::{Body, Mat3, Skeleton, Vec3};
+use aagc_model::Params;
+use aagc_model::fast::{Mixing, aagc_seq};
+
+use crate::error::{Result, RuntimeError};
+use crate::kernel::aagc_lstm;
+use crate::model::Model;
+
+/// Input features per node (9 rotation entries, 3 accelerations).
+const FEATURES: usize = 12;
+/// Output features per node (a row-major 3×3).
+const OUT_FEATURES: usize = 9;
+/// Tolerance of the orthonormality check on input rotations (|R Rᵀ − I| entries).
+pub const ROTATION_TOL: f64 = 1e-3;
+
+/// The pose of one frame.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PoseFrame {
+    /// Index of the frame this pose belongs to (0 = the first frame pushed since creation or
+    /// [`Session::reset`]).
+    pub frame: u64,
+    /// The 15 graph nodes' global rotations relative to the pelvis sensor (`R_pᵀ R_j`), the
+    /// network output projected to SO(3); node order of `aagc_body::graph::NODE_JOINTS`.
+    pub nodes: [Mat3; NUM_NODES],
+    /// World-frame global rotations of the 24 SMPL joints: the root is the pelvis sensor's
+    /// bone rotation, node joints are `R_p · nodes`, the other joints (ankles, feet, wrists,
+    /// hands) follow their parent (identity local rotation).
+    pub global: Pose,
+    /// SMPL local rotations (child relative to parent; the root's is its global rotation):
+    /// ready to drive an SMPL-style rig. Non-predicted joints are identity.
+    pub local: Pose,
+    /// The 24 joint positions by forward kinematics on the SMPL neutral skeleton, world axes,
+    /// metres, pelvis at the origin (the network does not estimate translation).
+    pub positions: [Vec3; NUM_JOINTS],
+}
+
+/// A frame waiting for its window to fill.
+#[derive(Clone, Debug)]
+struct Pending {
+    /// `[N, H]` input-AAGC output.
+    u0: Vec<f32>,
+    /// `[N, H]` layer-1 forward output `tanh(h)` (carried state).
+    f1: Vec<f32>,
+    /// The pelvis sensor's rotation (for world-frame outputs).
+    pelvis: Mat3,
+}
+
+/// One stream of frames through a model. Independent of other sessions of the same model;
+/// `Send`, not shared between threads (make one per stream).
+#[derive(Clone, Debug)]
+pub struct Session {
+    params: Arc<Params<f32>>,
+    n: usize,
+    h: usize,
+    lookahead: usize,
+    acc_scale: f32,
+    skeleton: Skeleton,
+    /// Frames pushed since creation or reset.
+    pushed: u64,
+    /// Frames emitted.
+    emitted: u64,
+    pending: VecDeque<Pending>,
+    /// Carried forward state `(h, c)` per layer (layer 1: after the last pushed frame; later
+    /// layers: after the last emitted frame); `None` = zero.
+    fwd_state: Vec<Option<(Vec<f32>, Vec<f32>)>>,
+}
+
+impl Session {
+    /// A session on `model` with lookahead `lookahead` frames (latency `lookahead / 60` s).
+    ///
+    /// # Errors
+    /// A causal model (forward directions only) with `lookahead > 0`: it has nothing to look
+    /// ahead with.
+    pub fn new(model: &Model, lookahead: usize) -> Result<Session> {
+        let meta = model.metadata();
+        let c = &meta.config;
+        if !c.bidirectional && lookahead > 0 {
+            return Err(RuntimeError::input(
+                "lookahead",
+                format!(
+                    "{lookahead}, but model `{}` is causal (forward only): use 0",
+                    c.name
+                ),
+            ));
+        }
+        Ok(Session {
+            params: Arc::clone(model.params()),
+            n: c.nodes,
+            h: c.hidden,
+            lookahead,
+            acc_scale: meta.acc_scale as f32,
+            skeleton: Skeleton::smpl(Body::Neutral),
+            pushed: 0,
+            emitted: 0,
+            pending: VecDeque::new(),
+            fwd_state: vec![None; c.layers],
+        })
+    }
+
+    /// The lookahead L in frames.
+    pub fn lookahead(&self) -> usize {
+        self.lookahead
+    }
+
+    /// The latency in seconds (`L / 60`).
+    pub fn latency_seconds(&self) -> f64 {
+        self.lookahead as f64 / 60.0
+    }
+
+    /// Frames pushed since creation or the last reset.
+    pub fn frames_pushed(&self) -> u64 {
+        self.pushed
+    }
+
+    /// Forgets every frame and state: the next push is frame 0 of a new stream.
+    pub fn reset(&mut self) {
+        self.pushed = 0;
+        self.emitted = 0;
+        self.pending.clear();
+        self.fwd_state.iter_mut().for_each(|s| *s = None);
+    }
+
+    /// Pushes one frame (calibrated sensor data, see the module doc: `ori[k]` the bone's
+    /// global rotation, `acc[k]` free acceleration in m/s², world frame). Returns the pose of
+    /// frame `pushed − L` once `L + 1` frames are in, else `None`.
+    ///
+    /// # Errors
+    /// A non-finite value or a matrix that is not a rotation (named by sensor); the session is
+    /// unchanged then.
+    pub fn push(
+        &mut self,
+        ori: &[Mat3; NUM_SENSORS],
+        acc: &[Vec3; NUM_SENSORS],
+    ) -> Result<Option<PoseFrame>> {
+        for k in 0..NUM_SENSORS {
+            if ori[k].iter().any(|v| !v.is_finite()) || !is_rotation(&ori[k], ROTATION_TOL) {
+                return Err(RuntimeError::input(
+                    format!("orientation of sensor {k}"),
+                    format!("frame {}: not a finite rotation matrix", self.pushed),
+                ));
+            }
+            if acc[k].iter().any(|v| !v.is_finite()) {
+                return Err(RuntimeError::input(
+                    format!("acceleration of sensor {k}"),
+                    format!("frame {}: not finite", self.pushed),
+                ));
+            }
+        }
+        let x = self.features(ori, acc);
+        let p = &self.params;
+        let (_, u0) = aagc_seq(
+            Mixing::Gemm,
+            &p.inp.a.data,
+            &p.inp.w.data,
+            &p.inp.b.data,
+            &x,
+            1,
+            self.n,
+            FEATURES,
+            self.h,
+        );
+        let init = self.fwd_state[0].as_ref().map(|(h, c)| (&h[..], &c[..]));
+        let run = aagc_lstm(&p.layers[0].fwd, self.n, self.h, &u0, false, init)?;
+        self.fwd_state[0] = Some((run.h_last, run.c_last));
+        self.pending.push_back(Pending {
+            u0,
+            f1: run.out,
+            pelvis: ori[PELVIS_SENSOR],
+        });
+        self.pushed += 1;
+        if self.pending.len() > self.lookahead {
+            Ok(Some(self.emit()?))
+        } else {
+            Ok(None)
+        }
+    }
+
+    /// Ends the stream: emits every frame still waiting, with the windows that remain.
+    pub fn flush(&mut self) -> Result<Vec<PoseFrame>> {
+        let mut out = Vec::with_capacity(self.pending.len());
+        while !self.pending.is_empty() {
+            out.push(self.emit()?);
+        }
+        Ok(out)
+    }
+
+    /// The network input of one frame, `[N, 12]`.
+    fn features(&self, ori: &[Mat3; NUM_SENSORS], acc: &[Vec3; NUM_SENSORS]) -> Vec<f32> {
+        let mut x = vec![0.0_f32; self.n * FEATURES];
+        for (k, (r, a)) in normalize_frame(ori, acc).iter().enumerate() {
+            let base = SENSOR_NODES[k] * FEATURES;
+            for i in 0..3 {
+                for j in 0..3 {
+                    x[base + 3 * i + j] = r[(i, j)] as f32;
+                }
+                x[base + 9 + i] = a[i] as f32 * self.acc_scale;
+            }
+        }
+        x
+    }
+
+    /// Emits the oldest pending frame from the window of every pending frame.
+    fn emit(&mut self) -> Result<PoseFrame> {
+        let (n, h) = (self.n, self.h);
+        let nh = n * h;
+        let p = Arc::clone(&self.params);
+        let win = self.pending.len();
+        let window = |f: &dyn Fn(&Pending) -> &[f32]| -> Vec<f32> {
+            self.pending
+                .iter()
+                .flat_map(|q| f(q).iter().copied())
+                .collect()
+        };
+        // Layer 1 on the window.
+        let mut y = window(&|q| &q.f1);
+        if let Some(bwd) = &p.layers[0].bwd {
+            let u0 = window(&|q| &q.u0);
+            let b = aagc_lstm(bwd, n, h, &u0, true, None)?;
+            y.iter_mut().zip(&b.out).for_each(|(a, b)| *a += b);
+        }
+        // Later layers: forward from the carried state over the window (keeping the state
+        // after frame t), backward from zero.
+        let layers = p.layers.len();
+        for l in 1..layers {
+            let layer = &p.layers[l];
+            let last = l + 1 == layers;
+            // The last layer's forward output is needed at frame t only.
+            let span = if last { 1 } else { win };
+            let input = &y[..span * nh];
+            let init = self.fwd_state[l].as_ref().map(|(a, b)| (&a[..], &b[..]));
+            let first = aagc_lstm(&layer.fwd, n, h, &input[..nh], false, init)?;
+            let mut next = first.out.clone();
+            if span > 1 {
+                let init = Some((&first.h_last[..], &first.c_last[..]));
+                let rest = aagc_lstm(&layer.fwd, n, h, &input[nh..], false, init)?;
+                next.extend_from_slice(&rest.out);
+            }
+            self.fwd_state[l] = Some((first.h_last, first.c_last));
+            if let Some(bwd) = &layer.bwd {
+                let b = aagc_lstm(bwd, n, h, &y, true, None)?;
+                next.iter_mut().zip(&b.out).for_each(|(a, b)| *a += b);
+            }
+            y = next;
+        }
+        let (_, out) = aagc_seq(
+            Mixing::Gemm,
+            &p.out.a.data,
+            &p.out.w.data,
+            &p.out.b.data,
+            &y[..nh],
+            1,
+            n,
+            h,
+            OUT_FEATURES,
+        );
+        let done = self.pending.pop_front().expect("emit with a pending frame");
+        let frame = self.emitted;
+        self.emitted += 1;
+        Ok(self.pose(frame, &out, done.pelvis))
+    }
+
+    fn pose(&self, frame: u64, out: &[f32], pelvis: Mat3) -> PoseFrame {
+        let nodes: [Mat3; NUM_NODES] = std::array::from_fn(|k| {
+            let m = &out[k * OUT_FEATURES..(k + 1) * OUT_FEATURES];
+            project_so3(&aagc_body::normalize::mat_from_row_major(m))
+        });
+        let mut global = fk::identity_pose();
+        for j in 0..NUM_JOINTS {
+            global[j] = match (NODE_JOINTS.iter().position(|&q| q == j), PARENTS[j]) {
+                (Some(k), _) => pelvis * nodes[k],
+                (None, None) => pelvis,
+                (None, Some(parent)) => global[parent],
+            };
+        }
+        let local = fk::global_to_local(&global);
+        let positions = fk::joint_positions(&global, Vec3::zeros(), &self.skeleton);
+        PoseFrame {
+            frame,
+            nodes,
+            global,
+            local,
+            positions,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{LoadOptions, Model};
+    use aagc_body::imu::Imu;
+    use aagc_body::rotation::{axis_angle_to_matrix, geodesic_angle};
+    use aagc_model::ModelConfig;
+    use aagc_onnx::ModelMetadata;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+    use std::path::Path;
+
+    /// Streaming with a window that reaches the end vs the offline tract model, per rotation
+    /// entry (both projected to SO(3)).
+    const STREAM_ABS_TOL: f64 = 1e-5;
+
+    fn model(preset: &str, seed: u64) -> Model {
+        let config = ModelConfig::preset(preset).unwrap();
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let params = Params::<f32>::init(&config, seed)
+            .unwrap()
+            .map(|v| v + rng.random_range(-0.05..0.05));
+        let meta = ModelMetadata::new(config, serde_json::json!({}));
+        let proto = aagc_onnx::export::export(&params, &meta).unwrap();
+        Model::from_proto(&proto, Path::new("mem.onnx"), LoadOptions::default()).unwrap()
+    }
+
+    /// A smooth random sensor stream: rotations about slowly turning axes, accelerations
+    /// of a few m/s².
+    fn stream(frames: usize, seed: u64) -> Imu {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let axes: Vec<Vec3> = (0..NUM_SENSORS)
+            .map(|_| Vec3::new(rng.random(), rng.random(), rng.random()) - Vec3::repeat(0.5))
+            .collect();
+        let (ori, acc) = (0..frames)
+            .map(|t| {
+                let s = t as f64 / 60.0;
+                let ori = std::array::from_fn(|k| {
+                    axis_angle_to_matrix(axes[k] * (2.0 * s + k as f64).sin())
+                });
+                let acc = std::array::from_fn(|k| axes[k] * 8.0 * (3.0 * s + k as f64).cos());
+                (ori, acc)
+            })
+            .unzip();
+        Imu {
+            fps: 60.0,
+            ori,
+            acc,
+        }
+    }
+
+    fn offline_nodes(model: &Model, imu: &Imu) -> Vec<[Mat3; NUM_NODES]> {
+        let pose = model
+            .run(&aagc_body::normalize::network_input(imu))
+            .unwrap();
+        pose.chunks_exact(NUM_NODES * 9)
+            .map(|f| {
+                std::array::from_fn(|k| {
+                    project_so3(&aagc_body::normalize::mat_from_row_major(
+                        &f[k * 9..k * 9 + 9],
+                    ))
+                })
+            })
+            .collect()
+    }
+
+    fn streamed(model: &Model, imu: &Imu, lookahead: usize) -> Vec<PoseFrame> {
+        let mut s = Session::new(model, lookahead).unwrap();
+        let mut out = Vec::new();
+        for (o, a) in imu.ori.iter().zip(&imu.acc) {
+            out.extend(s.push(o, a).unwrap());
+        }
+        out.extend(s.flush().unwrap());
+        out
+    }
+
+    fn max_diff(a: &[PoseFrame], b: &[[Mat3; NUM_NODES]]) -> f64 {
+        assert_eq!(a.len(), b.len());
+        a.iter()
+            .zip(b)
+            .flat_map(|(p, q)| p.nodes.iter().zip(q).map(|(x, y)| (x - y).abs().max()))
+            .fold(0.0, f64::max)
+    }
+
+    #[test]
+    fn a_window_to_the_end_equals_offline() {
+        for (preset, frames, lookahead) in
+            [("small", 30, 29), ("small", 30, 100), ("causal", 25, 0)]
+        {
+            let m = model(preset, 3);
+            let imu = stream(frames, 9);
+            let e = max_diff(&streamed(&m, &imu, lookahead), &offline_nodes(&m, &imu));
+            assert!(e < STREAM_ABS_TOL, "{preset} L = {lookahead}: {e:e}");
+        }
+    }
+
+    #[test]
+    fn short_lookahead_differs_but_emits_every_frame_in_order() {
+        let m = model("small", 4);
+        let imu = stream(40, 2);
+        let offline = offline_nodes(&m, &imu);
+        let mut s = Session::new(&m, 3).unwrap();
+        for t in 0..3 {
+            assert!(s.push(&imu.ori[t], &imu.acc[t]).unwrap().is_none());
+        }
+        let first = s.push(&imu.ori[3], &imu.acc[3]).unwrap().unwrap();
+        assert_eq!(first.frame, 0);
+        let out = streamed(&m, &imu, 3);
+        assert!(out.iter().enumerate().all(|(t, p)| p.frame == t as u64));
+        // Windows shorter than the sequence see less future than the offline model (even the
+        // last frames: layer 2's carried forward state saw earlier, shorter windows).
+        assert_eq!(out.len(), 40);
+        assert!(max_diff(&out, &offline) > 100.0 * STREAM_ABS_TOL);
+    }
+
+    #[test]
+    fn outputs_are_consistent_rigs() {
+        let m = model("small", 5);
+        let imu = stream(6, 1);
+        for p in streamed(&m, &imu, 2) {
+            let pelvis = imu.ori[p.frame as usize][PELVIS_SENSOR];
+            assert!(geodesic_angle(&p.global[0], &pelvis) < 1e-9);
+            for (k, &j) in NODE_JOINTS.iter().enumerate() {
+                assert!(geodesic_angle(&p.global[j], &(pelvis * p.nodes[k])) < 1e-9);
+            }
+            // Wrists keep their parent's rotation; locals compose back to globals.
+            assert!(geodesic_angle(&p.local[20], &Mat3::identity()) < 1e-9);
+            let back = fk::local_to_global(&p.local);
+            assert!(
+                back.iter()
+                    .zip(&p.global)
+                    .all(|(a, b)| geodesic_angle(a, b) < 1e-9)
+            );
+            assert!(p.positions[0].norm() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn reset_starts_a_new_stream_and_sessions_are_independent() {
+        let m = model("small", 6);
+        let imu = stream(12, 3);
+        let once = streamed(&m, &imu, 2);
+        let mut s = Session::new(&m, 2).unwrap();
+        let other = stream(5, 8);
+        for (o, a) in other.ori.iter().zip(&other.acc) {
+            s.push(o, a).unwrap();
+        }
+        s.reset();
+        let mut again = Vec::new();
+        for (o, a) in imu.ori.iter().zip(&imu.acc) {
+            again.extend(s.push(o, a).unwrap());
+        }
+        again.extend(s.flush().unwrap());
+        assert_eq!(again, once);
+        let threads: Vec<Vec<PoseFrame>> = std::thread::scope(|sc| {
+            let hs: Vec<_> = (0..4).map(|_| sc.spawn(|| streamed(&m, &imu, 2))).collect();
+            hs.into_iter().map(|h| h.join().unwrap()).collect()
+        });
+        assert!(threads.iter().all(|t| *t == once));
+    }
+
+    #[test]
+    fn bad_frames_are_refused_and_leave_the_session_unchanged() {
+        let m = model("small", 7);
+        let imu = stream(3, 4);
+        let mut s = Session::new(&m, 0).unwrap();
+        let mut ori = imu.ori[0];
+        ori[2][(0, 0)] = f64::NAN;
+        let e = s.push(&ori, &imu.acc[0]).unwrap_err().to_string();
+        assert!(e.contains("sensor 2") && e.contains("frame 0"), "{e}");
+        let mut ori = imu.ori[0];
+        ori[4] *= 2.0;
+        assert!(
+            s.push(&ori, &imu.acc[0])
+                .unwrap_err()
+                .to_string()
+                .contains("sensor 4")
+        );
+        let mut acc = imu.acc[0];
+        acc[5].x = f64::INFINITY;
+        assert!(
+            s.push(&imu.ori[0], &acc)
+                .unwrap_err()
+                .to_string()
+                .contains("acceleration of sensor 5")
+        );
+        assert_eq!(s.frames_pushed(), 0);
+        let e = Session::new(&model("causal", 1), 5)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("causal"), "{e}");
+    }
+}

@@ -1,0 +1,161 @@
+//! The exported graph against the f64 reference forward, on random input and on prepared real
+//! clips, for the `small` and `paper` presets (CONVENTIONS.md item 6):
+//! - here: tract, native op and inlined function bodies, plain / decluttered / optimised;
+//! - `bindings/python/tests/test_onnx_crosscheck.py`: onnxruntime and `onnx.checker`, on the
+//!   files this test leaves in `$CARGO_TARGET_TMPDIR/onnx-cases/<preset>/`: `model.onnx`,
+//!   `cases.npz` (per case `<c>_x [T, 15, 12]` float32 and `<c>_ref [T, 15, 9]` float64, the
+//!   reference output) and `cases.json` (the case names). `tools/check` runs pytest after
+//!   `cargo test`.
+//!
+//! Parameters are the init perturbed by U(±0.05), so that no adjacency or bias sits at its
+//! symmetric init value. The f64 reference is slow at paper size (about a frame per second
+//! here), so `paper` uses 8-frame random input and 8-frame windows of the clips; `small` runs
+//! whole clips.
+
+use std::fs::File;
+use std::path::{Path, PathBuf};
+
+use aagc_data::prepare::{self, PrepareOptions};
+use aagc_model::{ModelConfig, Params, SeqShape, reference};
+use aagc_onnx::ModelMetadata;
+use aagc_runtime::{Kernel, LoadOptions, Model, Optimization};
+use aagc_tests::shared_data;
+use ndarray::Array3;
+use ndarray_npy::NpzWriter;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// tract (f32) vs the f64 reference forward, max abs error (issue 4).
+const TRACT_ABS_TOL: f64 = 1e-5;
+/// Real clips used, by sequence name.
+const CLIPS: [&str; 3] = ["cmu/01_01", "fair/dab", "aistpp_gBR_sBM_cAll_d04_mBR0_ch01"];
+/// Frames of the random input and of each real-clip window for `paper`.
+const PAPER_FRAMES: usize = 8;
+/// Frames of the random input for `small`.
+const SMALL_RANDOM_FRAMES: usize = 40;
+
+fn real_clips(data: &Path) -> Vec<(String, Vec<f32>)> {
+    let found = prepare::discover(&[data.join("mocap"), data.join("smpl_motion")]);
+    let opts = PrepareOptions::default();
+    CLIPS
+        .iter()
+        .map(|name| {
+            let file = found
+                .files
+                .iter()
+                .find(|f| f.name == *name)
+                .unwrap_or_else(|| panic!("clip {name} not in ../shared/data"));
+            let p = prepare::prepare_file(file, &opts).unwrap();
+            (name.replace('/', "_"), p.data.x)
+        })
+        .collect()
+}
+
+fn cases_dir(preset: &str) -> PathBuf {
+    Path::new(env!("CARGO_TARGET_TMPDIR"))
+        .join("onnx-cases")
+        .join(preset)
+}
+
+fn cross_check(preset: &str) {
+    let Some(data) = shared_data() else { return };
+    let config = ModelConfig::preset(preset).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(2026);
+    let params = Params::<f32>::init(&config, 2026)
+        .unwrap()
+        .map(|v| v + rng.random_range(-0.05..0.05));
+    let meta = ModelMetadata::new(config.clone(), serde_json::json!({"cross_check": true}));
+    let model = aagc_onnx::export::export(&params, &meta).unwrap();
+    let dir = cases_dir(preset);
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("model.onnx");
+    aagc_onnx::export::write(&path, &model).unwrap();
+
+    let paper = preset == "paper";
+    let random_frames = if paper {
+        PAPER_FRAMES
+    } else {
+        SMALL_RANDOM_FRAMES
+    };
+    let mut cases: Vec<(String, Vec<f32>)> = vec![(
+        "random".into(),
+        (0..random_frames * 180)
+            .map(|_| rng.random_range(-1.0..1.0))
+            .collect(),
+    )];
+    for (name, x) in real_clips(&data) {
+        let x = if paper {
+            let mid = (x.len() / 180 / 2) * 180;
+            x[mid..mid + PAPER_FRAMES * 180].to_vec()
+        } else {
+            x
+        };
+        cases.push((name, x));
+    }
+
+    let models: Vec<(LoadOptions, Model)> = [Kernel::Native, Kernel::Function]
+        .into_iter()
+        .flat_map(|kernel| {
+            [
+                Optimization::Plain,
+                Optimization::Decluttered,
+                Optimization::Optimized,
+            ]
+            .map(|optimization| LoadOptions {
+                kernel,
+                optimization,
+            })
+        })
+        .map(|o| (o, Model::load(&path, o).unwrap()))
+        .collect();
+
+    let p64 = params.cast::<f64>();
+    let mut npz = NpzWriter::new(File::create(dir.join("cases.npz")).unwrap());
+    let mut names = Vec::new();
+    for (name, x) in &cases {
+        let frames = x.len() / 180;
+        let x64: Vec<f64> = x.iter().map(|&v| f64::from(v)).collect();
+        let shape = SeqShape::padded(frames, vec![frames]).unwrap();
+        let want = reference::forward(&p64, &x64, &shape, None).unwrap();
+        for (opts, m) in &models {
+            let got = m.run(x).unwrap();
+            let err = got
+                .iter()
+                .zip(&want)
+                .fold(0.0_f64, |e, (a, b)| e.max((f64::from(*a) - b).abs()));
+            println!(
+                "{preset} {name} ({frames} frames) {:?} {:?}: max abs err {err:.2e}",
+                opts.kernel, opts.optimization
+            );
+            assert!(err < TRACT_ABS_TOL, "{preset} {name} {opts:?}: {err:e}");
+        }
+        npz.add_array(
+            format!("{name}_x"),
+            &Array3::from_shape_vec((frames, 15, 12), x.clone()).unwrap(),
+        )
+        .unwrap();
+        npz.add_array(
+            format!("{name}_ref"),
+            &Array3::from_shape_vec((frames, 15, 9), want).unwrap(),
+        )
+        .unwrap();
+        names.push(serde_json::json!({"name": name, "frames": frames}));
+    }
+    npz.finish().unwrap();
+    let manifest = serde_json::json!({"preset": preset, "cases": names});
+    std::fs::write(
+        dir.join("cases.json"),
+        serde_json::to_string_pretty(&manifest).unwrap(),
+    )
+    .unwrap();
+}
+
+#[test]
+fn small_matches_the_reference_in_tract() {
+    cross_check("small");
+}
+
+#[test]
+fn paper_matches_the_reference_in_tract() {
+    cross_check("paper");
+}

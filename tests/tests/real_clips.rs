@@ -17,20 +17,16 @@ fn every_real_clip_prepares_with_sane_virtual_imus() {
     let Some(data) = shared_data() else { return };
     let found = prepare::discover(&[data.join("mocap"), data.join("smpl_motion")]);
     assert!(found.errors.is_empty(), "{:?}", found.errors);
-    // The pickle of the AIST++ take is skipped (pickles are read by a later reader).
+    // Only the ASF skeletons are skipped (read with their AMC files); the AIST++ pickle is
+    // read by the safe pickle reader.
     let skipped: Vec<String> = found
         .skipped
         .iter()
         .map(|(p, _)| p.display().to_string())
         .collect();
-    assert!(
-        skipped
-            .iter()
-            .all(|p| p.ends_with(".asf") || p.ends_with(".pkl")),
-        "{skipped:?}"
-    );
-    // 9 BVH + 2 AMC + 1 npz.
-    assert_eq!(found.files.len(), 12, "{:#?}", found.files);
+    assert!(skipped.iter().all(|p| p.ends_with(".asf")), "{skipped:?}");
+    // 9 BVH + 2 AMC + 1 npz + 1 pkl.
+    assert_eq!(found.files.len(), 13, "{:#?}", found.files);
     let opts = PrepareOptions::default();
     println!(
         "{:<50} {:>6} {}",

@@ -57,9 +57,12 @@ pub fn axis_angle_to_matrix(aa: Vec3) -> Mat3 {
 }
 
 /// Rotation matrix to axis-angle (`axis * angle`, angle in `[0, π]`). The input is projected to
-/// SO(3) first, so slightly non-orthonormal matrices are accepted.
+/// SO(3) first, so slightly non-orthonormal matrices are accepted. Computed through the unit
+/// quaternion (`2 atan2(|v|, w)`), which stays finite at the identity: `Rotation3::scaled_axis`
+/// takes the arccos of an unclamped trace and gave NaN for about half of the products `R Rᵀ`.
 pub fn matrix_to_axis_angle(r: &Mat3) -> Vec3 {
-    Rotation3::from_matrix_unchecked(project_so3(r)).scaled_axis()
+    UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(project_so3(r)))
+        .scaled_axis()
 }
 
 /// A **wxyz** quaternion (any non-zero norm; it is normalised) to a rotation matrix.
@@ -324,5 +327,27 @@ mod tests {
     fn geodesic_angle_is_accurate_near_zero() {
         let d = axis_rotation(Axis::Y, 1e-7);
         assert!((geodesic_angle(&Mat3::identity(), &d) - 1e-7).abs() < 1e-15);
+    }
+
+    /// Regression: `R Rᵀ` (the identity up to rounding) gave NaN through `Rotation3::scaled_axis`.
+    #[test]
+    fn axis_angle_of_near_identity_and_half_turns_is_finite() {
+        const AA_TOL: f64 = 1e-9;
+        let mut worst: f64 = 0.0;
+        for i in 0..1000 {
+            let aa = Vec3::new((i as f64 * 0.37).sin(), (i as f64 * 1.3).cos(), 0.5) * 2.9;
+            let r = axis_angle_to_matrix(aa);
+            let v = matrix_to_axis_angle(&(r * r.transpose()));
+            assert!(v.iter().all(|x| x.is_finite()), "NaN at {i}");
+            worst = worst.max(v.norm());
+            let back = matrix_to_axis_angle(&r);
+            assert!(
+                geodesic_angle(&axis_angle_to_matrix(back), &r) < AA_TOL,
+                "{i}"
+            );
+        }
+        assert!(worst < AA_TOL, "{worst}");
+        let half = axis_angle_to_matrix(Vec3::new(0.0, std::f64::consts::PI, 0.0));
+        assert!((matrix_to_axis_angle(&half).norm() - std::f64::consts::PI).abs() < 1e-6);
     }
 }

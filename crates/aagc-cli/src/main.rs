@@ -4,6 +4,8 @@
 //! writes procedural motion in the same format, `aagc stats` compares per-joint angle ranges of
 //! prepared datasets. Run `aagc --help` for the options.
 
+mod onnx_cmds;
+
 use aagc_body::Body;
 use aagc_body::sensors::SENSOR_LABELS;
 use aagc_data::UpAxis;
@@ -31,11 +33,20 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Turn motion files (BVH, CMU ASF/AMC, SMPL npz) into training shards with virtual IMUs.
+    /// Write a trained network (a run folder of `aagc train`) as one ONNX file that
+    /// onnxruntime and libaagc's runtime both load.
+    Export(onnx_cmds::ExportArgs),
+    /// Run an exported model on prepared sequences or an npz of network inputs; write the
+    /// predicted node rotations (projected to SO(3)) as npz. `--bench` times the runtime.
+    Infer(onnx_cmds::InferArgs),
+    /// Turn motion files (BVH, CMU ASF/AMC, AMASS/AIST++ npz) into training shards with virtual
+    /// IMUs, and real IMU datasets (DIP-IMU, TotalCapture as DIP distributes it, DIP's network
+    /// and synthetic files) into shards with their measured sensor data.
     ///
     /// INPUT may be files or folders (searched recursively). Without INPUT, one minute of
-    /// built-in procedural motion (seed 1) is prepared. Exit status: 0 when every file was
-    /// prepared, 2 when some failed (the others are written), 1 when nothing could be written.
+    /// built-in procedural motion (seed 1) is prepared. Pickles are read by a safe reader that
+    /// never executes them. Exit status: 0 when every file was prepared, 2 when some failed
+    /// (the others are written), 1 when nothing could be written.
     Prepare {
         /// Motion files or folders.
         inputs: Vec<PathBuf>,
@@ -58,6 +69,19 @@ enum Command {
         /// Acceleration smoothing n of the virtual IMUs (frames).
         #[arg(long, default_value_t = aagc_body::imu::DEFAULT_SMOOTHING)]
         smoothing: usize,
+        /// Reader for .npz / .pkl files: amass, dip-nn, dip-imu, dip-synthetic, totalcapture
+        /// (default: told from the file's keys).
+        #[arg(long, value_parser = parse_format)]
+        format: Option<prepare::Format>,
+        /// SMPL model file (.npz, or the original .pkl read safely): AMASS/AIST++ motions get
+        /// the file's betas and sensors on mesh vertices (TransPose's vertex ids).
+        #[arg(long = "smpl-model", value_name = "FILE")]
+        smpl_model: Option<PathBuf>,
+        /// Keep only this built-in split: train, validation or test (DIP-IMU s_09, s_10 and
+        /// TotalCapture subjects 4, 5 are test; the other real sequences 70/30 train/validation;
+        /// see docs/datasets.md).
+        #[arg(long, value_parser = parse_split)]
+        split: Option<aagc_data::splits::Split>,
         /// Replace an existing dataset in OUT.
         #[arg(long)]
         overwrite: bool,
@@ -84,8 +108,9 @@ enum Command {
     /// Train an AAGC-LSTM on prepared datasets (resumable; metrics in RUN/metrics.jsonl).
     Train {
         /// Network configuration: paper (H = 512), small (H = 64) or causal (H = 64, forward only).
-        #[arg(long, default_value = "small")]
-        config: String,
+        /// Default: small, or the configuration of --init.
+        #[arg(long)]
+        config: Option<String>,
         /// Override the hidden size per node.
         #[arg(long)]
         hidden: Option<usize>,
@@ -125,6 +150,15 @@ enum Command {
         /// Continue the run in OUT from its newest checkpoint.
         #[arg(long)]
         resume: bool,
+        /// Fine-tune: start a new run from the parameters of RUN (its newest checkpoint, else its
+        /// model.safetensors; or a .safetensors file), with a fresh Adam from step 0. The
+        /// network configuration is RUN's; the init model is validated once before the first
+        /// update (step 0 in metrics.jsonl).
+        #[arg(long, value_name = "RUN", conflicts_with = "resume")]
+        init: Option<PathBuf>,
+        /// Learning rate of Adam before decay.
+        #[arg(long, default_value_t = aagc_train::optim::AdamConfig::default().lr)]
+        lr: f64,
     },
     /// The layer table and parameter count of a network configuration.
     Info {
@@ -183,6 +217,14 @@ fn parse_unit(s: &str) -> Result<f64, String> {
             )),
         },
     }
+}
+
+fn parse_format(s: &str) -> Result<prepare::Format, String> {
+    s.parse()
+}
+
+fn parse_split(s: &str) -> Result<aagc_data::splits::Split, String> {
+    s.parse()
 }
 
 fn progress(len: u64, what: &str) -> ProgressBar {
@@ -255,6 +297,9 @@ fn run_prepare(
     unit: Option<f64>,
     up: Option<UpAxis>,
     smoothing: usize,
+    format: Option<prepare::Format>,
+    smpl_model: Option<PathBuf>,
+    split: Option<aagc_data::splits::Split>,
     overwrite: bool,
 ) -> Result<ExitCode> {
     let started = Instant::now();
@@ -263,12 +308,29 @@ fn run_prepare(
         maps.extend(jointmap::from_json_file(f)?);
     }
     maps.extend(jointmap::builtin());
+    let smpl_model = match smpl_model {
+        Some(p) => {
+            let m = aagc_data::smpl_model::SmplModel::load(&p)?;
+            println!(
+                "SMPL model {}: {} vertices, {} shape components; sensors on vertices {:?}",
+                p.display(),
+                m.vertices(),
+                m.num_betas,
+                m.sensor_vertices
+            );
+            Some(std::sync::Arc::new(m))
+        }
+        None => None,
+    };
     let opts = PrepareOptions {
         body,
         joint_maps: maps,
         unit_m: unit,
         up,
         smoothing,
+        format,
+        smpl_model,
+        split,
     };
     let mut writer = DatasetWriter::create_with(&out, overwrite)?;
     let mut rows = Vec::new();
@@ -308,21 +370,28 @@ fn run_prepare(
         }
         failed += found.errors.len();
         let pb = progress(found.files.len() as u64, "prepare");
+        let mut other_split = 0usize;
         for file in &found.files {
             pb.set_message(file.name.clone());
-            match prepare::prepare_file(file, &opts) {
-                Ok(p) => {
-                    writer.add(p.meta.clone(), &p.data)?;
-                    rows.push(row(&p));
-                }
-                Err(e) => {
-                    pb.suspend(|| eprintln!("error: {e}"));
-                    failed += 1;
+            for outcome in prepare::prepare_input(file, &opts) {
+                match outcome {
+                    prepare::Outcome::Prepared(p) => {
+                        writer.add(p.meta.clone(), &p.data)?;
+                        rows.push(row(&p));
+                    }
+                    prepare::Outcome::Skipped { .. } => other_split += 1,
+                    prepare::Outcome::Failed(e) => {
+                        pb.suspend(|| eprintln!("error: {e}"));
+                        failed += 1;
+                    }
                 }
             }
             pb.inc(1);
         }
         pb.finish_and_clear();
+        if let Some(s) = split {
+            println!("kept split `{s}`: {other_split} sequence(s) of other splits left out");
+        }
     }
     if rows.is_empty() {
         bail!(
@@ -442,7 +511,7 @@ fn run_info(name: &str, hidden: Option<usize>) -> Result<ExitCode> {
 }
 
 fn run_train(
-    config: String,
+    config: Option<String>,
     hidden: Option<usize>,
     data: Vec<PathBuf>,
     val: Vec<PathBuf>,
@@ -451,7 +520,32 @@ fn run_train(
     resume: bool,
 ) -> Result<ExitCode> {
     use aagc_train::train::{Event, train};
-    let cfg = model_config(&config, hidden)?;
+    if !(options.adam.lr.is_finite() && options.adam.lr > 0.0) {
+        bail!("--lr must be a positive number, got {}", options.adam.lr);
+    }
+    let cfg = match &options.init {
+        Some(init) => {
+            let (c, _) = aagc_train::checkpoint::load_init(init)?;
+            if config.as_ref().is_some_and(|n| *n != c.name)
+                || hidden.is_some_and(|h| h != c.hidden)
+            {
+                bail!(
+                    "--init {} holds configuration `{}` (hidden {}); drop --config/--hidden or make them match",
+                    init.display(),
+                    c.name,
+                    c.hidden
+                );
+            }
+            println!(
+                "fine-tuning from {} (configuration `{}`), fresh Adam, lr {:.1e}",
+                init.display(),
+                c.name,
+                options.adam.lr
+            );
+            c
+        }
+        None => model_config(config.as_deref().unwrap_or("small"), hidden)?,
+    };
     let train_seqs = aagc_train::batch::load_sequences(&data)?;
     let val_seqs = aagc_train::batch::load_sequences(&val)?;
     let frames: usize = train_seqs.iter().map(|s| s.frames).sum();
@@ -507,6 +601,8 @@ fn run_train(
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
+        Command::Export(args) => onnx_cmds::run_export(args).map(|()| ExitCode::SUCCESS),
+        Command::Infer(args) => onnx_cmds::run_infer(args).map(|()| ExitCode::SUCCESS),
         Command::Prepare {
             inputs,
             out,
@@ -515,6 +611,9 @@ fn main() -> ExitCode {
             unit,
             up,
             smoothing,
+            format,
+            smpl_model,
+            split,
             overwrite,
         } => run_prepare(
             inputs,
@@ -527,6 +626,9 @@ fn main() -> ExitCode {
                 UpArg::Z => UpAxis::Z,
             }),
             smoothing,
+            format,
+            smpl_model,
+            split,
             overwrite,
         ),
         Command::Synth {
@@ -553,6 +655,8 @@ fn main() -> ExitCode {
             checkpoint_every,
             no_cda,
             resume,
+            init,
+            lr,
         } => run_train(
             config,
             hidden,
@@ -568,6 +672,11 @@ fn main() -> ExitCode {
                 val_every,
                 checkpoint_every,
                 cda: !no_cda,
+                init,
+                adam: aagc_train::optim::AdamConfig {
+                    lr,
+                    ..Default::default()
+                },
                 ..Default::default()
             },
             resume,

@@ -304,3 +304,273 @@ fn killed_training_resumes_identically() {
         "final parameters are the same"
     );
 }
+
+fn fixtures() -> std::path::PathBuf {
+    std::path::PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../tests/fixtures"))
+}
+
+fn manifest(dir: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(dir.join("manifest.json")).unwrap()).unwrap()
+}
+
+/// Acceptance: `aagc prepare` on the fixtures folder reads every dataset format (AMASS npz,
+/// DIP-IMU and TotalCapture pickles, DIP network npz, DIP synthetic protocol-0 pickle), with the
+/// built-in splits; `--split test` keeps the test subjects; `--smpl-model` applies the betas and
+/// mesh sensors to AMASS.
+#[test]
+fn prepare_reads_the_real_dataset_fixtures() {
+    let tmp = tempfile::tempdir().unwrap();
+    let all = tmp.path().join("all");
+    let o = aagc()
+        .arg("prepare")
+        .arg(fixtures().join("datasets"))
+        .arg("--out")
+        .arg(&all)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let m = manifest(&all);
+    let seqs = m["sequences"].as_array().unwrap();
+    let formats: std::collections::BTreeSet<&str> =
+        seqs.iter().map(|s| s["format"].as_str().unwrap()).collect();
+    assert_eq!(
+        formats.into_iter().collect::<Vec<_>>(),
+        vec![
+            "dip-imu-pkl",
+            "dip-nn-npz",
+            "dip-synthetic-pkl",
+            "smpl-npz",
+            "totalcapture-pkl"
+        ]
+    );
+    assert_eq!(seqs.len(), 8);
+    let notes = |name: &str| -> String {
+        seqs.iter()
+            .find(|s| s["name"] == name)
+            .unwrap_or_else(|| panic!("{name}"))["notes"]
+            .to_string()
+    };
+    assert!(notes("dip_imu/s_09/05").contains("split: test"));
+    assert!(notes("dip_imu/s_09/05").contains("measured IMU data"));
+    assert!(notes("dip_nn/imu_own_validation/001").contains("split: validation"));
+
+    let test = tmp.path().join("test");
+    let o = aagc()
+        .arg("prepare")
+        .arg(fixtures().join("datasets"))
+        .args(["--split", "test", "--out"])
+        .arg(&test)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(
+        manifest_names(&test),
+        vec![
+            "dip_imu/s_09/05".to_string(),
+            "totalcapture/s4_acting1".to_string()
+        ]
+    );
+    assert!(String::from_utf8_lossy(&o.stdout).contains("left out"));
+
+    let shaped = tmp.path().join("shaped");
+    let o = aagc()
+        .arg("prepare")
+        .arg(fixtures().join("datasets/amass"))
+        .arg("--smpl-model")
+        .arg(fixtures().join("smpl/fake_smpl.npz"))
+        .arg("--out")
+        .arg(&shaped)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let s = manifest(&shaped)["sequences"][0]["notes"].to_string();
+    assert!(
+        s.contains("from SMPL model") && s.contains("10 of the file's 16 betas"),
+        "{s}"
+    );
+}
+
+/// Acceptance: truncated, wrong keys, wrong shape, too many NaN and an `os.system` pickle are
+/// each named with the reason; nothing is executed (the payload would create a file).
+#[test]
+fn prepare_rejects_bad_fixtures_and_runs_no_pickle() {
+    const CANARY: &str = "/tmp/aagc_fixture_canary_must_not_exist";
+    let _ = std::fs::remove_file(CANARY);
+    let tmp = tempfile::tempdir().unwrap();
+    let o = aagc()
+        .arg("prepare")
+        .arg(fixtures().join("bad"))
+        .arg("--out")
+        .arg(tmp.path().join("out"))
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(
+        o.status.code(),
+        Some(1),
+        "nothing could be prepared:\n{stderr}"
+    );
+    for (file, why) in [
+        ("evil_os_system.pkl", "refused global `os.system`"),
+        ("truncated.pkl", "truncated"),
+        ("wrong_keys.pkl", "`imu_ori`: missing"),
+        ("wrong_shape.pkl", "`imu_ori`: shape"),
+        ("long_gap.pkl", "too many missing values"),
+        ("wrong_shape.npz", "`orientation`"),
+    ] {
+        assert!(
+            stderr.lines().any(|l| l.contains(file) && l.contains(why)),
+            "{file}: `{why}` not in\n{stderr}"
+        );
+    }
+    assert!(!Path::new(CANARY).exists(), "a pickle was executed");
+}
+
+/// Acceptance: `aagc train --init RUN` starts from RUN's parameters: its first logged loss is
+/// the loss of RUN's model on the first batch (recomputed here with the reference f64
+/// implementation from the seed's batch and dropout stream), not that of a fresh
+/// initialisation; Adam starts fresh (learning rate of step 0, steps counted from 1); the init
+/// model is validated at step 0.
+#[test]
+fn train_init_fine_tunes_from_a_run() {
+    use aagc_model::reference::{Dropout, forward, llw_loss};
+    let tmp = tempfile::tempdir().unwrap();
+    let synth = tmp.path().join("synth");
+    let o = aagc()
+        .args(["synth", "--minutes", "0.2", "--seed", "4", "--out"])
+        .arg(&synth)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let real = tmp.path().join("real");
+    let val = tmp.path().join("real-val");
+    for (split, dir) in [("train", &real), ("test", &val)] {
+        let o = aagc()
+            .arg("prepare")
+            .arg(fixtures().join("datasets"))
+            .args(["--split", split, "--out"])
+            .arg(dir)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    let common = [
+        "--batch",
+        "2",
+        "--window",
+        "16",
+        "--threads",
+        "1",
+        "--val-every",
+        "1000",
+    ];
+    let base = tmp.path().join("base");
+    let o = aagc()
+        .args(["train", "--hidden", "4", "--steps", "3", "--seed", "2"])
+        .args(common)
+        .arg("--data")
+        .arg(&synth)
+        .arg("--out")
+        .arg(&base)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let fine = tmp.path().join("fine");
+    let o = aagc()
+        // One update: the log (every 10 updates and at the end) then holds update 1.
+        .args(["train", "--steps", "1", "--seed", "9"])
+        .args(common)
+        .arg("--init")
+        .arg(&base)
+        .arg("--data")
+        .arg(&real)
+        .arg("--val")
+        .arg(&val)
+        .arg("--out")
+        .arg(&fine)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(stdout.contains("fine-tuning from"), "{stdout}");
+    let lines: Vec<serde_json::Value> = std::fs::read_to_string(fine.join("metrics.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(
+        (lines[0]["kind"].as_str(), lines[0]["step"].as_u64()),
+        (Some("val"), Some(0))
+    );
+    let first = lines.iter().find(|l| l["kind"] == "train").unwrap();
+    assert_eq!(first["step"].as_u64(), Some(1));
+    assert_eq!(
+        first["lr"].as_f64(),
+        Some(1e-3),
+        "fresh Adam: the schedule starts at step 0"
+    );
+    let logged = first["loss"].as_f64().unwrap();
+
+    // Recompute the loss of update 1 with the reference implementation.
+    let seqs = aagc_train::batch::load_sequences(&[&real]).unwrap();
+    let (cfg, init) = aagc_model::Params::<f32>::load(&base.join("model.safetensors")).unwrap();
+    let loss_of = |params: &aagc_model::Params<f32>| -> f64 {
+        let mut rng = aagc_train::train::step_rng(9, 0);
+        let spec = aagc_train::batch::BatchSpec {
+            batch: 2,
+            window: 16,
+            cda: true,
+        };
+        let batch = aagc_train::batch::sample_batch(&seqs, spec, &mut rng);
+        let dims = params.dims().unwrap();
+        let d = Dropout::<f32>::sample(
+            &mut rng,
+            &dims,
+            &batch.shape,
+            cfg.dropout_input,
+            cfg.dropout_hidden,
+            false,
+        );
+        let p64 = params.cast::<f64>();
+        let x: Vec<f64> = batch.x.iter().map(|&v| f64::from(v)).collect();
+        let y: Vec<f64> = batch.y.iter().map(|&v| f64::from(v)).collect();
+        let pred = forward(&p64, &x, &batch.shape, Some(&d.cast::<f64>())).unwrap();
+        llw_loss(&pred, &y, &batch.shape).unwrap()
+    };
+    let from_init = loss_of(&init);
+    let fresh = loss_of(&aagc_model::Params::<f32>::init(&cfg, 9).unwrap());
+    // f32 fast training path vs f64 reference on the same parameters and masks.
+    const LOSS_REL_TOL: f64 = 1e-4;
+    eprintln!("first logged loss {logged}, init model {from_init}, fresh init {fresh}");
+    assert!(
+        (logged - from_init).abs() <= LOSS_REL_TOL * from_init.abs(),
+        "{logged} vs {from_init}"
+    );
+    assert!(
+        (logged - fresh).abs() > 100.0 * LOSS_REL_TOL * fresh.abs(),
+        "indistinguishable from a fresh init"
+    );
+
+    // A mismatching --hidden is refused.
+    let o = aagc()
+        .args(["train", "--hidden", "8", "--steps", "1"])
+        .arg("--init")
+        .arg(&base)
+        .arg("--data")
+        .arg(&real)
+        .arg("--out")
+        .arg(tmp.path().join("x"))
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("hidden 4"));
+}

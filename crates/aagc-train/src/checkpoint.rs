@@ -99,6 +99,33 @@ pub fn save(
     Ok(dst)
 }
 
+/// The parameters a fine-tuning run starts from (`aagc train --init`): `path` is a run folder
+/// (its newest checkpoint, else its `model.safetensors`) or a `.safetensors` file with its
+/// `config.json` beside it.
+pub fn load_init(path: &Path) -> Result<(ModelConfig, Params<f32>)> {
+    if path.is_dir() {
+        if checkpoints_dir(path).join("latest").exists() {
+            let ck = load_latest(path)?;
+            return Ok((ck.config, ck.params));
+        }
+        let model = path.join("model.safetensors");
+        if model.exists() {
+            return Ok(Params::<f32>::load(&model)?);
+        }
+        return Err(TrainError::run(
+            path,
+            "holds neither a checkpoint (checkpoints/latest) nor model.safetensors to start from",
+        ));
+    }
+    if !path.exists() {
+        return Err(TrainError::run(
+            path,
+            "no such run folder or parameter file",
+        ));
+    }
+    Ok(Params::<f32>::load(path)?)
+}
+
 /// Loads the newest complete checkpoint of `run`.
 pub fn load_latest(run: &Path) -> Result<Checkpoint> {
     let root = checkpoints_dir(run);

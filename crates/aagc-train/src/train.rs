@@ -54,6 +54,10 @@ pub struct TrainOptions {
     pub cda: bool,
     /// Optimiser.
     pub adam: AdamConfig,
+    /// Fine-tuning: start from these parameters ([`checkpoint::load_init`]: a run folder or a
+    /// `.safetensors` file) instead of a fresh initialisation; Adam starts fresh at step 0.
+    #[serde(default)]
+    pub init: Option<PathBuf>,
 }
 
 impl Default for TrainOptions {
@@ -69,6 +73,7 @@ impl Default for TrainOptions {
             log_every: 10,
             cda: true,
             adam: AdamConfig::default(),
+            init: None,
         }
     }
 }
@@ -124,6 +129,12 @@ pub enum Event {
 enum Line {
     Train(StepLog),
     Val(ValLog),
+}
+
+/// The random stream of update `step` (0-based) of a run with `seed`: the batch is drawn from
+/// it first, then the dropout masks (see the module doc).
+pub fn step_rng(seed: u64, step: u64) -> ChaCha8Rng {
+    rng_for(seed, step)
 }
 
 fn rng_for(seed: u64, step: u64) -> ChaCha8Rng {
@@ -190,6 +201,11 @@ fn truncate_log(path: &Path, step: u64) -> Result<()> {
 /// Trains in `run` (created if needed). With `resume`, continues from the newest checkpoint of
 /// `run` (its options win, except `steps` and `threads` from `options`); without, `run` must not
 /// hold a checkpoint yet.
+///
+/// With [`TrainOptions::init`] (fine-tuning) a new run starts from those parameters, whose
+/// configuration must equal `config`, with a fresh Adam state (zero moments, step 0, the
+/// learning-rate schedule from its start) and the batches and dropout of a new run with `seed`;
+/// the init parameters are validated once before the first update (a `val` line with step 0).
 pub fn train(
     run: &Path,
     config: &ModelConfig,
@@ -225,7 +241,22 @@ pub fn train(
             ));
         }
         config.validate()?;
-        let params = Params::<f32>::init(config, options.seed)?;
+        let params = match &options.init {
+            Some(path) => {
+                let (init_config, params) = checkpoint::load_init(path)?;
+                if init_config != *config {
+                    return Err(TrainError::run(
+                        path,
+                        format!(
+                            "its network configuration (`{}`, hidden {}) differs from the one asked for (`{}`, hidden {})",
+                            init_config.name, init_config.hidden, config.name, config.hidden
+                        ),
+                    ));
+                }
+                params
+            }
+            None => Params::<f32>::init(config, options.seed)?,
+        };
         let adam = Adam::new(options.adam.clone(), &params);
         let _ = std::fs::remove_file(&log_path);
         (config.clone(), params, adam, options.clone(), 0)
@@ -258,6 +289,12 @@ pub fn train(
         cda: opts.cda,
     };
     let mut last_val = None;
+    if start == 0 && opts.init.is_some() && !val.1.is_empty() {
+        let v = validate(&params, val.1, &skeleton, opts.threads)?;
+        write_line(&Line::Val(v.clone()))?;
+        on_event(Event::Val(v.clone()));
+        last_val = Some(v);
+    }
     let mut interval = (Instant::now(), 0usize);
     for step in start..opts.steps {
         let mut rng = rng_for(opts.seed, step);
@@ -478,5 +515,106 @@ mod tests {
         let first: f64 = losses[..5].iter().sum::<f64>() / 5.0;
         let last: f64 = losses[losses.len() - 5..].iter().sum::<f64>() / 5.0;
         assert!(last < 0.5 * first, "loss {first} -> {last}");
+    }
+
+    /// Fine-tuning (`init`): the run starts from the given parameters with a fresh Adam. Its
+    /// first update equals one fresh-Adam step on the init parameters with the batch and dropout
+    /// of (seed, step 0); its first logged loss is the init parameters' loss on that batch; the
+    /// step-0 validation is the init parameters' validation. A configuration mismatch is refused.
+    #[test]
+    fn init_starts_from_given_parameters_with_fresh_adam() {
+        let cfg = ModelConfig::with_hidden("tiny", 4);
+        let data = toy_sequences(3, 20, 1);
+        let val = toy_sequences(1, 15, 2);
+        let tmp = tempfile::tempdir().unwrap();
+        let (a, b) = (tmp.path().join("a"), tmp.path().join("b"));
+        let none: &[PathBuf] = &[];
+        train(
+            &a,
+            &cfg,
+            &opts(3),
+            (none, &data),
+            (none, &val),
+            false,
+            &mut |_| {},
+        )
+        .unwrap();
+        let (_, init) = checkpoint::load_init(&a).unwrap();
+        let o = TrainOptions {
+            init: Some(a.clone()),
+            seed: 5,
+            ..opts(1)
+        };
+        let mut vals = vec![];
+        let (pb, _) = train(&b, &cfg, &o, (none, &data), (none, &val), false, &mut |e| {
+            if let Event::Val(v) = e {
+                vals.push(v);
+            }
+        })
+        .unwrap();
+        let mut rng = rng_for(5, 0);
+        let spec = BatchSpec {
+            batch: o.batch,
+            window: o.window,
+            cda: o.cda,
+        };
+        let batch = sample_batch(&data, spec, &mut rng);
+        let dims = init.dims().unwrap();
+        let dropout = Dropout::<f32>::sample(
+            &mut rng,
+            &dims,
+            &batch.shape,
+            cfg.dropout_input,
+            cfg.dropout_hidden,
+            false,
+        );
+        let g = crate::fast_grad::loss_and_grad(
+            &init,
+            &batch.x,
+            &batch.y,
+            &batch.shape,
+            Some(&dropout),
+            1,
+        )
+        .unwrap();
+        let mut adam = Adam::new(o.adam.clone(), &init);
+        let mut expected = init.clone();
+        adam.update(&mut expected, &g.params);
+        assert!(
+            expected == pb,
+            "one fresh Adam step from the init parameters"
+        );
+        assert_eq!(train_lines(&b)[0].1, f64::from(g.loss));
+        let v0 = validate(&init, &val, &Skeleton::default(), 1).unwrap();
+        assert_eq!(vals[0], v0, "step-0 validation of the init parameters");
+        assert_eq!(vals.len(), 2);
+
+        let other = ModelConfig::with_hidden("tiny", 5);
+        let err = train(
+            &tmp.path().join("c"),
+            &other,
+            &o,
+            (none, &data),
+            (none, &val),
+            false,
+            &mut |_| {},
+        )
+        .unwrap_err();
+        assert!(err.to_string().contains("differs"), "{err}");
+        let missing = TrainOptions {
+            init: Some(tmp.path().join("nope")),
+            ..o
+        };
+        let err = train(
+            &tmp.path().join("d"),
+            &cfg,
+            &missing,
+            (none, &data),
+            (none, &val),
+            false,
+            &mut |_| {},
+        )
+        .unwrap_err();
+        assert!(err.to_string().contains("nope"), "{err}");
     }
 }

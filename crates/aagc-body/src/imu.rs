@@ -86,7 +86,13 @@ pub fn acceleration(positions: &[Vec3], fps: f64, n: usize) -> Vec<Vec3> {
 
 /// Synthesises the six virtual IMUs of a motion with acceleration smoothing `n`.
 pub fn synthesize(motion: &Motion, n: usize) -> Imu {
-    let pos = sensor_positions(motion);
+    from_positions(motion, &sensor_positions(motion), n)
+}
+
+/// The six virtual IMUs of a motion from given sensor position tracks `pos [T][6]` (world,
+/// metres; e.g. mesh vertices): orientation = global rotation of joint `SENSOR_JOINTS[k]`,
+/// acceleration = [`acceleration`] of each track with smoothing `n` (m/s², gravity-free).
+pub fn from_positions(motion: &Motion, pos: &[[Vec3; NUM_SENSORS]], n: usize) -> Imu {
     let mut acc = vec![[Vec3::zeros(); NUM_SENSORS]; pos.len()];
     for k in 0..NUM_SENSORS {
         let track: Vec<Vec3> = pos.iter().map(|p| p[k]).collect();

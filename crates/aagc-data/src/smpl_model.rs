@@ -590,26 +590,7 @@ impl SmplModel {
     /// the vertex track with smoothing `n` (world frame, m/s², gravity-free).
     pub fn synthesize(&self, betas: &[f64], motion: &Motion, n: usize) -> Result<Imu> {
         let pos = self.sensor_positions(betas, motion)?;
-        let mut acc = vec![[Vec3::zeros(); NUM_SENSORS]; pos.len()];
-        for k in 0..NUM_SENSORS {
-            let track: Vec<Vec3> = pos.iter().map(|p| p[k]).collect();
-            for (t, a) in imu::acceleration(&track, motion.fps, n)
-                .into_iter()
-                .enumerate()
-            {
-                acc[t][k] = a;
-            }
-        }
-        let ori = motion
-            .global
-            .iter()
-            .map(|g| std::array::from_fn(|k| g[SENSOR_JOINTS[k]]))
-            .collect();
-        Ok(Imu {
-            fps: motion.fps,
-            ori,
-            acc,
-        })
+        Ok(imu::from_positions(motion, &pos, n))
     }
 }
 

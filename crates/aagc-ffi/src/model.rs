@@ -1,0 +1,129 @@
+//! `aagc_model_*`: loading an exported model.
+
+use std::ffi::{CStr, c_char};
+use std::path::PathBuf;
+use std::sync::Arc;
+
+use aagc_runtime::{LoadOptions, Model};
+
+use crate::error::{AagcStatus, FfiError, FfiResult, guard};
+use crate::handles::Registry;
+use crate::ptr::{Out, clear_handle_out, handle, token};
+use crate::types::AagcModelInfo;
+
+/// A loaded model (opaque). Immutable: one model serves any number of sessions on any number
+/// of threads.
+pub struct AagcModel {
+    _opaque: [u8; 0],
+}
+
+/// The live models.
+pub(crate) static MODELS: Registry<Model> = Registry::new("AagcModel", 1);
+
+/// The model behind a handle argument.
+pub(crate) fn model_of(model: *const AagcModel, arg: &str) -> FfiResult<Arc<Model>> {
+    MODELS.get(token(model), arg)
+}
+
+/// A C path: bytes on Unix, UTF-8 elsewhere.
+fn c_path(path: &CStr) -> FfiResult<PathBuf> {
+    #[cfg(unix)]
+    {
+        use std::os::unix::ffi::OsStrExt;
+        Ok(PathBuf::from(std::ffi::OsStr::from_bytes(path.to_bytes())))
+    }
+    #[cfg(not(unix))]
+    {
+        path.to_str()
+            .map(PathBuf::from)
+            .map_err(|e| FfiError::value(format!("`path` is not UTF-8: {e}")))
+    }
+}
+
+/// Loads a model file written by `aagc export` (ONNX with the `ai.aagc` domain).
+///
+/// - `path`: NUL-terminated file name (bytes on Unix, UTF-8 on Windows); borrowed for the
+///   call. Must not be NULL.
+/// - `out`: receives the new handle, owned by the caller, to be released with
+///   `aagc_model_free`; set to NULL on failure. Must not be NULL.
+///
+/// Returns `AAGC_IO` (missing or unreadable file), `AAGC_BAD_MODEL` (truncated, not ONNX,
+/// wrong domain, version or metadata), `AAGC_NULL_ARGUMENT`.
+///
+/// Thread-safe.
+///
+/// # Safety
+/// `path` is NULL or a NUL-terminated string; `out` is NULL or points to a writable
+/// `AagcModel *`.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn aagc_model_load(
+    path: *const c_char,
+    out: *mut *mut AagcModel,
+) -> AagcStatus {
+    guard("aagc_model_load", || {
+        // SAFETY: `out` is NULL or writable (the caller's contract).
+        unsafe { clear_handle_out(out) };
+        let out = Out::new(out, "out")?;
+        if path.is_null() {
+            return Err(FfiError::null("path"));
+        }
+        // SAFETY: non-NULL and NUL-terminated by the caller's contract.
+        let path = c_path(unsafe { CStr::from_ptr(path) })?;
+        let model = Model::load(&path, LoadOptions::default())?;
+        let t = MODELS.insert(model);
+        // SAFETY: checked non-NULL, writable by the caller's contract.
+        unsafe { out.write(handle(t)) };
+        Ok(())
+    })
+}
+
+/// Releases a model. NULL is allowed (no-op, `AAGC_OK`). Sessions made from it stay valid
+/// (they keep what they need). A handle that was already freed, or was never a model, gives
+/// `AAGC_INVALID_HANDLE` and changes nothing.
+///
+/// Thread-safe; a call running on the model in another thread finishes normally.
+///
+/// # Safety
+/// None beyond passing a value received from `aagc_model_load` (any other value is detected).
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn aagc_model_free(model: *mut AagcModel) -> AagcStatus {
+    guard("aagc_model_free", || {
+        if !model.is_null() {
+            drop(MODELS.remove(token(model), "model")?);
+        }
+        Ok(())
+    })
+}
+
+/// Writes the model's sizes and facts to `*out` (caller-owned, must not be NULL). `model`
+/// must be a live handle (not NULL). Thread-safe.
+///
+/// # Safety
+/// `out` is NULL or points to a writable `AagcModelInfo`.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn aagc_model_info(
+    model: *const AagcModel,
+    out: *mut AagcModelInfo,
+) -> AagcStatus {
+    guard("aagc_model_info", || {
+        let out = Out::new(out, "out")?;
+        let m = model_of(model, "model")?;
+        let meta = m.metadata();
+        let c = &meta.config;
+        let u32_of = |v: usize, what: &str| {
+            u32::try_from(v).map_err(|_| {
+                FfiError::new(AagcStatus::AAGC_INTERNAL, format!("{what} {v} exceeds u32"))
+            })
+        };
+        let info = AagcModelInfo {
+            hidden: u32_of(c.hidden, "hidden")?,
+            layers: u32_of(c.layers, "layers")?,
+            nodes: u32_of(c.nodes, "nodes")?,
+            bidirectional: u32::from(c.bidirectional),
+            fps: meta.fps,
+        };
+        // SAFETY: checked non-NULL, writable by the caller's contract.
+        unsafe { out.write(info) };
+        Ok(())
+    })
+}

@@ -1,0 +1,281 @@
+//! `aagc_session_*`: streaming frames through a model.
+
+use std::sync::{Arc, Mutex};
+
+use aagc_runtime::Session;
+
+use crate::error::{AagcStatus, FfiError, FfiResult, guard};
+use crate::handles::{Registry, lock};
+use crate::model::{AagcModel, model_of};
+use crate::ptr::{Out, clear_handle_out, handle, read_in, token};
+use crate::types::{AagcFrame, AagcPose, frame_inputs, pose_out};
+
+/// One stream of frames through a model (opaque), with a fixed lookahead.
+///
+/// Calls on one session are serialised by an internal lock: a session may be used from any
+/// thread, and two threads calling it at once wait for each other (safe, but one stream per
+/// session: make one session per thread for throughput).
+pub struct AagcSession {
+    _opaque: [u8; 0],
+}
+
+/// What a session handle holds.
+pub(crate) struct SessionState {
+    pub session: Session,
+    /// The calibration raw frames go through, if one is attached.
+    pub calibration: Option<aagc_runtime::calibration::Calibration>,
+    /// Frames pushed but not emitted (the runtime session keeps at most `lookahead`).
+    pub pending: usize,
+    /// `aagc_session_flush` was called: the stream has ended until a reset.
+    pub ended: bool,
+}
+
+/// The live sessions.
+pub(crate) static SESSIONS: Registry<Mutex<SessionState>> = Registry::new("AagcSession", 2);
+
+/// The session behind a handle argument.
+pub(crate) fn session_of(s: *const AagcSession) -> FfiResult<Arc<Mutex<SessionState>>> {
+    SESSIONS.get(token(s), "session")
+}
+
+/// Creates a session on `model` with lookahead `lookahead` frames: the pose of frame `t`
+/// comes out when frame `t + lookahead` is pushed (latency `lookahead / fps` seconds).
+///
+/// - `model`: a live model handle (not NULL), borrowed: the session keeps what it needs, so
+///   the model may be freed before the session.
+/// - `lookahead`: 0 for a causal model; any value for a bidirectional one (a lookahead of at
+///   least the stream's length gives exactly the offline result).
+/// - `out`: receives the new handle, owned by the caller (release with `aagc_session_free`);
+///   NULL on failure. Must not be NULL.
+///
+/// Returns `AAGC_BAD_VALUE` for a lookahead > 0 on a causal model. Thread-safe.
+///
+/// # Safety
+/// `out` is NULL or points to a writable `AagcSession *`.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn aagc_session_new(
+    model: *const AagcModel,
+    lookahead: u32,
+    out: *mut *mut AagcSession,
+) -> AagcStatus {
+    guard("aagc_session_new", || {
+        // SAFETY: `out` is NULL or writable (the caller's contract).
+        unsafe { clear_handle_out(out) };
+        let out = Out::new(out, "out")?;
+        let m = model_of(model, "model")?;
+        let lookahead = usize::try_from(lookahead)
+            .map_err(|_| FfiError::value(format!("lookahead {lookahead} exceeds usize")))?;
+        let session = Session::new(&m, lookahead)?;
+        let t = SESSIONS.insert(Mutex::new(SessionState {
+            session,
+            calibration: None,
+            pending: 0,
+            ended: false,
+        }));
+        // SAFETY: checked non-NULL, writable by the caller's contract.
+        unsafe { out.write(handle(t)) };
+        Ok(())
+    })
+}
+
+/// Releases a session (and its copy of a calibration). NULL is allowed (no-op, `AAGC_OK`); a
+/// freed or foreign handle gives `AAGC_INVALID_HANDLE` and changes nothing. Thread-safe.
+///
+/// # Safety
+/// None beyond passing a value received from `aagc_session_new` (any other value is detected).
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn aagc_session_free(session: *mut AagcSession) -> AagcStatus {
+    guard("aagc_session_free", || {
+        if !session.is_null() {
+            drop(SESSIONS.remove(token(session), "session")?);
+        }
+        Ok(())
+    })
+}
+
+/// Forgets every frame and recurrent state: the next push is frame 0 of a new stream. Keeps
+/// the lookahead and the attached calibration. Also clears the state left by a panic in an
+/// earlier call. `session` must be a live handle.
+///
+/// # Safety
+/// None (the handle is checked).
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn aagc_session_reset(session: *mut AagcSession) -> AagcStatus {
+    guard("aagc_session_reset", || {
+        let s = session_of(session)?;
+        s.clear_poison();
+        let mut st = lock(&s, "session")?;
+        st.session.reset();
+        st.pending = 0;
+        st.ended = false;
+        Ok(())
+    })
+}
+
+/// Writes the lookahead in frames to `*frames` and the latency in seconds
+/// (`lookahead / 60`) to `*seconds`; both caller-owned, neither may be NULL.
+///
+/// # Safety
+/// `frames` and `seconds` are NULL or writable.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn aagc_session_latency(
+    session: *const AagcSession,
+    frames: *mut u32,
+    seconds: *mut f64,
+) -> AagcStatus {
+    guard("aagc_session_latency", || {
+        let frames = Out::new(frames, "frames")?;
+        let seconds = Out::new(seconds, "seconds")?;
+        let s = session_of(session)?;
+        let st = lock(&s, "session")?;
+        let l = u32::try_from(st.session.lookahead()).map_err(|_| {
+            FfiError::new(
+                AagcStatus::AAGC_INTERNAL,
+                "lookahead exceeds u32".to_string(),
+            )
+        })?;
+        // SAFETY: checked non-NULL, writable by the caller's contract.
+        unsafe {
+            frames.write(l);
+            seconds.write(st.session.latency_seconds());
+        }
+        Ok(())
+    })
+}
+
+/// Writes to `*pending` (caller-owned, not NULL) the number of frames pushed but not yet
+/// emitted: what `aagc_session_flush` will write (at most `lookahead`).
+///
+/// # Safety
+/// `pending` is NULL or writable.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn aagc_session_pending(
+    session: *const AagcSession,
+    pending: *mut usize,
+) -> AagcStatus {
+    guard("aagc_session_pending", || {
+        let pending = Out::new(pending, "pending")?;
+        let s = session_of(session)?;
+        let st = lock(&s, "session")?;
+        // SAFETY: checked non-NULL, writable by the caller's contract.
+        unsafe { pending.write(st.pending) };
+        Ok(())
+    })
+}
+
+/// Pushes one frame; when the frame `lookahead` frames back is complete, writes its pose.
+///
+/// - `frame`: caller-owned, read during the call, not NULL. Calibrated data in the SMPL world
+///   frame, or raw sensor data when a calibration is attached (`aagc_session_set_calibration`).
+///   NaN or infinite values, quaternions whose norm is not 1 within 1e-3, matrices that are
+///   not rotations within 1e-3 and unknown `orientation_kind`s give `AAGC_BAD_VALUE`, naming
+///   the sensor.
+/// - `out`: caller-owned, not NULL; filled when `*has_pose` is 1 (the pose of frame
+///   `pushed − 1 − lookahead`), untouched otherwise.
+/// - `has_pose`: caller-owned, not NULL; set to 1 or 0.
+///
+/// On any error nothing changes: the frame is not consumed, `*out` and `*has_pose` are
+/// untouched. After `aagc_session_flush`, pushing gives `AAGC_WRONG_STATE` until
+/// `aagc_session_reset`. Not for two threads at once on one session (serialised, see
+/// `AagcSession`).
+///
+/// # Safety
+/// `frame` is NULL or readable; `out` and `has_pose` are NULL or writable.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn aagc_session_push(
+    session: *mut AagcSession,
+    frame: *const AagcFrame,
+    out: *mut AagcPose,
+    has_pose: *mut u8,
+) -> AagcStatus {
+    guard("aagc_session_push", || {
+        let out = Out::new(out, "out")?;
+        let has_pose = Out::new(has_pose, "has_pose")?;
+        // SAFETY: NULL or readable (the caller's contract).
+        let frame = unsafe { read_in(frame, "frame")? };
+        let s = session_of(session)?;
+        let mut st = lock(&s, "session")?;
+        if st.ended {
+            return Err(FfiError::state(
+                "the stream has ended (aagc_session_flush was called): call \
+                 aagc_session_reset to start a new one",
+            ));
+        }
+        let (ori, acc) = frame_inputs(&frame, "frame")?;
+        let (ori, acc) = match &st.calibration {
+            Some(c) => crate::calibration::apply(c, &ori, &acc, st.session.frames_pushed())?,
+            None => (ori, acc),
+        };
+        let pose = st.session.push(&ori, &acc)?;
+        if pose.is_none() {
+            st.pending += 1;
+        }
+        // SAFETY: checked non-NULL, writable by the caller's contract.
+        unsafe {
+            match pose {
+                Some(p) => {
+                    out.write(pose_out(&p));
+                    has_pose.write(1);
+                }
+                None => has_pose.write(0),
+            }
+        }
+        Ok(())
+    })
+}
+
+/// Ends the stream: writes the poses of every frame still pending, in frame order, to
+/// `out[0 .. *written]`.
+///
+/// - `out`: caller-owned array of `capacity` poses; may be NULL only when `capacity` is 0.
+/// - `written`: caller-owned, not NULL; receives the number of poses written.
+///
+/// If `capacity` is smaller than the number pending (`aagc_session_pending`), nothing is
+/// written or consumed, `*written` is set to the number needed and `AAGC_BAD_LENGTH` is
+/// returned. After a successful flush the session is ended: `aagc_session_push` needs an
+/// `aagc_session_reset` first (flushing again writes nothing).
+///
+/// # Safety
+/// `out` is NULL or points to `capacity` writable `AagcPose`s; `written` is NULL or writable.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn aagc_session_flush(
+    session: *mut AagcSession,
+    out: *mut AagcPose,
+    capacity: usize,
+    written: *mut usize,
+) -> AagcStatus {
+    guard("aagc_session_flush", || {
+        let written = Out::new(written, "written")?;
+        let s = session_of(session)?;
+        let mut st = lock(&s, "session")?;
+        let need = st.pending;
+        if capacity < need {
+            // SAFETY: checked non-NULL, writable by the caller's contract.
+            unsafe { written.write(need) };
+            return Err(FfiError::new(
+                AagcStatus::AAGC_BAD_LENGTH,
+                format!("capacity {capacity} is less than the {need} pending poses"),
+            ));
+        }
+        if need > 0 && out.is_null() {
+            return Err(FfiError::null("out"));
+        }
+        let out = Out::nullable(out);
+        let poses = st.session.flush()?;
+        if poses.len() != need {
+            return Err(FfiError::new(
+                AagcStatus::AAGC_INTERNAL,
+                format!("flushed {} poses, {need} were pending", poses.len()),
+            ));
+        }
+        st.pending = 0;
+        st.ended = true;
+        for (i, p) in poses.iter().enumerate() {
+            // SAFETY: `i < need <= capacity` elements are writable by the caller's contract.
+            unsafe { out.write_at(i, pose_out(p)) };
+        }
+        // SAFETY: checked non-NULL, writable by the caller's contract.
+        unsafe { written.write(poses.len()) };
+        Ok(())
+    })
+}

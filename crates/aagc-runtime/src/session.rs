@@ -31,9 +31,10 @@ use std::sync::Arc;
 
 use aagc_body::fk::{self, Pose};
 use aagc_body::graph::{NODE_JOINTS, NUM_NODES};
-use aagc_body::normalize::normalize_frame;
+use aagc_body::imu::Imu;
+use aagc_body::normalize::network_input;
 use aagc_body::rotation::{is_rotation, project_so3};
-use aagc_body::sensors::{NUM_SENSORS, PELVIS_SENSOR, SENSOR_NODES};
+use aagc_body::sensors::{NUM_SENSORS, PELVIS_SENSOR};
 use aagc_body::skeleton::{NUM_JOINTS, PARENTS};
 use aagc_body::{Body, Mat3, Skeleton, Vec3};
 use aagc_model::Params;
@@ -221,16 +222,18 @@ impl Session {
         Ok(out)
     }
 
-    /// The network input of one frame, `[N, 12]`.
+    /// The network input of one frame, `[N, 12]` (the layout of
+    /// `aagc_body::normalize::network_input`, accelerations times the model's `acc_scale`).
     fn features(&self, ori: &[Mat3; NUM_SENSORS], acc: &[Vec3; NUM_SENSORS]) -> Vec<f32> {
-        let mut x = vec![0.0_f32; self.n * FEATURES];
-        for (k, (r, a)) in normalize_frame(ori, acc).iter().enumerate() {
-            let base = SENSOR_NODES[k] * FEATURES;
-            for i in 0..3 {
-                for j in 0..3 {
-                    x[base + 3 * i + j] = r[(i, j)] as f32;
-                }
-                x[base + 9 + i] = a[i] as f32 * self.acc_scale;
+        let frame = Imu {
+            fps: 60.0,
+            ori: vec![*ori],
+            acc: vec![*acc],
+        };
+        let mut x = network_input(&frame);
+        if self.acc_scale != 1.0 {
+            for node in x.chunks_exact_mut(FEATURES) {
+                node[9..].iter_mut().for_each(|a| *a *= self.acc_scale);
             }
         }
         x
@@ -325,7 +328,6 @@ impl Session {
 mod tests {
     use super::*;
     use crate::{LoadOptions, Model};
-    use aagc_body::imu::Imu;
     use aagc_body::rotation::{axis_angle_to_matrix, geodesic_angle};
     use aagc_model::ModelConfig;
     use aagc_onnx::ModelMetadata;

@@ -365,28 +365,17 @@ fn stream(model: &Model, l: usize, frames: &[SensorFrame]) -> Result<Vec<f32>> {
 
 /// Writes the arrays into `path` atomically (temporary file in the same folder, then rename).
 fn write_npz(path: &Path, arrays: &[(String, Array4<f32>)]) -> Result<()> {
-    let dir = path
-        .parent()
-        .filter(|p| !p.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
-    std::fs::create_dir_all(dir)?;
-    let tmp = dir.join(format!(
-        ".{}.tmp-{}",
-        path.file_name().and_then(|s| s.to_str()).unwrap_or("out"),
-        std::process::id()
-    ));
     let result = (|| -> Result<()> {
-        let mut w = NpzWriter::new(File::create(&tmp)?);
+        if let Some(dir) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir)?;
+        }
+        let mut w = NpzWriter::new(std::io::Cursor::new(Vec::new()));
         for (k, a) in arrays {
             w.add_array(k.as_str(), a)?;
         }
-        w.finish()?.sync_all()?;
-        std::fs::rename(&tmp, path)?;
+        aagc_model::params::write_atomic(path, &w.finish()?.into_inner())?;
         Ok(())
     })();
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
     result.with_context(|| format!("writing {}", path.display()))
 }
 

@@ -4,7 +4,12 @@
 //! writes procedural motion in the same format, `aagc stats` compares per-joint angle ranges of
 //! prepared datasets. Run `aagc --help` for the options.
 
+mod bench;
+mod demo;
+mod eval;
+mod experiment;
 mod onnx_cmds;
+mod render;
 
 use aagc_body::Body;
 use aagc_body::sensors::SENSOR_LABELS;
@@ -33,12 +38,31 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Time streaming, offline inference (against onnxruntime when found) and training
+    /// steps, and print one table of the figures with peak memory (nothing is written but an
+    /// optional --json FILE). About a minute in a release build.
+    Bench(bench::BenchArgs),
     /// Write a trained network (a run folder of `aagc train`) as one ONNX file that
     /// onnxruntime and libaagc's runtime both load.
     Export(onnx_cmds::ExportArgs),
+    /// The paper's Table 1 columns (DIP, Ang, Pos, Jerk Err; mean ± std over sequences) per
+    /// prepared dataset, and the TransPose/PIP form beside them, for an ONNX model or a run.
+    Eval(eval::EvalArgs),
+    /// Run the shipped model through a streaming session on built-in procedural test motion
+    /// (and the held-out real clips of ../shared/data when present); print the metrics and
+    /// write demo.gif and demo.png.
+    Demo(demo::DemoArgs),
+    /// Train every variant (AAGC-LSTM, flat BiLSTM, GCN-LSTM, G-GRU-style, without LLW,
+    /// without CDA) at the same budget with several seeds, evaluate on held-out data and print
+    /// the comparison in the shape of the paper's Tables 1 and 2 (resumable).
+    Experiment(experiment::ExperimentArgs),
     /// Run an exported model on prepared sequences or an npz of network inputs; write the
     /// predicted node rotations (projected to SO(3)) as npz. `--bench` times the runtime.
     Infer(onnx_cmds::InferArgs),
+    /// Draw one sequence as an animated GIF and a PNG contact sheet: ground truth beside the
+    /// prediction of an exported model (front and side views, per-frame Ang/Pos Err), or the
+    /// prediction alone for a recording folder (ori.npy + acc.npy).
+    Render(render::RenderArgs),
     /// Turn motion files (BVH, CMU ASF/AMC, AMASS/AIST++ npz) into training shards with virtual
     /// IMUs, and real IMU datasets (DIP-IMU, TotalCapture as DIP distributes it, DIP's network
     /// and synthetic files) into shards with their measured sensor data.
@@ -107,8 +131,9 @@ enum Command {
     },
     /// Train an AAGC-LSTM on prepared datasets (resumable; metrics in RUN/metrics.jsonl).
     Train {
-        /// Network configuration: paper (H = 512), small (H = 64) or causal (H = 64, forward only).
-        /// Default: small, or the configuration of --init.
+        /// Network configuration: paper (H = 512), small (H = 64), causal (H = 64, forward only),
+        /// or a baseline: gcn-lstm, flat-lstm, g-gru. Default: small, or the configuration of
+        /// --init.
         #[arg(long)]
         config: Option<String>,
         /// Override the hidden size per node.
@@ -147,6 +172,10 @@ enum Command {
         /// Switch off contralateral augmentation (mirroring).
         #[arg(long)]
         no_cda: bool,
+        /// Ablation: train on the loss with weight 1.0 on every node instead of LLW (validation
+        /// still reports the LLW loss).
+        #[arg(long)]
+        no_llw: bool,
         /// Continue the run in OUT from its newest checkpoint.
         #[arg(long)]
         resume: bool,
@@ -162,7 +191,7 @@ enum Command {
     },
     /// The layer table and parameter count of a network configuration.
     Info {
-        /// paper, small or causal.
+        /// paper, small, causal, gcn-lstm, flat-lstm or g-gru.
         #[arg(long, default_value = "paper")]
         config: String,
         /// Override the hidden size per node.
@@ -497,15 +526,17 @@ fn run_info(name: &str, hidden: Option<usize>) -> Result<ExitCode> {
         aagc_model::config::format_layer_table(&c.layer_table())
     );
     println!(
-        "configuration `{}`: hidden {} per node, {}, {} parameters",
+        "configuration `{}`: cell {}, hidden {} per node, {}, {} parameters ({} trainable)",
         c.name,
+        c.cell,
         c.hidden,
         if c.bidirectional {
             "bidirectional"
         } else {
             "causal (forward only)"
         },
-        aagc_model::config::group_thousands(c.param_count())
+        aagc_model::config::group_thousands(c.param_count()),
+        aagc_model::config::group_thousands(c.trainable_count())
     );
     Ok(ExitCode::SUCCESS)
 }
@@ -601,8 +632,13 @@ fn run_train(
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
+        Command::Bench(args) => bench::run_bench(args).map(|()| ExitCode::SUCCESS),
         Command::Export(args) => onnx_cmds::run_export(args).map(|()| ExitCode::SUCCESS),
+        Command::Eval(args) => eval::run_eval(args).map(|()| ExitCode::SUCCESS),
+        Command::Demo(args) => demo::run_demo(args).map(|()| ExitCode::SUCCESS),
+        Command::Experiment(args) => experiment::run_experiment(args).map(|()| ExitCode::SUCCESS),
         Command::Infer(args) => onnx_cmds::run_infer(args).map(|()| ExitCode::SUCCESS),
+        Command::Render(args) => render::run_render(args).map(|()| ExitCode::SUCCESS),
         Command::Prepare {
             inputs,
             out,
@@ -654,6 +690,7 @@ fn main() -> ExitCode {
             val_every,
             checkpoint_every,
             no_cda,
+            no_llw,
             resume,
             init,
             lr,
@@ -672,6 +709,7 @@ fn main() -> ExitCode {
                 val_every,
                 checkpoint_every,
                 cda: !no_cda,
+                llw: !no_llw,
                 init,
                 adam: aagc_train::optim::AdamConfig {
                     lr,

@@ -199,7 +199,7 @@ fn read_npz_input(path: &Path) -> Result<Vec<f32>> {
     Ok(a.as_standard_layout().iter().copied().collect())
 }
 
-fn rotations(v: &[f32]) -> Vec<[Mat3; NUM_NODES]> {
+pub(crate) fn rotations(v: &[f32]) -> Vec<[Mat3; NUM_NODES]> {
     v.chunks_exact(NUM_NODES * 9)
         .map(|f| std::array::from_fn(|n| mat_from_row_major(&f[n * 9..n * 9 + 9])))
         .collect()
@@ -325,10 +325,10 @@ type Seq = (
     Option<Vec<SensorFrame>>,
 );
 /// One frame of the six sensors: bone rotations and free accelerations, world frame.
-type SensorFrame = ([Mat3; NUM_SENSORS], [Vec3; NUM_SENSORS]);
+pub(crate) type SensorFrame = ([Mat3; NUM_SENSORS], [Vec3; NUM_SENSORS]);
 
 /// The sensor frames of a prepared sequence (`imu_ori [T, 6, 3, 3]`, `imu_acc [T, 6, 3]`).
-fn sensor_frames(ori: &[f32], acc: &[f32]) -> Vec<SensorFrame> {
+pub(crate) fn sensor_frames(ori: &[f32], acc: &[f32]) -> Vec<SensorFrame> {
     ori.chunks_exact(NUM_SENSORS * 9)
         .zip(acc.chunks_exact(NUM_SENSORS * 3))
         .map(|(o, a)| {
@@ -343,7 +343,7 @@ fn sensor_frames(ori: &[f32], acc: &[f32]) -> Vec<SensorFrame> {
 }
 
 /// Streams `frames` through a session with lookahead `l`: `[T, 15, 9]` projected node rotations.
-fn stream(model: &Model, l: usize, frames: &[SensorFrame]) -> Result<Vec<f32>> {
+pub(crate) fn stream(model: &Model, l: usize, frames: &[SensorFrame]) -> Result<Vec<f32>> {
     let mut session = Session::new(model, l)?;
     let mut poses = Vec::with_capacity(frames.len());
     for (t, (o, a)) in frames.iter().enumerate() {
@@ -380,15 +380,11 @@ fn write_npz(path: &Path, arrays: &[(String, Array4<f32>)]) -> Result<()> {
 }
 
 /// Frames per second of `model.run` on `x`, repeated for at least `seconds`.
+/// (One untimed warm-up run first; the timing loop is `aagc bench`'s.)
 fn time_runs(model: &Model, x: &[f32], seconds: f64) -> Result<(f64, usize)> {
-    model.run(x)?; // warm-up
     let frames = x.len() / 180;
-    let (mut runs, t0) = (0usize, Instant::now());
-    while runs == 0 || t0.elapsed().as_secs_f64() < seconds {
-        model.run(x)?;
-        runs += 1;
-    }
-    Ok(((runs * frames) as f64 / t0.elapsed().as_secs_f64(), runs))
+    let t = crate::bench::repeat_timed(true, seconds, usize::MAX, || Ok(model.run(x)?))?;
+    Ok((frames as f64 / t.mean_s(), t.times.len()))
 }
 
 fn run_bench(args: &InferArgs) -> Result<()> {

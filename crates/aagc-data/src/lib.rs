@@ -16,6 +16,7 @@ pub mod npz;
 pub mod pickle;
 pub mod prepare;
 pub mod procedural;
+pub mod recording;
 pub mod resample;
 pub mod retarget;
 pub mod shard;

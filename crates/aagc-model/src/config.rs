@@ -17,6 +17,29 @@
 //!
 //! Gate order in the 4 blocks of a cell: i, f, g (cell candidate), o. These names are the
 //! safetensors keys, the golden file's keys and the ONNX initializer names.
+//!
+//! # Cell kinds (the baselines of DESIGN.md "Variants", [`CellKind`])
+//! One network skeleton serves every kind; only the cell and the adjacencies change, and the
+//! tensor names stay the same:
+//! - `aagc-lstm` (default): the paper's network above; every `A` learnable.
+//! - `gcn-lstm`: the same computation, but every `A` (input AAGC, each gate of each cell, output
+//!   AAGC) is the fixed Kipf-normalised skeleton adjacency `Â = D̃^{-1/2} (A + I) D̃^{-1/2}`
+//!   ([`kipf_adjacency`]), never trained (frozen: its gradient is zero).
+//! - `flat-lstm` (DIP-style flat BiLSTM): one "node" holding all 15 nodes' features
+//!   (`nodes = 1`, `input_features = 15·12 = 180`, `output_features = 15·9 = 135`), every
+//!   `A = [[1]]` (shapes `[1,1]` and `[4,1,1]`), frozen. The batch layout `[B,T,15,12]` is
+//!   bitwise `[B,T,1,180]` (and `[B,T,15,9]` is `[B,T,1,135]`), so data, loss and metrics are
+//!   unchanged. The cell keeps the output squash `tanh(h_t)` (Eq. 4), so the only difference
+//!   from AAGC-LSTM is the graph (none) — DIP's BiLSTM has no such squash.
+//! - `g-gru` (our reading of a G-GRU-style cell): per layer and direction,
+//!   `r = σ(x W_xr + h W_hr + b_r)`, `z = σ(x W_xz + h W_hz + b_z)` (linear gates, no graph),
+//!   `n = tanh(x W_xn + A ((r ⊙ h) W_hn) + b_n)` (one adaptive graph convolution on the hidden
+//!   state), `h_t = (1 − z) ⊙ n + z ⊙ h_{t−1}`, layer output `h_t` (no squash). Tensors
+//!   `l{k}{f,b}.A [1,N,N]`, `.W [In+H, 3H]` (column blocks r, z, n), `.b [3H]`. Input and
+//!   output layers are the usual AAGCs.
+//!
+//! Frozen tensors ([`LayerRow::trainable`] = false) count in [`ModelConfig::param_count`] ("all
+//! tensors") but not in [`ModelConfig::trainable_count`].
 
 use serde::{Deserialize, Serialize};
 
@@ -55,6 +78,136 @@ pub enum AdjacencyScale {
     Paper,
 }
 
+/// The recurrent cell of the network (and with it how the adjacencies are treated); see the
+/// module doc. JSON names are kebab-case (`"aagc-lstm"`, `"gcn-lstm"`, `"flat-lstm"`,
+/// `"g-gru"`); a `config.json` without `cell` is `aagc-lstm`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum CellKind {
+    /// The paper's AAGC-LSTM: four gates, each with a learnable `A`.
+    #[default]
+    AagcLstm,
+    /// AAGC-LSTM computation with every `A` the fixed Kipf-normalised skeleton adjacency.
+    GcnLstm,
+    /// DIP-style flat LSTM: one node of 180 inputs / 135 outputs, `A = [[1]]` fixed.
+    FlatLstm,
+    /// G-GRU-style cell: linear r, z gates, one adaptive graph convolution in the candidate.
+    GGru,
+}
+
+impl CellKind {
+    /// Every kind, in the order of the presets.
+    pub const ALL: [CellKind; 4] = [
+        CellKind::AagcLstm,
+        CellKind::GcnLstm,
+        CellKind::FlatLstm,
+        CellKind::GGru,
+    ];
+
+    /// The kebab-case name (`aagc-lstm`, …), as in `config.json`.
+    pub fn name(self) -> &'static str {
+        match self {
+            CellKind::AagcLstm => "aagc-lstm",
+            CellKind::GcnLstm => "gcn-lstm",
+            CellKind::FlatLstm => "flat-lstm",
+            CellKind::GGru => "g-gru",
+        }
+    }
+
+    /// Gate blocks per cell: 4 (i, f, g, o) for the LSTM kinds, 3 (r, z, n) for `g-gru`.
+    pub fn gates(self) -> usize {
+        match self {
+            CellKind::GGru => 3,
+            _ => 4,
+        }
+    }
+
+    /// Number of adjacency matrices per cell (`A [k, N, N]`): one per gate for the LSTM kinds,
+    /// one for `g-gru` (the candidate's graph convolution).
+    pub fn cell_adjacencies(self) -> usize {
+        match self {
+            CellKind::GGru => 1,
+            _ => 4,
+        }
+    }
+
+    /// True if every `*.A` tensor is fixed (never trained, zero gradient).
+    pub fn frozen_adjacency(self) -> bool {
+        matches!(self, CellKind::GcnLstm | CellKind::FlatLstm)
+    }
+
+    /// True for the LSTM kinds (AAGC-LSTM update, output `tanh(h_t)`).
+    pub fn is_lstm(self) -> bool {
+        !matches!(self, CellKind::GGru)
+    }
+}
+
+impl std::fmt::Display for CellKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// Input features of the `flat-lstm` preset: 15 nodes × 12.
+pub const FLAT_INPUT_FEATURES: usize = NUM_NODES * 12;
+/// Output features of the `flat-lstm` preset: 15 nodes × 9.
+pub const FLAT_OUTPUT_FEATURES: usize = NUM_NODES * 9;
+/// Hidden size of the `flat-lstm` preset: the H whose parameter count (139,477) is closest to
+/// `small`'s 137,563 (H = 60 gives 135,273).
+pub const FLAT_HIDDEN: usize = 61;
+
+/// The edges of the 15-node skeleton graph: the SMPL kinematic tree restricted to the nodes,
+/// with the non-node pelvis contracted (its three node children L_Hip, R_Hip and Spine1 are
+/// joined pairwise). Ankles, feet, wrists and hands are leaves beyond the nodes and add no edge.
+/// `[15][15]`, symmetric, zero diagonal, 15 edges (12 tree edges, 3 pairs of pelvis children).
+pub fn skeleton_adjacency() -> [[f64; NUM_NODES]; NUM_NODES] {
+    use aagc_body::graph::NODE_JOINTS;
+    use aagc_body::skeleton::PARENTS;
+    // The nearest ancestor of each node's joint that is a node (None: reached the root).
+    let node_parent = |i: usize| {
+        let mut j = NODE_JOINTS[i];
+        while let Some(p) = PARENTS[j] {
+            if let Some(k) = NODE_JOINTS.iter().position(|&x| x == p) {
+                return Some(k);
+            }
+            j = p;
+        }
+        None
+    };
+    let mut a = [[0.0; NUM_NODES]; NUM_NODES];
+    let roots: Vec<usize> = (0..NUM_NODES)
+        .filter(|&i| node_parent(i).is_none())
+        .collect();
+    for i in 0..NUM_NODES {
+        if let Some(p) = node_parent(i) {
+            a[i][p] = 1.0;
+            a[p][i] = 1.0;
+        }
+    }
+    for &i in &roots {
+        for &j in &roots {
+            if i != j {
+                a[i][j] = 1.0;
+            }
+        }
+    }
+    a
+}
+
+/// Kipf & Welling's normalised adjacency `Â = D̃^{-1/2} (A + I) D̃^{-1/2}` of the skeleton graph
+/// ([`skeleton_adjacency`]; `D̃` the degree matrix of `A + I`), `[15][15]`, symmetric. The fixed
+/// adjacency of every layer of `gcn-lstm`.
+pub fn kipf_adjacency() -> [[f64; NUM_NODES]; NUM_NODES] {
+    let a = skeleton_adjacency();
+    let deg: [f64; NUM_NODES] = std::array::from_fn(|i| 1.0 + a[i].iter().sum::<f64>());
+    std::array::from_fn(|i| {
+        std::array::from_fn(|j| {
+            let v = if i == j { 1.0 } else { a[i][j] };
+            v / (deg[i] * deg[j]).sqrt()
+        })
+    })
+}
+
 /// The network configuration, stored as `config.json` beside a checkpoint.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -90,6 +243,9 @@ pub struct ModelConfig {
     /// Dropout probability on each cell's recurrent input `h_{t−1}` (training only).
     #[serde(default = "default_dropout_hidden")]
     pub dropout_hidden: f64,
+    /// The recurrent cell (`aagc-lstm` when absent, so older files load unchanged).
+    #[serde(default)]
+    pub cell: CellKind,
 }
 
 fn default_true() -> bool {
@@ -115,7 +271,7 @@ fn default_dropout_hidden() -> f64 {
 }
 
 /// Names of the presets of [`ModelConfig::preset`].
-pub const PRESETS: [&str; 3] = ["paper", "small", "causal"];
+pub const PRESETS: [&str; 6] = ["paper", "small", "causal", "gcn-lstm", "flat-lstm", "g-gru"];
 
 impl Default for ModelConfig {
     /// The `small` preset (H = 64, bidirectional), the shipped default model.
@@ -135,6 +291,9 @@ pub struct LayerRow {
     pub shape: Vec<usize>,
     /// Number of scalars in the tensor.
     pub count: usize,
+    /// False for tensors that are fixed by the cell kind (the `A` of `gcn-lstm` and
+    /// `flat-lstm`): counted by [`ModelConfig::param_count`], not trained.
+    pub trainable: bool,
 }
 
 /// The name and shape of one parameter tensor.
@@ -160,8 +319,10 @@ pub fn cell_prefix(layer: usize, backward: bool) -> String {
 
 impl ModelConfig {
     /// A named preset: `paper` (H = 512, bidirectional), `small` (H = 64, bidirectional),
-    /// `causal` (H = 64, forward only). Other fields take their defaults (2 layers, distance
-    /// adjacency, dropout 0.2 / 0.3).
+    /// `causal` (H = 64, forward only), and the baselines, each bidirectional with 2 layers
+    /// like `small`: `gcn-lstm` (H = 64), `flat-lstm` (H = [`FLAT_HIDDEN`] = 61, one node of
+    /// 180 → 135 features), `g-gru` (H = 64). Other fields take their defaults (2 layers,
+    /// distance adjacency, dropout 0.2 / 0.3).
     pub fn preset(name: &str) -> Result<Self> {
         match name {
             "paper" => Ok(ModelConfig::with_hidden("paper", 512)),
@@ -169,6 +330,21 @@ impl ModelConfig {
             "causal" => Ok(ModelConfig {
                 bidirectional: false,
                 ..ModelConfig::with_hidden("causal", 64)
+            }),
+            "gcn-lstm" => Ok(ModelConfig {
+                cell: CellKind::GcnLstm,
+                ..ModelConfig::with_hidden("gcn-lstm", 64)
+            }),
+            "flat-lstm" => Ok(ModelConfig {
+                cell: CellKind::FlatLstm,
+                nodes: 1,
+                input_features: FLAT_INPUT_FEATURES,
+                output_features: FLAT_OUTPUT_FEATURES,
+                ..ModelConfig::with_hidden("flat-lstm", FLAT_HIDDEN)
+            }),
+            "g-gru" => Ok(ModelConfig {
+                cell: CellKind::GGru,
+                ..ModelConfig::with_hidden("g-gru", 64)
             }),
             other => Err(ModelError::Config(format!(
                 "unknown preset `{other}`; known presets: {}",
@@ -191,15 +367,27 @@ impl ModelConfig {
             adjacency_scale: AdjacencyScale::Rows,
             dropout_input: default_dropout_input(),
             dropout_hidden: default_dropout_hidden(),
+            cell: CellKind::AagcLstm,
         }
     }
 
     /// Checks that the configuration describes a buildable network.
     pub fn validate(&self) -> Result<()> {
         let bad = |m: String| Err(ModelError::Config(m));
-        if self.nodes != NUM_NODES {
+        if self.cell == CellKind::FlatLstm {
+            if (self.nodes, self.input_features, self.output_features)
+                != (1, FLAT_INPUT_FEATURES, FLAT_OUTPUT_FEATURES)
+            {
+                return bad(format!(
+                    "cell flat-lstm needs nodes = 1, input_features = {FLAT_INPUT_FEATURES}, \
+                     output_features = {FLAT_OUTPUT_FEATURES} (got {}, {}, {})",
+                    self.nodes, self.input_features, self.output_features
+                ));
+            }
+        } else if self.nodes != NUM_NODES {
             return bad(format!(
-                "nodes = {}, but the graph has {NUM_NODES} nodes",
+                "nodes = {}, but the graph has {NUM_NODES} nodes (nodes = 1 only with cell \
+                 flat-lstm)",
                 self.nodes
             ));
         }
@@ -247,6 +435,19 @@ impl ModelConfig {
         }
     }
 
+    /// The initial value of every `A` of this configuration, row-major `[N·N]` (`N` =
+    /// [`ModelConfig::nodes`]): [`ModelConfig::adjacency_init`] for `aagc-lstm` and `g-gru`,
+    /// [`kipf_adjacency`] for `gcn-lstm` (fixed), `[1]` for `flat-lstm` (fixed).
+    pub fn initial_adjacency(&self) -> Vec<f64> {
+        match self.cell {
+            CellKind::AagcLstm | CellKind::GGru => {
+                self.adjacency_init().iter().flatten().copied().collect()
+            }
+            CellKind::GcnLstm => kipf_adjacency().iter().flatten().copied().collect(),
+            CellKind::FlatLstm => vec![1.0],
+        }
+    }
+
     /// Every parameter tensor, in the canonical order (input AAGC, then per layer forward and
     /// backward cell, then output AAGC; within each `A`, `W`, `b`).
     pub fn tensor_specs(&self) -> Vec<TensorSpec> {
@@ -262,12 +463,15 @@ impl ModelConfig {
     /// The layer table: one row per tensor (layer, tensor, shape, count), canonical order.
     pub fn layer_table(&self) -> Vec<LayerRow> {
         let (n, h) = (self.nodes, self.hidden);
+        let frozen = self.cell.frozen_adjacency();
         let row = |layer: &str, tensor: String, shape: Vec<usize>| LayerRow {
             layer: layer.to_string(),
             count: shape.iter().product(),
+            trainable: !(frozen && tensor.ends_with(".A")),
             tensor,
             shape,
         };
+        let (gates, adj) = (self.cell.gates(), self.cell.cell_adjacencies());
         let mut rows = vec![
             row("input AAGC", "inp.A".into(), vec![n, n]),
             row("input AAGC", "inp.W".into(), vec![self.input_features, h]),
@@ -285,9 +489,9 @@ impl ModelConfig {
                     if backward { "backward" } else { "forward" }
                 );
                 let cell_in = h; // every layer's input has H features
-                rows.push(row(&label, format!("{p}.A"), vec![4, n, n]));
-                rows.push(row(&label, format!("{p}.W"), vec![cell_in + h, 4 * h]));
-                rows.push(row(&label, format!("{p}.b"), vec![4 * h]));
+                rows.push(row(&label, format!("{p}.A"), vec![adj, n, n]));
+                rows.push(row(&label, format!("{p}.W"), vec![cell_in + h, gates * h]));
+                rows.push(row(&label, format!("{p}.b"), vec![gates * h]));
             }
         }
         rows.push(row("output AAGC", "out.A".into(), vec![n, n]));
@@ -304,9 +508,19 @@ impl ModelConfig {
         rows
     }
 
-    /// Number of trainable scalars.
+    /// Number of scalars in all tensors (frozen ones included).
     pub fn param_count(&self) -> usize {
         self.layer_table().iter().map(|r| r.count).sum()
+    }
+
+    /// Number of trainable scalars: [`ModelConfig::param_count`] without the frozen tensors
+    /// (the `A` of `gcn-lstm` and `flat-lstm`).
+    pub fn trainable_count(&self) -> usize {
+        self.layer_table()
+            .iter()
+            .filter(|r| r.trainable)
+            .map(|r| r.count)
+            .sum()
     }
 
     /// Reads a `config.json`.
@@ -355,14 +569,15 @@ pub fn format_layer_table(rows: &[LayerRow]) -> String {
         "layer", "tensor", "shape", "count"
     );
     for r in rows {
-        let _ = writeln!(
-            out,
-            "{:<wl$}  {:<wt$}  {:<ws$}  {:>12}",
+        let line = format!(
+            "{:<wl$}  {:<wt$}  {:<ws$}  {:>12}{}",
             r.layer,
             r.tensor,
             shape(&r.shape),
-            group_thousands(r.count)
+            group_thousands(r.count),
+            if r.trainable { "" } else { "  frozen" }
         );
+        let _ = writeln!(out, "{}", line.trim_end());
     }
     let _ = writeln!(
         out,
@@ -372,6 +587,17 @@ pub fn format_layer_table(rows: &[LayerRow]) -> String {
         "",
         group_thousands(total)
     );
+    let trainable: usize = rows.iter().filter(|r| r.trainable).map(|r| r.count).sum();
+    if trainable != total {
+        let _ = writeln!(
+            out,
+            "{:<wl$}  {:<wt$}  {:<ws$}  {:>12}",
+            "trainable",
+            "",
+            "",
+            group_thousands(trainable)
+        );
+    }
     out
 }
 
@@ -425,6 +651,143 @@ mod tests {
         }
         assert_eq!(ModelConfig::preset("small").unwrap().param_count(), 137_563);
         assert_eq!(ModelConfig::preset("causal").unwrap().param_count(), 69_715);
+    }
+
+    /// Baseline presets against the block formulas written out by hand; frozen tensors count
+    /// in `param_count` but not in `trainable_count`.
+    #[test]
+    fn baseline_preset_counts() {
+        let small = 137_563;
+        // gcn-lstm: small's tensors, 18 frozen A of 225 (inp, 16 gates, out).
+        let gcn = ModelConfig::preset("gcn-lstm").unwrap();
+        assert_eq!(gcn.param_count(), small);
+        assert_eq!(gcn.trainable_count(), small - 18 * 225);
+        // flat-lstm, H = 61: inp 1 + 180·61 + 61, 4 cells of 4 + 122·244 + 244, out 1 + 61·135
+        // + 135; 18 frozen scalars.
+        let h = 61;
+        let flat_want = (1 + 180 * h + h) + 4 * (4 + 2 * h * 4 * h + 4 * h) + (1 + h * 135 + 135);
+        let flat = ModelConfig::preset("flat-lstm").unwrap();
+        assert_eq!(flat.param_count(), flat_want);
+        assert_eq!(flat.param_count(), 139_477);
+        assert_eq!(flat.trainable_count(), 139_477 - 18);
+        // H = 61 is the closest to small's count: H = 60 and 62 are farther.
+        for other in [60, 62] {
+            let c = ModelConfig {
+                hidden: other,
+                ..flat.clone()
+            };
+            assert!(c.param_count().abs_diff(small) > flat.param_count().abs_diff(small));
+        }
+        // g-gru: inp 225 + 768 + 64, 4 cells of 225 + 128·192 + 192, out 225 + 576 + 9.
+        let gru = ModelConfig::preset("g-gru").unwrap();
+        let gru_want = (225 + 768 + 64) + 4 * (225 + 128 * 192 + 192) + (225 + 576 + 9);
+        assert_eq!(gru.param_count(), gru_want);
+        assert_eq!(gru.trainable_count(), gru_want);
+        for name in PRESETS {
+            let c = ModelConfig::preset(name).unwrap();
+            c.validate().unwrap();
+            println!(
+                "{name}: cell {}, H {}, {} parameters, {} trainable",
+                c.cell,
+                c.hidden,
+                group_thousands(c.param_count()),
+                group_thousands(c.trainable_count())
+            );
+        }
+        let table = format_layer_table(&gcn.layer_table());
+        assert_eq!(table.matches("frozen").count(), 6, "{table}"); // inp.A, 4 cells, out.A
+        assert!(table.contains("trainable"), "{table}");
+        assert!(!format_layer_table(&gru.layer_table()).contains("frozen"));
+        let w = gru
+            .tensor_specs()
+            .into_iter()
+            .filter(|s| s.name.starts_with("l2b."))
+            .map(|s| s.shape)
+            .collect::<Vec<_>>();
+        assert_eq!(w, vec![vec![1, 15, 15], vec![128, 192], vec![192]]);
+    }
+
+    /// The skeleton graph and its Kipf normalisation, against hand counts: L_Hip (node 0) has 3
+    /// neighbours (R_Hip and Spine1 through the contracted pelvis, L_Knee), Spine2 (node 5) two
+    /// (Spine1, Spine3), L_Knee (node 3) one; `Â_ii = 1 / (deg + 1)`,
+    /// `Â_ij = 1 / √((deg_i + 1)(deg_j + 1))`.
+    #[test]
+    fn kipf_adjacency_matches_hand_counts() {
+        let a = skeleton_adjacency();
+        let edges: f64 = a.iter().flatten().sum::<f64>() / 2.0;
+        assert_eq!(edges, 15.0);
+        let deg = |i: usize| a[i].iter().sum::<f64>();
+        assert_eq!((deg(0), deg(5), deg(3), deg(6)), (3.0, 2.0, 1.0, 4.0));
+        let k = kipf_adjacency();
+        const KIPF_TOL: f64 = 1e-15;
+        for i in 0..15 {
+            for j in 0..15 {
+                assert_eq!(k[i][j], k[j][i], "symmetric at {i},{j}");
+                assert_eq!(k[i][j] == 0.0, i != j && a[i][j] == 0.0);
+            }
+        }
+        assert!((k[5][5] - 1.0 / 3.0).abs() < KIPF_TOL);
+        assert!((k[0][0] - 0.25).abs() < KIPF_TOL);
+        assert!((k[0][3] - 1.0 / 8.0_f64.sqrt()).abs() < KIPF_TOL);
+        assert!((k[0][1] - 0.25).abs() < KIPF_TOL);
+        // Connected: 14 steps of (A + I) reach every node from node 0.
+        let mut reach = [false; 15];
+        reach[0] = true;
+        for _ in 0..14 {
+            let prev = reach;
+            for i in 0..15 {
+                reach[i] = prev[i] || (0..15).any(|j| prev[j] && a[i][j] > 0.0);
+            }
+        }
+        assert!(reach.iter().all(|r| *r));
+        // The gcn-lstm init puts Â in every A.
+        let c = ModelConfig::preset("gcn-lstm").unwrap();
+        assert_eq!(c.initial_adjacency()[5 * 15 + 5], k[5][5]);
+        assert_eq!(
+            ModelConfig::preset("flat-lstm")
+                .unwrap()
+                .initial_adjacency(),
+            [1.0]
+        );
+    }
+
+    /// `cell` is optional in JSON (old files load as aagc-lstm), kebab-case, and the flat-lstm
+    /// shape rules are enforced both ways.
+    #[test]
+    fn cell_kind_json_and_validation() {
+        let old: ModelConfig = serde_json::from_str(r#"{"name":"x","hidden":8}"#).unwrap();
+        assert_eq!(old.cell, CellKind::AagcLstm);
+        for kind in CellKind::ALL {
+            let j = format!(r#"{{"name":"x","hidden":8,"cell":"{}"}}"#, kind.name());
+            let c: ModelConfig = serde_json::from_str(&j).unwrap();
+            assert_eq!(c.cell, kind);
+            assert!(serde_json::to_string(&c).unwrap().contains(kind.name()));
+        }
+        assert!(
+            serde_json::from_str::<ModelConfig>(r#"{"name":"x","hidden":8,"cell":"gru"}"#).is_err()
+        );
+        let flat = ModelConfig::preset("flat-lstm").unwrap();
+        for bad in [
+            ModelConfig {
+                nodes: 15,
+                ..flat.clone()
+            },
+            ModelConfig {
+                input_features: 12,
+                ..flat.clone()
+            },
+            ModelConfig {
+                cell: CellKind::AagcLstm,
+                ..flat.clone()
+            },
+            ModelConfig {
+                nodes: 1,
+                ..ModelConfig::preset("g-gru").unwrap()
+            },
+        ] {
+            let e = bad.validate().unwrap_err().to_string();
+            assert!(e.contains("nodes") || e.contains("flat-lstm"), "{e}");
+        }
     }
 
     #[test]

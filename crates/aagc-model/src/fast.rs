@@ -46,6 +46,13 @@
 //! difference beyond rounding: `sigmoid_fast(x)` for `x < −80` is `≈ 1.8e−35` where the
 //! reference gives a value in `[0, 1.8e−35)`, which keeps subnormals out of the recurrence.
 //!
+//! # Cell kinds
+//! `aagc-lstm`, `gcn-lstm` and `flat-lstm` run the code above (their fixed `A` are ordinary
+//! values; `flat-lstm` has `N = 1`). `g-gru` runs its own recurrence (`gru_forward`, same
+//! hoisting: `X W_x` for all steps in one GEMM, per step two small GEMMs for the hidden
+//! part), dispatched on [`Params::cell`]. [`cell_sequence`] (the runtime's kernel) is
+//! AAGC-LSTM only.
+//!
 //! # Performance note (x86-64)
 //! faer's AVX-512 kernels leave the upper vector-register state dirty; every GEMM here is
 //! followed by `vzeroupper` ([`clear_upper_simd_state`]), without which this crate's SSE code
@@ -57,6 +64,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use faer::linalg::matmul::matmul;
 use faer::{Accum, MatMut, MatRef, Par};
 
+use crate::config::CellKind;
 use crate::error::{ModelError, Result};
 use crate::params::{Cell, Dims, Params};
 use crate::reference::{CellMasks, Dropout, SeqShape};
@@ -548,22 +556,39 @@ fn forward_item(
         for (d, cell) in layer.cells().enumerate() {
             let masks = dropout.map(|dr| &dr.cells[l][d]);
             let input = seqs.last().expect("seqs starts non-empty");
-            let ct = cell_forward(
-                cell,
-                n,
-                h,
-                len,
-                input,
-                masks,
-                b,
-                shape.frames,
-                d == 1,
-                None,
-                &mut output,
-                mixing,
-                keep,
-            )
-            .trace;
+            let ct = if params.cell == CellKind::GGru {
+                gru_forward(
+                    cell,
+                    n,
+                    h,
+                    len,
+                    input,
+                    masks,
+                    b,
+                    shape.frames,
+                    d == 1,
+                    &mut output,
+                    mixing,
+                    keep,
+                )
+            } else {
+                cell_forward(
+                    cell,
+                    n,
+                    h,
+                    len,
+                    input,
+                    masks,
+                    b,
+                    shape.frames,
+                    d == 1,
+                    None,
+                    &mut output,
+                    mixing,
+                    keep,
+                )
+                .trace
+            };
             if keep {
                 layer_cells.push(ct);
             }
@@ -811,6 +836,127 @@ fn cell_forward(
     }
 }
 
+/// One direction of one `g-gru` cell over the `len` valid frames of sequence `b` (semantics of
+/// `reference::gru_step`); adds the cell output `h_t` into `output [L, N, H]`, from a zero
+/// state.
+///
+/// Computed as: `Z = (X ⊙ M_x) W_x` hoisted (one GEMM `[L·N, H] × [H, 3H]`); per step
+/// `Z_t[:, r,z] += hm W_h[:, r,z]` (`[N, H] × [H, 2H]`), `r, z = σ(Z_t + b)`,
+/// `q = (r ⊙ hm) W_hn` (`[N, H] × [H, H]`), `n = tanh(Z_t[:, n] + b_n + A q)`,
+/// `h = (1 − z) n + z h_{t−1}`. At the first visited frame `h_{t−1} = 0` and these products are
+/// zero (computed anyway).
+///
+/// The trace (`keep`): `z [L, N, 3H]` as above (without bias), `gates [L, N, 3H]` the activated
+/// r, z, n, `c [L, N, H]` holds `q`, `h [L, N, H]` the states `h_t`.
+fn gru_forward(
+    cell: &Cell<f32>,
+    n: usize,
+    h: usize,
+    len: usize,
+    input: &[f32],
+    masks: Option<&CellMasks<f32>>,
+    b: usize,
+    frames: usize,
+    backward: bool,
+    output: &mut [f32],
+    mixing: Mixing,
+    keep: bool,
+) -> CellTrace {
+    let (nh, g3) = (n * h, 3 * h);
+    let ng = n * g3;
+    let rows = len * n;
+    if len == 0 {
+        return CellTrace::default();
+    }
+    let xin = masked_input(input, masks, b, len, frames, nh);
+    let xin = xin.as_deref().unwrap_or(input);
+    let w = &cell.w.data;
+    let mut z = vec![0.0; rows * g3];
+    gemm(
+        view_mut(&mut z, rows, g3, g3),
+        false,
+        view(xin, rows, h, h),
+        view(w, h, g3, g3),
+    );
+    let w_h_rz = view(&w[h * g3..], h, 2 * h, g3);
+    let w_hn = view(&w[h * g3 + 2 * h..], h, h, g3);
+    let a = &cell.a.data[..n * n];
+    let frames_kept = if keep { len } else { 1 };
+    let mut gates = vec![0.0; frames_kept * ng];
+    let mut qs = vec![0.0; frames_kept * nh];
+    let mut hs = vec![0.0; if keep { len } else { 2 } * nh];
+    let mut hm = vec![0.0; nh];
+    let mut rh = vec![0.0; nh];
+    let zeros = vec![0.0; nh];
+    let order = visit_order(len, backward);
+    let slot = |s: usize, t: usize| if keep { t } else { s % 2 };
+    for (s, &t) in order.iter().enumerate() {
+        let prev = (s > 0).then(|| slot(s - 1, order[s - 1]));
+        let cur = slot(s, t);
+        let (h_prev, h_cur) = split_prev_cur(&mut hs, prev, cur, nh);
+        let h_prev = h_prev.unwrap_or(&zeros);
+        match masks {
+            Some(m) => {
+                let mh = m.h.slice(b, t, frames, nh);
+                for ((o, v), k) in hm.iter_mut().zip(h_prev).zip(mh) {
+                    *o = v * k;
+                }
+            }
+            None => hm.copy_from_slice(h_prev),
+        }
+        let zt = &mut z[t * ng..(t + 1) * ng];
+        gemm(view_mut(zt, n, 2 * h, g3), true, view(&hm, n, h, h), w_h_rz);
+        let gs = if keep { t } else { 0 };
+        let gt = &mut gates[gs * ng..(gs + 1) * ng];
+        for (grow, zrow) in gt.chunks_exact_mut(g3).zip(zt.chunks_exact(g3)) {
+            for ((gv, zv), bv) in grow.iter_mut().zip(zrow).zip(&cell.b.data) {
+                *gv = zv + bv;
+            }
+            for v in &mut grow[..2 * h] {
+                *v = sigmoid_fast(*v);
+            }
+        }
+        for r in 0..n {
+            for j in 0..h {
+                rh[r * h + j] = gt[r * g3 + j] * hm[r * h + j];
+            }
+        }
+        let qt = &mut qs[gs * nh..(gs + 1) * nh];
+        gemm(view_mut(qt, n, h, h), false, view(&rh, n, h, h), w_hn);
+        mix(mixing, false, a, n, h, qt, h, &mut gt[2 * h..], g3);
+        let out_t = &mut output[t * nh..(t + 1) * nh];
+        for r in 0..n {
+            let grow = &mut gt[r * g3..(r + 1) * g3];
+            let (rz, nn) = grow.split_at_mut(2 * h);
+            for v in nn.iter_mut() {
+                *v = tanh_fast(*v);
+            }
+            let zg = &rz[h..];
+            let q = r * h..(r + 1) * h;
+            for ((((hv, o), nv), zv), hp) in h_cur[q.clone()]
+                .iter_mut()
+                .zip(&mut out_t[q.clone()])
+                .zip(&*nn)
+                .zip(zg)
+                .zip(&h_prev[q])
+            {
+                *hv = (1.0 - zv) * nv + zv * hp;
+                *o += *hv;
+            }
+        }
+    }
+    if keep {
+        CellTrace {
+            z,
+            gates,
+            c: qs,
+            h: hs,
+        }
+    } else {
+        CellTrace::default()
+    }
+}
+
 /// Splits `buf` (frames of `nh` values) into the read-only frame `prev` (if any) and the
 /// writable frame `cur` (`prev ≠ cur`).
 fn split_prev_cur(
@@ -973,7 +1119,7 @@ mod tests {
             }
         });
         let shape = SeqShape::padded(frames, lengths).unwrap();
-        let x = (0..shape.batch * frames * 15 * config.input_features)
+        let x = (0..shape.batch * frames * config.nodes * config.input_features)
             .map(|_| rng.random_range(-1.0..1.0))
             .collect();
         let dims = params.dims().unwrap();
@@ -1035,7 +1181,7 @@ mod tests {
             assert!(em < MIXING_REL_TOL, "{name}: loop vs gemm {em:e}");
         }
         // Padding frames are exactly zero.
-        let per = 15 * c.params.out.b.len();
+        let per = c.params.inp.a.shape[0] * c.params.out.b.len();
         for (b, &len) in c.shape.lengths.iter().enumerate() {
             let o = b * c.shape.frames * per;
             assert!(
@@ -1072,6 +1218,42 @@ mod tests {
             let name = format!("{preset} T={frames} lengths {lengths:?} dropout {drop:?}");
             let c = case(&config, frames, lengths, drop, perturb, 10 + i as u64);
             check(&name, &c);
+        }
+    }
+
+    /// The baseline kinds through the fast kernels (table of paddings and dropout forms, init
+    /// and perturbed parameters); for g-gru also thread counts and the trace-free forward.
+    #[test]
+    fn baselines_match_reference() {
+        let cases = [
+            ("gcn-lstm", 9, vec![9, 4], Drop::PerStep, 0.0),
+            ("gcn-lstm", 7, vec![7, 1, 5], Drop::Shared, 0.1),
+            ("flat-lstm", 9, vec![9, 4], Drop::PerStep, 0.0),
+            ("flat-lstm", 6, vec![6, 6], Drop::None, 0.1),
+        ];
+        for (i, (preset, frames, lengths, drop, perturb)) in cases.into_iter().enumerate() {
+            let config = ModelConfig::preset(preset).unwrap();
+            let name = format!("{preset} T={frames} lengths {lengths:?} dropout {drop:?}");
+            let c = case(&config, frames, lengths, drop, perturb, 40 + i as u64);
+            check(&name, &c);
+        }
+        let gru_cases = [
+            (64, 9, vec![9, 4, 1], Drop::PerStep, 0.0),
+            (64, 7, vec![7, 5], Drop::Shared, 0.1),
+            (5, 6, vec![6, 0, 3], Drop::None, 0.3),
+        ];
+        for (i, (hidden, frames, lengths, drop, perturb)) in gru_cases.into_iter().enumerate() {
+            let config = ModelConfig {
+                hidden,
+                ..ModelConfig::preset("g-gru").unwrap()
+            };
+            let name = format!("g-gru H={hidden} T={frames} lengths {lengths:?} dropout {drop:?}");
+            let c = case(&config, frames, lengths, drop, perturb, 50 + i as u64);
+            check(&name, &c);
+            let one = fast(&c, Mixing::Gemm, 1);
+            assert_eq!(fast(&c, Mixing::Gemm, 3), one, "{name}: threads");
+            let p = forward(&c.params, &c.x, &c.shape, c.dropout.as_ref(), 2).unwrap();
+            assert_eq!(p, one.pred, "{name}: trace-free forward");
         }
     }
 

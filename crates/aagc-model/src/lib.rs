@@ -18,7 +18,7 @@ pub mod golden;
 pub mod params;
 pub mod reference;
 
-pub use config::{AdjacencyInit, AdjacencyScale, LayerRow, ModelConfig};
+pub use config::{AdjacencyInit, AdjacencyScale, CellKind, LayerRow, ModelConfig};
 pub use error::{ModelError, Result};
 pub use float::Float;
 pub use params::{Aagc, Cell, Dims, Layer, Params, Tensor};

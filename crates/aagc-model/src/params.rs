@@ -9,13 +9,17 @@
 //!
 //! Initialisation ([`Params::init`], deterministic in the seed, ChaCha8):
 //! - every `A` (input AAGC, the four gates of every cell, output AAGC) = the adjacency init of
-//!   the config (paper Eq. 2);
+//!   the config ([`ModelConfig::initial_adjacency`]: paper Eq. 2 for `aagc-lstm` and `g-gru`,
+//!   the fixed Kipf `Â` for `gcn-lstm`, `[[1]]` for `flat-lstm`);
 //! - every `W` Glorot-uniform, `U(−l, l)` with `l = √(6 / (fan_in + fan_out))`, where a cell's
 //!   fan is that of one gate's block, `fan_in = In + H`, `fan_out = H` (each gate is its own
 //!   AAGC in paper Eq. 3); AAGC `W [F_in, F_out]` uses `F_in + F_out`;
 //! - every `b` zero, except the forget-gate block of each cell's `b` (entries `H..2H`) = 1.0,
 //!   the usual LSTM choice (Jozefowicz et al. 2015; Keras `unit_forget_bias`) so that early
-//!   training keeps the cell state.
+//!   training keeps the cell state. `g-gru` cells (`W [In+H, 3H]`, blocks r, z, n) use the
+//!   same Glorot rule per block and a zero `b` (Keras's GRU default).
+//!
+//! [`Params::cell`] records the [`CellKind`]; the forward and backward passes dispatch on it.
 //!
 //! Files: [`Params::save`] writes `<path>` (safetensors, dtype of `T`, one metadata entry
 //! `aagc-model` = `{"format", "version", "config"}` as JSON, so equal parameters give equal
@@ -31,7 +35,7 @@ use std::path::{Path, PathBuf};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use crate::config::{ModelConfig, TensorSpec, cell_prefix};
+use crate::config::{CellKind, ModelConfig, TensorSpec, cell_prefix};
 use crate::error::{ModelError, Result};
 use crate::float::Float;
 
@@ -90,14 +94,17 @@ pub struct Aagc<T> {
     pub b: Tensor<T>,
 }
 
-/// One AAGC-LSTM cell (one direction of one layer): four gates i, f, g, o.
+/// One recurrent cell (one direction of one layer). AAGC-LSTM kinds: four gates i, f, g, o,
+/// `A [4, N, N]`, `W [In + H, 4H]`, `b [4H]`; `g-gru`: blocks r, z, n, `A [1, N, N]`,
+/// `W [In + H, 3H]`, `b [3H]`.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Cell<T> {
-    /// Adjacency per gate `[4, N, N]`.
+    /// Adjacency per gate `[4, N, N]` (`g-gru`: `[1, N, N]`).
     pub a: Tensor<T>,
-    /// Weights `[In + H, 4H]` (rows: input features, then hidden features).
+    /// Weights `[In + H, 4H]` (`g-gru`: `[In + H, 3H]`; rows: input features, then hidden
+    /// features).
     pub w: Tensor<T>,
-    /// Bias `[4H]`.
+    /// Bias `[4H]` (`g-gru`: `[3H]`).
     pub b: Tensor<T>,
 }
 
@@ -143,6 +150,8 @@ pub struct Dims {
     pub layers: usize,
     /// Both directions in every layer.
     pub bidirectional: bool,
+    /// The cell kind.
+    pub cell: CellKind,
 }
 
 /// All parameters of the network. `T` = `f32` for checkpoints and training, `f64` for
@@ -155,6 +164,8 @@ pub struct Params<T> {
     pub layers: Vec<Layer<T>>,
     /// Output AAGC `H → F_out`.
     pub out: Aagc<T>,
+    /// The cell kind (which recurrence the layers run, whether the `A` are frozen).
+    pub cell: CellKind,
 }
 
 /// Writes `bytes` to `path` atomically: a temporary file in the same directory, fsynced, then
@@ -217,19 +228,22 @@ impl<T: Float> Params<T> {
     pub fn init(config: &ModelConfig, seed: u64) -> Result<Self> {
         config.validate()?;
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        let adj = config.adjacency_init();
+        let adj = config.initial_adjacency();
         let n = config.nodes;
         let h = config.hidden;
-        let adjacency = |blocks: usize| {
-            let mut t = Tensor::zeros(&if blocks == 1 {
-                vec![n, n]
-            } else {
-                vec![blocks, n, n]
+        let kind = config.cell;
+        let gates = kind.gates();
+        // `blocks = None`: an AAGC's `[N, N]`; `Some(k)`: a cell's `[k, N, N]`.
+        let adjacency = |blocks: Option<usize>| {
+            let mut t = Tensor::zeros(&match blocks {
+                None => vec![n, n],
+                Some(k) => vec![k, n, n],
             });
+            let blocks = blocks.unwrap_or(1);
             for k in 0..blocks {
                 for i in 0..n {
                     for j in 0..n {
-                        t.data[(k * n + i) * n + j] = T::from_f64(adj[i][j]);
+                        t.data[(k * n + i) * n + j] = T::from_f64(adj[i * n + j]);
                     }
                 }
             }
@@ -244,20 +258,22 @@ impl<T: Float> Params<T> {
             t
         };
         let inp = Aagc {
-            a: adjacency(1),
+            a: adjacency(None),
             w: glorot(config.input_features, h, config.input_features, h),
             b: Tensor::zeros(&[h]),
         };
         let mut layers = Vec::with_capacity(config.layers);
         for _ in 0..config.layers {
             let mut cell = || {
-                let mut b = Tensor::zeros(&[4 * h]);
-                for v in &mut b.data[h..2 * h] {
-                    *v = T::ONE;
+                let mut b = Tensor::zeros(&[gates * h]);
+                if kind.is_lstm() {
+                    for v in &mut b.data[h..2 * h] {
+                        *v = T::ONE;
+                    }
                 }
                 Cell {
-                    a: adjacency(4),
-                    w: glorot(h + h, 4 * h, h + h, h),
+                    a: adjacency(Some(kind.cell_adjacencies())),
+                    w: glorot(h + h, gates * h, h + h, h),
                     b,
                 }
             };
@@ -266,11 +282,16 @@ impl<T: Float> Params<T> {
             layers.push(Layer { fwd, bwd });
         }
         let out = Aagc {
-            a: adjacency(1),
+            a: adjacency(None),
             w: glorot(h, config.output_features, h, config.output_features),
             b: Tensor::zeros(&[config.output_features]),
         };
-        Ok(Params { inp, layers, out })
+        Ok(Params {
+            inp,
+            layers,
+            out,
+            cell: kind,
+        })
     }
 
     /// Zeros shaped like `config` (for gradients and optimiser moments).
@@ -341,7 +362,12 @@ impl<T: Float> Params<T> {
                 bwd: config.bidirectional.then(|| cell(cell_prefix(l, true))),
             })
             .collect();
-        Ok(Params { inp, layers, out })
+        Ok(Params {
+            inp,
+            layers,
+            out,
+            cell: config.cell,
+        })
     }
 
     /// The sizes read off the tensor shapes; an error if the tensors are inconsistent.
@@ -361,6 +387,7 @@ impl<T: Float> Params<T> {
             output: fout,
             layers: self.layers.len(),
             bidirectional: self.layers.first().is_some_and(|l| l.bwd.is_some()),
+            cell: self.cell,
         };
         if self
             .layers
@@ -380,6 +407,7 @@ impl<T: Float> Params<T> {
             nodes: n,
             input_features: fin,
             output_features: fout,
+            cell: self.cell,
             ..ModelConfig::default()
         };
         config.validate()?;
@@ -453,7 +481,7 @@ impl<T: Float> Params<T> {
             .map(|(_, t)| t)
     }
 
-    /// Number of trainable scalars.
+    /// Number of scalars in all tensors (frozen ones included).
     pub fn param_count(&self) -> usize {
         self.tensors().iter().map(|(_, t)| t.len()).sum()
     }
@@ -488,6 +516,7 @@ impl<T: Float> Params<T> {
                 })
                 .collect(),
             out: aagc(&self.out),
+            cell: self.cell,
         }
     }
 
@@ -616,6 +645,15 @@ impl<T: Float> Params<T> {
 
     fn check_config(&self, path: &Path, config: &ModelConfig) -> Result<()> {
         config.validate()?;
+        if self.cell != config.cell {
+            return Err(ModelError::invalid(
+                path,
+                format!(
+                    "parameters of cell {}, config `{}` has cell {}",
+                    self.cell, config.name, config.cell
+                ),
+            ));
+        }
         let specs = config.tensor_specs();
         let tensors = self.tensors();
         if specs.len() != tensors.len() {
@@ -703,6 +741,56 @@ mod tests {
         assert_eq!(p, Params::<f64>::init(&c, 7).unwrap());
         assert_ne!(p, Params::<f64>::init(&c, 8).unwrap());
         assert_eq!(p.dims().unwrap().hidden, 8);
+    }
+
+    /// Every preset initialises, reads its sizes back, round-trips through safetensors with its
+    /// cell kind, and puts the documented values into every `A`.
+    #[test]
+    fn every_preset_inits_and_round_trips() {
+        let dir = tempfile::tempdir().unwrap();
+        let kipf = crate::config::kipf_adjacency();
+        for name in crate::config::PRESETS {
+            if name == "paper" {
+                continue; // same code as small, 60× the size
+            }
+            let c = ModelConfig::preset(name).unwrap();
+            let p = Params::<f32>::init(&c, 2).unwrap();
+            assert_eq!(p.cell, c.cell);
+            assert_eq!(p.param_count(), c.param_count(), "{name}");
+            let d = p.dims().unwrap();
+            assert_eq!(
+                (d.nodes, d.input, d.hidden, d.cell),
+                (c.nodes, c.input_features, c.hidden, c.cell)
+            );
+            let path = dir.path().join(format!("{name}.safetensors"));
+            p.save(&path, &c).unwrap();
+            let (c2, p2) = Params::<f32>::load(&path).unwrap();
+            assert_eq!((c2, p2), (c.clone(), p.clone()), "{name}");
+            for (tn, t) in p.tensors() {
+                if !tn.ends_with(".A") {
+                    continue;
+                }
+                let n = c.nodes;
+                for (i, v) in t.data.iter().enumerate() {
+                    let (r, col) = ((i / n) % n, i % n);
+                    let want = match c.cell {
+                        CellKind::GcnLstm => kipf[r][col],
+                        CellKind::FlatLstm => 1.0,
+                        _ => c.adjacency_init()[r][col],
+                    };
+                    assert_eq!(*v, want as f32, "{name} {tn}[{i}]");
+                }
+            }
+            if c.cell == CellKind::GGru {
+                assert_eq!(p.layers[0].fwd.a.shape, vec![1, 15, 15]);
+                assert!(p.layers[1].fwd.b.data.iter().all(|v| *v == 0.0));
+            }
+        }
+        // Parameters of one cell kind do not save under another kind's config.
+        let gcn = ModelConfig::preset("gcn-lstm").unwrap();
+        let small = Params::<f32>::init(&ModelConfig::preset("small").unwrap(), 0).unwrap();
+        let e = small.to_safetensors(&gcn).unwrap_err().to_string();
+        assert!(e.contains("gcn-lstm") && e.contains("aagc-lstm"), "{e}");
     }
 
     #[test]

@@ -21,6 +21,13 @@
 //! 4. Padding frames: no direction visits them, layer outputs there are zero and the
 //!    prediction there is **zero** (not the output AAGC's bias).
 //!
+//! `gcn-lstm` and `flat-lstm` run exactly this computation (their fixed `A` are ordinary values
+//! here). `g-gru` ([`gru_step`]) replaces step 2's cell: with `xm = x_t ⊙ m_x`,
+//! `hm = h_{t−1} ⊙ m_h`, `r = σ([xm, hm] W_r + b_r)`, `z = σ([xm, hm] W_z + b_z)`,
+//! `n = tanh(xm W_xn + A ((r ⊙ hm) W_hn) + b_n)`, `h_t = (1 − z) ⊙ n + z ⊙ h_{t−1}` (the
+//! state term uses the **unmasked** `h_{t−1}`, as the LSTM's `c_{t−1}` is never masked), and
+//! the cell output is `h_t` itself (no squash).
+//!
 //! # Dropout (training only)
 //! Given as explicit multiplier masks ([`Dropout`]) so that a test can fix them; a mask value
 //! is 0 (dropped) or `1/(1−p)` (inverted dropout), or anything a test chooses. Each cell
@@ -33,6 +40,7 @@
 
 use rand::Rng;
 
+use crate::config::CellKind;
 use crate::error::{ModelError, Result};
 use crate::float::{Float, sigmoid};
 use crate::params::{Cell, Dims, Params};
@@ -280,8 +288,14 @@ pub struct StepTrace<T> {
     pub c: Vec<T>,
     /// `[N, H]`: hidden state `h_t = tanh(c_t) ⊙ o`.
     pub h: Vec<T>,
-    /// `[N, H]`: the cell output `tanh(h_t)`.
+    /// `[N, H]`: the cell output `tanh(h_t)` (`g-gru`: `h_t`).
     pub out: Vec<T>,
+    /// `g-gru` only (empty otherwise), `[N, H]`: the unmasked `h_{t−1}`.
+    pub h_prev: Vec<T>,
+    /// `g-gru` only, `[N, H]`: `r ⊙ (h_{t−1} ⊙ m_h)`.
+    pub rh: Vec<T>,
+    /// `g-gru` only, `[N, H]`: `q = (r ⊙ h_{t−1} ⊙ m_h) W_hn`, before the adjacency.
+    pub q: Vec<T>,
 }
 
 /// Everything the reference forward computed, for the backward pass.
@@ -404,6 +418,86 @@ pub fn cell_step<T: Float>(
         c,
         h: hh,
         out,
+        ..StepTrace::default()
+    }
+}
+
+/// One `g-gru` cell step on one frame (see the module doc).
+///
+/// # Shapes
+/// `xh [N, In + H]` the already masked `[x_t ⊙ m_x, h_{t−1} ⊙ m_h]`, `h_prev [N, H]` the
+/// unmasked `h_{t−1}`; `cell.a [1, N, N]`, `cell.w [In + H, 3H]` (blocks r, z, n),
+/// `cell.b [3H]`. Returns the [`StepTrace`]: `z [N, 3H]` holds `xh W` for the r and z blocks
+/// and `xm W_xn` (input rows only) for the n block; `gates [N, 3H]` the activated r, z, n;
+/// `h = out = h_t`; `h_prev`, `rh`, `q` as documented there; `c`, `c_prev` empty.
+pub fn gru_step<T: Float>(
+    cell: &Cell<T>,
+    n: usize,
+    h: usize,
+    xh: &[T],
+    h_prev: &[T],
+) -> StepTrace<T> {
+    let k_in = xh.len() / n;
+    let fin = k_in - h;
+    let g3 = 3 * h;
+    let w = &cell.w.data;
+    let bias = &cell.b.data;
+    let mut z = vec![T::ZERO; n * g3];
+    for m in 0..n {
+        for col in 0..g3 {
+            let rows = if col < 2 * h { k_in } else { fin };
+            let mut s = T::ZERO;
+            for r in 0..rows {
+                s += xh[m * k_in + r] * w[r * g3 + col];
+            }
+            z[m * g3 + col] = s;
+        }
+    }
+    let mut gates = vec![T::ZERO; n * g3];
+    let mut rh = vec![T::ZERO; n * h];
+    for m in 0..n {
+        for col in 0..2 * h {
+            gates[m * g3 + col] = sigmoid(z[m * g3 + col] + bias[col]);
+        }
+        for j in 0..h {
+            rh[m * h + j] = gates[m * g3 + j] * xh[m * k_in + fin + j];
+        }
+    }
+    let mut q = vec![T::ZERO; n * h];
+    for m in 0..n {
+        for j in 0..h {
+            let mut s = T::ZERO;
+            for i in 0..h {
+                s += rh[m * h + i] * w[(fin + i) * g3 + 2 * h + j];
+            }
+            q[m * h + j] = s;
+        }
+    }
+    let a = &cell.a.data[..n * n];
+    let mut hh = vec![T::ZERO; n * h];
+    for r in 0..n {
+        for j in 0..h {
+            let mut s = z[r * g3 + 2 * h + j] + bias[2 * h + j];
+            for m in 0..n {
+                s += a[r * n + m] * q[m * h + j];
+            }
+            let nv = s.tanh();
+            gates[r * g3 + 2 * h + j] = nv;
+            let zg = gates[r * g3 + h + j];
+            hh[r * h + j] = (T::ONE - zg) * nv + zg * h_prev[r * h + j];
+        }
+    }
+    StepTrace {
+        xh: xh.to_vec(),
+        z,
+        gates,
+        c_prev: Vec::new(),
+        c: Vec::new(),
+        out: hh.clone(),
+        h: hh,
+        h_prev: h_prev.to_vec(),
+        rh,
+        q,
     }
 }
 
@@ -555,7 +649,10 @@ pub fn forward_trace<T: Float>(
                             xh[m * 2 * h + h + j] = h_prev[m * h + j] * mh;
                         }
                     }
-                    let st = cell_step(cell, n, h, &xh, &c_prev);
+                    let st = match params.cell {
+                        CellKind::GGru => gru_step(cell, n, h, &xh, &h_prev),
+                        _ => cell_step(cell, n, h, &xh, &c_prev),
+                    };
                     for (o, v) in output[f * n * h..(f + 1) * n * h].iter_mut().zip(&st.out) {
                         *o += *v;
                     }
@@ -606,8 +703,23 @@ pub fn forward_trace<T: Float>(
 /// padding this is the mean over batch and frames.
 ///
 /// # Shapes
-/// `pred`, `y`: `[B, T, 15, F]`; padding frames are ignored (any value).
+/// `pred`, `y`: `[B, T, 15, F]` (a `flat-lstm`'s `[B, T, 1, 15·F]` is the same memory);
+/// padding frames are ignored (any value).
 pub fn llw_loss<T: Float>(pred: &[T], y: &[T], shape: &SeqShape) -> Result<T> {
+    weighted_loss(pred, y, shape, &LLW_WEIGHTS)
+}
+
+/// Node weights of the uniform loss (the no-LLW ablation): 1.0 on every node.
+pub const UNIFORM_WEIGHTS: [f64; NUM_NODES] = [1.0; NUM_NODES];
+
+/// [`llw_loss`] with any node weights λ (e.g. [`UNIFORM_WEIGHTS`]):
+/// `(1 / Σ_b len_b) Σ_{b, t < len_b} Σ_n λ_n Σ_f (pred − y)²`.
+pub fn weighted_loss<T: Float>(
+    pred: &[T],
+    y: &[T],
+    shape: &SeqShape,
+    weights: &[f64; NUM_NODES],
+) -> Result<T> {
     let per_frame = check_targets(pred, y, shape)?;
     let f = per_frame / NUM_NODES;
     let mut total = T::ZERO;
@@ -620,7 +732,7 @@ pub fn llw_loss<T: Float>(pred: &[T], y: &[T], shape: &SeqShape) -> Result<T> {
                     let d = pred[o + n * f + k] - y[o + n * f + k];
                     s += d * d;
                 }
-                total += T::from_f64(LLW_WEIGHTS[n]) * s;
+                total += T::from_f64(weights[n]) * s;
             }
         }
     }
@@ -822,6 +934,113 @@ mod tests {
             assert!((st.c[m] - c).abs() < 1e-15);
             assert!((st.h[m] - h).abs() < 1e-15);
             assert!((st.out[m] - h.tanh()).abs() < 1e-15);
+        }
+    }
+
+    /// `flat-lstm` on one frame against a plain LSTM written out here (no graph, no A): input
+    /// dense layer, two bidirectional layers (each direction one step from a zero state, so the
+    /// layer output is `tanh(h_f) + tanh(h_b)`), output dense layer.
+    #[test]
+    fn flat_lstm_matches_a_plain_lstm_on_one_frame() {
+        const PLAIN_TOL: f64 = 1e-12;
+        let mut config = ModelConfig::preset("flat-lstm").unwrap();
+        config.hidden = 7;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let mut p = Params::<f64>::init(&config, 3).unwrap();
+        for (name, t) in p.tensors_mut() {
+            if !name.ends_with(".A") {
+                t.data
+                    .iter_mut()
+                    .for_each(|v| *v += rng.random_range(-0.3..0.3));
+            }
+        }
+        let x: Vec<f64> = (0..180).map(|_| rng.random_range(-1.0..1.0)).collect();
+        let got = forward(&p, &x, &SeqShape::full(1, 1), None).unwrap();
+        let h = 7;
+        let dense = |x: &[f64], w: &[f64], b: &[f64], fo: usize| -> Vec<f64> {
+            (0..fo)
+                .map(|o| {
+                    b[o] + x
+                        .iter()
+                        .enumerate()
+                        .map(|(i, v)| v * w[i * fo + o])
+                        .sum::<f64>()
+                })
+                .collect()
+        };
+        let sig = |v: f64| 1.0 / (1.0 + (-v).exp());
+        let lstm_one_step = |c: &Cell<f64>, u: &[f64]| -> Vec<f64> {
+            let mut xh = u.to_vec();
+            xh.extend(std::iter::repeat_n(0.0, h));
+            let z = dense(&xh, &c.w.data, &c.b.data, 4 * h);
+            (0..h)
+                .map(|j| {
+                    let cell = sig(z[j]) * z[2 * h + j].tanh(); // f · c_prev = 0
+                    (cell.tanh() * sig(z[3 * h + j])).tanh()
+                })
+                .collect()
+        };
+        let mut u = dense(&x, &p.inp.w.data, &p.inp.b.data, h);
+        for layer in &p.layers {
+            let f = lstm_one_step(&layer.fwd, &u);
+            let b = lstm_one_step(layer.bwd.as_ref().unwrap(), &u);
+            u = f.iter().zip(&b).map(|(a, b)| a + b).collect();
+        }
+        let want = dense(&u, &p.out.w.data, &p.out.b.data, 135);
+        assert_eq!(got.len(), 135);
+        let e = max_rel(&got, &want);
+        println!("flat-lstm vs plain LSTM, one frame: max rel err {e:.2e}");
+        assert!(e < PLAIN_TOL, "{e}");
+    }
+
+    /// One g-gru step against hand-expanded scalar formulas (H = 1, N = 15, identity A so each
+    /// node is a scalar GRU, then a non-identity A on the candidate only).
+    #[test]
+    fn gru_step_matches_scalar_formulas() {
+        const GRU_TOL: f64 = 1e-15;
+        let config = ModelConfig::preset("g-gru").unwrap();
+        let config = ModelConfig {
+            hidden: 1,
+            ..config
+        };
+        let mut p = Params::<f64>::init(&config, 1).unwrap();
+        let cell = &mut p.layers[0].fwd;
+        assert_eq!(cell.w.shape, vec![2, 3]);
+        cell.w.data = vec![0.5, -0.3, 0.8, 0.2, -0.7, 0.4];
+        cell.b.data = vec![0.1, -0.2, 0.05];
+        let s = |v: f64| 1.0 / (1.0 + (-v).exp());
+        let xh: Vec<f64> = (0..15)
+            .flat_map(|m| [0.1 * m as f64 - 0.5, 0.3 - 0.05 * m as f64])
+            .collect();
+        let h_prev: Vec<f64> = (0..15).map(|m| 0.2 - 0.03 * m as f64).collect();
+        for identity in [true, false] {
+            for i in 0..15 {
+                for j in 0..15 {
+                    cell.a.data[i * 15 + j] = if identity {
+                        f64::from(u8::from(i == j))
+                    } else {
+                        0.1 * ((i + 2 * j) % 5) as f64 - 0.15
+                    };
+                }
+            }
+            let st = gru_step(cell, 15, 1, &xh, &h_prev);
+            let w = &cell.w.data;
+            let r: Vec<f64> = (0..15)
+                .map(|m| s(xh[2 * m] * w[0] + xh[2 * m + 1] * w[3] + 0.1))
+                .collect();
+            let q: Vec<f64> = (0..15).map(|m| r[m] * xh[2 * m + 1] * w[5]).collect();
+            for m in 0..15 {
+                let zg = s(xh[2 * m] * w[1] + xh[2 * m + 1] * w[4] - 0.2);
+                let mix: f64 = (0..15).map(|k| cell.a.data[m * 15 + k] * q[k]).sum();
+                let n = (xh[2 * m] * w[2] + mix + 0.05).tanh();
+                let want = (1.0 - zg) * n + zg * h_prev[m];
+                assert!(
+                    (st.h[m] - want).abs() < GRU_TOL,
+                    "node {m}: {} vs {want}",
+                    st.h[m]
+                );
+                assert_eq!(st.out[m], st.h[m]);
+            }
         }
     }
 

@@ -55,8 +55,20 @@ fn aagc_nodes(prefix: &str, input: &str, output: &str) -> Vec<NodeProto> {
 /// `metadata_props` and the `AagcLstm` function.
 ///
 /// # Errors
-/// If `meta.config` does not describe `params` (hidden size, layers, directions, features).
+/// If `meta.config` does not describe `params` (hidden size, layers, directions, features), or
+/// the cell is not `aagc-lstm` (baselines are evaluated from their run folder).
 pub fn export(params: &Params<f32>, meta: &ModelMetadata) -> Result<ModelProto> {
+    for cell in [params.cell, meta.config.cell] {
+        if cell != aagc_model::CellKind::AagcLstm {
+            return Err(OnnxError::metadata(
+                "aagc.config",
+                format!(
+                    "cell {cell} cannot be exported: only aagc-lstm networks have an ONNX form; \
+                     baselines are evaluated from their run folder"
+                ),
+            ));
+        }
+    }
     let dims = params.dims()?;
     let c = &meta.config;
     if (
@@ -321,6 +333,21 @@ mod tests {
         let config = ModelConfig::preset("small").unwrap();
         let params = Params::<f32>::init(&config, 7).unwrap();
         (params, ModelMetadata::new(config, json!({"data": "test"})))
+    }
+
+    /// Baseline cells are refused with an error naming the cell and the run folder.
+    #[test]
+    fn baselines_are_refused() {
+        for preset in ["gcn-lstm", "flat-lstm", "g-gru"] {
+            let config = ModelConfig::preset(preset).unwrap();
+            let params = Params::<f32>::init(&config, 1).unwrap();
+            let meta = ModelMetadata::new(config.clone(), json!({}));
+            let e = export(&params, &meta).unwrap_err().to_string();
+            assert!(
+                e.contains(config.cell.name()) && e.contains("run folder"),
+                "{preset}: {e}"
+            );
+        }
     }
 
     #[test]

@@ -23,6 +23,14 @@
 //! The trace is consumed: its buffers are overwritten with gradients (no second copy of the
 //! `[L, N, 4H]` tensors).
 //!
+//! # Cell kinds and loss weights
+//! `gcn-lstm` and `flat-lstm` run this code unchanged, and their `*.A` gradients are then set
+//! to zero ([`crate::grad::zero_frozen`]). `g-gru` cells run their own recursion
+//! (`gru_backward`, derivation in [`crate::grad`]) and compute their `∂W` per sequence in
+//! phase 1 (three GEMMs after the recursion; summed in batch order like `∂A`, so the thread
+//! count still changes nothing). [`loss_and_grad_weighted`] takes node weights in place of the
+//! LLW weights (the no-LLW ablation).
+//!
 //! # Threads and determinism (what is guaranteed)
 //! For a given machine and build, the loss, every gradient tensor and `∂L/∂x` are **bitwise
 //! identical for every `threads ≥ 1`**, because no floating-point sum is ever split or ordered
@@ -40,6 +48,8 @@
 //! across batch compositions (a sequence's contribution is the same, but the sum over
 //! sequences rounds differently when sequences are added or reordered).
 
+use aagc_body::graph::{LLW_WEIGHTS, NUM_NODES};
+use aagc_model::config::CellKind;
 use aagc_model::fast::{
     self, CellTrace, FastOptions, FastTrace, ItemTrace, Mixing, check_inputs, gemm, masked_input,
     mix, outer_acc, par_map, tanh_fast, view, view_mut, visit_order,
@@ -48,7 +58,7 @@ use aagc_model::params::{Cell, Params};
 use aagc_model::reference::{CellMasks, Dropout, SeqShape};
 use aagc_model::{ModelError, Result};
 
-use crate::grad::{Gradients, llw_loss_grad};
+use crate::grad::{Gradients, weighted_loss_grad, zero_frozen};
 
 /// Columns of `W` per weight-gradient task (phase 2). A constant, so that the tasks, and hence
 /// the results, do not depend on the thread count.
@@ -65,8 +75,23 @@ pub fn loss_and_grad(
     dropout: Option<&Dropout<f32>>,
     threads: usize,
 ) -> Result<Gradients<f32>> {
+    loss_and_grad_weighted(params, x, y, shape, dropout, threads, &LLW_WEIGHTS)
+}
+
+/// [`loss_and_grad`] with node weights `weights` in place of the LLW weights (e.g.
+/// `aagc_model::reference::UNIFORM_WEIGHTS`, the no-LLW ablation). The one dispatch point of
+/// the trainer's gradient over the cell kinds (see the module doc).
+pub fn loss_and_grad_weighted(
+    params: &Params<f32>,
+    x: &[f32],
+    y: &[f32],
+    shape: &SeqShape,
+    dropout: Option<&Dropout<f32>>,
+    threads: usize,
+    weights: &[f64; NUM_NODES],
+) -> Result<Gradients<f32>> {
     let trace = fast::forward_trace(params, x, shape, dropout, threads)?;
-    backward(params, x, trace, y, dropout, threads)
+    backward_weighted(params, x, trace, y, dropout, threads, weights)
 }
 
 /// [`loss_and_grad`] with explicit [`FastOptions`] (the mixing kernel, for tests and benches).
@@ -89,12 +114,16 @@ struct AagcGrad {
     b: Vec<f32>,
 }
 
-/// Per-sequence gradients of phase 1 (everything but the cells' `W`).
+/// Phase-1 gradients of one cell on one sequence: (`∂A`, `∂b`, `∂W`), see [`ItemGrad::cells`].
+type CellGrad = (Vec<f32>, Vec<f32>, Vec<f32>);
+
+/// Per-sequence gradients of phase 1 (everything but the LSTM cells' `W`).
 struct ItemGrad {
     inp: AagcGrad,
     out: AagcGrad,
-    /// `cells[layer][direction]` = (`∂A [4, N, N]`, `∂b [4H]`).
-    cells: Vec<Vec<(Vec<f32>, Vec<f32>)>>,
+    /// `cells[layer][direction]` = (`∂A [4, N, N]`, `∂b [4H]`, `∂W`): `∂W [2H, 3H]` of a
+    /// `g-gru` cell (per sequence), empty for the LSTM kinds (their `∂W` is phase 2).
+    cells: Vec<Vec<CellGrad>>,
     /// `[L, N, F_in]`.
     dx: Vec<f32>,
 }
@@ -109,6 +138,19 @@ pub fn backward(
     y: &[f32],
     dropout: Option<&Dropout<f32>>,
     threads: usize,
+) -> Result<Gradients<f32>> {
+    backward_weighted(params, x, trace, y, dropout, threads, &LLW_WEIGHTS)
+}
+
+/// [`backward`] with node weights `weights` in place of the LLW weights.
+pub fn backward_weighted(
+    params: &Params<f32>,
+    x: &[f32],
+    trace: FastTrace,
+    y: &[f32],
+    dropout: Option<&Dropout<f32>>,
+    threads: usize,
+    weights: &[f64; NUM_NODES],
 ) -> Result<Gradients<f32>> {
     let FastTrace {
         shape,
@@ -132,7 +174,7 @@ pub fn backward(
             ),
         ));
     }
-    let (loss, dpred) = llw_loss_grad(&pred, y, &shape)?;
+    let (loss, dpred) = weighted_loss_grad(&pred, y, &shape, weights)?;
     let (n, fin, h, fout) = (dims.nodes, dims.input, dims.hidden, dims.output);
     let frames = shape.frames;
 
@@ -163,9 +205,12 @@ pub fn backward(
         }
         for (gl, il) in grad.layers.iter_mut().zip(&g.cells) {
             let gcells = std::iter::once(&mut gl.fwd).chain(gl.bwd.as_mut());
-            for (gc, (ga, gb)) in gcells.zip(il) {
+            for (gc, (ga, gb, gw)) in gcells.zip(il) {
                 add(&mut gc.a.data, ga);
                 add(&mut gc.b.data, gb);
+                if !gw.is_empty() {
+                    add(&mut gc.w.data, gw);
+                }
             }
         }
         dx[b * frames * n * fin..][..g.dx.len()].copy_from_slice(&g.dx);
@@ -175,7 +220,13 @@ pub fn backward(
     let g4 = 4 * h;
     let dirs = if dims.bidirectional { 2 } else { 1 };
     let blocks = g4.div_ceil(W_COL_BLOCK);
-    let tasks: Vec<(usize, usize, usize, usize)> = (0..dims.layers)
+    // g-gru cells got their W gradient in phase 1.
+    let lstm_layers = if params.cell == CellKind::GGru {
+        0
+    } else {
+        dims.layers
+    };
+    let tasks: Vec<(usize, usize, usize, usize)> = (0..lstm_layers)
         .flat_map(|l| {
             (0..dirs).flat_map(move |d| {
                 (0..2).flat_map(move |part| (0..blocks).map(move |blk| (l, d, part, blk)))
@@ -221,6 +272,7 @@ pub fn backward(
             gc.w.data[row..row + bw].copy_from_slice(&acc[i * bw..(i + 1) * bw]);
         }
     }
+    zero_frozen(&mut grad);
     Ok(Gradients {
         loss,
         params: grad,
@@ -336,6 +388,24 @@ fn backward_item(
         let mut dinput = vec![0.0; len * nh];
         for (d, cell) in layer.cells().enumerate() {
             let masks = dropout.map(|dr| &dr.cells[l][d]);
+            if params.cell == CellKind::GGru {
+                cells[l].push(gru_backward(
+                    cell,
+                    &item.cells[l][d],
+                    &item.seqs[l],
+                    &dseq,
+                    &mut dinput,
+                    masks,
+                    b,
+                    len,
+                    shape.frames,
+                    d == 1,
+                    n,
+                    h,
+                    mixing,
+                ));
+                continue;
+            }
             let g = cell_backward(
                 cell,
                 &mut item.cells[l][d],
@@ -351,7 +421,7 @@ fn backward_item(
                 h,
                 mixing,
             );
-            cells[l].push(g);
+            cells[l].push((g.0, g.1, Vec::new()));
         }
         dseq = dinput;
     }
@@ -530,6 +600,171 @@ fn cell_backward(
     (ga, gb)
 }
 
+/// The backward recursion of one direction of one `g-gru` cell on one sequence (trace of
+/// `aagc_model::fast`'s `gru_forward`: `z`, `gates` = r, z, n, `c` = q, `h`). Adds the gradient
+/// of the cell input into `dinput [L, N, H]`; returns (`∂A [1, N, N]`, `∂b [3H]`,
+/// `∂W [2H, 3H]`) of this sequence (derivation in [`crate::grad`]). `∂W` by per-sequence
+/// GEMMs after the recursion: `∂W_x = (X ⊙ M_x)ᵀ δZ`, `∂W_h[:, r,z] = HMᵀ δZ[:, r,z]`,
+/// `∂W_hn = RHᵀ δQ`, with HM the masked `h_{t−1}` and RH = r ⊙ HM of every step.
+fn gru_backward(
+    cell: &Cell<f32>,
+    ct: &CellTrace,
+    input: &[f32],
+    dseq: &[f32],
+    dinput: &mut [f32],
+    masks: Option<&CellMasks<f32>>,
+    b: usize,
+    len: usize,
+    frames: usize,
+    backward: bool,
+    n: usize,
+    h: usize,
+    mixing: Mixing,
+) -> CellGrad {
+    let (nh, g3) = (n * h, 3 * h);
+    let ng = n * g3;
+    let rows = len * n;
+    let w = &cell.w.data;
+    let a = &cell.a.data[..n * n];
+    let w_h_rz_t = view(&w[h * g3..], h, 2 * h, g3).transpose();
+    let w_hn_t = view(&w[h * g3 + 2 * h..], h, h, g3).transpose();
+    let mut ga = vec![0.0_f32; n * n];
+    let mut gb = vec![0.0_f32; g3];
+    let mut dzs = vec![0.0_f32; rows * g3];
+    let mut dqs = vec![0.0_f32; rows * h];
+    let mut hms = vec![0.0_f32; rows * h];
+    let mut rhs = vec![0.0_f32; rows * h];
+    let mut dh_next = vec![0.0_f32; nh];
+    let mut dh = vec![0.0_f32; nh];
+    let mut drh = vec![0.0_f32; nh];
+    let mut dhm = vec![0.0_f32; nh];
+    let zeros = vec![0.0_f32; nh];
+    let order = visit_order(len, backward);
+    for s in (0..len).rev() {
+        let t = order[s];
+        let prev = (s > 0).then(|| order[s - 1]);
+        let h_prev = prev.map_or(&zeros[..], |p| &ct.h[p * nh..(p + 1) * nh]);
+        let gt = &ct.gates[t * ng..(t + 1) * ng];
+        let qt = &ct.c[t * nh..(t + 1) * nh];
+        let hm = &mut hms[t * nh..(t + 1) * nh];
+        match masks {
+            Some(m) => {
+                let mh = m.h.slice(b, t, frames, nh);
+                for ((o, v), k) in hm.iter_mut().zip(h_prev).zip(mh) {
+                    *o = v * k;
+                }
+            }
+            None => hm.copy_from_slice(h_prev),
+        }
+        let rh = &mut rhs[t * nh..(t + 1) * nh];
+        for r in 0..n {
+            for j in 0..h {
+                rh[r * h + j] = gt[r * g3 + j] * hm[r * h + j];
+            }
+        }
+        let dst = &dseq[t * nh..(t + 1) * nh];
+        for ((d, dn), sv) in dh.iter_mut().zip(&dh_next).zip(dst) {
+            *d = dn + sv;
+        }
+        let dz = &mut dzs[t * ng..(t + 1) * ng];
+        for r in 0..n {
+            for j in 0..h {
+                let q = r * h + j;
+                let zg = gt[r * g3 + h + j];
+                let nv = gt[r * g3 + 2 * h + j];
+                let d = dh[q];
+                dz[r * g3 + 2 * h + j] = d * (1.0 - zg) * (1.0 - nv * nv);
+                dz[r * g3 + h + j] = d * (h_prev[q] - nv) * zg * (1.0 - zg);
+                dh_next[q] = d * zg;
+            }
+        }
+        outer_acc(mixing, &mut ga, n, h, &dz[2 * h..], g3, qt, h);
+        let dq = &mut dqs[t * nh..(t + 1) * nh];
+        mix(mixing, true, a, n, h, &dz[2 * h..], g3, dq, h);
+        gemm(
+            view_mut(&mut drh, n, h, h),
+            false,
+            view(dq, n, h, h),
+            w_hn_t,
+        );
+        for r in 0..n {
+            for j in 0..h {
+                let q = r * h + j;
+                let rg = gt[r * g3 + j];
+                dz[r * g3 + j] = drh[q] * hm[q] * rg * (1.0 - rg);
+                dhm[q] = drh[q] * rg;
+            }
+        }
+        for row in dz.chunks_exact(g3) {
+            for (acc, v) in gb.iter_mut().zip(row) {
+                *acc += *v;
+            }
+        }
+        if prev.is_some() {
+            gemm(
+                view_mut(&mut dhm, n, h, h),
+                true,
+                view(dz, n, 2 * h, g3),
+                w_h_rz_t,
+            );
+            match masks {
+                Some(m) => {
+                    let mh = m.h.slice(b, t, frames, nh);
+                    for ((d, v), k) in dh_next.iter_mut().zip(&dhm).zip(mh) {
+                        *d += v * k;
+                    }
+                }
+                None => {
+                    for (d, v) in dh_next.iter_mut().zip(&dhm) {
+                        *d += v;
+                    }
+                }
+            }
+        }
+    }
+    // Input gradient of all steps: (δZ W_xᵀ) ⊙ m_x.
+    let w_x_t = view(&w[..h * g3], h, g3, g3).transpose();
+    let dz_all = view(&dzs, rows, g3, g3);
+    match masks {
+        None => gemm(view_mut(dinput, rows, h, h), true, dz_all, w_x_t),
+        Some(m) => {
+            let mut tmp = vec![0.0; rows * h];
+            gemm(view_mut(&mut tmp, rows, h, h), false, dz_all, w_x_t);
+            for t in 0..len {
+                let mx = m.x.slice(b, t, frames, nh);
+                let seg = t * nh..(t + 1) * nh;
+                for ((d, v), k) in dinput[seg.clone()].iter_mut().zip(&tmp[seg]).zip(mx) {
+                    *d += v * k;
+                }
+            }
+        }
+    }
+    // Weight gradient of this sequence.
+    let mut gw = vec![0.0_f32; 2 * h * g3];
+    let xin = masked_input(input, masks, b, len, frames, nh);
+    let xin = xin.as_deref().unwrap_or(input);
+    gemm(
+        view_mut(&mut gw, h, g3, g3),
+        false,
+        view(xin, rows, h, h).transpose(),
+        dz_all,
+    );
+    let (_, gw_h) = gw.split_at_mut(h * g3);
+    gemm(
+        view_mut(gw_h, h, 2 * h, g3),
+        false,
+        view(&hms, rows, h, h).transpose(),
+        view(&dzs, rows, 2 * h, g3),
+    );
+    gemm(
+        view_mut(&mut gw_h[2 * h..], h, h, g3),
+        false,
+        view(&rhs, rows, h, h).transpose(),
+        view(&dqs, rows, h, h),
+    );
+    (ga, gb, gw)
+}
+
 /// Backward of the elementwise LSTM update of one node: `gates [4H]` holds the activated
 /// i, f, g, o and is overwritten with the pre-activation gradients; `c`, `c_prev` the cell
 /// states, `dh = ∂L/∂h_t`; `dc` holds `∂L/∂c_t` from the next visited step on entry and
@@ -625,8 +860,8 @@ mod tests {
         let mut uniform = |count: usize| -> Vec<f32> {
             (0..count).map(|_| rng.random_range(-1.0..1.0)).collect()
         };
-        let x = uniform(shape.batch * frames * 15 * config.input_features);
-        let y = uniform(shape.batch * frames * 15 * config.output_features);
+        let x = uniform(shape.batch * frames * config.nodes * config.input_features);
+        let y = uniform(shape.batch * frames * config.nodes * config.output_features);
         let dims = params.dims().unwrap();
         let dropout = match drop {
             Drop::None => None,
@@ -763,6 +998,126 @@ mod tests {
             let c = case(&config, frames, lengths, drop, range, 20 + i as u64);
             check(&label, &c);
         }
+    }
+
+    /// The baseline kinds against the reference backward, through the fast kernels: gcn-lstm
+    /// and flat-lstm (their frozen `A` gradients exactly zero), g-gru (also bitwise the same
+    /// for 1 and 3 threads); and the uniform (no-LLW) loss, fast vs reference.
+    #[test]
+    fn baselines_and_uniform_loss_match_reference() {
+        let tiny_flat = ModelConfig {
+            hidden: 6,
+            ..ModelConfig::preset("flat-lstm").unwrap()
+        };
+        let cases = [
+            (
+                "gcn-lstm init",
+                ModelConfig::preset("gcn-lstm").unwrap(),
+                Drop::PerStep,
+                0.0,
+            ),
+            (
+                "gcn-lstm H=5 random",
+                ModelConfig {
+                    hidden: 5,
+                    ..ModelConfig::preset("gcn-lstm").unwrap()
+                },
+                Drop::Shared,
+                0.4,
+            ),
+            (
+                "flat-lstm init",
+                ModelConfig::preset("flat-lstm").unwrap(),
+                Drop::PerStep,
+                0.0,
+            ),
+            ("flat-lstm H=6 random", tiny_flat, Drop::None, 0.4),
+        ];
+        for (i, (name, config, drop, range)) in cases.into_iter().enumerate() {
+            let c = case(&config, 6, vec![6, 3], drop, range, 60 + i as u64);
+            check(name, &c);
+            let g = fast(&c, Mixing::Gemm, 2);
+            for (tn, t) in g.params.tensors() {
+                if tn.ends_with(".A") {
+                    assert!(t.data.iter().all(|v| *v == 0.0), "{name}: {tn} not frozen");
+                }
+            }
+        }
+        let gru = ModelConfig {
+            hidden: 6,
+            ..ModelConfig::preset("g-gru").unwrap()
+        };
+        let gru_cases = [
+            (
+                "g-gru H=6 random",
+                gru.clone(),
+                vec![5, 2],
+                Drop::PerStep,
+                0.4,
+            ),
+            (
+                "g-gru H=6 random",
+                gru.clone(),
+                vec![5, 0, 4],
+                Drop::Shared,
+                0.4,
+            ),
+            ("g-gru H=6 random", gru, vec![5, 5], Drop::None, 0.4),
+            (
+                "g-gru init",
+                ModelConfig::preset("g-gru").unwrap(),
+                vec![5, 3],
+                Drop::PerStep,
+                0.0,
+            ),
+        ];
+        for (i, (name, config, lengths, drop, range)) in gru_cases.into_iter().enumerate() {
+            let c = case(&config, 5, lengths, drop, range, 70 + i as u64);
+            check(name, &c);
+            let one = fast(&c, Mixing::Gemm, 1);
+            assert_eq!(fast(&c, Mixing::Gemm, 3), one, "{name}: threads");
+        }
+        // Uniform loss: fast vs reference, both weighted by 1.0.
+        use aagc_model::reference::UNIFORM_WEIGHTS;
+        let c = case(
+            &ModelConfig::with_hidden("u", 5),
+            6,
+            vec![6, 4],
+            Drop::Shared,
+            0.4,
+            71,
+        );
+        let w = |v: &[f32]| v.iter().map(|v| *v as f64).collect::<Vec<_>>();
+        let d64 = c.dropout.as_ref().map(Dropout::cast::<f64>);
+        let want = grad::loss_and_grad_weighted(
+            &c.params.cast::<f64>(),
+            &w(&c.x),
+            &w(&c.y),
+            &c.shape,
+            d64.as_ref(),
+            &UNIFORM_WEIGHTS,
+        )
+        .unwrap();
+        let g = loss_and_grad_weighted(
+            &c.params,
+            &c.x,
+            &c.y,
+            &c.shape,
+            c.dropout.as_ref(),
+            2,
+            &UNIFORM_WEIGHTS,
+        )
+        .unwrap();
+        let (e, worst) = compare(&g, &want).unwrap();
+        println!(
+            "uniform loss {:.4}: worst tensor grad.{worst} rel err {e:.2e}",
+            g.loss
+        );
+        let llw = loss_and_grad(&c.params, &c.x, &c.y, &c.shape, c.dropout.as_ref(), 2).unwrap();
+        assert!(
+            g.loss > llw.loss,
+            "uniform weights are ≥ the LLW weights, most > 1 ⇒ larger loss"
+        );
     }
 
     /// Every thread count gives bitwise identical loss and gradients, for both mixings, with

@@ -19,12 +19,26 @@
 //! Each direction is swept in the reverse of the order it ran; a layer's input gradient is the
 //! sum over its directions; the AAGC layers are `Z = A (X W) + b` with `∂A = δZ (XW)ᵀ`,
 //! `δ(XW) = Aᵀ δZ`, `∂W = Xᵀ δ(XW)`, `∂b = Σ_n δZ`, `δX = δ(XW) Wᵀ`.
+//!
+//! `g-gru` step ([`gru_step_backward`], forward in `aagc_model::reference::gru_step`), with
+//! `δh = ∂L/∂h_t` (output path, derivative 1 since the output is `h_t`, plus recurrence):
+//! `δn = δh (1 − z)`, `δpre_z = δh (h_{t−1} − n) z(1−z)`, `δh_{t−1} ⊇ δh z` (unmasked state
+//! path); `δpre_n = δn (1 − n²)`, `∂A += δpre_n qᵀ`, `δq = Aᵀ δpre_n`, `∂W_hn += (r⊙hm)ᵀ δq`,
+//! `δ(r⊙hm) = δq W_hnᵀ`, `δr = δ(r⊙hm) ⊙ hm`, `δhm ⊇ δ(r⊙hm) ⊙ r`, `δpre_r = δr r(1−r)`;
+//! `∂W_{r,z} += xhᵀ δpre_{r,z}`, `∂W_xn += xmᵀ δpre_n`, and `δxh` from the same products.
+//!
+//! Frozen adjacencies (`gcn-lstm`, `flat-lstm`): every `*.A` gradient is set to zero
+//! ([`zero_frozen`]), so Adam leaves them unchanged.
+//!
+//! Loss weights: the LLW weights by default; [`loss_and_grad_weighted`] takes any node weights
+//! (the no-LLW ablation uses `UNIFORM_WEIGHTS`, 1.0 on every node).
 
 use aagc_body::graph::{LLW_WEIGHTS, NUM_NODES};
+use aagc_model::config::CellKind;
 use aagc_model::float::Float;
 use aagc_model::params::{Aagc, Cell, Params};
 use aagc_model::reference::{
-    Dropout, SeqShape, StepTrace, Trace, check_input, check_targets, forward_trace, llw_loss,
+    Dropout, SeqShape, StepTrace, Trace, check_input, check_targets, forward_trace, weighted_loss,
 };
 use aagc_model::{ModelError, Result};
 
@@ -48,14 +62,51 @@ pub fn loss_and_grad<T: Float>(
     shape: &SeqShape,
     dropout: Option<&Dropout<T>>,
 ) -> Result<Gradients<T>> {
+    loss_and_grad_weighted(params, x, y, shape, dropout, &LLW_WEIGHTS)
+}
+
+/// [`loss_and_grad`] with node weights `weights` in place of the LLW weights (e.g.
+/// `aagc_model::reference::UNIFORM_WEIGHTS` for the no-LLW ablation).
+pub fn loss_and_grad_weighted<T: Float>(
+    params: &Params<T>,
+    x: &[T],
+    y: &[T],
+    shape: &SeqShape,
+    dropout: Option<&Dropout<T>>,
+    weights: &[f64; NUM_NODES],
+) -> Result<Gradients<T>> {
     let trace = forward_trace(params, x, shape, dropout)?;
-    backward(params, x, &trace, y, dropout)
+    backward_weighted(params, x, &trace, y, dropout, weights)
+}
+
+/// Sets the gradient of every `*.A` tensor to zero if the cell kind of `grad` freezes its
+/// adjacencies (`gcn-lstm`, `flat-lstm`); otherwise does nothing.
+pub fn zero_frozen<T: Float>(grad: &mut Params<T>) {
+    if !grad.cell.frozen_adjacency() {
+        return;
+    }
+    for (name, t) in grad.tensors_mut() {
+        if name.ends_with(".A") {
+            t.data.fill(T::ZERO);
+        }
+    }
 }
 
 /// The LLW loss and `∂L/∂pred` (`[B, T, 15, F]`, zero on padding frames).
 pub fn llw_loss_grad<T: Float>(pred: &[T], y: &[T], shape: &SeqShape) -> Result<(T, Vec<T>)> {
+    weighted_loss_grad(pred, y, shape, &LLW_WEIGHTS)
+}
+
+/// The weighted loss (`aagc_model::reference::weighted_loss`, node weights `weights`) and
+/// `∂L/∂pred` (`[B, T, 15, F]`, zero on padding frames).
+pub fn weighted_loss_grad<T: Float>(
+    pred: &[T],
+    y: &[T],
+    shape: &SeqShape,
+    weights: &[f64; NUM_NODES],
+) -> Result<(T, Vec<T>)> {
     let per_frame = check_targets(pred, y, shape)?;
-    let loss = llw_loss(pred, y, shape)?;
+    let loss = weighted_loss(pred, y, shape, weights)?;
     let f = per_frame / NUM_NODES;
     let scale = T::from_f64(2.0 / shape.valid_frames() as f64);
     let mut d = vec![T::ZERO; pred.len()];
@@ -63,7 +114,7 @@ pub fn llw_loss_grad<T: Float>(pred: &[T], y: &[T], shape: &SeqShape) -> Result<
         for t in 0..shape.lengths[b] {
             let o = (b * shape.frames + t) * per_frame;
             for n in 0..NUM_NODES {
-                let w = scale * T::from_f64(LLW_WEIGHTS[n]);
+                let w = scale * T::from_f64(weights[n]);
                 for k in 0..f {
                     let i = o + n * f + k;
                     d[i] = w * (pred[i] - y[i]);
@@ -194,6 +245,97 @@ pub fn cell_step_backward<T: Float>(
     (dxh, dc_prev)
 }
 
+/// Backward of one `g-gru` step ([`aagc_model::reference::gru_step`]); accumulates the cell's
+/// parameter gradients into `grad`.
+///
+/// # Shapes
+/// `st` the step's trace, `dh [N, H]` = `∂L/∂h_t` (output path and recurrence combined).
+/// Returns (`∂L/∂xh [N, In + H]` w.r.t. the *masked* `[x_t, h_{t−1}]`, `∂L/∂h_{t−1} [N, H]`
+/// through the unmasked state path `z ⊙ h_{t−1}` only).
+pub fn gru_step_backward<T: Float>(
+    cell: &Cell<T>,
+    st: &StepTrace<T>,
+    dh: &[T],
+    n: usize,
+    h: usize,
+    grad: &mut Cell<T>,
+) -> (Vec<T>, Vec<T>) {
+    let g3 = 3 * h;
+    let k_in = st.xh.len() / n;
+    let fin = k_in - h;
+    let w = &cell.w.data;
+    let a = &cell.a.data[..n * n];
+    let mut dpre = vec![T::ZERO; n * g3];
+    let mut dh_prev = vec![T::ZERO; n * h];
+    for r in 0..n {
+        for j in 0..h {
+            let q = r * h + j;
+            let zg = st.gates[r * g3 + h + j];
+            let nv = st.gates[r * g3 + 2 * h + j];
+            let d = dh[q];
+            dpre[r * g3 + 2 * h + j] = d * (T::ONE - zg) * (T::ONE - nv * nv);
+            dpre[r * g3 + h + j] = d * (st.h_prev[q] - nv) * zg * (T::ONE - zg);
+            dh_prev[q] = d * zg;
+        }
+    }
+    // Candidate: pre_n = xn + A q + b_n.
+    let ga = &mut grad.a.data[..n * n];
+    let mut dq = vec![T::ZERO; n * h];
+    for r in 0..n {
+        for j in 0..h {
+            let g = dpre[r * g3 + 2 * h + j];
+            for m in 0..n {
+                ga[r * n + m] += g * st.q[m * h + j];
+                dq[m * h + j] += a[r * n + m] * g;
+            }
+        }
+    }
+    // q = rh W_hn.
+    let mut drh = vec![T::ZERO; n * h];
+    for m in 0..n {
+        for i in 0..h {
+            let rv = st.rh[m * h + i];
+            let mut s = T::ZERO;
+            for j in 0..h {
+                let row = (fin + i) * g3 + 2 * h + j;
+                grad.w.data[row] += rv * dq[m * h + j];
+                s += dq[m * h + j] * w[row];
+            }
+            drh[m * h + i] = s;
+        }
+    }
+    // rh = r ⊙ hm.
+    let mut dxh = vec![T::ZERO; n * k_in];
+    for m in 0..n {
+        for j in 0..h {
+            let rg = st.gates[m * g3 + j];
+            let hm = st.xh[m * k_in + fin + j];
+            dpre[m * g3 + j] = drh[m * h + j] * hm * rg * (T::ONE - rg);
+            dxh[m * k_in + fin + j] += drh[m * h + j] * rg;
+        }
+    }
+    for m in 0..n {
+        for col in 0..g3 {
+            grad.b.data[col] += dpre[m * g3 + col];
+        }
+    }
+    // z = xh W (r, z blocks over all rows; the n block over the input rows).
+    for m in 0..n {
+        for row in 0..k_in {
+            let xv = st.xh[m * k_in + row];
+            let cols = if row < fin { g3 } else { 2 * h };
+            let mut s = T::ZERO;
+            for col in 0..cols {
+                let g = dpre[m * g3 + col];
+                grad.w.data[row * g3 + col] += xv * g;
+                s += g * w[row * g3 + col];
+            }
+            dxh[m * k_in + row] += s;
+        }
+    }
+    (dxh, dh_prev)
+}
+
 /// The backward pass through time from a forward [`Trace`] of `params` on `x`: the LLW loss
 /// against `y` and all gradients. `dropout` must be the masks the trace was made with.
 pub fn backward<T: Float>(
@@ -202,6 +344,18 @@ pub fn backward<T: Float>(
     trace: &Trace<T>,
     y: &[T],
     dropout: Option<&Dropout<T>>,
+) -> Result<Gradients<T>> {
+    backward_weighted(params, x, trace, y, dropout, &LLW_WEIGHTS)
+}
+
+/// [`backward`] with node weights `weights` in place of the LLW weights.
+pub fn backward_weighted<T: Float>(
+    params: &Params<T>,
+    x: &[T],
+    trace: &Trace<T>,
+    y: &[T],
+    dropout: Option<&Dropout<T>>,
+    weights: &[f64; NUM_NODES],
 ) -> Result<Gradients<T>> {
     let dims = params.dims()?;
     if dims != trace.dims {
@@ -214,7 +368,8 @@ pub fn backward<T: Float>(
     check_input(&dims, shape, x, dropout)?;
     let (n, fin, h, fout) = (dims.nodes, dims.input, dims.hidden, dims.output);
     let (bsz, frames) = (shape.batch, shape.frames);
-    let (loss, dpred) = llw_loss_grad(&trace.pred, y, shape)?;
+    let (loss, dpred) = weighted_loss_grad(&trace.pred, y, shape, weights)?;
+    let gru = params.cell == CellKind::GGru;
     let mut grad = params.zeros_like();
     let frame = |b: usize, t: usize| b * frames + t;
     let nh = n * h;
@@ -267,10 +422,17 @@ pub fn backward<T: Float>(
                     let mut dh = dh_next;
                     for q in 0..nh {
                         let o = st.out[q];
-                        dh[q] += dseq[f * nh + q] * (T::ONE - o * o);
+                        let dout = if gru { T::ONE } else { T::ONE - o * o };
+                        dh[q] += dseq[f * nh + q] * dout;
                     }
-                    let (dxh, dc_prev) = cell_step_backward(cell, st, &dh, &dc_next, n, h, gcell);
-                    let mut next = vec![T::ZERO; nh];
+                    let (dxh, dc_prev, mut next) = if gru {
+                        let (dxh, direct) = gru_step_backward(cell, st, &dh, n, h, gcell);
+                        (dxh, Vec::new(), direct)
+                    } else {
+                        let (dxh, dc_prev) =
+                            cell_step_backward(cell, st, &dh, &dc_next, n, h, gcell);
+                        (dxh, dc_prev, vec![T::ZERO; nh])
+                    };
                     for m in 0..n {
                         for j in 0..h {
                             let (mx, mh) = match masks {
@@ -281,7 +443,7 @@ pub fn backward<T: Float>(
                                 None => (T::ONE, T::ONE),
                             };
                             dinput[f * nh + m * h + j] += dxh[m * 2 * h + j] * mx;
-                            next[m * h + j] = dxh[m * 2 * h + h + j] * mh;
+                            next[m * h + j] += dxh[m * 2 * h + h + j] * mh;
                         }
                     }
                     dh_next = next;
@@ -316,6 +478,7 @@ pub fn backward<T: Float>(
             }
         }
     }
+    zero_frozen(&mut grad);
     Ok(Gradients {
         loss,
         params: grad,
@@ -361,7 +524,7 @@ pub(crate) mod golden {
 mod tests {
     use super::*;
     use aagc_model::ModelConfig;
-    use aagc_model::reference::forward;
+    use aagc_model::reference::{UNIFORM_WEIGHTS, forward, llw_loss};
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
 
@@ -491,6 +654,29 @@ mod tests {
             bidirectional,
             ..ModelConfig::with_hidden("fd", 4)
         };
+        finite_differences_of(config, drop, seed, false);
+    }
+
+    /// A plain uniform loss, written independently of the code under test: the mean over valid
+    /// frames of the sum of squared errors (weight 1 on every node and feature).
+    fn uniform_loss(pred: &[f64], y: &[f64], shape: &SeqShape) -> f64 {
+        let per = pred.len() / (shape.batch * shape.frames);
+        let mut total = 0.0;
+        for b in 0..shape.batch {
+            for t in 0..shape.lengths[b] {
+                let o = (b * shape.frames + t) * per;
+                total += (o..o + per).map(|i| (pred[i] - y[i]).powi(2)).sum::<f64>();
+            }
+        }
+        total / shape.valid_frames() as f64
+    }
+
+    /// The FD check of [`finite_differences`] for any configuration (`config.cell` any kind).
+    /// Frozen `*.A` tensors (gcn-lstm, flat-lstm) must have an exactly zero gradient and are
+    /// not finite-differenced. `uniform`: the no-LLW loss (weight 1.0 on every node), analytic
+    /// gradient from [`loss_and_grad_weighted`], FD of [`uniform_loss`].
+    fn finite_differences_of(config: ModelConfig, drop: Drop, seed: u64, uniform: bool) {
+        let bidirectional = config.bidirectional;
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         // Fully random parameters (not the init, whose A rows sum to 14 and make the loss
         // ~1e3): gates away from saturation.
@@ -511,16 +697,35 @@ mod tests {
             Drop::Shared => Some(Dropout::sample(&mut rng, &dims, &shape, 0.2, 0.3, false)),
         };
         let dr = dropout.as_ref();
-        let g = loss_and_grad(&params, &x, &y, &shape, dr).unwrap();
-        let loss_at = |p: &Params<f64>, x: &[f64]| {
-            llw_loss(&forward(p, x, &shape, dr).unwrap(), &y, &shape).unwrap()
+        let g = if uniform {
+            loss_and_grad_weighted(&params, &x, &y, &shape, dr, &UNIFORM_WEIGHTS).unwrap()
+        } else {
+            loss_and_grad(&params, &x, &y, &shape, dr).unwrap()
         };
+        let loss_at = |p: &Params<f64>, x: &[f64]| {
+            let pred = forward(p, x, &shape, dr).unwrap();
+            if uniform {
+                uniform_loss(&pred, &y, &shape)
+            } else {
+                llw_loss(&pred, &y, &shape).unwrap()
+            }
+        };
+        if uniform {
+            let pred = forward(&params, &x, &shape, dr).unwrap();
+            assert!((g.loss - uniform_loss(&pred, &y, &shape)).abs() < SUM_TOL * g.loss);
+        }
+        let frozen = config.cell.frozen_adjacency();
         let mut worst: f64 = 0.0;
         let mut checked = 0;
         let mut floored = 0;
         let names: Vec<String> = params.tensors().into_iter().map(|(n, _)| n).collect();
         for name in &names {
             let len = params.get(name).unwrap().len();
+            if frozen && name.ends_with(".A") {
+                let ga = &g.params.get(name).unwrap().data;
+                assert!(ga.iter().all(|v| *v == 0.0), "frozen {name} has a gradient");
+                continue;
+            }
             for i in entries(len, &mut rng) {
                 let v = params.get(name).unwrap().data[i];
                 let mut p = params.clone();
@@ -565,9 +770,11 @@ mod tests {
         assert_eq!(g.x[x.len() - 1], 0.0);
         assert_eq!(g.x[x.len() - 2 * 15 * 12], 0.0);
         println!(
-            "FD bidirectional={bidirectional} dropout={drop:?}: loss {:.4}, {checked} parameter \
+            "FD cell={} bidirectional={bidirectional} dropout={drop:?} uniform={uniform}: loss \
+             {:.4}, {checked} parameter \
              entries ({floored} below the floor) max rel err {worst:.2e}, {} input entries max \
              rel err {worst_x:.2e}",
+            config.cell,
             g.loss,
             idx.len()
         );
@@ -596,6 +803,71 @@ mod tests {
     #[test]
     fn finite_differences_causal_dropout_per_frame() {
         finite_differences(false, Drop::PerStep, 104);
+    }
+
+    /// A tiny configuration of each baseline kind (H = 4; flat-lstm: H = 5, one node of
+    /// 180 → 135 features).
+    fn tiny(kind: CellKind, bidirectional: bool) -> ModelConfig {
+        let mut c = ModelConfig {
+            bidirectional,
+            cell: kind,
+            ..ModelConfig::with_hidden("fd", 4)
+        };
+        if kind == CellKind::FlatLstm {
+            c.nodes = 1;
+            c.input_features = 180;
+            c.output_features = 135;
+            c.hidden = 5;
+        }
+        c
+    }
+
+    /// FD gradients of every baseline kind, with padding and both dropout forms.
+    #[test]
+    fn finite_differences_baselines() {
+        let cases = [
+            (CellKind::GcnLstm, true, Drop::PerStep, 110),
+            (CellKind::GcnLstm, false, Drop::None, 111),
+            (CellKind::FlatLstm, true, Drop::Shared, 112),
+            (CellKind::FlatLstm, true, Drop::None, 113),
+            (CellKind::GGru, true, Drop::None, 114),
+            (CellKind::GGru, true, Drop::PerStep, 115),
+            (CellKind::GGru, false, Drop::Shared, 116),
+        ];
+        for (kind, bi, drop, seed) in cases {
+            finite_differences_of(tiny(kind, bi), drop, seed, false);
+        }
+    }
+
+    /// The no-LLW loss (weight 1.0 on every node) and its gradient against finite differences
+    /// of an independently written uniform loss.
+    #[test]
+    fn finite_differences_uniform_loss() {
+        finite_differences_of(ModelConfig::with_hidden("fd", 4), Drop::PerStep, 120, true);
+        finite_differences_of(tiny(CellKind::GGru, true), Drop::None, 121, true);
+    }
+
+    /// The uniform loss really differs from LLW (so the two tests above test different things),
+    /// and equals LLW when every prediction error sits on a weight-1 node.
+    #[test]
+    fn uniform_and_llw_losses_differ_where_weights_do() {
+        let shape = SeqShape::full(1, 1);
+        let y = vec![0.0; 135];
+        let mut pred = vec![0.0; 135];
+        pred[2 * 9] = 1.0; // node 2 (torso, λ = 0.25)
+        let llw = weighted_loss_grad(&pred, &y, &shape, &LLW_WEIGHTS)
+            .unwrap()
+            .0;
+        let uni = weighted_loss_grad(&pred, &y, &shape, &UNIFORM_WEIGHTS)
+            .unwrap()
+            .0;
+        assert_eq!((llw, uni), (0.25, 1.0));
+        let mut leg = vec![0.0; 135];
+        leg[0] = 1.0; // node 0 (leg, λ = 1)
+        assert_eq!(
+            weighted_loss_grad(&leg, &y, &shape, &LLW_WEIGHTS).unwrap(),
+            weighted_loss_grad(&leg, &y, &shape, &UNIFORM_WEIGHTS).unwrap()
+        );
     }
 
     /// Padding: the gradient of a padded batch equals the gradients of each sequence alone,

@@ -10,6 +10,13 @@
 //! backward), validation from `aagc_model::fast::forward`; both give bitwise-identical results
 //! for any thread count.
 //!
+//! Loss: LLW-weighted (paper Eq. 5) unless [`TrainOptions::llw`] is false (the no-LLW
+//! ablation, `aagc train --no-llw`): then the training loss weights every node 1.0. Validation
+//! always reports the LLW loss and the metrics, so runs with and without LLW compare directly.
+//!
+//! Every cell kind of `aagc_model::config::CellKind` trains through the same loop: the gradient
+//! comes from [`crate::fast_grad::loss_and_grad_weighted`], which dispatches on the kind.
+//!
 //! Dropout masks are shared over the frames of a window (the Keras LSTM `dropout` /
 //! `recurrent_dropout` form, which the paper's TensorFlow code used).
 
@@ -17,12 +24,12 @@ use crate::batch::{BatchSpec, Sequence, sample_batch};
 use crate::checkpoint::{self, TrainState};
 use crate::error::{Result, TrainError};
 use crate::optim::{Adam, AdamConfig};
-use aagc_body::graph::NUM_NODES;
+use aagc_body::graph::{LLW_WEIGHTS, NUM_NODES};
 use aagc_body::metrics::{MeanStd, paper_errors};
 use aagc_body::normalize::{OUTPUT_FEATURES, mat_from_row_major};
 use aagc_body::rotation::project_so3;
 use aagc_body::{Mat3, Skeleton};
-use aagc_model::reference::{Dropout, SeqShape, llw_loss};
+use aagc_model::reference::{Dropout, SeqShape, UNIFORM_WEIGHTS, llw_loss};
 use aagc_model::{ModelConfig, Params};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -58,6 +65,14 @@ pub struct TrainOptions {
     /// `.safetensors` file) instead of a fresh initialisation; Adam starts fresh at step 0.
     #[serde(default)]
     pub init: Option<PathBuf>,
+    /// Train on the LLW-weighted loss (paper Eq. 5, default); `false`: weight 1.0 on every node
+    /// (the no-LLW ablation). Validation reports the LLW loss either way.
+    #[serde(default = "default_llw")]
+    pub llw: bool,
+}
+
+fn default_llw() -> bool {
+    true
 }
 
 impl Default for TrainOptions {
@@ -74,6 +89,7 @@ impl Default for TrainOptions {
             cda: true,
             adam: AdamConfig::default(),
             init: None,
+            llw: true,
         }
     }
 }
@@ -83,7 +99,7 @@ impl Default for TrainOptions {
 pub struct StepLog {
     /// Updates made (1-based: the update just done).
     pub step: u64,
-    /// LLW loss of the batch.
+    /// Training loss of the batch: LLW-weighted, or uniform when [`TrainOptions::llw`] is false.
     pub loss: f64,
     /// Learning rate used.
     pub lr: f64,
@@ -307,13 +323,19 @@ pub fn train(
             config.dropout_hidden,
             false,
         );
-        let g = crate::fast_grad::loss_and_grad(
+        let weights = if opts.llw {
+            &LLW_WEIGHTS
+        } else {
+            &UNIFORM_WEIGHTS
+        };
+        let g = crate::fast_grad::loss_and_grad_weighted(
             &params,
             &batch.x,
             &batch.y,
             &batch.shape,
             Some(&dropout),
             opts.threads.max(1),
+            weights,
         )?;
         let info = adam.update(&mut params, &g.params);
         interval.1 += batch.shape.valid_frames();
@@ -460,6 +482,134 @@ mod tests {
         )
         .unwrap_err();
         assert!(err.to_string().contains("--resume"), "{err}");
+    }
+
+    /// Every cell kind trains through the same loop (tiny sizes). For gcn-lstm and flat-lstm
+    /// every `*.A` is bitwise unchanged after the Adam updates while the other tensors moved;
+    /// for aagc-lstm and g-gru the `A` move (so the check can fail). Validation runs too.
+    #[test]
+    fn every_cell_kind_trains_and_frozen_adjacencies_stay() {
+        use aagc_model::CellKind;
+        let data = toy_sequences(2, 20, 7);
+        let val = toy_sequences(1, 12, 8);
+        let none: &[PathBuf] = &[];
+        for kind in CellKind::ALL {
+            let mut cfg = ModelConfig {
+                cell: kind,
+                ..ModelConfig::with_hidden("tiny", 4)
+            };
+            if kind == CellKind::FlatLstm {
+                cfg = ModelConfig {
+                    hidden: 5,
+                    ..ModelConfig::preset("flat-lstm").unwrap()
+                };
+            }
+            let init = Params::<f32>::init(&cfg, 1).unwrap();
+            let tmp = tempfile::tempdir().unwrap();
+            let (p, v) = train(
+                tmp.path(),
+                &cfg,
+                &opts(4),
+                (none, &data),
+                (none, &val),
+                false,
+                &mut |_| {},
+            )
+            .unwrap();
+            let v = v.expect("validated");
+            assert!(
+                v.loss.is_finite() && v.ang_err_deg.is_finite(),
+                "{kind}: {v:?}"
+            );
+            for ((name, a), (_, b)) in init.tensors().into_iter().zip(p.tensors()) {
+                let same = a == b;
+                if name.ends_with(".A") {
+                    assert_eq!(same, kind.frozen_adjacency(), "{kind} {name}");
+                } else if name.ends_with(".W") {
+                    assert!(!same, "{kind} {name} did not train");
+                }
+            }
+            let (c2, p2) = checkpoint::load_init(tmp.path()).unwrap();
+            assert_eq!((c2.cell, p2), (kind, p));
+            println!("{kind}: 4 steps, val LLW loss {:.4}", v.loss);
+        }
+    }
+
+    /// `llw = false` trains on the uniform loss: the first logged loss is the uniform loss of
+    /// the init parameters on the batch and dropout of (seed, 0), recomputed here from the
+    /// prediction, and the LLW run's is the LLW loss of the same prediction (`validate` has no
+    /// weight option: it always reports the LLW loss).
+    #[test]
+    fn no_llw_trains_on_the_uniform_loss() {
+        let cfg = ModelConfig::with_hidden("tiny", 4);
+        let data = toy_sequences(2, 20, 1);
+        let none: &[PathBuf] = &[];
+        let tmp = tempfile::tempdir().unwrap();
+        let o = TrainOptions {
+            llw: false,
+            ..opts(1)
+        };
+        train(
+            &tmp.path().join("u"),
+            &cfg,
+            &o,
+            (none, &data),
+            (none, &[]),
+            false,
+            &mut |_| {},
+        )
+        .unwrap();
+        train(
+            &tmp.path().join("l"),
+            &cfg,
+            &opts(1),
+            (none, &data),
+            (none, &[]),
+            false,
+            &mut |_| {},
+        )
+        .unwrap();
+        let init = Params::<f32>::init(&cfg, o.seed).unwrap();
+        let mut rng = rng_for(o.seed, 0);
+        let spec = BatchSpec {
+            batch: o.batch,
+            window: o.window,
+            cda: o.cda,
+        };
+        let batch = sample_batch(&data, spec, &mut rng);
+        let dims = init.dims().unwrap();
+        let dropout = Dropout::<f32>::sample(
+            &mut rng,
+            &dims,
+            &batch.shape,
+            cfg.dropout_input,
+            cfg.dropout_hidden,
+            false,
+        );
+        let pred =
+            aagc_model::fast::forward(&init, &batch.x, &batch.shape, Some(&dropout), 1).unwrap();
+        let uniform =
+            aagc_model::reference::weighted_loss(&pred, &batch.y, &batch.shape, &UNIFORM_WEIGHTS)
+                .unwrap();
+        let llw = llw_loss(&pred, &batch.y, &batch.shape).unwrap();
+        const LOSS_REL_TOL: f64 = 1e-6;
+        let (lu, ll) = (
+            train_lines(&tmp.path().join("u"))[0].1,
+            train_lines(&tmp.path().join("l"))[0].1,
+        );
+        assert!(
+            (lu - f64::from(uniform)).abs() < LOSS_REL_TOL * lu,
+            "{lu} vs {uniform}"
+        );
+        assert!(
+            (ll - f64::from(llw)).abs() < LOSS_REL_TOL * ll,
+            "{ll} vs {llw}"
+        );
+        assert!(lu > 1.5 * ll, "uniform {lu} vs LLW {ll}");
+        // Old state.json files (no `llw`) read as LLW.
+        let mut j = serde_json::to_value(TrainOptions::default()).unwrap();
+        j.as_object_mut().unwrap().remove("llw");
+        assert!(serde_json::from_value::<TrainOptions>(j).unwrap().llw);
     }
 
     /// The loss on a fixed, learnable toy problem falls: the target is the identity rotation

@@ -1,0 +1,250 @@
+//! `aagc demo`: the README's main command. The shipped model (`models/aagc-small.onnx`, built
+//! into the binary) runs through a streaming session on built-in procedural test motion and,
+//! when `../shared/data` is found, on the real clips the model never saw in training; it prints
+//! the metrics table and writes `demo.gif` (ground truth beside the streamed prediction) and a
+//! PNG contact sheet into the output folder.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use aagc_body::Skeleton;
+use aagc_data::prepare::{self, Outcome, PrepareOptions};
+use aagc_data::procedural::{self, ProceduralOptions};
+use anyhow::{Context, Result, bail};
+use clap::Args;
+
+use aagc_viz::{Clip, RenderOptions};
+
+use crate::eval::{EvalSeq, Predictor, SeqScores, evaluate, print_tables};
+use crate::onnx_cmds::rotations;
+
+/// The shipped default model (see models/README.md).
+pub const SHIPPED_MODEL: &[u8] = include_bytes!("../../../models/aagc-small.onnx");
+
+/// The real clips of `../shared/data` held out from the shipped model's training (paths
+/// relative to the data folder). models/README.md lists the same clips.
+pub const HELD_OUT_CLIPS: [&str; 4] = [
+    "mocap/cmu/131_03.bvh",
+    "mocap/fair/wave_hello.bvh",
+    "mocap/cmu/asf_amc/11_01.amc",
+    "smpl_motion/aistpp_gBR_sBM_cAll_d04_mBR0_ch01.npz",
+];
+
+/// Seed of the procedural test motion: the shipped model was trained on seed 1 and validated
+/// on seed 2.
+pub const TEST_SEED: u64 = 1000;
+
+/// Arguments of `aagc demo`.
+#[derive(Args)]
+pub struct DemoArgs {
+    /// Another model (an `aagc export` file) instead of the shipped one.
+    #[arg(long)]
+    model: Option<PathBuf>,
+    /// Folder for demo.gif and demo.png.
+    #[arg(long, default_value = ".")]
+    out: PathBuf,
+    /// Lookahead of the streaming session, frames (5 = 83 ms latency).
+    #[arg(long, default_value_t = 5)]
+    lookahead: usize,
+    /// Seconds of procedural test motion.
+    #[arg(long, default_value_t = 30.0)]
+    seconds: f64,
+    /// The shared data folder with real clips (default: `../shared/data` from the working
+    /// folder, else beside the source checkout); `none` to skip real clips.
+    #[arg(long)]
+    data: Option<PathBuf>,
+    /// Frames of the GIF (at most).
+    #[arg(long, default_value_t = 300)]
+    gif_frames: usize,
+    /// Worker threads.
+    #[arg(long, default_value_t = 2)]
+    threads: usize,
+}
+
+/// Finds the shared data folder: `--data`, `../shared/data`, or the one beside this source tree.
+fn find_data(arg: Option<&Path>) -> Option<PathBuf> {
+    match arg {
+        Some(p) if p.as_os_str() == "none" => None,
+        Some(p) => Some(p.to_path_buf()),
+        None => [
+            PathBuf::from("../shared/data"),
+            PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/data")),
+        ]
+        .into_iter()
+        .find(|p| p.join("mocap").is_dir()),
+    }
+}
+
+/// Prepares the procedural test motion in memory.
+fn procedural_test(seconds: f64) -> Result<Vec<EvalSeq>> {
+    let opts = ProceduralOptions {
+        seed: TEST_SEED,
+        seconds,
+        ..ProceduralOptions::default()
+    };
+    let mut seqs = Vec::new();
+    for (name, motion) in procedural::generate(&opts) {
+        let p = prepare::prepare_motion(
+            &name,
+            Path::new("builtin:procedural"),
+            "procedural",
+            motion.fps,
+            opts.body,
+            motion,
+            aagc_body::imu::DEFAULT_SMOOTHING,
+            vec![],
+        )?;
+        seqs.push(EvalSeq::from_data(&name, p.data));
+    }
+    Ok(seqs)
+}
+
+/// Prepares the held-out real clips of `data` in memory; missing files are reported.
+fn real_test(data: &Path) -> Result<Vec<EvalSeq>> {
+    let paths: Vec<PathBuf> = HELD_OUT_CLIPS.iter().map(|c| data.join(c)).collect();
+    for p in &paths {
+        if !p.exists() {
+            eprintln!("demo: {} not found; left out", p.display());
+        }
+    }
+    let present: Vec<PathBuf> = paths.into_iter().filter(|p| p.exists()).collect();
+    let found = prepare::discover(&present);
+    let opts = PrepareOptions::default();
+    let mut seqs = Vec::new();
+    for file in &found.files {
+        for outcome in prepare::prepare_input(file, &opts) {
+            match outcome {
+                Outcome::Prepared(p) => seqs.push(EvalSeq::from_data(&p.meta.name, p.data)),
+                Outcome::Skipped { .. } => {}
+                Outcome::Failed(e) => bail!("demo: preparing {}: {e}", file.path.display()),
+            }
+        }
+    }
+    Ok(seqs)
+}
+
+/// `aagc demo`.
+pub fn run_demo(args: DemoArgs) -> Result<()> {
+    let started = Instant::now();
+    let (predictor, model_name) = match &args.model {
+        Some(p) => (Predictor::load(p)?, p.display().to_string()),
+        None => (
+            Predictor::from_onnx_bytes(SHIPPED_MODEL, Path::new("models/aagc-small.onnx"))?,
+            "the shipped model models/aagc-small.onnx (built in)".to_string(),
+        ),
+    };
+    let config = predictor.config();
+    println!(
+        "aagc demo: {model_name}: `{}`, H = {}, {} parameters",
+        config.name,
+        config.hidden,
+        aagc_model::config::group_thousands(config.param_count())
+    );
+    let skeleton = Skeleton::smpl(aagc_body::Body::Neutral);
+    let mut sets: Vec<(String, Vec<EvalSeq>)> = vec![(
+        format!("procedural (seed {TEST_SEED})"),
+        procedural_test(args.seconds)?,
+    )];
+    match find_data(args.data.as_deref()) {
+        Some(d) => {
+            let real = real_test(&d)?;
+            if !real.is_empty() {
+                println!(
+                    "real clips from {} (held out from training): {}",
+                    d.display(),
+                    real.iter()
+                        .map(|s| s.name.as_str())
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                );
+                sets.push(("real, held out".to_string(), real));
+            }
+        }
+        None => println!(
+            "no ../shared/data here: procedural test motion only (see README for the real clips)"
+        ),
+    }
+    let l = args.lookahead;
+    println!(
+        "streaming frame by frame, lookahead {l} frames ({:.0} ms latency), and offline:",
+        l as f64 / 0.06
+    );
+    let mut rows: Vec<(String, Vec<SeqScores>)> = Vec::new();
+    let mut gif_source: Option<(String, Vec<f32>, Vec<f32>)> = None;
+    for (label, seqs) in sets {
+        let frames: usize = seqs.iter().map(EvalSeq::frames).sum();
+        // The GIF shows the first sequence of the last set (a real clip when there are any).
+        let first = seqs.first().map(|s| {
+            (
+                s.name.clone(),
+                s.x.clone(),
+                s.truth.clone(),
+                s.sensors.clone(),
+            )
+        });
+        let (offline, _) = evaluate(&predictor, seqs.clone(), None, args.threads, &skeleton)?;
+        let t0 = Instant::now();
+        let (streamed, _) = evaluate(&predictor, seqs, Some(l), args.threads, &skeleton)?;
+        let secs = t0.elapsed().as_secs_f64();
+        eprintln!(
+            "  {label}: {frames} frames streamed in {secs:.2} s ({:.0} frames/s over {} thread(s))",
+            frames as f64 / secs.max(1e-9),
+            args.threads
+        );
+        rows.push((format!("{label}, streamed L={l}"), streamed));
+        rows.push((format!("{label}, offline"), offline));
+        if let Some((name, x, Some(truth), sensors)) = first {
+            let pred = predictor
+                .predict(&x, &sensors, Some(l))
+                .with_context(|| format!("sequence {name}"))?;
+            gif_source = Some((name, truth, pred));
+        }
+    }
+    println!();
+    print_tables(&rows);
+    println!();
+    if let Some((name, truth, pred)) = gif_source {
+        write_pictures(
+            &args.out,
+            &name,
+            l,
+            &truth,
+            &pred,
+            args.gif_frames,
+            &skeleton,
+        )?;
+    }
+    println!("demo finished in {:.1} s", started.elapsed().as_secs_f64());
+    Ok(())
+}
+
+/// Writes `demo.gif` and `demo.png` (ground truth beside the streamed prediction) into `out`.
+fn write_pictures(
+    out: &Path,
+    name: &str,
+    lookahead: usize,
+    truth: &[f32],
+    pred: &[f32],
+    max_frames: usize,
+    skeleton: &Skeleton,
+) -> Result<()> {
+    let clip = Clip::from_nodes(
+        format!("{name} · shipped small model · streamed, lookahead {lookahead}"),
+        60.0,
+        Some(&rotations(truth)),
+        &rotations(pred),
+        skeleton,
+    )?;
+    let opts = RenderOptions {
+        max_frames,
+        ..RenderOptions::default()
+    };
+    let clip = clip.truncated(max_frames * opts.stride);
+    crate::render::write_pictures(
+        &out.join("demo.gif"),
+        &out.join("demo.png"),
+        &clip,
+        &opts,
+        6,
+    )
+}

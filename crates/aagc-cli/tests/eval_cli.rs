@@ -1,0 +1,236 @@
+//! End-to-end tests of `aagc eval` and `aagc demo`.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+use serde_json::Value;
+
+/// The same parameters run by the trainer's fast forward (run folder) and by the tract runtime
+/// (its ONNX export) give the same per-sequence metrics up to float rounding, degrees / cm.
+const RUNTIME_METRIC_TOL: f64 = 1e-3;
+/// A session whose lookahead covers the whole sequence equals the offline network.
+const STREAM_METRIC_TOL: f64 = 1e-3;
+
+fn aagc(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_aagc"))
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+fn ok(o: &Output) -> String {
+    assert!(
+        o.status.success(),
+        "{}\n{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
+fn fails(o: &Output) -> String {
+    assert!(
+        !o.status.success(),
+        "{}",
+        String::from_utf8_lossy(&o.stdout)
+    );
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+/// The per-sequence rows of the first dataset of an `aagc eval --json` output.
+fn sequences(json: &str) -> Vec<Value> {
+    let v: Value = serde_json::from_str(json).unwrap();
+    v["datasets"][0]["sequences"].as_array().unwrap().clone()
+}
+
+const METRICS: [&str; 9] = [
+    "dip_err_deg",
+    "ang_err_deg",
+    "pos_err_cm",
+    "jerk_err_km_s3",
+    "sip_err_deg",
+    "ang_err_24_deg",
+    "pos_err_24_cm",
+    "jitter_100m_s3",
+    "jitter_km_s3",
+];
+
+fn assert_close(a: &[Value], b: &[Value], tol: f64, what: &str) {
+    assert_eq!(a.len(), b.len(), "{what}: sequence count");
+    for (x, y) in a.iter().zip(b) {
+        assert_eq!(x["name"], y["name"]);
+        for m in METRICS {
+            let (p, q) = (x[m].as_f64().unwrap(), y[m].as_f64().unwrap());
+            assert!(
+                (p - q).abs() <= tol,
+                "{what}: {} {m}: {p} vs {q}",
+                x["name"]
+            );
+        }
+    }
+}
+
+#[test]
+fn eval_agrees_across_runtimes_and_streaming() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (data, run, onnx) = (
+        tmp.path().join("data"),
+        tmp.path().join("run"),
+        tmp.path().join("m.onnx"),
+    );
+    ok(&aagc(&[
+        "synth",
+        "--minutes",
+        "0.05",
+        "--seed",
+        "5",
+        "--out",
+        s(&data),
+    ]));
+    ok(&aagc(&[
+        "train",
+        "--data",
+        s(&data),
+        "--out",
+        s(&run),
+        "--steps",
+        "3",
+        "--batch",
+        "2",
+        "--window",
+        "32",
+    ]));
+    ok(&aagc(&["export", s(&run), "-o", s(&onnx)]));
+
+    let from_run = ok(&aagc(&[
+        "eval",
+        "--model",
+        s(&run),
+        "--data",
+        s(&data),
+        "--json",
+    ]));
+    let from_onnx = ok(&aagc(&[
+        "eval",
+        "--model",
+        s(&onnx),
+        "--data",
+        s(&data),
+        "--json",
+    ]));
+    let (a, b) = (sequences(&from_run), sequences(&from_onnx));
+    let manifest: Value =
+        serde_json::from_str(&std::fs::read_to_string(data.join("manifest.json")).unwrap())
+            .unwrap();
+    assert_eq!(a.len(), manifest["sequences"].as_array().unwrap().len());
+    for seq in &a {
+        for m in METRICS {
+            let v = seq[m].as_f64().unwrap();
+            assert!(v.is_finite() && v >= 0.0, "{m} = {v}");
+        }
+        // DIP Err and SIP Err cover the same four joints (hips, shoulders).
+        assert!(
+            (seq["dip_err_deg"].as_f64().unwrap() - seq["sip_err_deg"].as_f64().unwrap()).abs()
+                < 1e-9
+        );
+    }
+    assert_close(&a, &b, RUNTIME_METRIC_TOL, "run folder vs ONNX");
+
+    let streamed = ok(&aagc(&[
+        "eval",
+        "--model",
+        s(&onnx),
+        "--data",
+        s(&data),
+        "--json",
+        "--lookahead",
+        "100000",
+    ]));
+    assert_close(
+        &b,
+        &sequences(&streamed),
+        STREAM_METRIC_TOL,
+        "offline vs L = ∞",
+    );
+    // A short lookahead is a different computation: the comparison above can fail.
+    let short = sequences(&ok(&aagc(&[
+        "eval",
+        "--model",
+        s(&onnx),
+        "--data",
+        s(&data),
+        "--json",
+        "--lookahead",
+        "0",
+    ])));
+    let differs = b.iter().zip(&short).any(|(x, y)| {
+        (x["ang_err_deg"].as_f64().unwrap() - y["ang_err_deg"].as_f64().unwrap()).abs()
+            > STREAM_METRIC_TOL
+    });
+    assert!(
+        differs,
+        "L = 0 should differ from the bidirectional offline network"
+    );
+
+    let table = ok(&aagc(&["eval", "--model", s(&onnx), "--data", s(&data)]));
+    for col in [
+        "DIP Err (°)",
+        "Ang Err (°)",
+        "Pos Err (cm)",
+        "Jerk Err (km/s³)",
+        "SIP Err (°)",
+        "Jitter (100m/s³)",
+    ] {
+        assert!(table.contains(col), "missing column {col}:\n{table}");
+    }
+}
+
+#[test]
+fn eval_errors_name_the_problem() {
+    let tmp = tempfile::tempdir().unwrap();
+    let missing = tmp.path().join("nothing-here");
+    let err = fails(&aagc(&[
+        "eval",
+        "--model",
+        s(&missing),
+        "--data",
+        s(tmp.path()),
+    ]));
+    assert!(
+        err.contains("nothing-here") && err.contains("no such model"),
+        "{err}"
+    );
+
+    let onnx = tmp.path().join("m.onnx");
+    ok(&aagc(&["export", "--preset", "small", "-o", s(&onnx)]));
+    let err = fails(&aagc(&["eval", "--model", s(&onnx), "--data", s(&missing)]));
+    assert!(err.contains("nothing-here"), "{err}");
+}
+
+#[test]
+fn demo_runs_without_shared_data() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = ok(&aagc(&[
+        "demo",
+        "--data",
+        "none",
+        "--seconds",
+        "12",
+        "--gif-frames",
+        "12",
+        "--out",
+        s(tmp.path()),
+    ]));
+    assert!(
+        out.contains("procedural (seed 1000), streamed L=5"),
+        "{out}"
+    );
+    assert!(out.contains("Ang Err (°)"), "{out}");
+    assert!(out.contains("demo.gif"), "{out}");
+    assert!(tmp.path().join("demo.gif").is_file());
+    assert!(tmp.path().join("demo.png").is_file());
+}

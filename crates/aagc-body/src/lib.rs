@@ -13,6 +13,7 @@
 //! This crate has no ML dependencies; it is shared by the data pipeline, the trainer and the
 //! runtime.
 
+pub mod atomic;
 pub mod fk;
 pub mod graph;
 pub mod imu;

@@ -16,6 +16,7 @@ use std::time::Instant;
 use aagc_body::metrics::MeanStd;
 use aagc_body::{Body, Skeleton};
 use aagc_model::ModelConfig;
+use aagc_model::config::AdjacencyInit;
 use aagc_train::train::{Event, TrainOptions, train};
 use anyhow::{Context, Result, bail};
 use clap::Args;
@@ -40,10 +41,12 @@ pub struct Variant {
     pub cda: bool,
     /// Which table: 1 (cells) or 2 (ablations); the full model is in both.
     pub tables: &'static [u8],
+    /// The adjacency initialisation, when not the preset's.
+    pub adjacency: Option<AdjacencyInit>,
 }
 
 /// The variants, in table order.
-pub const VARIANTS: [Variant; 6] = [
+pub const VARIANTS: [Variant; 7] = [
     Variant {
         key: "aagc-lstm",
         label: "AAGC-LSTM (ours)",
@@ -51,6 +54,7 @@ pub const VARIANTS: [Variant; 6] = [
         llw: true,
         cda: true,
         tables: &[1, 2],
+        adjacency: None,
     },
     Variant {
         key: "flat-lstm",
@@ -59,6 +63,7 @@ pub const VARIANTS: [Variant; 6] = [
         llw: true,
         cda: true,
         tables: &[1],
+        adjacency: None,
     },
     Variant {
         key: "gcn-lstm",
@@ -67,6 +72,7 @@ pub const VARIANTS: [Variant; 6] = [
         llw: true,
         cda: true,
         tables: &[1],
+        adjacency: None,
     },
     Variant {
         key: "g-gru",
@@ -75,6 +81,7 @@ pub const VARIANTS: [Variant; 6] = [
         llw: true,
         cda: true,
         tables: &[1],
+        adjacency: None,
     },
     Variant {
         key: "no-llw",
@@ -83,6 +90,7 @@ pub const VARIANTS: [Variant; 6] = [
         llw: false,
         cda: true,
         tables: &[2],
+        adjacency: None,
     },
     Variant {
         key: "no-cda",
@@ -91,6 +99,16 @@ pub const VARIANTS: [Variant; 6] = [
         llw: true,
         cda: false,
         tables: &[2],
+        adjacency: None,
+    },
+    Variant {
+        key: "aagc-kipf-init",
+        label: "AAGC-LSTM, A initialised as Kipf Â (diagnostic)",
+        preset: "small",
+        llw: true,
+        cda: true,
+        tables: &[1],
+        adjacency: Some(AdjacencyInit::Kipf),
     },
 ];
 
@@ -116,7 +134,7 @@ pub struct ExperimentArgs {
     #[arg(long, value_delimiter = ',', default_value = "1,2,3")]
     seeds: Vec<u64>,
     /// Variants to run (comma-separated keys; default all): aagc-lstm, flat-lstm, gcn-lstm,
-    /// g-gru, no-llw, no-cda.
+    /// g-gru, no-llw, no-cda, aagc-kipf-init.
     #[arg(long, value_delimiter = ',')]
     variants: Vec<String>,
     /// Windows per batch.
@@ -352,7 +370,10 @@ fn one_run(
     {
         return Ok(r);
     }
-    let config = ModelConfig::preset(variant.preset)?;
+    let mut config = ModelConfig::preset(variant.preset)?;
+    if let Some(a) = variant.adjacency {
+        config.adjacency = a;
+    }
     let options = TrainOptions {
         steps: args.steps,
         batch: args.batch,

@@ -139,6 +139,11 @@ enum Command {
         /// Override the hidden size per node.
         #[arg(long)]
         hidden: Option<usize>,
+        /// Initial adjacency of the learnable A: distance (paper Eq. 2, the presets' default),
+        /// hop (Eq. 2 on bone hops) or kipf (the Kipf-normalised skeleton adjacency; see
+        /// docs/results.md for why).
+        #[arg(long, value_parser = parse_adjacency)]
+        adjacency: Option<aagc_model::config::AdjacencyInit>,
         /// Training dataset folders (from `aagc prepare` / `aagc synth`).
         #[arg(long, required = true, num_args = 1..)]
         data: Vec<PathBuf>,
@@ -250,6 +255,11 @@ fn parse_unit(s: &str) -> Result<f64, String> {
 
 fn parse_format(s: &str) -> Result<prepare::Format, String> {
     s.parse()
+}
+
+fn parse_adjacency(s: &str) -> Result<aagc_model::config::AdjacencyInit, String> {
+    serde_json::from_value(serde_json::Value::String(s.to_string()))
+        .map_err(|_| format!("`{s}` is not an adjacency init: use distance, hop or kipf"))
 }
 
 fn parse_split(s: &str) -> Result<aagc_data::splits::Split, String> {
@@ -544,6 +554,7 @@ fn run_info(name: &str, hidden: Option<usize>) -> Result<ExitCode> {
 fn run_train(
     config: Option<String>,
     hidden: Option<usize>,
+    adjacency: Option<aagc_model::config::AdjacencyInit>,
     data: Vec<PathBuf>,
     val: Vec<PathBuf>,
     out: PathBuf,
@@ -575,8 +586,17 @@ fn run_train(
             );
             c
         }
-        None => model_config(config.as_deref().unwrap_or("small"), hidden)?,
+        None => {
+            let mut c = model_config(config.as_deref().unwrap_or("small"), hidden)?;
+            if let Some(a) = adjacency {
+                c.adjacency = a;
+            }
+            c
+        }
     };
+    if options.init.is_some() && adjacency.is_some() {
+        bail!("--adjacency sets the initial A of a new network; it does not apply with --init");
+    }
     let train_seqs = aagc_train::batch::load_sequences(&data)?;
     let val_seqs = aagc_train::batch::load_sequences(&val)?;
     let frames: usize = train_seqs.iter().map(|s| s.frames).sum();
@@ -679,6 +699,7 @@ fn main() -> ExitCode {
         Command::Train {
             config,
             hidden,
+            adjacency,
             data,
             val,
             out,
@@ -697,6 +718,7 @@ fn main() -> ExitCode {
         } => run_train(
             config,
             hidden,
+            adjacency,
             data,
             val,
             out,

@@ -7,8 +7,8 @@
 //!   be left out when there is only one) or a recording folder (`ori.npy` + `acc.npy`,
 //!   [`aagc_data::recording`]). A dataset sequence whose target is all zeros (no ground truth)
 //!   is drawn like a recording.
-//! - **Prediction** as `aagc infer` makes it: offline `Model::run` on `X` then SO(3)
-//!   projection, or a streaming session with `--lookahead L` over the sensor frames.
+//! - **Prediction** as `aagc eval` makes it ([`crate::eval::Predictor`]): offline on `X` then
+//!   SO(3) projection, or a streaming session with `--lookahead L` over the sensor frames.
 //! - **Positions** of truth and prediction by [`aagc_viz::positions_from_nodes`] (the metrics'
 //!   FK: root fixed at the origin, non-node joints identity local rotation) on the skeleton of
 //!   the sequence's body (`manifest.json`; SMPL neutral for a recording); per-frame Ang Err
@@ -18,11 +18,11 @@
 //!   at most `--frames`; the sheet `--sheet-frames` evenly spaced over the same span, and the
 //!   error strip covers it). The printed means are over the whole sequence.
 
-use crate::onnx_cmds::{rotations, sensor_frames, stream};
+use crate::eval::Predictor;
+use crate::onnx_cmds::{rotations, sensor_frames};
 use aagc_body::{Body, Skeleton};
 use aagc_data::recording;
 use aagc_data::shard::Dataset;
-use aagc_runtime::{LoadOptions, Model};
 use aagc_viz::{Clip, RenderOptions};
 use anyhow::{Context, Result, bail};
 use clap::Args;
@@ -32,7 +32,8 @@ use std::time::Instant;
 /// Arguments of `aagc render`.
 #[derive(Args)]
 pub struct RenderArgs {
-    /// The model (`aagc export` output).
+    /// The model: an `aagc export` ONNX file, or a training run folder / `.safetensors` file
+    /// (baselines; offline only).
     #[arg(long)]
     model: PathBuf,
     /// A prepared dataset folder (`aagc prepare` output) or a recording folder with `ori.npy`
@@ -151,20 +152,11 @@ fn load_source(data: &Path, sequence: Option<&str>) -> Result<Source> {
 pub fn run_render(args: RenderArgs) -> Result<()> {
     let started = Instant::now();
     let src = load_source(&args.data, args.sequence.as_deref())?;
-    let model = Model::load(&args.model, LoadOptions::default())?;
+    let predictor = Predictor::load(&args.model)?;
     let n = src.x.len() / 180;
-    let pred = match args.lookahead {
-        Some(l) => {
-            stream(&model, l, &src.sensors).with_context(|| format!("sequence {}", src.name))?
-        }
-        None => {
-            let mut p = model
-                .run(&src.x)
-                .with_context(|| format!("sequence {}", src.name))?;
-            aagc_runtime::project_so3(&mut p);
-            p
-        }
-    };
+    let pred = predictor
+        .predict(&src.x, &src.sensors, args.lookahead)
+        .with_context(|| format!("sequence {}", src.name))?;
     let mode = match args.lookahead {
         Some(l) => format!("streamed L={l}"),
         None => "offline".into(),

@@ -1,7 +1,7 @@
 //! End-to-end tests of `aagc eval` and `aagc demo`.
 
-use std::path::Path;
-use std::process::{Command, Output};
+mod common;
+use common::{aagc, fails, ok, s};
 
 use serde_json::Value;
 
@@ -10,36 +10,6 @@ use serde_json::Value;
 const RUNTIME_METRIC_TOL: f64 = 1e-3;
 /// A session whose lookahead covers the whole sequence equals the offline network.
 const STREAM_METRIC_TOL: f64 = 1e-3;
-
-fn aagc(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_aagc"))
-        .args(args)
-        .output()
-        .unwrap()
-}
-
-fn ok(o: &Output) -> String {
-    assert!(
-        o.status.success(),
-        "{}\n{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    );
-    String::from_utf8_lossy(&o.stdout).into_owned()
-}
-
-fn fails(o: &Output) -> String {
-    assert!(
-        !o.status.success(),
-        "{}",
-        String::from_utf8_lossy(&o.stdout)
-    );
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
-}
 
 /// The per-sequence rows of the first dataset of an `aagc eval --json` output.
 fn sequences(json: &str) -> Vec<Value> {

@@ -1,8 +1,9 @@
 //! End-to-end tests of `aagc export` and `aagc infer`.
 
+mod common;
+use common::{aagc, fails, ok, s};
+
 use std::fs::File;
-use std::path::Path;
-use std::process::{Command, Output};
 
 use aagc_body::normalize::mat_from_row_major;
 use aagc_body::rotation::project_so3;
@@ -16,36 +17,6 @@ use ndarray_npy::{NpzReader, NpzWriter};
 const INFER_ABS_TOL: f32 = 1e-5;
 /// Orthonormality of the written rotations.
 const ORTHO_TOL: f32 = 1e-5;
-
-fn aagc(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_aagc"))
-        .args(args)
-        .output()
-        .unwrap()
-}
-
-fn ok(o: &Output) -> String {
-    assert!(
-        o.status.success(),
-        "{}\n{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    );
-    String::from_utf8_lossy(&o.stdout).into_owned()
-}
-
-fn fails(o: &Output) -> String {
-    assert!(
-        !o.status.success(),
-        "{}",
-        String::from_utf8_lossy(&o.stdout)
-    );
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
-}
 
 #[test]
 fn export_a_run_and_infer_on_its_data() {

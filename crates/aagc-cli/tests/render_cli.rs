@@ -2,41 +2,13 @@
 //! model, and the real recording of `../shared/data` when it is there. The GIF is decoded with
 //! the `gif` crate and the PNG header is read by hand, independently of `aagc-viz`.
 
+mod common;
+use common::{aagc, fails, ok, s};
+
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
 
 /// Panel side `aagc render` uses by default, pixels.
 const PANEL_PX: u32 = 240;
-
-fn aagc(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_aagc"))
-        .args(args)
-        .output()
-        .unwrap()
-}
-
-fn ok(o: &Output) -> String {
-    assert!(
-        o.status.success(),
-        "{}\n{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    );
-    String::from_utf8_lossy(&o.stdout).into_owned()
-}
-
-fn fails(o: &Output) -> String {
-    assert!(
-        !o.status.success(),
-        "{}",
-        String::from_utf8_lossy(&o.stdout)
-    );
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
-}
 
 /// `(width, height, frames, loops forever)` of a GIF, by the `gif` decoder.
 fn decode_gif(path: &Path) -> (u16, u16, usize, bool) {

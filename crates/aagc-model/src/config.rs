@@ -56,6 +56,12 @@ pub enum AdjacencyInit {
     Distance,
     /// Eq. 2 with d the hop distance (bones) on the SMPL tree.
     Hop,
+    /// The Kipf-normalised skeleton adjacency of `gcn-lstm` ([`kipf_adjacency`]), learnable
+    /// here; not row-scaled ([`ModelConfig::adjacency_scale`] does not apply). Eq. 2 gives
+    /// nearly uniform rows (SMPL neutral, rows scaled: diagonal 0.071, off-diagonal
+    /// 0.060–0.071), so every AAGC starts close to the mean over nodes; this init keeps each
+    /// node's identity (a diagnostic variant of `aagc experiment`).
+    Kipf,
 }
 
 /// How the initial adjacency rows are scaled.
@@ -425,6 +431,7 @@ impl ModelConfig {
                 aagc_body::Body::Neutral,
             ))),
             AdjacencyInit::Hop => adjacency_init(&hop_distances()),
+            AdjacencyInit::Kipf => return kipf_adjacency(),
         };
         match self.adjacency_scale {
             AdjacencyScale::Paper => a,
@@ -705,6 +712,30 @@ mod tests {
             .map(|s| s.shape)
             .collect::<Vec<_>>();
         assert_eq!(w, vec![vec![1, 15, 15], vec![128, 192], vec![192]]);
+    }
+
+    /// The Kipf init of a learnable AAGC-LSTM is the gcn-lstm matrix, unscaled, and far from
+    /// Eq. 2's nearly uniform rows (whose diagonal barely stands out).
+    #[test]
+    fn kipf_init_keeps_node_identity() {
+        let mut c = ModelConfig::preset("small").unwrap();
+        let eq2 = c.initial_adjacency();
+        c.adjacency = AdjacencyInit::Kipf;
+        let k = c.initial_adjacency();
+        let expected: Vec<f64> = kipf_adjacency().iter().flatten().copied().collect();
+        assert_eq!(k, expected);
+        c.validate().unwrap();
+        // Eq. 2 rows: diagonal within 20 % of the largest off-diagonal entry.
+        for i in 0..NUM_NODES {
+            let row = &eq2[i * NUM_NODES..(i + 1) * NUM_NODES];
+            let off = (0..NUM_NODES)
+                .filter(|&j| j != i)
+                .map(|j| row[j])
+                .fold(0.0, f64::max);
+            assert!(row[i] < 1.2 * off, "Eq. 2 row {i}: {} vs {off}", row[i]);
+        }
+        // Kipf: non-neighbours are exactly zero.
+        assert!(k.iter().filter(|&&v| v == 0.0).count() > NUM_NODES * NUM_NODES / 2);
     }
 
     /// The skeleton graph and its Kipf normalisation, against hand counts: L_Hip (node 0) has 3

@@ -168,32 +168,10 @@ pub struct Params<T> {
     pub cell: CellKind,
 }
 
-/// Writes `bytes` to `path` atomically: a temporary file in the same directory, fsynced, then
-/// renamed over `path` (used for every parameter, config and checkpoint file).
+/// Writes `bytes` to `path` atomically ([`aagc_body::atomic::write_atomic`]; used for every
+/// parameter, config and checkpoint file).
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    use std::io::Write;
-    let dir = match path.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
-        _ => PathBuf::from("."),
-    };
-    let name = path
-        .file_name()
-        .ok_or_else(|| ModelError::invalid(path, "not a file path"))?
-        .to_string_lossy();
-    let tmp = dir.join(format!(".{name}.{}.tmp", std::process::id()));
-    let write = || -> std::io::Result<()> {
-        let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(bytes)?;
-        f.sync_all()
-    };
-    if let Err(e) = write() {
-        let _ = std::fs::remove_file(&tmp);
-        return Err(ModelError::io(&tmp, e));
-    }
-    std::fs::rename(&tmp, path).map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        ModelError::io(path, e)
-    })
+    aagc_body::atomic::write_atomic(path, bytes).map_err(|e| ModelError::io(&e.path, e.source))
 }
 
 /// A tensor as raw little-endian bytes, for safetensors serialisation.

@@ -4,8 +4,7 @@ use crate::canvas::Canvas;
 use crate::render::{Renderer, ix};
 use crate::{Result, VizError};
 use std::borrow::Cow;
-use std::io::Write;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 /// The changed rectangle of `cur` against `prev`: `(x0, y0, x1, y1)` half-open, or `None`.
 fn changed_rect(prev: &Canvas, cur: &Canvas) -> Option<(u32, u32, u32, u32)> {
@@ -113,41 +112,12 @@ pub(crate) fn png_bytes(c: &Canvas, palette: &[u8]) -> std::result::Result<Vec<u
     Ok(out)
 }
 
-/// Writes `bytes` to `path` atomically: a temporary file `.<name>.<pid>.tmp` in the same
-/// folder, fsynced, then renamed over `path`; the temporary file is removed on failure. The
-/// folder must exist.
+/// Writes `bytes` to `path` atomically ([`aagc_body::atomic::write_atomic`]: a temporary file in
+/// the same folder, fsynced, then renamed). The folder must exist.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    let dir = match path.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
-        _ => PathBuf::from("."),
-    };
-    let name = path.file_name().ok_or_else(|| VizError::Invalid {
-        field: "path".into(),
-        msg: format!("{} is not a file path", path.display()),
-    })?;
-    let tmp = dir.join(format!(
-        ".{}.{}.tmp",
-        name.to_string_lossy(),
-        std::process::id()
-    ));
-    let write = || -> std::io::Result<()> {
-        let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(bytes)?;
-        f.sync_all()
-    };
-    if let Err(e) = write() {
-        let _ = std::fs::remove_file(&tmp);
-        return Err(VizError::Io {
-            path: tmp,
-            source: e,
-        });
-    }
-    std::fs::rename(&tmp, path).map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        VizError::Io {
-            path: path.to_path_buf(),
-            source: e,
-        }
+    aagc_body::atomic::write_atomic(path, bytes).map_err(|e| VizError::Io {
+        path: e.path,
+        source: e.source,
     })
 }
 
@@ -163,22 +133,5 @@ mod tests {
         b.set(2, 3, 1);
         b.set(7, 5, 1);
         assert_eq!(changed_rect(&a, &b), Some((2, 3, 8, 6)));
-    }
-
-    #[test]
-    fn write_atomic_replaces_and_leaves_no_temporary() {
-        let dir = tempfile::tempdir().unwrap();
-        let p = dir.path().join("x.bin");
-        write_atomic(&p, b"one").unwrap();
-        write_atomic(&p, b"two").unwrap();
-        assert_eq!(std::fs::read(&p).unwrap(), b"two");
-        let names: Vec<_> = std::fs::read_dir(dir.path())
-            .unwrap()
-            .map(|e| e.unwrap().file_name())
-            .collect();
-        assert_eq!(names.len(), 1, "{names:?}");
-        let missing = dir.path().join("no/such/dir/x.bin");
-        let e = write_atomic(&missing, b"x").unwrap_err();
-        assert!(e.to_string().contains("no/such/dir"), "{e}");
     }
 }

@@ -235,6 +235,7 @@ fn write_pictures(
         &rotations(pred),
         skeleton,
     )?;
+    let out = std::path::absolute(out).unwrap_or_else(|_| out.to_path_buf());
     let opts = RenderOptions {
         max_frames,
         ..RenderOptions::default()

@@ -9,6 +9,7 @@
 //! a sequence's frames, then mean ± (population) std over the dataset's sequences.
 
 use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
 use std::time::Instant;
 
 use aagc_body::graph::NUM_NODES;
@@ -62,8 +63,9 @@ pub enum Predictor {
         config: ModelConfig,
         /// The parameters.
         params: Box<Params<f32>>,
-        /// The same network in the runtime, for streaming (AAGC-LSTM cells only).
-        streaming: Option<Box<Model>>,
+        /// The same network in the runtime, built on the first streamed sequence (AAGC-LSTM
+        /// cells only; the error says why not).
+        streaming: OnceLock<std::result::Result<Box<Model>, String>>,
     },
 }
 
@@ -82,18 +84,10 @@ impl Predictor {
         }
         let (config, params) = aagc_train::checkpoint::load_init(path)
             .with_context(|| format!("loading the model {}", path.display()))?;
-        // The runtime form, for --lookahead: only networks the exporter can write.
-        let streaming = aagc_onnx::export::export(
-            &params,
-            &ModelMetadata::new(config.clone(), json!({ "run": path.display().to_string() })),
-        )
-        .ok()
-        .and_then(|proto| Model::from_proto(&proto, path, runtime_options()).ok())
-        .map(Box::new);
         Ok(Predictor::Network {
             config,
             params: Box::new(params),
-            streaming,
+            streaming: OnceLock::new(),
         })
     }
 
@@ -114,11 +108,35 @@ impl Predictor {
         }
     }
 
-    /// The streaming runtime model, if this network can stream.
-    fn runtime(&self) -> Option<&Model> {
+    /// The runtime model that streams this network: the ONNX model itself, or a run's
+    /// parameters exported in memory once (only AAGC-LSTM networks have an ONNX form).
+    fn runtime(&self) -> Result<&Model> {
         match self {
-            Predictor::Onnx(m) => Some(m),
-            Predictor::Network { streaming, .. } => streaming.as_deref(),
+            Predictor::Onnx(m) => Ok(m),
+            Predictor::Network {
+                config,
+                params,
+                streaming,
+            } => streaming
+                .get_or_init(|| {
+                    let meta = ModelMetadata::new(config.clone(), json!({ "run": "in memory" }));
+                    aagc_onnx::export::export(params, &meta)
+                        .map_err(|e| e.to_string())
+                        .and_then(|proto| {
+                            Model::from_proto(&proto, Path::new("<in memory>"), runtime_options())
+                                .map_err(|e| e.to_string())
+                        })
+                        .map(Box::new)
+                })
+                .as_deref()
+                .map_err(|e| {
+                    anyhow::anyhow!(
+                        "--lookahead streams through the runtime, which `{}` (cell {}) cannot \
+                         enter: {e}; evaluate it offline (leave out --lookahead)",
+                        config.name,
+                        config.cell
+                    )
+                }),
         }
     }
 
@@ -131,15 +149,7 @@ impl Predictor {
         lookahead: Option<usize>,
     ) -> Result<Vec<f32>> {
         if let Some(l) = lookahead {
-            let Some(model) = self.runtime() else {
-                bail!(
-                    "--lookahead streams through the runtime, which runs AAGC-LSTM networks \
-                     only; `{}` (cell {}) is evaluated offline (leave out --lookahead)",
-                    self.config().name,
-                    cell_name(self.config())
-                );
-            };
-            return stream(model, l, sensors);
+            return stream(self.runtime()?, l, sensors);
         }
         let mut pose = match self {
             Predictor::Onnx(m) => m.run(x)?,
@@ -151,14 +161,6 @@ impl Predictor {
         aagc_runtime::project_so3(&mut pose);
         Ok(pose)
     }
-}
-
-/// The configuration's cell name as JSON writes it.
-fn cell_name(config: &ModelConfig) -> String {
-    serde_json::to_value(config)
-        .ok()
-        .and_then(|v| v.get("cell").and_then(Value::as_str).map(str::to_string))
-        .unwrap_or_else(|| "aagc-lstm".to_string())
 }
 
 fn runtime_options() -> LoadOptions {
@@ -455,7 +457,7 @@ pub fn run_eval(args: EvalArgs) -> Result<()> {
         let out = json!({
             "model": args.model.display().to_string(),
             "config": config.name,
-            "cell": cell_name(&config),
+            "cell": config.cell.to_string(),
             "mode": mode,
             "lookahead": args.lookahead,
             "datasets": json_sets,
@@ -467,7 +469,7 @@ pub fn run_eval(args: EvalArgs) -> Result<()> {
         "model {} ({}, cell {}, H = {}); {mode}; mean ± std over sequences of per-sequence means, 60 Hz",
         args.model.display(),
         config.name,
-        cell_name(&config),
+        config.cell,
         config.hidden
     );
     if args.per_sequence {

@@ -179,6 +179,47 @@ fn eval_errors_name_the_problem() {
     ok(&aagc(&["export", "--preset", "small", "-o", s(&onnx)]));
     let err = fails(&aagc(&["eval", "--model", s(&onnx), "--data", s(&missing)]));
     assert!(err.contains("nothing-here"), "{err}");
+
+    // A baseline has no ONNX form: offline works, streaming is refused with the reason.
+    let (data, run) = (tmp.path().join("data"), tmp.path().join("g-gru"));
+    ok(&aagc(&[
+        "synth",
+        "--minutes",
+        "0.05",
+        "--seed",
+        "6",
+        "--out",
+        s(&data),
+    ]));
+    ok(&aagc(&[
+        "train",
+        "--config",
+        "g-gru",
+        "--data",
+        s(&data),
+        "--out",
+        s(&run),
+        "--steps",
+        "2",
+        "--batch",
+        "2",
+        "--window",
+        "16",
+    ]));
+    ok(&aagc(&["eval", "--model", s(&run), "--data", s(&data)]));
+    let err = fails(&aagc(&[
+        "eval",
+        "--model",
+        s(&run),
+        "--data",
+        s(&data),
+        "--lookahead",
+        "5",
+    ]));
+    assert!(
+        err.contains("g-gru") && err.contains("offline") && err.contains("ONNX form"),
+        "{err}"
+    );
 }
 
 #[test]

@@ -438,7 +438,7 @@ fn prepare_rejects_bad_fixtures_and_runs_no_pickle() {
 /// model is validated at step 0.
 #[test]
 fn train_init_fine_tunes_from_a_run() {
-    use aagc_model::reference::{Dropout, forward, llw_loss};
+    use aagc_model::reference::{forward, llw_loss};
     let tmp = tempfile::tempdir().unwrap();
     let synth = tmp.path().join("synth");
     let o = aagc()
@@ -524,22 +524,15 @@ fn train_init_fine_tunes_from_a_run() {
     let seqs = aagc_train::batch::load_sequences(&[&real]).unwrap();
     let (cfg, init) = aagc_model::Params::<f32>::load(&base.join("model.safetensors")).unwrap();
     let loss_of = |params: &aagc_model::Params<f32>| -> f64 {
-        let mut rng = aagc_train::train::step_rng(9, 0);
-        let spec = aagc_train::batch::BatchSpec {
+        let opts = aagc_train::train::TrainOptions {
+            seed: 9,
             batch: 2,
             window: 16,
             cda: true,
+            ..Default::default()
         };
-        let batch = aagc_train::batch::sample_batch(&seqs, spec, &mut rng);
-        let dims = params.dims().unwrap();
-        let d = Dropout::<f32>::sample(
-            &mut rng,
-            &dims,
-            &batch.shape,
-            cfg.dropout_input,
-            cfg.dropout_hidden,
-            false,
-        );
+        let (batch, d) =
+            aagc_train::train::step_inputs(&seqs, &opts, &cfg, &params.dims().unwrap(), 0);
         let p64 = params.cast::<f64>();
         let x: Vec<f64> = batch.x.iter().map(|&v| f64::from(v)).collect();
         let y: Vec<f64> = batch.y.iter().map(|&v| f64::from(v)).collect();

@@ -20,7 +20,7 @@
 //! Dropout masks are shared over the frames of a window (the Keras LSTM `dropout` /
 //! `recurrent_dropout` form, which the paper's TensorFlow code used).
 
-use crate::batch::{BatchSpec, Sequence, sample_batch};
+use crate::batch::{Batch, BatchSpec, Sequence, sample_batch};
 use crate::checkpoint::{self, TrainState};
 use crate::error::{Result, TrainError};
 use crate::optim::{Adam, AdamConfig};
@@ -29,6 +29,7 @@ use aagc_body::metrics::{MeanStd, paper_errors};
 use aagc_body::normalize::{OUTPUT_FEATURES, mat_from_row_major};
 use aagc_body::rotation::project_so3;
 use aagc_body::{Mat3, Skeleton};
+use aagc_model::params::Dims;
 use aagc_model::reference::{Dropout, SeqShape, UNIFORM_WEIGHTS, llw_loss};
 use aagc_model::{ModelConfig, Params};
 use rand::SeedableRng;
@@ -147,10 +148,32 @@ enum Line {
     Val(ValLog),
 }
 
-/// The random stream of update `step` (0-based) of a run with `seed`: the batch is drawn from
-/// it first, then the dropout masks (see the module doc).
-pub fn step_rng(seed: u64, step: u64) -> ChaCha8Rng {
-    rng_for(seed, step)
+/// What update `step` (0-based) of a run with `opts` trains on: the batch of windows, then the
+/// dropout masks, both drawn from the step's own random stream (see the module doc). The
+/// training loop and every test that recomputes an update use this one function.
+pub fn step_inputs(
+    seqs: &[Sequence],
+    opts: &TrainOptions,
+    config: &ModelConfig,
+    dims: &Dims,
+    step: u64,
+) -> (Batch, Dropout<f32>) {
+    let mut rng = rng_for(opts.seed, step);
+    let spec = BatchSpec {
+        batch: opts.batch,
+        window: opts.window,
+        cda: opts.cda,
+    };
+    let batch = sample_batch(seqs, spec, &mut rng);
+    let dropout = Dropout::<f32>::sample(
+        &mut rng,
+        dims,
+        &batch.shape,
+        config.dropout_input,
+        config.dropout_hidden,
+        false,
+    );
+    (batch, dropout)
 }
 
 fn rng_for(seed: u64, step: u64) -> ChaCha8Rng {
@@ -299,11 +322,6 @@ pub fn train(
         val: val.0.to_vec(),
         created_by: format!("aagc-train {}", env!("CARGO_PKG_VERSION")),
     };
-    let spec = BatchSpec {
-        batch: opts.batch,
-        window: opts.window,
-        cda: opts.cda,
-    };
     let mut last_val = None;
     if start == 0 && opts.init.is_some() && !val.1.is_empty() {
         let v = validate(&params, val.1, &skeleton, opts.threads)?;
@@ -313,16 +331,7 @@ pub fn train(
     }
     let mut interval = (Instant::now(), 0usize);
     for step in start..opts.steps {
-        let mut rng = rng_for(opts.seed, step);
-        let batch = sample_batch(data.1, spec, &mut rng);
-        let dropout = Dropout::<f32>::sample(
-            &mut rng,
-            &dims,
-            &batch.shape,
-            config.dropout_input,
-            config.dropout_hidden,
-            false,
-        );
+        let (batch, dropout) = step_inputs(data.1, &opts, &config, &dims, step);
         let weights = if opts.llw {
             &LLW_WEIGHTS
         } else {
@@ -570,22 +579,7 @@ mod tests {
         )
         .unwrap();
         let init = Params::<f32>::init(&cfg, o.seed).unwrap();
-        let mut rng = rng_for(o.seed, 0);
-        let spec = BatchSpec {
-            batch: o.batch,
-            window: o.window,
-            cda: o.cda,
-        };
-        let batch = sample_batch(&data, spec, &mut rng);
-        let dims = init.dims().unwrap();
-        let dropout = Dropout::<f32>::sample(
-            &mut rng,
-            &dims,
-            &batch.shape,
-            cfg.dropout_input,
-            cfg.dropout_hidden,
-            false,
-        );
+        let (batch, dropout) = step_inputs(&data, &o, &cfg, &init.dims().unwrap(), 0);
         let pred =
             aagc_model::fast::forward(&init, &batch.x, &batch.shape, Some(&dropout), 1).unwrap();
         let uniform =
@@ -702,22 +696,7 @@ mod tests {
             }
         })
         .unwrap();
-        let mut rng = rng_for(5, 0);
-        let spec = BatchSpec {
-            batch: o.batch,
-            window: o.window,
-            cda: o.cda,
-        };
-        let batch = sample_batch(&data, spec, &mut rng);
-        let dims = init.dims().unwrap();
-        let dropout = Dropout::<f32>::sample(
-            &mut rng,
-            &dims,
-            &batch.shape,
-            cfg.dropout_input,
-            cfg.dropout_hidden,
-            false,
-        );
+        let (batch, dropout) = step_inputs(&data, &o, &cfg, &init.dims().unwrap(), 0);
         let g = crate::fast_grad::loss_and_grad(
             &init,
             &batch.x,

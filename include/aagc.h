@@ -84,7 +84,8 @@
 #define AAGC_HEADING_TPOSE_NPOSE 3
 
 /**
- * Most frames one recording of a calibration (alignment, T-pose or N-pose) holds.
+ * Most frames one recording of a calibration (alignment, T-pose or N-pose) holds (the
+ * runtime's `MAX_CALIBRATION_FRAMES`).
  */
 #define AAGC_MAX_CALIBRATION_FRAMES 36000
 

@@ -2,14 +2,10 @@
 
 use std::path::PathBuf;
 
-/// The shared data folder (`<workspace>/../shared/data`, see its `SOURCES.md`), or `None` after
-/// printing `skipped: <path> not found` when this checkout has no `../shared` beside it.
+/// The shared data folder (`<workspace>/../shared/data`, see its `SOURCES.md`):
+/// [`aagc_testkit::shared_data`] (`None` after printing `skipped: …` without it; a failure
+/// when `CI` is set, so that CI never passes by skipping).
+#[track_caller]
 pub fn shared_data() -> Option<PathBuf> {
-    let p = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared/data"));
-    if p.is_dir() {
-        Some(p)
-    } else {
-        println!("skipped: {} not found", p.display());
-        None
-    }
+    aagc_testkit::shared_data()
 }

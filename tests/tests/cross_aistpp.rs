@@ -2,12 +2,12 @@
 //! the same SMPL joint positions.
 //!
 //! 1. `smpl_motion/aistpp_gBR_sBM_cAll_d04_mBR0_ch01.npz` through
-//!    [`aagc_data::smpl_npz::read_smpl_npz`] on the SMPL neutral skeleton (axis-angle poses,
-//!    pelvis = `smpl_trans / smpl_scaling + J0`).
+//!    [`aagc_data::formats::smpl_npz::read_smpl_npz`] on the SMPL neutral skeleton (axis-angle
+//!    poses, pelvis = `smpl_trans / smpl_scaling + J0`).
 //! 2. `smpl_motion/momask_template_aistpp_gBR_smpl_skeleton.bvh` (MoMask's conversion of the
 //!    same take to BVH on the 22-joint SMPL-neutral skeleton) through
-//!    [`aagc_data::bvh::read_bvh`] and [`aagc_data::retarget::retarget`] with the built-in map
-//!    `momask_smpl_bvh`.
+//!    [`aagc_data::formats::bvh::read_bvh`] and [`aagc_data::pipeline::retarget::retarget`] with
+//!    the built-in map `momask_smpl_bvh`.
 //!
 //! The two paths share no reader code: one composes Rodrigues rotations of axis-angle vectors,
 //! the other intrinsic ZYX Euler angles in degrees and a per-segment rest alignment.
@@ -23,9 +23,10 @@
 
 use aagc_body::Skeleton;
 use aagc_body::skeleton::{Body, JOINT_NAMES};
-use aagc_data::retarget::{RetargetOptions, retarget};
-use aagc_data::smpl_npz::{NpzKind, read_smpl_npz};
-use aagc_data::{bvh, jointmap};
+use aagc_data::formats::bvh;
+use aagc_data::formats::smpl_npz::{NpzKind, read_smpl_npz};
+use aagc_data::pipeline::jointmap;
+use aagc_data::pipeline::retarget::{RetargetOptions, retarget};
 
 /// Joint-position agreement. The BVH stores offsets with 6 decimals (the SMPL-neutral offsets
 /// agree with `smpl_skeleton.json` to 6.4e-7 m, SOURCES.md) and angles with 6 decimals of a

@@ -5,15 +5,22 @@
 //!
 //! 1. Without retargeting: world joint positions and global rotations of corresponding joints.
 //! 2. Through the retargeter: the 15 graph-node rotations of SMPL (pelvis-relative) agree.
+//!
+//! Then every cross-convention pair of the corpus (`corpus/SOURCES.md`): CMU 02_01–02_04 and
+//! 03_01–03_02 as cgspeed DAZ/Poser BVH and as ASF/AMC, both read from `.gz`, retargeted with
+//! their built-in maps; the per-node angle between the two SMPL ground truths is bounded and
+//! printed (`cargo test -p aagc-tests --test cross_cmu_asf_bvh -- --nocapture`), and the DAZ
+//! alignment offsets are checked to be the fit they are documented as.
 
 use aagc_body::Vec3;
 use aagc_body::graph::{NODE_JOINTS, NUM_NODES};
 use aagc_body::normalize::node_rotations;
 use aagc_body::rotation::geodesic_angle;
 use aagc_body::skeleton::JOINT_NAMES;
-use aagc_data::jointmap::JointMap;
-use aagc_data::retarget::{RetargetOptions, retarget};
-use aagc_data::{SourceMotion, asf, bvh, jointmap};
+use aagc_data::SourceMotion;
+use aagc_data::formats::{asf, bvh};
+use aagc_data::pipeline::jointmap::{self, JointMap};
+use aagc_data::pipeline::retarget::{RetargetOptions, retarget};
 
 /// Metres per CMU length unit ((1/0.45) inch, mocap.cs.cmu.edu FAQ).
 const CMU_UNIT_M: f64 = 0.056444;
@@ -245,4 +252,225 @@ fn retargeted_node_rotations_agree() {
         "nodes beyond {NODE_TOL_DEG}°: {}",
         bad.join(", ")
     );
+}
+
+// ---------------------------------------------------------------------------------------------
+// Every cross-convention pair of the corpus: the cgspeed DAZ/Poser BVH and the original ASF/AMC
+// of CMU 02_01–02_04 and 03_01–03_02 (`corpus/SOURCES.md`, "Cross-convention pairs").
+
+/// The takes held in both conventions.
+const DAZ_PAIRS: [&str; 6] = ["02_01", "02_02", "02_03", "02_04", "03_01", "03_02"];
+/// DAZ BVH frame `k + DAZ_LAG` is AMC frame `k` (the DAZ file starts with its reference pose).
+const DAZ_LAG: usize = 1;
+/// First AMC frame compared: DAZ frames 1–8 blend from the reference pose into the take.
+const FIRST_COMPARED_AMC_FRAME: usize = 9;
+/// Bound on the per-node mean angle over a pair's compared frames, for the pelvis and every
+/// node but the hips and knees, degrees. Measured with the issue-13 retargeting: at most 3.2°
+/// (02_03; 2.9° on subject 03, whose pairs the DAZ alignment offsets were not fitted on). The
+/// retargeting before it gave 45–46° at the pelvis and Spine1–2, 56–69° at Spine3 and Neck,
+/// 29–35° at the collars and head, 20° at the elbows.
+const NODE_MEAN_TOL_DEG: f64 = 6.0;
+/// The same bound for the hips and knees, degrees: their DAZ-vs-ASF constant differs by subject
+/// (the DAZ figure is one body, the ASF skeleton the subject's: the constant fitted on subject
+/// 02's thighs is 7.5–8.3°, subject 03's is 8–10° away from it; knees 1.3° vs 8–11° away), so
+/// no per-convention offset removes it, and the 03_xx AMC files carry knee glitches (max 45°).
+/// Measured up to 13.8° (03_01 right knee), the same before and after issue 13.
+const LEG_NODE_MEAN_TOL_DEG: f64 = 16.0;
+/// Bound on the mean over the 15 nodes of the per-node means, per pair, degrees (measured
+/// 1.9–4.8°; 24.5–25.9° before issue 13).
+const PAIR_MEAN_TOL_DEG: f64 = 6.0;
+/// Bound on the mean over the six sensor orientations (world), per pair, degrees (measured
+/// 1.2–5.4°; 19.9–23.3° before issue 13).
+const SENSOR_MEAN_TOL_DEG: f64 = 7.0;
+/// SMPL hips and knees (see [`LEG_NODE_MEAN_TOL_DEG`]).
+const LEG_JOINTS: [usize; 4] = [1, 2, 4, 5];
+
+/// Per-joint (SMPL) mean and max geodesic angle, degrees, between the world global rotations
+/// of two retargeted takes over the frame pairs `(t_a, t_b)`.
+fn joint_angles(
+    a: &aagc_body::Motion,
+    b: &aagc_body::Motion,
+    frames: &[(usize, usize)],
+) -> Vec<(f64, f64)> {
+    let mut out = vec![(0.0, 0.0f64); aagc_body::skeleton::NUM_JOINTS];
+    for &(ta, tb) in frames {
+        for (j, o) in out.iter_mut().enumerate() {
+            let e = geodesic_angle(&a.global[ta][j], &b.global[tb][j]).to_degrees();
+            o.0 += e / frames.len() as f64;
+            o.1 = o.1.max(e);
+        }
+    }
+    out
+}
+
+/// One pair retargeted with its detected maps (DAZ: `cgspeed_daz_poser`; AMC: `cmu_asf_amc`),
+/// compared at the source rate (120 Hz) on AMC frames ≥ [`FIRST_COMPARED_AMC_FRAME`].
+fn daz_pair(take: &str) -> Option<Vec<(f64, f64)>> {
+    let cmu = aagc_testkit::shared_path("corpus/cmu")?;
+    let subject = &take[..2];
+    let daz_path = cmu.join(format!("przestr_daz/data/{subject}/{take}.bvh.gz"));
+    let amc_path = cmu.join(format!(
+        "cyun9601_asfamc/data/CMU/asfamc/subjects/{subject}/{take}.amc.gz"
+    ));
+    let asf_path = asf::find_asf_for_amc(&amc_path).expect("the subject's .asf.gz");
+    let daz = bvh::read_bvh(&daz_path).unwrap_or_else(|e| panic!("{e}"));
+    let amc = asf::read_asf_amc(&asf_path, &amc_path).unwrap_or_else(|e| panic!("{e}"));
+    let maps = jointmap::builtin();
+    let daz_map = jointmap::detect(&daz.skeleton, &maps).expect("a map for the DAZ skeleton");
+    assert_eq!(daz_map.name, "cgspeed_daz_poser");
+    let amc_map = maps.iter().find(|m| m.name == "cmu_asf_amc").unwrap();
+    let opts = RetargetOptions::default();
+    let (ma, _) = retarget(&amc, amc_map, &opts).unwrap_or_else(|e| panic!("{e}"));
+    let (md, rd) = retarget(&daz, daz_map, &opts).unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(rd.reference_frames_dropped, 0);
+    assert_eq!(
+        md.frames(),
+        ma.frames() + DAZ_LAG,
+        "{take}: one DAZ frame per AMC frame"
+    );
+    let frames: Vec<(usize, usize)> = (FIRST_COMPARED_AMC_FRAME..ma.frames())
+        .map(|k| (k, k + DAZ_LAG))
+        .collect();
+    Some(joint_angles(&ma, &md, &frames))
+}
+
+/// Acceptance (issue 13, item 2): the two imports of each take give the same SMPL ground truth
+/// within a few degrees per node. Prints the per-pair, per-node table (mean/max °).
+#[test]
+fn daz_bvh_and_asf_amc_of_every_pair_agree() {
+    let mut all = Vec::new();
+    for take in DAZ_PAIRS {
+        let Some(d) = daz_pair(take) else { return };
+        all.push(d);
+    }
+    let rows: Vec<usize> = std::iter::once(0).chain(NODE_JOINTS).collect();
+    print!("{:12}", "mean/max °");
+    for take in DAZ_PAIRS {
+        print!(" {take:>11}");
+    }
+    println!();
+    for &j in &rows {
+        print!("{:12}", JOINT_NAMES[j]);
+        for d in &all {
+            print!(" {:>11}", format!("{:.1}/{:.0}", d[j].0, d[j].1));
+        }
+        println!();
+    }
+    let node_mean = |d: &[(f64, f64)]| NODE_JOINTS.iter().map(|&j| d[j].0).sum::<f64>() / 15.0;
+    let node_max = |d: &[(f64, f64)]| NODE_JOINTS.iter().map(|&j| d[j].1).fold(0.0, f64::max);
+    let sensor_mean = |d: &[(f64, f64)]| {
+        aagc_body::sensors::SENSOR_JOINTS
+            .iter()
+            .map(|&j| d[j].0)
+            .sum::<f64>()
+            / 6.0
+    };
+    for (label, f) in [
+        ("15 nodes", &node_mean as &dyn Fn(&[(f64, f64)]) -> f64),
+        ("node max", &node_max),
+        ("6 sensors", &sensor_mean),
+    ] {
+        print!("{label:12}");
+        for d in &all {
+            print!(" {:>11.1}", f(d));
+        }
+        println!();
+    }
+    let mut bad = Vec::new();
+    for (take, d) in DAZ_PAIRS.iter().zip(&all) {
+        for &j in &rows {
+            let tol = if LEG_JOINTS.contains(&j) {
+                LEG_NODE_MEAN_TOL_DEG
+            } else {
+                NODE_MEAN_TOL_DEG
+            };
+            if d[j].0 > tol {
+                bad.push(format!("{take} {} {:.1}° > {tol}°", JOINT_NAMES[j], d[j].0));
+            }
+        }
+        if node_mean(d) > PAIR_MEAN_TOL_DEG {
+            bad.push(format!("{take}: 15-node mean {:.1}°", node_mean(d)));
+        }
+        if sensor_mean(d) > SENSOR_MEAN_TOL_DEG {
+            bad.push(format!("{take}: sensor mean {:.1}°", sensor_mean(d)));
+        }
+    }
+    assert!(bad.is_empty(), "{}", bad.join("; "));
+}
+
+/// The stored `cgspeed_daz_poser` alignment offsets are rounded to 0.01° per component.
+const OFFSET_ROUNDING_TOL_DEG: f64 = 0.03;
+
+/// The generator of `jointmap::DAZ_OFFSETS_DEG`: per SMPL joint, the constant `Q` with
+/// `G_daz · Q ≈ G_asf` (chordal mean of `G_dazᵀ G_asf`, the DAZ import retargeted without
+/// offsets) over subject 02's pairs and the compared frames; the stored offsets must equal it.
+/// Prints the fit on subject 03 beside it (held out) and the joints left without an offset,
+/// whose fitted constant differs between the subjects.
+#[test]
+fn daz_alignment_offsets_are_the_subject_02_fit() {
+    use aagc_body::rotation::{axis_angle_to_matrix, matrix_to_axis_angle, project_so3};
+    use aagc_body::skeleton::NUM_JOINTS;
+    let Some(cmu) = aagc_testkit::shared_path("corpus/cmu") else {
+        return;
+    };
+    let maps = jointmap::builtin();
+    let stored = maps.iter().find(|m| m.name == "cgspeed_daz_poser").unwrap();
+    let mut plain = stored.clone();
+    plain.alignment_offsets_deg = [None; NUM_JOINTS];
+    let amc_map = maps.iter().find(|m| m.name == "cmu_asf_amc").unwrap();
+    let opts = RetargetOptions::default();
+    let mut sums = [[aagc_body::Mat3::zeros(); NUM_JOINTS]; 2];
+    for take in DAZ_PAIRS {
+        let subject = &take[..2];
+        let amc_path = cmu.join(format!(
+            "cyun9601_asfamc/data/CMU/asfamc/subjects/{subject}/{take}.amc.gz"
+        ));
+        let asf_path = asf::find_asf_for_amc(&amc_path).unwrap();
+        let amc = asf::read_asf_amc(&asf_path, &amc_path).unwrap();
+        let daz =
+            bvh::read_bvh(&cmu.join(format!("przestr_daz/data/{subject}/{take}.bvh.gz"))).unwrap();
+        let (ma, _) = retarget(&amc, amc_map, &opts).unwrap();
+        let (md, _) = retarget(&daz, &plain, &opts).unwrap();
+        let s = usize::from(subject == "03");
+        for k in FIRST_COMPARED_AMC_FRAME..ma.frames() {
+            for j in 0..NUM_JOINTS {
+                sums[s][j] += md.global[k + DAZ_LAG][j].transpose() * ma.global[k][j];
+            }
+        }
+    }
+    let deg = |v: aagc_body::Vec3| v.map(f64::to_degrees);
+    println!(
+        "joint        fit on subject 02 (°)          stored             fit on 03, angle to 02"
+    );
+    let mut bad = Vec::new();
+    for j in 0..NUM_JOINTS {
+        let q2 = project_so3(&sums[0][j]);
+        let q3 = project_so3(&sums[1][j]);
+        let v = deg(matrix_to_axis_angle(&q2));
+        let between = geodesic_angle(&q2, &q3).to_degrees();
+        let st = stored.alignment_offsets_deg[j];
+        println!(
+            "{:11} [{:7.2} {:7.2} {:7.2}] |{:5.2}|  {:20} {between:5.2}",
+            JOINT_NAMES[j],
+            v.x,
+            v.y,
+            v.z,
+            v.norm(),
+            st.map_or("-".to_string(), |s| format!(
+                "[{:.2} {:.2} {:.2}]",
+                s.x, s.y, s.z
+            )),
+        );
+        if let Some(s) = st {
+            let q = axis_angle_to_matrix(s.map(f64::to_radians));
+            let e = geodesic_angle(&q, &q2).to_degrees();
+            if e > OFFSET_ROUNDING_TOL_DEG {
+                bad.push(format!(
+                    "{}: stored offset {e:.3}° from the fit",
+                    JOINT_NAMES[j]
+                ));
+            }
+        }
+    }
+    assert!(bad.is_empty(), "{}", bad.join("; "));
 }

@@ -58,7 +58,9 @@ fn cases_dir(preset: &str) -> PathBuf {
 }
 
 fn cross_check(preset: &str) {
-    let Some(data) = shared_data() else { return };
+    // The random-input case needs no shared data and always runs; the real clips are added
+    // when `../shared/data` is there (and required when `CI` is set).
+    let data = shared_data();
     let config = ModelConfig::preset(preset).unwrap();
     let mut rng = ChaCha8Rng::seed_from_u64(2026);
     let params = Params::<f32>::init(&config, 2026)
@@ -83,7 +85,7 @@ fn cross_check(preset: &str) {
             .map(|_| rng.random_range(-1.0..1.0))
             .collect(),
     )];
-    for (name, x) in real_clips(&data) {
+    for (name, x) in data.as_deref().map(real_clips).unwrap_or_default() {
         let x = if paper {
             let mid = (x.len() / 180 / 2) * 180;
             x[mid..mid + PAPER_FRAMES * 180].to_vec()

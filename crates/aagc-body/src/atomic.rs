@@ -26,40 +26,79 @@ impl std::error::Error for AtomicWriteError {
     }
 }
 
-/// Writes `bytes` to `path` atomically: `.<name>.<pid>.tmp` in the same folder (which must
-/// exist), fsynced, renamed over `path`; the temporary file is removed on failure.
+/// Writes `bytes` to `path` atomically ([`write_atomic_with`]).
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), AtomicWriteError> {
-    let dir = match path.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
-        _ => PathBuf::from("."),
-    };
+    write_atomic_with(path, |tmp| {
+        let mut f = std::fs::File::create(tmp)?;
+        f.write_all(bytes)
+    })
+}
+
+/// The temporary file [`write_atomic_with`] uses for `path`: `.<name>.<pid>.tmp` beside it.
+pub fn temporary_path(path: &Path) -> Result<PathBuf, AtomicWriteError> {
     let Some(name) = path.file_name() else {
         return Err(AtomicWriteError {
             path: path.to_path_buf(),
             source: std::io::Error::new(std::io::ErrorKind::InvalidInput, "not a file path"),
         });
     };
-    let tmp = dir.join(format!(
+    Ok(parent_dir(path).join(format!(
         ".{}.{}.tmp",
         name.to_string_lossy(),
         std::process::id()
-    ));
-    let write = || -> std::io::Result<()> {
-        let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(bytes)?;
-        f.sync_all()
+    )))
+}
+
+fn parent_dir(path: &Path) -> PathBuf {
+    match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
+        _ => PathBuf::from("."),
+    }
+}
+
+/// Writes `path` atomically: `write` creates and fills the temporary file
+/// ([`temporary_path`], in the same folder, which must exist), which is then fsynced and renamed
+/// over `path`, and the folder is fsynced so that the rename is durable. On any error the
+/// temporary file is removed and `path` is untouched. The one atomic writer of the workspace
+/// (parameters, configs, checkpoints, dataset shards and manifests, ONNX files, pictures).
+pub fn write_atomic_with(
+    path: &Path,
+    write: impl FnOnce(&Path) -> std::io::Result<()>,
+) -> Result<(), AtomicWriteError> {
+    let tmp = temporary_path(path)?;
+    let fill = || -> std::io::Result<()> {
+        write(&tmp)?;
+        std::fs::OpenOptions::new()
+            .write(true)
+            .open(&tmp)?
+            .sync_all()
     };
-    if let Err(source) = write() {
+    if let Err(source) = fill() {
         let _ = std::fs::remove_file(&tmp);
         return Err(AtomicWriteError { path: tmp, source });
     }
-    std::fs::rename(&tmp, path).map_err(|source| {
+    if let Err(source) = std::fs::rename(&tmp, path) {
         let _ = std::fs::remove_file(&tmp);
-        AtomicWriteError {
+        return Err(AtomicWriteError {
             path: path.to_path_buf(),
             source,
-        }
-    })
+        });
+    }
+    sync_dir(&parent_dir(path))
+}
+
+/// Fsyncs a folder so that a rename in it is durable (a no-op where folders cannot be opened).
+fn sync_dir(dir: &Path) -> Result<(), AtomicWriteError> {
+    #[cfg(unix)]
+    std::fs::File::open(dir)
+        .and_then(|f| f.sync_all())
+        .map_err(|source| AtomicWriteError {
+            path: dir.to_path_buf(),
+            source,
+        })?;
+    #[cfg(not(unix))]
+    let _ = dir;
+    Ok(())
 }
 
 #[cfg(test)]
@@ -79,6 +118,23 @@ mod tests {
             .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
             .collect();
         assert_eq!(names, vec!["out.bin".to_string()]);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_failing_writer_leaves_the_old_file_and_no_temporary() {
+        let dir = std::env::temp_dir().join(format!("aagc-atomic-fail-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("out.bin");
+        write_atomic(&p, b"old").unwrap();
+        let e = write_atomic_with(&p, |tmp| {
+            std::fs::write(tmp, b"half")?;
+            Err(std::io::Error::other("disk full"))
+        })
+        .unwrap_err();
+        assert!(e.to_string().contains("disk full"), "{e}");
+        assert_eq!(std::fs::read(&p).unwrap(), b"old");
+        assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 1);
         std::fs::remove_dir_all(&dir).unwrap();
     }
 

@@ -117,6 +117,22 @@ pub fn adjacency_init(d: &[[f64; NUM_NODES]; NUM_NODES]) -> [[f64; NUM_NODES]; N
 mod tests {
     use super::*;
 
+    /// The sensors' nodes are their joints' nodes, and mirroring maps sensors as it maps their
+    /// joints (kept here, not in `sensors`, so that `sensors` depends on nothing).
+    #[test]
+    fn sensor_nodes_are_the_sensor_joints() {
+        use crate::sensors::{MIRROR_SENSORS, NUM_SENSORS, SENSOR_JOINTS, SENSOR_NODES};
+        for k in 0..NUM_SENSORS - 1 {
+            assert_eq!(NODE_JOINTS[SENSOR_NODES[k]], SENSOR_JOINTS[k]);
+        }
+        for k in 0..NUM_SENSORS {
+            assert_eq!(
+                SENSOR_JOINTS[MIRROR_SENSORS[k]],
+                MIRROR_JOINTS[SENSOR_JOINTS[k]]
+            );
+        }
+    }
+
     #[test]
     fn joint_sets_partition_the_nodes() {
         let mut seen = [0; NUM_NODES];

@@ -79,3 +79,71 @@ pub fn network_target(motion: &Motion) -> Vec<f32> {
 pub fn mat_from_row_major(v: &[f32]) -> Mat3 {
     Mat3::from_fn(|i, j| f64::from(v[3 * i + j]))
 }
+
+/// The 15 node rotations of one frame of network output or target (`[15, 9]`, flat row-major
+/// f32, pelvis frame: `R_pelvisᵀ R_node`), projected onto SO(3) (nearest rotation, SVD) when
+/// `project` is set. Extra values after the first `15 · 9` are ignored.
+///
+/// # Panics
+/// If `frame` holds fewer than `15 · 9` values.
+pub fn output_frame_rotations(frame: &[f32], project: bool) -> [Mat3; NUM_NODES] {
+    std::array::from_fn(|n| {
+        let m = mat_from_row_major(&frame[n * OUTPUT_FEATURES..(n + 1) * OUTPUT_FEATURES]);
+        if project {
+            crate::rotation::project_so3(&m)
+        } else {
+            m
+        }
+    })
+}
+
+/// Network output or target `[T, 15, 9]` (flat row-major f32, pelvis frame) as `[T][15]` node
+/// rotations ([`output_frame_rotations`] per frame; a trailing partial frame is ignored).
+/// `project`: project every 3×3 onto SO(3) (a raw network output is not a rotation; a target,
+/// or an output already projected, is).
+pub fn output_rotations(flat: &[f32], project: bool) -> Vec<[Mat3; NUM_NODES]> {
+    flat.chunks_exact(NUM_NODES * OUTPUT_FEATURES)
+        .map(|f| output_frame_rotations(f, project))
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rotation::{axis_angle_to_matrix, is_rotation};
+
+    /// f32 storage of unit-scale matrix entries, read back in f64.
+    const F32_TOL: f64 = 1e-6;
+
+    /// A target written by [`network_target`]'s layout reads back as the same matrices, and a
+    /// scaled rotation projects back onto the rotation.
+    #[test]
+    fn output_rotations_read_the_layout() {
+        let r: Vec<Mat3> = (0..2 * NUM_NODES)
+            .map(|i| axis_angle_to_matrix(Vec3::new(0.1 * i as f64, -0.2, 0.3)))
+            .collect();
+        let mut flat = vec![0f32; 2 * NUM_NODES * OUTPUT_FEATURES];
+        for (i, m) in r.iter().enumerate() {
+            push_rows(&mut flat[i * 9..i * 9 + 9], m);
+        }
+        // (project, scale of the stored matrices): a scaled matrix projects onto the rotation.
+        let cases = [(false, 1.0), (true, 1.0), (true, 1.3)];
+        for (project, scale) in cases {
+            let scaled: Vec<f32> = flat.iter().map(|v| v * scale as f32).collect();
+            let got = output_rotations(&scaled, project);
+            assert_eq!(got.len(), 2);
+            for (t, frame) in got.iter().enumerate() {
+                for (n, m) in frame.iter().enumerate() {
+                    let want = r[t * NUM_NODES + n];
+                    assert!(
+                        (m - want).abs().max() < F32_TOL,
+                        "{project} {scale} {t} {n}"
+                    );
+                    assert!(!project || is_rotation(m, F32_TOL));
+                }
+            }
+        }
+        // A trailing partial frame is ignored.
+        assert_eq!(output_rotations(&flat[..NUM_NODES * 9 + 5], false).len(), 1);
+    }
+}

@@ -33,23 +33,3 @@ pub const MIRROR_SENSORS: [usize; NUM_SENSORS] = [1, 0, 3, 2, 4, 5];
 
 /// DIP-IMU raw data columns (of its 17 sensors) that give the six sensors in this order.
 pub const DIP_IMU_COLUMNS: [usize; NUM_SENSORS] = [7, 8, 11, 12, 0, 2];
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::graph::NODE_JOINTS;
-    use crate::skeleton::MIRROR_JOINTS;
-
-    #[test]
-    fn sensor_nodes_are_the_sensor_joints() {
-        for k in 0..NUM_SENSORS - 1 {
-            assert_eq!(NODE_JOINTS[SENSOR_NODES[k]], SENSOR_JOINTS[k]);
-        }
-        for k in 0..NUM_SENSORS {
-            assert_eq!(
-                SENSOR_JOINTS[MIRROR_SENSORS[k]],
-                MIRROR_JOINTS[SENSOR_JOINTS[k]]
-            );
-        }
-    }
-}

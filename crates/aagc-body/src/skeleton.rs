@@ -254,14 +254,10 @@ mod tests {
     /// when `../shared` is not beside the checkout).
     #[test]
     fn constants_match_shared_json() {
-        let path = concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/../../../shared/data/smpl_skeleton.json"
-        );
-        let Ok(text) = std::fs::read_to_string(path) else {
-            eprintln!("skipped: {path} not found");
+        let Some(data) = aagc_testkit::shared_data() else {
             return;
         };
+        let text = std::fs::read_to_string(data.join("smpl_skeleton.json")).unwrap();
         let j: serde_json::Value = serde_json::from_str(&text).unwrap();
         let rows = |v: &serde_json::Value| -> Vec<Vec3> {
             v.as_array()

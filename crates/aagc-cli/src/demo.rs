@@ -8,15 +8,13 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use aagc_body::Skeleton;
-use aagc_data::prepare::{self, Outcome, PrepareOptions};
-use aagc_data::procedural::{self, ProceduralOptions};
-use anyhow::{Context, Result, bail};
+use aagc_body::normalize::output_rotations;
+use aagc_eval::evaluate::{evaluate, prepare_files, procedural_sequences};
+use aagc_eval::{EvalSeq, Predictor, SeqScores};
+use anyhow::{Context, Result};
 use clap::Args;
 
 use aagc_viz::{Clip, RenderOptions};
-
-use crate::eval::{EvalSeq, Predictor, SeqScores, evaluate, print_tables};
-use crate::onnx_cmds::rotations;
 
 /// The shipped default model (see models/README.md).
 pub const SHIPPED_MODEL: &[u8] = include_bytes!("../../../models/aagc-small.onnx");
@@ -75,30 +73,6 @@ fn find_data(arg: Option<&Path>) -> Option<PathBuf> {
     }
 }
 
-/// Prepares the procedural test motion in memory.
-fn procedural_test(seconds: f64) -> Result<Vec<EvalSeq>> {
-    let opts = ProceduralOptions {
-        seed: TEST_SEED,
-        seconds,
-        ..ProceduralOptions::default()
-    };
-    let mut seqs = Vec::new();
-    for (name, motion) in procedural::generate(&opts) {
-        let p = prepare::prepare_motion(
-            &name,
-            Path::new("builtin:procedural"),
-            "procedural",
-            motion.fps,
-            opts.body,
-            motion,
-            aagc_body::imu::DEFAULT_SMOOTHING,
-            vec![],
-        )?;
-        seqs.push(EvalSeq::from_data(&name, p.data));
-    }
-    Ok(seqs)
-}
-
 /// Prepares the held-out real clips of `data` in memory; missing files are reported.
 fn real_test(data: &Path) -> Result<Vec<EvalSeq>> {
     let paths: Vec<PathBuf> = HELD_OUT_CLIPS.iter().map(|c| data.join(c)).collect();
@@ -108,19 +82,7 @@ fn real_test(data: &Path) -> Result<Vec<EvalSeq>> {
         }
     }
     let present: Vec<PathBuf> = paths.into_iter().filter(|p| p.exists()).collect();
-    let found = prepare::discover(&present);
-    let opts = PrepareOptions::default();
-    let mut seqs = Vec::new();
-    for file in &found.files {
-        for outcome in prepare::prepare_input(file, &opts) {
-            match outcome {
-                Outcome::Prepared(p) => seqs.push(EvalSeq::from_data(&p.meta.name, p.data)),
-                Outcome::Skipped { .. } => {}
-                Outcome::Failed(e) => bail!("demo: preparing {}: {e}", file.path.display()),
-            }
-        }
-    }
-    Ok(seqs)
+    prepare_files(&present).context("demo")
 }
 
 /// `aagc demo`.
@@ -143,7 +105,7 @@ pub fn run_demo(args: DemoArgs) -> Result<()> {
     let skeleton = Skeleton::smpl(aagc_body::Body::Neutral);
     let mut sets: Vec<(String, Vec<EvalSeq>)> = vec![(
         format!("procedural (seed {TEST_SEED})"),
-        procedural_test(args.seconds)?,
+        procedural_sequences(TEST_SEED, args.seconds)?,
     )];
     match find_data(args.data.as_deref()) {
         Some(d) => {
@@ -201,7 +163,7 @@ pub fn run_demo(args: DemoArgs) -> Result<()> {
         }
     }
     println!();
-    print_tables(&rows);
+    print!("{}", aagc_eval::score::format_tables(&rows));
     println!();
     if let Some((name, truth, pred)) = gif_source {
         write_pictures(
@@ -231,8 +193,8 @@ fn write_pictures(
     let clip = Clip::from_nodes(
         format!("{name} · shipped small model · streamed, lookahead {lookahead}"),
         60.0,
-        Some(&rotations(truth)),
-        &rotations(pred),
+        Some(&output_rotations(truth, false)),
+        &output_rotations(pred, false),
         skeleton,
     )?;
     let out = std::path::absolute(out).unwrap_or_else(|_| out.to_path_buf());
@@ -241,7 +203,7 @@ fn write_pictures(
         ..RenderOptions::default()
     };
     let clip = clip.truncated(max_frames * opts.stride);
-    crate::render::write_pictures(
+    crate::cli::write_pictures(
         &out.join("demo.gif"),
         &out.join("demo.png"),
         &clip,

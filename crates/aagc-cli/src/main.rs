@@ -1,10 +1,19 @@
-//! `aagc`: the command-line front end of libaagc.
+//! `aagc`: the command-line front end of libaagc — full-body pose from six IMUs with the
+//! AAGC-LSTM network, from data to deployment.
 //!
-//! `aagc prepare` turns motion-capture files into the network's training shards, `aagc synth`
-//! writes procedural motion in the same format, `aagc stats` compares per-joint angle ranges of
-//! prepared datasets. Run `aagc --help` for the options.
+//! Data: `aagc prepare` turns motion capture and IMU datasets into training shards, `aagc synth`
+//! writes procedural motion in the same format, `aagc stats` compares per-joint angle ranges.
+//! Network: `aagc info` (layer table), `aagc train`, `aagc export` (ONNX), `aagc infer`.
+//! Evaluation: `aagc eval`, `aagc experiment` (every variant, several seeds), `aagc render`
+//! (GIF and PNG), `aagc demo` (the shipped model), `aagc bench`. Run `aagc --help` for the
+//! options.
+//!
+//! Each subcommand module parses its arguments, calls the library crates (evaluation,
+//! experiments and benchmarks live in `aagc-eval`) and prints; the modules share only
+//! [`cli`], never each other.
 
 mod bench;
+mod cli;
 mod demo;
 mod eval;
 mod experiment;
@@ -14,13 +23,15 @@ mod render;
 use aagc_body::Body;
 use aagc_body::sensors::SENSOR_LABELS;
 use aagc_data::UpAxis;
-use aagc_data::jointmap;
-use aagc_data::prepare::{self, PrepareOptions, Prepared};
+use aagc_data::pipeline::gate::{GateOptions, GateReport};
+use aagc_data::pipeline::jointmap;
+use aagc_data::pipeline::sequence::Prepared;
+use aagc_data::pipeline::shard::{Dataset, DatasetWriter, Manifest};
+use aagc_data::prepare::{self, PrepareOptions};
 use aagc_data::procedural::{self, ProceduralOptions};
-use aagc_data::shard::{Dataset, DatasetWriter, Manifest};
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand, ValueEnum};
-use indicatif::{ProgressBar, ProgressStyle};
+use cli::progress;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Instant;
@@ -29,7 +40,8 @@ use std::time::Instant;
 #[command(
     name = "aagc",
     version,
-    about = "Full-body pose from six IMUs (AAGC-LSTM): data preparation"
+    about = "Full-body pose from six IMUs (AAGC-LSTM): prepare data, train, export to ONNX, \
+             infer, evaluate, compare variants, render, benchmark"
 )]
 struct Cli {
     #[command(subcommand)]
@@ -57,7 +69,7 @@ enum Command {
     /// the comparison in the shape of the paper's Tables 1 and 2 (resumable).
     Experiment(experiment::ExperimentArgs),
     /// Run an exported model on prepared sequences or an npz of network inputs; write the
-    /// predicted node rotations (projected to SO(3)) as npz. `--bench` times the runtime.
+    /// predicted node rotations (projected to SO(3)) as npz.
     Infer(onnx_cmds::InferArgs),
     /// Draw one sequence as an animated GIF and a PNG contact sheet: ground truth beside the
     /// prediction of an exported model (front and side views, per-frame Ang/Pos Err), or the
@@ -101,11 +113,25 @@ enum Command {
         /// the file's betas and sensors on mesh vertices (TransPose's vertex ids).
         #[arg(long = "smpl-model", value_name = "FILE")]
         smpl_model: Option<PathBuf>,
-        /// Keep only this built-in split: train, validation or test (DIP-IMU s_09, s_10 and
-        /// TotalCapture subjects 4, 5 are test; the other real sequences 70/30 train/validation;
-        /// see docs/datasets.md).
+        /// Keep only this built-in split: train, validation or test. The motion capture of
+        /// ../shared/data is split by subject in crates/aagc-data/splits/real-v1.json; DIP-IMU
+        /// s_09, s_10 and TotalCapture subjects 4, 5 are test, their other sequences 70/30
+        /// train/validation (docs/datasets.md); any other motion file is train.
         #[arg(long, value_parser = parse_split)]
-        split: Option<aagc_data::splits::Split>,
+        split: Option<aagc_data::pipeline::sequence::Split>,
+        /// Leave out data whose licence forbids commercial use (the Bandai-Namco set, CC BY-NC):
+        /// for models that may be used commercially.
+        #[arg(long)]
+        commercial_only: bool,
+        /// Cut-off of the quality gate's zero-phase low-pass of the source motion, Hz (0 = off;
+        /// applied when below the source's Nyquist frequency). Real IMU datasets are never
+        /// filtered.
+        #[arg(long, value_name = "HZ", default_value_t = aagc_data::pipeline::gate::DEFAULT_LOWPASS_HZ)]
+        lowpass: f64,
+        /// Switch the data quality gate off: no trimming, repair, splitting, low-pass or
+        /// acceleration check (the motion as read).
+        #[arg(long = "no-gate")]
+        no_gate: bool,
         /// Replace an existing dataset in OUT.
         #[arg(long)]
         overwrite: bool,
@@ -193,6 +219,16 @@ enum Command {
         /// Learning rate of Adam before decay.
         #[arg(long, default_value_t = aagc_train::optim::AdamConfig::default().lr)]
         lr: f64,
+        /// Sensor-error augmentation: every training window's sensor data gets the errors of a
+        /// real, calibrated IMU (`aagc_data::perturb`: mount and heading errors, drift, noise,
+        /// bias, sensor offsets) with the default standard deviations times a factor drawn in
+        /// [0, 1.5 × SCALE]. 0 switches it off.
+        #[arg(long, value_name = "SCALE", default_value_t = 0.0)]
+        perturb: f64,
+        /// Also validate on sensor data with the default errors times SCALE (one fixed draw per
+        /// sequence); the best model (RUN/best) is then chosen on that Ang Err. 0: clean only.
+        #[arg(long, value_name = "SCALE", default_value_t = 0.0)]
+        val_perturb: f64,
     },
     /// The layer table and parameter count of a network configuration.
     Info {
@@ -262,57 +298,100 @@ fn parse_adjacency(s: &str) -> Result<aagc_model::config::AdjacencyInit, String>
         .map_err(|_| format!("`{s}` is not an adjacency init: use distance, hop or kipf"))
 }
 
-fn parse_split(s: &str) -> Result<aagc_data::splits::Split, String> {
+fn parse_split(s: &str) -> Result<aagc_data::pipeline::sequence::Split, String> {
     s.parse()
 }
 
-fn progress(len: u64, what: &str) -> ProgressBar {
-    let pb = ProgressBar::new(len);
-    pb.set_style(
-        ProgressStyle::with_template(
-            "{spinner} {prefix} [{elapsed_precise}] {bar:30} {pos}/{len} {wide_msg}",
-        )
-        .expect("valid template")
-        .progress_chars("=> "),
-    );
-    pb.set_prefix(what.to_string());
-    pb
+/// One row of the closing table of `aagc prepare` and `aagc synth`.
+struct Row {
+    name: String,
+    frames: usize,
+    seconds: f64,
+    rms: [f64; 6],
+    gate: Option<GateReport>,
 }
 
-/// The closing table: one row per sequence with per-sensor acceleration RMS.
-fn print_table(rows: &[(String, usize, f64, [f64; 6])]) {
+/// The closing table: one row per sequence with per-sensor acceleration RMS and what the
+/// quality gate did (source frames trimmed at start + end, joint-frames repaired, the low-pass
+/// cut-off, the piece of a split file; `-` where the gate did not run); then the gate's totals
+/// and every refusal with its reason (`refused`: the error messages).
+fn print_table(rows: &[Row], refused: &[String]) {
     let w = rows
         .iter()
-        .map(|r| r.0.len())
+        .map(|r| r.name.len())
         .max()
         .unwrap_or(8)
         .clamp(8, 48);
+    let gate_cols = rows.iter().any(|r| r.gate.is_some());
     print!("{:<w$} {:>7} {:>7}", "sequence", "frames", "seconds");
     for l in SENSOR_LABELS {
         print!(" {l:>7}");
     }
-    println!("   (acceleration RMS per sensor, m/s²)");
-    for (name, frames, secs, rms) in rows {
-        let shown = if name.len() > w {
-            format!("…{}", &name[name.len() - (w - 1)..])
+    if gate_cols {
+        print!(
+            " {:>7} {:>6} {:>7} {:>5}",
+            "trim", "fixed", "lowpass", "part"
+        );
+    }
+    print!("   (acceleration RMS per sensor, m/s²");
+    if gate_cols {
+        print!(
+            "; quality gate: source frames trimmed start+end, joint-frames repaired, low-pass Hz, piece of a split file"
+        );
+    }
+    println!(")");
+    for r in rows {
+        let shown = if r.name.len() > w {
+            format!("…{}", &r.name[r.name.len() - (w - 1)..])
         } else {
-            name.clone()
+            r.name.clone()
         };
-        print!("{shown:<w$} {frames:>7} {secs:>7.2}");
-        for v in rms {
+        print!("{shown:<w$} {:>7} {:>7.2}", r.frames, r.seconds);
+        for v in r.rms {
             print!(" {v:>7.2}");
+        }
+        if gate_cols {
+            let (trim, fixed, lowpass, part) = match &r.gate {
+                None => ("-".into(), "-".into(), "-".into(), String::new()),
+                Some(g) => (
+                    format!("{}+{}", g.trimmed_start, g.trimmed_end),
+                    g.repaired.to_string(),
+                    g.lowpass_hz.map_or("-".into(), |hz| format!("{hz}")),
+                    g.part.map_or(String::new(), |[k, n]| format!("{k}/{n}")),
+                ),
+            };
+            print!(" {trim:>7} {fixed:>6} {lowpass:>7} {part:>5}");
         }
         println!();
     }
+    let gated: Vec<&GateReport> = rows.iter().filter_map(|r| r.gate.as_ref()).collect();
+    if !gated.is_empty() || !refused.is_empty() {
+        let trimmed = gated
+            .iter()
+            .filter(|g| g.trimmed_start + g.trimmed_end > 0)
+            .count();
+        let repaired = gated.iter().filter(|g| g.repaired > 0).count();
+        let split = gated.iter().filter(|g| !g.splits.is_empty()).count();
+        let filtered = gated.iter().filter(|g| g.lowpass_hz.is_some()).count();
+        println!(
+            "quality gate: of {} gated sequence(s) {trimmed} trimmed, {repaired} repaired, {split} from a split or cut file, {filtered} low-passed; {} refused",
+            gated.len(),
+            refused.len()
+        );
+        for r in refused {
+            println!("  refused: {r}");
+        }
+    }
 }
 
-fn row(p: &Prepared) -> (String, usize, f64, [f64; 6]) {
-    (
-        p.meta.name.clone(),
-        p.meta.frames,
-        p.meta.seconds,
-        p.meta.acc_rms,
-    )
+fn row(p: &Prepared) -> Row {
+    Row {
+        name: p.meta.name.clone(),
+        frames: p.meta.frames,
+        seconds: p.meta.seconds,
+        rms: p.meta.acc_rms,
+        gate: p.meta.gate.clone(),
+    }
 }
 
 fn summary(m: &Manifest, out: &Path, started: Instant) {
@@ -338,10 +417,18 @@ fn run_prepare(
     smoothing: usize,
     format: Option<prepare::Format>,
     smpl_model: Option<PathBuf>,
-    split: Option<aagc_data::splits::Split>,
+    split: Option<aagc_data::pipeline::sequence::Split>,
+    commercial_only: bool,
+    gate: GateOptions,
     overwrite: bool,
 ) -> Result<ExitCode> {
     let started = Instant::now();
+    if !(gate.lowpass_hz.is_finite() && gate.lowpass_hz >= 0.0) {
+        bail!(
+            "--lowpass must be 0 (off) or a positive cut-off in Hz, got {}",
+            gate.lowpass_hz
+        );
+    }
     let mut maps = Vec::new();
     for f in &joint_maps {
         maps.extend(jointmap::from_json_file(f)?);
@@ -349,7 +436,7 @@ fn run_prepare(
     maps.extend(jointmap::builtin());
     let smpl_model = match smpl_model {
         Some(p) => {
-            let m = aagc_data::smpl_model::SmplModel::load(&p)?;
+            let m = aagc_data::formats::smpl_model::SmplModel::load(&p)?;
             println!(
                 "SMPL model {}: {} vertices, {} shape components; sensors on vertices {:?}",
                 p.display(),
@@ -370,9 +457,12 @@ fn run_prepare(
         format,
         smpl_model,
         split,
+        commercial_only,
+        gate,
     };
     let mut writer = DatasetWriter::create_with(&out, overwrite)?;
     let mut rows = Vec::new();
+    let mut refused = Vec::new();
     let mut failed = 0usize;
 
     if inputs.is_empty() {
@@ -421,6 +511,9 @@ fn run_prepare(
                     prepare::Outcome::Skipped { .. } => other_split += 1,
                     prepare::Outcome::Failed(e) => {
                         pb.suspend(|| eprintln!("error: {e}"));
+                        if matches!(e, aagc_data::DataError::Refused { .. }) {
+                            refused.push(e.to_string());
+                        }
                         failed += 1;
                     }
                 }
@@ -439,7 +532,7 @@ fn run_prepare(
         );
     }
     let manifest = writer.finish()?;
-    print_table(&rows);
+    print_table(&rows, &refused);
     summary(&manifest, &out, started);
     if failed > 0 {
         eprintln!("{failed} input(s) failed; the others were written");
@@ -488,7 +581,7 @@ fn run_synth(
     }
     pb.finish_and_clear();
     let manifest = writer.finish()?;
-    print_table(&rows);
+    print_table(&rows, &[]);
     summary(&manifest, &out, started);
     Ok(ExitCode::SUCCESS)
 }
@@ -551,6 +644,14 @@ fn run_info(name: &str, hidden: Option<usize>) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
+/// The default sensor errors times `scale` (`None` for 0), checked.
+fn noise_arg(scale: f64, flag: &str) -> Result<Option<aagc_data::perturb::SensorNoise>> {
+    if !(scale.is_finite() && scale >= 0.0) {
+        bail!("{flag} must be a number ≥ 0, got {scale}");
+    }
+    Ok((scale > 0.0).then(|| aagc_data::perturb::SensorNoise::default().scaled(scale)))
+}
+
 fn run_train(
     config: Option<String>,
     hidden: Option<usize>,
@@ -558,10 +659,13 @@ fn run_train(
     data: Vec<PathBuf>,
     val: Vec<PathBuf>,
     out: PathBuf,
-    options: aagc_train::train::TrainOptions,
+    mut options: aagc_train::options::TrainOptions,
+    (perturb, val_perturb): (f64, f64),
     resume: bool,
 ) -> Result<ExitCode> {
     use aagc_train::train::{Event, train};
+    options.perturb = noise_arg(perturb, "--perturb")?;
+    options.val_perturb = noise_arg(val_perturb, "--val-perturb")?;
     if !(options.adam.lr.is_finite() && options.adam.lr > 0.0) {
         bail!("--lr must be a positive number, got {}", options.adam.lr);
     }
@@ -611,7 +715,8 @@ fn run_train(
     );
     let pb = progress(options.steps, "train");
     let steps = options.steps;
-    let mut on_event = |e: Event| match e {
+    let mut on_event = |e: Event| {
+        match e {
         Event::Step { log, .. } => {
             pb.set_position(log.step);
             pb.set_message(format!(
@@ -620,10 +725,25 @@ fn run_train(
             ));
         }
         Event::Val(v) => pb.println(format!(
-            "step {:>6}/{steps}  val loss {:.4}  Ang Err {:.2}°  Pos Err {:.2} cm  DIP Err {:.2}°",
-            v.step, v.loss, v.ang_err_deg, v.pos_err_cm, v.dip_err_deg
+            "step {:>6}/{steps}  val loss {:.4}  Ang Err {:.2}°  Pos Err {:.2} cm  DIP Err {:.2}°{}",
+            v.step,
+            v.loss,
+            v.ang_err_deg,
+            v.pos_err_cm,
+            v.dip_err_deg,
+            v.perturbed.map_or(String::new(), |p| format!(
+                "  perturbed: Ang Err {:.2}°  Pos Err {:.2} cm",
+                p.ang_err_deg, p.pos_err_cm
+            ))
+        )),
+        Event::Best(v) => pb.println(format!(
+            "step {:>6}/{steps}  best so far (validation Ang Err {:.2}°): {}",
+            v.step,
+            v.selection_ang_err(),
+            out.join(aagc_train::train::BEST_DIR).display()
         )),
         Event::Checkpoint(_) => {}
+    }
     };
     let (_, last) = train(
         &out,
@@ -670,6 +790,9 @@ fn main() -> ExitCode {
             format,
             smpl_model,
             split,
+            commercial_only,
+            lowpass,
+            no_gate,
             overwrite,
         } => run_prepare(
             inputs,
@@ -685,6 +808,11 @@ fn main() -> ExitCode {
             format,
             smpl_model,
             split,
+            commercial_only,
+            GateOptions {
+                enabled: !no_gate,
+                lowpass_hz: lowpass,
+            },
             overwrite,
         ),
         Command::Synth {
@@ -715,6 +843,8 @@ fn main() -> ExitCode {
             resume,
             init,
             lr,
+            perturb,
+            val_perturb,
         } => run_train(
             config,
             hidden,
@@ -722,7 +852,7 @@ fn main() -> ExitCode {
             data,
             val,
             out,
-            aagc_train::train::TrainOptions {
+            aagc_train::options::TrainOptions {
                 steps,
                 batch,
                 window,
@@ -739,6 +869,7 @@ fn main() -> ExitCode {
                 },
                 ..Default::default()
             },
+            (perturb, val_perturb),
             resume,
         ),
     };

@@ -1,4 +1,5 @@
-//! `aagc export` and `aagc infer`: the ONNX file and inference through the runtime.
+//! `aagc export` and `aagc infer`: the ONNX file and inference through the runtime
+//! (predictions by [`aagc_eval::Predictor`], offline or streamed).
 
 use std::fs::File;
 use std::path::{Path, PathBuf};
@@ -6,18 +7,21 @@ use std::time::Instant;
 
 use aagc_body::graph::NUM_NODES;
 use aagc_body::metrics::{MeanStd, paper_errors};
-use aagc_body::normalize::mat_from_row_major;
-use aagc_body::sensors::NUM_SENSORS;
-use aagc_body::{Body, Mat3, Skeleton, Vec3};
-use aagc_data::shard::Dataset;
+use aagc_body::normalize::output_rotations;
+use aagc_body::{Body, Skeleton};
+use aagc_data::pipeline::shard::Dataset;
+use aagc_eval::Predictor;
+use aagc_eval::predict::{SensorFrame, sensor_frames};
 use aagc_model::{ModelConfig, Params};
 use aagc_onnx::ModelMetadata;
-use aagc_runtime::{Kernel, LoadOptions, Model, Optimization, Session};
+use aagc_runtime::{Kernel, LoadOptions, Model, Optimization};
 use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
 use ndarray::{Array4, ArrayD, IxDyn};
 use ndarray_npy::{NpzReader, NpzWriter};
 use serde_json::{Value, json};
+
+use crate::cli::streaming_mode;
 
 /// Arguments of `aagc export`.
 #[derive(Args)]
@@ -36,6 +40,10 @@ pub struct ExportArgs {
     /// The ONNX file to write.
     #[arg(short, long)]
     out: PathBuf,
+    /// A JSON object stored in the model's training summary (`aagc.training`) under `card`:
+    /// what a model card says (data and licences, commands, training time, test table).
+    #[arg(long, value_name = "FILE.json")]
+    card: Option<PathBuf>,
 }
 
 /// Which implementation runs the recurrent layers.
@@ -55,16 +63,16 @@ pub struct InferArgs {
     model: PathBuf,
     /// A prepared dataset folder (`manifest.json`, every sequence is run) or an `.npz` with
     /// `imu [T, 15, 12]` (the network input, float32 or float64).
-    #[arg(long, required_unless_present = "bench")]
-    input: Option<PathBuf>,
+    #[arg(long)]
+    input: PathBuf,
     /// Only this sequence of a dataset.
     #[arg(long)]
     sequence: Option<String>,
     /// The `.npz` to write: per sequence `[T, 15, 3, 3]` float32 node rotations relative to the
     /// pelvis sensor, projected to SO(3); key `pose` for an npz input, the sequence name (with
     /// `/` as `__`) for a dataset.
-    #[arg(long, required_unless_present = "bench")]
-    out: Option<PathBuf>,
+    #[arg(long)]
+    out: PathBuf,
     /// Implementation of the recurrent layers.
     #[arg(long, value_enum, default_value = "native")]
     kernel: KernelArg,
@@ -72,24 +80,49 @@ pub struct InferArgs {
     /// instead of running it offline; needs a dataset folder (its sensor data).
     #[arg(long)]
     lookahead: Option<usize>,
-    /// Instead of inferring, time offline inference of both kernels and print frames/s
-    /// (one thread, random input).
-    #[arg(long)]
-    bench: bool,
-    /// Frames of the benchmark sequence.
-    #[arg(long, default_value_t = 600, requires = "bench")]
-    frames: usize,
-    /// Seconds each benchmark runs at least.
-    #[arg(long, default_value_t = 2.0, requires = "bench")]
-    seconds: f64,
-    /// Print the benchmark as one JSON object.
-    #[arg(long, requires = "bench")]
-    json: bool,
 }
 
 /// The last validation line of `metrics.jsonl` and the run's options, as the training summary.
+/// Minutes of training data per licence (the manifests' `licence` per sequence; procedural
+/// motion as `procedural`, other sequences without a licence as `unknown`), per dataset folder.
+fn data_licences(datasets: &[Value]) -> Value {
+    let mut out = Vec::new();
+    for d in datasets {
+        let Some(dir) = d.as_str() else { continue };
+        let Ok(ds) = aagc_data::pipeline::shard::Dataset::open(Path::new(dir)) else {
+            out.push(json!({"dataset": dir, "error": "manifest not readable at export time"}));
+            continue;
+        };
+        let mut minutes = serde_json::Map::new();
+        for m in &ds.manifest().sequences {
+            let key = m.licence.clone().unwrap_or_else(|| {
+                if m.format == "procedural" {
+                    "procedural".into()
+                } else {
+                    "unknown".into()
+                }
+            });
+            let e = minutes.entry(key).or_insert(json!(0.0));
+            *e = json!(e.as_f64().unwrap_or(0.0) + m.seconds / 60.0);
+        }
+        out.push(json!({"dataset": dir, "sequences": ds.len(), "minutes_by_licence": minutes}));
+    }
+    Value::Array(out)
+}
+
 fn training_summary(run: &Path) -> Value {
+    // `RUN/best` (the best validation of a run) is summarised by its run, plus its validation.
+    let selected = std::fs::read_to_string(run.join("val.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str::<Value>(&t).ok());
+    let (run, best) = match (&selected, run.parent()) {
+        (Some(v), Some(parent)) if parent.join("metrics.jsonl").exists() => (parent, Some(v)),
+        _ => (run, None),
+    };
     let mut summary = json!({ "run": run.display().to_string() });
+    if let Some(v) = best {
+        summary["selected_on_validation"] = v.clone();
+    }
     if let Ok(text) = std::fs::read_to_string(run.join("metrics.jsonl")) {
         let lines: Vec<Value> = text
             .lines()
@@ -111,6 +144,9 @@ fn training_summary(run: &Path) -> Value {
         {
             for key in ["options", "data", "val", "created_by"] {
                 summary[key] = v[key].clone();
+            }
+            if let Some(data) = v["data"].as_array() {
+                summary["training_data"] = data_licences(data);
             }
         }
     }
@@ -143,6 +179,17 @@ pub fn run_export(args: ExportArgs) -> Result<()> {
         }
         (None, None) => bail!("give a RUN folder or --preset"),
     };
+    let mut training = training;
+    if let Some(card) = &args.card {
+        let text = std::fs::read_to_string(card)
+            .with_context(|| format!("reading --card {}", card.display()))?;
+        let v: Value = serde_json::from_str(&text)
+            .with_context(|| format!("--card {}: not JSON", card.display()))?;
+        if !v.is_object() {
+            bail!("--card {}: must hold a JSON object", card.display());
+        }
+        training["card"] = v;
+    }
     let meta = ModelMetadata::new(config.clone(), training);
     let model = aagc_onnx::export::export(&params, &meta)?;
     aagc_onnx::export::write(&args.out, &model)
@@ -199,28 +246,17 @@ fn read_npz_input(path: &Path) -> Result<Vec<f32>> {
     Ok(a.as_standard_layout().iter().copied().collect())
 }
 
-pub(crate) fn rotations(v: &[f32]) -> Vec<[Mat3; NUM_NODES]> {
-    v.chunks_exact(NUM_NODES * 9)
-        .map(|f| std::array::from_fn(|n| mat_from_row_major(&f[n * 9..n * 9 + 9])))
-        .collect()
-}
-
 /// `aagc infer`.
 pub fn run_infer(args: InferArgs) -> Result<()> {
-    if args.bench {
-        return run_bench(&args);
-    }
-    let (Some(input), Some(out)) = (&args.input, &args.out) else {
-        bail!("--input and --out are required (or --bench)");
-    };
-    let model = Model::load(&args.model, load_opts(args.kernel))?;
-    let meta = model.metadata();
+    let (input, out) = (&args.input, &args.out);
+    let predictor = Predictor::Onnx(Box::new(Model::load(&args.model, load_opts(args.kernel))?));
+    let meta = predictor.config();
     println!(
         "model {} ({}, H = {}, {})",
         args.model.display(),
-        meta.config.name,
-        meta.config.hidden,
-        if meta.config.bidirectional {
+        meta.name,
+        meta.hidden,
+        if meta.bidirectional {
             "bidirectional"
         } else {
             "causal"
@@ -241,7 +277,7 @@ pub fn run_infer(args: InferArgs) -> Result<()> {
             let name = ds.manifest().sequences[i].name.clone();
             let d = ds.load(i)?;
             let truth = d.y.iter().any(|&v| v != 0.0).then_some(d.y.clone());
-            let sensors = Some(sensor_frames(&d.imu_ori, &d.imu_acc));
+            let sensors = sensor_frames(&d.imu_ori, &d.imu_acc);
             seqs.push((name.replace('/', "__"), name, d.x, truth, sensors));
         }
     } else {
@@ -255,13 +291,16 @@ pub fn run_infer(args: InferArgs) -> Result<()> {
             );
         }
         let x = read_npz_input(input)?;
-        seqs.push(("pose".into(), input.display().to_string(), x, None, None));
+        seqs.push((
+            "pose".into(),
+            input.display().to_string(),
+            x,
+            None,
+            Vec::new(),
+        ));
     }
     let mode = match args.lookahead {
-        Some(l) => format!(
-            "streaming, lookahead {l} frames ({:.0} ms)",
-            l as f64 / 0.06
-        ),
+        Some(l) => streaming_mode(l),
         None => "offline".to_string(),
     };
     println!("{mode}");
@@ -274,20 +313,14 @@ pub fn run_infer(args: InferArgs) -> Result<()> {
     );
     for (key, name, x, truth, sensors) in seqs {
         let t0 = Instant::now();
-        let pose = match (args.lookahead, sensors) {
-            (Some(l), Some(frames)) => {
-                stream(&model, l, &frames).with_context(|| format!("sequence {name}"))?
-            }
-            _ => {
-                let mut p = model.run(&x).with_context(|| format!("sequence {name}"))?;
-                aagc_runtime::project_so3(&mut p);
-                p
-            }
-        };
+        let pose = predictor
+            .predict(&x, &sensors, args.lookahead)
+            .with_context(|| format!("sequence {name}"))?;
         let fps = (x.len() / 180) as f64 / t0.elapsed().as_secs_f64().max(1e-9);
         let frames = pose.len() / (NUM_NODES * 9);
         let errs = truth.map(|y| {
-            let m = paper_errors(&rotations(&pose), &rotations(&y), &skeleton, 60.0).means();
+            let (p, t) = (output_rotations(&pose, false), output_rotations(&y, false));
+            let m = paper_errors(&p, &t, &skeleton, 60.0).means();
             ang.push(m.ang_err_deg);
             pos.push(m.pos_err_cm);
             (m.ang_err_deg, m.pos_err_cm)
@@ -316,53 +349,9 @@ pub fn run_infer(args: InferArgs) -> Result<()> {
     Ok(())
 }
 
-/// One sequence to infer: (npz key, name, network input, ground truth, sensor frames).
-type Seq = (
-    String,
-    String,
-    Vec<f32>,
-    Option<Vec<f32>>,
-    Option<Vec<SensorFrame>>,
-);
-/// One frame of the six sensors: bone rotations and free accelerations, world frame.
-pub(crate) type SensorFrame = ([Mat3; NUM_SENSORS], [Vec3; NUM_SENSORS]);
-
-/// The sensor frames of a prepared sequence (`imu_ori [T, 6, 3, 3]`, `imu_acc [T, 6, 3]`).
-pub(crate) fn sensor_frames(ori: &[f32], acc: &[f32]) -> Vec<SensorFrame> {
-    ori.chunks_exact(NUM_SENSORS * 9)
-        .zip(acc.chunks_exact(NUM_SENSORS * 3))
-        .map(|(o, a)| {
-            (
-                std::array::from_fn(|k| mat_from_row_major(&o[9 * k..9 * k + 9])),
-                std::array::from_fn(|k| {
-                    Vec3::new(a[3 * k].into(), a[3 * k + 1].into(), a[3 * k + 2].into())
-                }),
-            )
-        })
-        .collect()
-}
-
-/// Streams `frames` through a session with lookahead `l`: `[T, 15, 9]` projected node rotations.
-pub(crate) fn stream(model: &Model, l: usize, frames: &[SensorFrame]) -> Result<Vec<f32>> {
-    let mut session = Session::new(model, l)?;
-    let mut poses = Vec::with_capacity(frames.len());
-    for (t, (o, a)) in frames.iter().enumerate() {
-        poses.extend(session.push(o, a).with_context(|| format!("frame {t}"))?);
-    }
-    poses.extend(session.flush()?);
-    let mut out = Vec::with_capacity(poses.len() * NUM_NODES * 9);
-    for p in poses {
-        for r in p.nodes {
-            for i in 0..3 {
-                for j in 0..3 {
-                    out.push(r[(i, j)] as f32);
-                }
-            }
-        }
-    }
-    Ok(out)
-}
-
+/// One sequence to infer: (npz key, name, network input, ground truth, sensor frames; none
+/// for an npz of network inputs).
+type Seq = (String, String, Vec<f32>, Option<Vec<f32>>, Vec<SensorFrame>);
 /// Writes the arrays into `path` atomically (temporary file in the same folder, then rename).
 fn write_npz(path: &Path, arrays: &[(String, Array4<f32>)]) -> Result<()> {
     let result = (|| -> Result<()> {
@@ -373,61 +362,8 @@ fn write_npz(path: &Path, arrays: &[(String, Array4<f32>)]) -> Result<()> {
         for (k, a) in arrays {
             w.add_array(k.as_str(), a)?;
         }
-        aagc_model::params::write_atomic(path, &w.finish()?.into_inner())?;
+        aagc_body::atomic::write_atomic(path, &w.finish()?.into_inner())?;
         Ok(())
     })();
     result.with_context(|| format!("writing {}", path.display()))
-}
-
-/// Frames per second of `model.run` on `x`, repeated for at least `seconds`.
-/// (One untimed warm-up run first; the timing loop is `aagc bench`'s.)
-fn time_runs(model: &Model, x: &[f32], seconds: f64) -> Result<(f64, usize)> {
-    let frames = x.len() / 180;
-    let t = crate::bench::repeat_timed(true, seconds, usize::MAX, || Ok(model.run(x)?))?;
-    Ok((frames as f64 / t.mean_s(), t.times.len()))
-}
-
-fn run_bench(args: &InferArgs) -> Result<()> {
-    let x: Vec<f32> = {
-        let mut s = 0x2545F4914F6CDD1D_u64;
-        (0..args.frames * 180)
-            .map(|_| {
-                s ^= s << 13;
-                s ^= s >> 7;
-                s ^= s << 17;
-                (s >> 40) as f32 / (1u64 << 24) as f32 * 2.0 - 1.0
-            })
-            .collect()
-    };
-    let mut rows = Vec::new();
-    for kernel in [KernelArg::Native, KernelArg::Function] {
-        let model = Model::load(&args.model, load_opts(kernel))?;
-        let (fps, runs) = time_runs(&model, &x, args.seconds)?;
-        rows.push((kernel, fps, runs, model.metadata().config.name.clone()));
-    }
-    if args.json {
-        let v: Vec<Value> = rows
-            .iter()
-            .map(|(k, fps, runs, _)| json!({"kernel": format!("{k:?}").to_lowercase(), "frames_per_s": fps, "runs": runs}))
-            .collect();
-        println!(
-            "{}",
-            json!({"model": args.model.display().to_string(), "frames": args.frames, "threads": 1, "results": v})
-        );
-    } else {
-        println!(
-            "offline inference, {} frames, 1 thread, {}",
-            args.frames,
-            args.model.display()
-        );
-        let native = rows[0].1;
-        for (k, fps, runs, name) in &rows {
-            println!(
-                "  {name:<8} {:<9} {fps:>9.1} frames/s  ({runs} runs)  {:.2}× native",
-                format!("{k:?}").to_lowercase(),
-                fps / native
-            );
-        }
-    }
-    Ok(())
 }

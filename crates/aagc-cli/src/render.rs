@@ -5,9 +5,9 @@
 //! Decisions:
 //! - **Input.** `--data` is a prepared dataset (`manifest.json`; `--sequence` picks one, and may
 //!   be left out when there is only one) or a recording folder (`ori.npy` + `acc.npy`,
-//!   [`aagc_data::recording`]). A dataset sequence whose target is all zeros (no ground truth)
-//!   is drawn like a recording.
-//! - **Prediction** as `aagc eval` makes it ([`crate::eval::Predictor`]): offline on `X` then
+//!   [`aagc_data::formats::recording`]). A dataset sequence whose target is all zeros (no
+//!   ground truth) is drawn like a recording.
+//! - **Prediction** as `aagc eval` makes it ([`aagc_eval::Predictor`]): offline on `X` then
 //!   SO(3) projection, or a streaming session with `--lookahead L` over the sensor frames.
 //! - **Positions** of truth and prediction by [`aagc_viz::positions_from_nodes`] (the metrics'
 //!   FK: root fixed at the origin, non-node joints identity local rotation) on the skeleton of
@@ -18,15 +18,15 @@
 //!   at most `--frames`; the sheet `--sheet-frames` evenly spaced over the same span, and the
 //!   error strip covers it). The printed means are over the whole sequence.
 
-use crate::eval::Predictor;
-use crate::onnx_cmds::{rotations, sensor_frames};
-use aagc_body::{Body, Skeleton};
-use aagc_data::recording;
-use aagc_data::shard::Dataset;
+use crate::cli::write_pictures;
+use aagc_body::Skeleton;
+use aagc_body::normalize::output_rotations;
+use aagc_eval::Predictor;
+use aagc_eval::evaluate::load_source;
 use aagc_viz::{Clip, RenderOptions};
-use anyhow::{Context, Result, bail};
+use anyhow::{Context, Result};
 use clap::Args;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Instant;
 
 /// Arguments of `aagc render`.
@@ -67,109 +67,29 @@ pub struct RenderArgs {
     sheet_frames: usize,
 }
 
-/// What is rendered: name, network input, sensor frames, ground truth, body, fps.
-struct Source {
-    name: String,
-    x: Vec<f32>,
-    sensors: Vec<crate::onnx_cmds::SensorFrame>,
-    truth: Option<Vec<f32>>,
-    body: Body,
-    fps: f64,
-}
-
-fn load_source(data: &Path, sequence: Option<&str>) -> Result<Source> {
-    if recording::is_recording_dir(data) && !data.join("manifest.json").exists() {
-        if let Some(s) = sequence {
-            bail!(
-                "{} is a recording folder (ori.npy + acc.npy): it has no sequences, drop --sequence {s}",
-                data.display()
-            );
-        }
-        let rec = recording::read_dir(data)?;
-        let sensors = rec
-            .imu
-            .ori
-            .iter()
-            .copied()
-            .zip(rec.imu.acc.iter().copied())
-            .collect();
-        let name = data.file_name().map_or_else(
-            || data.display().to_string(),
-            |n| n.to_string_lossy().into_owned(),
-        );
-        return Ok(Source {
-            name,
-            x: rec.x,
-            sensors,
-            truth: None,
-            body: Body::Neutral,
-            fps: rec.fps,
-        });
-    }
-    if !data.join("manifest.json").is_file() {
-        bail!(
-            "{}: neither a prepared dataset (manifest.json) nor a recording folder (ori.npy + acc.npy)",
-            data.display()
-        );
-    }
-    let ds = Dataset::open(data)?;
-    let names: Vec<&str> = ds
-        .manifest()
-        .sequences
-        .iter()
-        .map(|s| s.name.as_str())
-        .collect();
-    let index = match sequence {
-        Some(s) => ds.find(s).with_context(|| {
-            format!(
-                "{}: no sequence `{s}`; available: {}",
-                data.display(),
-                names.join(", ")
-            )
-        })?,
-        None if names.len() == 1 => 0,
-        None => bail!(
-            "{} holds {} sequences: pick one with --sequence NAME (available: {})",
-            data.display(),
-            names.len(),
-            names.join(", ")
-        ),
-    };
-    let meta = &ds.manifest().sequences[index];
-    let d = ds.load(index)?;
-    let truth = d.y.iter().any(|&v| v != 0.0).then_some(d.y);
-    Ok(Source {
-        name: meta.name.clone(),
-        sensors: sensor_frames(&d.imu_ori, &d.imu_acc),
-        x: d.x,
-        truth,
-        body: meta.body,
-        fps: meta.fps,
-    })
-}
-
 /// `aagc render`.
 pub fn run_render(args: RenderArgs) -> Result<()> {
     let started = Instant::now();
     let src = load_source(&args.data, args.sequence.as_deref())?;
+    let seq = &src.seq;
     let predictor = Predictor::load(&args.model)?;
-    let n = src.x.len() / 180;
+    let n = seq.frames();
     let pred = predictor
-        .predict(&src.x, &src.sensors, args.lookahead)
-        .with_context(|| format!("sequence {}", src.name))?;
+        .predict(&seq.x, &seq.sensors, args.lookahead)
+        .with_context(|| format!("sequence {}", seq.name))?;
     let mode = match args.lookahead {
         Some(l) => format!("streamed L={l}"),
         None => "offline".into(),
     };
     let skeleton = Skeleton::smpl(src.body);
-    let pred_nodes = rotations(&pred);
+    let pred_nodes = output_rotations(&pred, false);
     let shown = n.min(args.frames.max(1).saturating_mul(args.stride.max(1)));
     let model_name = args.model.file_name().map_or_else(
         || args.model.display().to_string(),
         |f| f.to_string_lossy().into_owned(),
     );
-    let truth_nodes = src.truth.as_deref().map(rotations);
-    let title = format!("{} · {model_name} · {mode}", src.name);
+    let truth_nodes = seq.truth.as_deref().map(|t| output_rotations(t, false));
+    let title = format!("{} · {model_name} · {mode}", seq.name);
     let clip = Clip::from_nodes(
         title,
         src.fps,
@@ -180,13 +100,13 @@ pub fn run_render(args: RenderArgs) -> Result<()> {
     match (&clip.frame_errors_deg, &clip.frame_errors_cm) {
         (Some(a), Some(p)) => println!(
             "{} ({n} frames, {mode}): Ang Err {:.2}°, Pos Err {:.2} cm",
-            src.name,
+            seq.name,
             a.iter().sum::<f64>() / a.len() as f64,
             p.iter().sum::<f64>() / p.len() as f64
         ),
         _ => println!(
             "{} ({n} frames, {mode}): no ground truth, drawing the prediction alone",
-            src.name
+            seq.name
         ),
     }
     let clip = clip.truncated(shown);
@@ -204,52 +124,6 @@ pub fn run_render(args: RenderArgs) -> Result<()> {
     println!(
         "render finished in {:.1} s",
         started.elapsed().as_secs_f64()
-    );
-    Ok(())
-}
-
-/// Writes the GIF `out` and the contact sheet `sheet` of `clip` (creating their folder) and
-/// prints what was written where.
-pub(crate) fn write_pictures(
-    out: &Path,
-    sheet: &Path,
-    clip: &Clip,
-    opts: &RenderOptions,
-    sheet_frames: usize,
-) -> Result<()> {
-    for dir in [out, sheet]
-        .iter()
-        .filter_map(|p| p.parent())
-        .filter(|d| !d.as_os_str().is_empty())
-    {
-        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    }
-    let t0 = Instant::now();
-    let gif = aagc_viz::write_gif(out, clip, opts)?;
-    println!(
-        "wrote {} ({} frames of source frames {}..={} every {}, {}×{} px, {:.1} KB, plays {:.2} s; {:.1} s)",
-        gif.path.display(),
-        gif.frames,
-        gif.source_range.0,
-        gif.source_range.1,
-        opts.stride,
-        gif.width,
-        gif.height,
-        gif.bytes as f64 / 1e3,
-        gif.duration_s,
-        t0.elapsed().as_secs_f64()
-    );
-    let sheet = aagc_viz::write_contact_sheet(sheet, clip, opts, sheet_frames)?;
-    println!(
-        "wrote {} ({} frames {:?}, grid {}×{}, {}×{} px, {:.1} KB)",
-        sheet.path.display(),
-        sheet.frames.len(),
-        sheet.frames,
-        sheet.grid.0,
-        sheet.grid.1,
-        sheet.width,
-        sheet.height,
-        sheet.bytes as f64 / 1e3
     );
     Ok(())
 }

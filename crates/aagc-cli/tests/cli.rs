@@ -438,7 +438,8 @@ fn prepare_rejects_bad_fixtures_and_runs_no_pickle() {
 /// model is validated at step 0.
 #[test]
 fn train_init_fine_tunes_from_a_run() {
-    use aagc_model::reference::{forward, llw_loss};
+    use aagc_model::reference::forward;
+    use aagc_train::loss::llw_loss;
     let tmp = tempfile::tempdir().unwrap();
     let synth = tmp.path().join("synth");
     let o = aagc()
@@ -524,7 +525,7 @@ fn train_init_fine_tunes_from_a_run() {
     let seqs = aagc_train::batch::load_sequences(&[&real]).unwrap();
     let (cfg, init) = aagc_model::Params::<f32>::load(&base.join("model.safetensors")).unwrap();
     let loss_of = |params: &aagc_model::Params<f32>| -> f64 {
-        let opts = aagc_train::train::TrainOptions {
+        let opts = aagc_train::options::TrainOptions {
             seed: 9,
             batch: 2,
             window: 16,

@@ -7,7 +7,7 @@ use std::fs::File;
 
 use aagc_body::normalize::mat_from_row_major;
 use aagc_body::rotation::project_so3;
-use aagc_data::shard::Dataset;
+use aagc_data::pipeline::shard::Dataset;
 use aagc_model::{Params, SeqShape};
 use ndarray::{Array3, Array4};
 use ndarray_npy::{NpzReader, NpzWriter};

@@ -143,14 +143,10 @@ fn render_a_prepared_sequence_and_a_recording() {
     assert!(!tmp.path().join("x.gif").exists());
 
     // The real recording (no ground truth), streamed, with an explicit sheet path.
-    let rec = PathBuf::from(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../../../shared/data/imu/transpose_example"
-    ));
-    if !rec.is_dir() {
-        println!("skipped: {} not found", rec.display());
+    let Some(data) = aagc_testkit::shared_data() else {
         return;
-    }
+    };
+    let rec = data.join("imu/transpose_example");
     let (rec_gif, rec_sheet) = (tmp.path().join("rec.gif"), tmp.path().join("rec_sheet.png"));
     let out = ok(&aagc(&[
         "render",

@@ -47,6 +47,14 @@ pub enum DataError {
         /// What is wrong.
         msg: String,
     },
+    /// The data quality gate ([`crate::pipeline::gate`]) refused a sequence of the file.
+    #[error("{}: refused by the quality gate: {msg}", path.display())]
+    Refused {
+        /// The file.
+        path: PathBuf,
+        /// Which rule, with the values and frames that broke it.
+        msg: String,
+    },
     /// Anything else about a file that makes it unusable.
     #[error("{}: {msg}", path.display())]
     Invalid {
@@ -55,6 +63,15 @@ pub enum DataError {
         /// What is wrong.
         msg: String,
     },
+}
+
+impl From<aagc_body::atomic::AtomicWriteError> for DataError {
+    fn from(e: aagc_body::atomic::AtomicWriteError) -> Self {
+        DataError::Io {
+            path: e.path,
+            source: e.source,
+        }
+    }
 }
 
 impl DataError {

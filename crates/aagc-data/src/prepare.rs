@@ -1,31 +1,38 @@
 //! File discovery and the per-file pipeline of `aagc prepare`:
-//! read → retarget to SMPL → 60 Hz → virtual IMUs → network tensors.
+//! read → retarget to SMPL → quality gate ([`crate::pipeline::gate`], at the source rate) →
+//! 60 Hz → virtual IMUs → acceleration check → network tensors.
 //!
 //! Discovery takes files and folders (walked recursively, sorted). Recognised files: `.bvh`;
-//! `.amc` paired with its subject's `.asf` ([`crate::asf::find_asf_for_amc`]); `.npz` with SMPL
-//! parameters (AMASS or AIST++ keys) or a DIP network file; `.pkl` / `.pickle` data pickles
-//! (DIP-IMU, TotalCapture as DIP distributes it, DIP's synthetic set, SMPL parameters such as
-//! AIST++'s `.pkl`), read by the safe reader
-//! ([`crate::pickle`]: nothing is executed). `.npz` and `.pkl` files are told apart by their keys
-//! ([`Format`]; `--format` chooses the reader instead). `.asf` files are skeletons, used through
-//! their `.amc` files; other extensions are listed as skipped with the reason. A file that fails
-//! gives an error naming it and the reason; the other files are unaffected.
+//! `.amc` paired with its subject's `.asf` ([`crate::formats::asf::find_asf_for_amc`]); the
+//! three also gzip-compressed (`.bvh.gz`, `.amc.gz`, `.asf.gz`, read through gzip; sequence
+//! names drop the `.gz`; a compressed `.npz` or `.pkl` is skipped with the reason); `.npz`
+//! with SMPL parameters (AMASS or AIST++ keys) or a DIP network file; `.pkl` / `.pickle` data
+//! pickles (DIP-IMU, TotalCapture as DIP distributes it, DIP's synthetic set, SMPL parameters
+//! such as AIST++'s `.pkl`), read by the safe reader
+//! ([`crate::formats::pickle`]: nothing is executed). `.npz` and `.pkl` files are told apart by
+//! their keys ([`Format`]; `--format` chooses the reader instead). `.asf` files are skeletons,
+//! used through their `.amc` files; other extensions are listed as skipped with the reason. A
+//! file that fails gives an error naming it and the reason; the other files are unaffected.
 //!
 //! Real IMU datasets (DIP-IMU, TotalCapture, DIP's files) keep their measured (or DIP-given)
-//! sensor data ([`crate::measured`]); AMASS with an SMPL model ([`PrepareOptions::smpl_model`])
-//! gets the subject's shape and sensors on mesh vertices ([`crate::amass`]). Every sequence gets
-//! its built-in split ([`crate::splits`]); [`PrepareOptions::split`] keeps one part.
+//! sensor data ([`crate::datasets::measured`]); AMASS with an SMPL model
+//! ([`PrepareOptions::smpl_model`]) gets the subject's shape and sensors on mesh vertices
+//! ([`crate::datasets::amass`]). Every sequence gets its built-in split
+//! ([`crate::datasets::splits`]); [`PrepareOptions::split`] keeps one part. Each sequence
+//! becomes tensors in [`crate::pipeline::sequence`].
 
-use crate::jointmap::{self, JointMap};
-use crate::measured::MeasuredSequence;
-use crate::npz::Npz;
-use crate::retarget::{RetargetOptions, UnitSource, retarget};
-use crate::shard::{SequenceData, SequenceMeta};
-use crate::smpl_model::SmplModel;
-use crate::splits::{self, Split};
-use crate::{
-    DataError, Result, UpAxis, amass, asf, bvh, dip, pickle, resample, smpl_npz, totalcapture,
-};
+use crate::datasets::measured::MeasuredSequence;
+use crate::datasets::splits;
+use crate::datasets::{amass, dip, totalcapture};
+use crate::formats::npz::Npz;
+use crate::formats::smpl_model::SmplModel;
+use crate::formats::{asf, bvh, pickle, smpl_npz};
+use crate::pipeline::gate::{self, EdgeRest, GateOptions};
+use crate::pipeline::jointmap::{self, JointMap};
+use crate::pipeline::resample;
+use crate::pipeline::retarget::{RetargetOptions, UnitSource, retarget};
+use crate::pipeline::sequence::{Prepared, Split, check_motion, prepare_with_imu};
+use crate::{DataError, Result, UpAxis};
 use aagc_body::imu::{self, Imu};
 use aagc_body::{Body, Motion, Skeleton};
 use std::collections::HashSet;
@@ -148,11 +155,14 @@ fn walk(dir: &Path, out: &mut Vec<PathBuf>, errors: &mut Vec<DataError>) {
     }
 }
 
-fn extension(p: &Path) -> String {
-    p.extension()
-        .and_then(|e| e.to_str())
-        .unwrap_or("")
-        .to_ascii_lowercase()
+/// The sequence name of a file: its path (relative to the input folder, or its name) without
+/// `.gz` and the kind extension, `/`-separated.
+fn sequence_stem(p: &Path) -> String {
+    let stem = crate::source::motion_stem(p).unwrap_or_default();
+    match p.parent().filter(|d| !d.as_os_str().is_empty()) {
+        Some(dir) => dir.join(stem).to_string_lossy().replace('\\', "/"),
+        None => stem,
+    }
 }
 
 /// Finds the motion files among `inputs` (files or folders).
@@ -173,7 +183,22 @@ pub fn discover(inputs: &[PathBuf]) -> Discovery {
             continue;
         };
         for path in paths {
-            let kind = match extension(&path).as_str() {
+            // `.bvh.gz`, `.amc.gz`, `.asf.gz` are read through gzip; a compressed npz or pickle
+            // is not (its readers need random access).
+            let ext = crate::source::motion_extension(&path);
+            if crate::source::is_gzip(&path) && !matches!(ext.as_str(), "bvh" | "amc" | "asf") {
+                let what = if ext.is_empty() {
+                    "gzip file".to_string()
+                } else {
+                    format!(".{ext}.gz")
+                };
+                d.skipped.push((
+                    path,
+                    format!("{what}: only .bvh.gz, .amc.gz and .asf.gz are read compressed (decompress it first)"),
+                ));
+                continue;
+            }
+            let kind = match ext.as_str() {
                 "bvh" => InputKind::Bvh,
                 "npz" => InputKind::SmplNpz,
                 "amc" => match asf::find_asf_for_amc(&path) {
@@ -209,11 +234,8 @@ pub fn discover(inputs: &[PathBuf]) -> Discovery {
                 }
             };
             let stem = match base.and_then(|b| path.strip_prefix(b).ok()) {
-                Some(rel) => rel.with_extension("").to_string_lossy().replace('\\', "/"),
-                None => path
-                    .file_stem()
-                    .map(|s| s.to_string_lossy().into_owned())
-                    .unwrap_or_default(),
+                Some(rel) => sequence_stem(rel),
+                None => crate::source::motion_stem(&path).unwrap_or_default(),
             };
             let mut name = stem.clone();
             let mut k = 2;
@@ -244,8 +266,14 @@ pub struct PrepareOptions {
     pub format: Option<Format>,
     /// An SMPL model: AMASS / AIST++ motions get the file's shape and mesh-vertex sensors.
     pub smpl_model: Option<Arc<SmplModel>>,
-    /// Keep only sequences of this built-in split ([`crate::splits`]); others are skipped.
+    /// Keep only sequences of this built-in split ([`splits`]); others are skipped.
     pub split: Option<Split>,
+    /// Leave out files whose licence forbids commercial use (the real split's licences,
+    /// [`splits::real_split`]); they are listed as skipped with the licence.
+    pub commercial_only: bool,
+    /// The data quality gate for motion files (mocap, SMPL parameters; [`gate`]): on, with
+    /// the default low-pass cut-off, unless changed.
+    pub gate: GateOptions,
 }
 
 impl Default for PrepareOptions {
@@ -259,23 +287,10 @@ impl Default for PrepareOptions {
             format: None,
             smpl_model: None,
             split: None,
+            commercial_only: false,
+            gate: GateOptions::default(),
         }
     }
-}
-
-/// A prepared sequence: the 60 Hz motion, its virtual IMUs, the tensors and the manifest entry.
-#[derive(Clone, Debug)]
-pub struct Prepared {
-    /// Manifest entry (`shard` is filled by the writer).
-    pub meta: SequenceMeta,
-    /// Tensors for the shard.
-    pub data: SequenceData,
-    /// The motion, 60 Hz, SMPL skeleton.
-    pub motion: Motion,
-    /// Its IMU data (virtual, or measured for real datasets).
-    pub imu: Imu,
-    /// Its built-in split, when the dataset has one.
-    pub split: Option<Split>,
 }
 
 /// The result for one sequence of an input file ([`prepare_input`]).
@@ -294,9 +309,6 @@ pub enum Outcome {
     Failed(DataError),
 }
 
-/// Fewest frames a sequence may have (the jerk metric needs 4; training windows far more).
-pub const MIN_FRAMES: usize = 8;
-
 /// Turns a 60 Hz motion into a prepared sequence with virtual IMUs; checks the result.
 pub fn prepare_motion(
     name: &str,
@@ -311,91 +323,6 @@ pub fn prepare_motion(
     check_motion(source, &motion)?;
     let imu = imu::synthesize(&motion, smoothing);
     prepare_with_imu(name, source, format, source_fps, body, motion, imu, notes)
-}
-
-fn check_motion(source: &Path, motion: &Motion) -> Result<()> {
-    if let Err(defect) = motion.validate() {
-        return Err(DataError::invalid(
-            source,
-            format!("after retargeting: {defect}"),
-        ));
-    }
-    if motion.frames() < MIN_FRAMES {
-        return Err(DataError::invalid(
-            source,
-            format!(
-                "only {} frames at 60 Hz; at least {MIN_FRAMES} are needed",
-                motion.frames()
-            ),
-        ));
-    }
-    Ok(())
-}
-
-/// As [`prepare_motion`] with given IMU data (measured, or synthesised elsewhere, e.g. on
-/// SMPL mesh vertices): the network input is normalised from `imu`, the target comes from
-/// `motion`. `imu` must have the motion's frame count.
-pub fn prepare_with_imu(
-    name: &str,
-    source: &Path,
-    format: &str,
-    source_fps: f64,
-    body: Body,
-    motion: Motion,
-    imu: Imu,
-    notes: Vec<String>,
-) -> Result<Prepared> {
-    check_motion(source, &motion)?;
-    if imu.frames() != motion.frames() {
-        return Err(DataError::invalid(
-            source,
-            format!(
-                "{} IMU frames for {} motion frames",
-                imu.frames(),
-                motion.frames()
-            ),
-        ));
-    }
-    let bad_acc = imu
-        .acc
-        .iter()
-        .position(|a| a.iter().any(|v| !v.iter().all(|x| x.is_finite())));
-    let bad_ori = imu
-        .ori
-        .iter()
-        .position(|o| o.iter().any(|r| !r.iter().all(|x| x.is_finite())));
-    if let Some(t) = bad_acc.or(bad_ori) {
-        return Err(DataError::Frame {
-            path: source.to_path_buf(),
-            frame: t,
-            msg: if bad_acc == Some(t) {
-                "virtual acceleration is not finite".into()
-            } else {
-                "sensor orientation is not finite".into()
-            },
-        });
-    }
-    let data = SequenceData::from_motion(&motion, &imu);
-    let meta = SequenceMeta {
-        name: name.to_string(),
-        source: source.display().to_string(),
-        format: format.to_string(),
-        source_fps,
-        fps: motion.fps,
-        frames: motion.frames(),
-        seconds: motion.seconds(),
-        body,
-        acc_rms: imu.acc_rms(),
-        shard: String::new(),
-        notes,
-    };
-    Ok(Prepared {
-        meta,
-        data,
-        motion,
-        imu,
-        split: None,
-    })
 }
 
 /// Reads, retargets, resamples and synthesises one file holding one sequence (every format
@@ -428,9 +355,7 @@ pub fn prepare_input(file: &InputFile, opts: &PrepareOptions) -> Vec<Outcome> {
     let fail = |e: DataError| vec![Outcome::Failed(e)];
     match &file.kind {
         InputKind::Bvh | InputKind::AsfAmc { .. } => {
-            keep(file.name.clone(), Some(Split::Train), opts, || {
-                prepare_mocap(file, opts)
-            })
+            keep_motion(file, opts, || prepare_mocap(file, opts))
         }
         InputKind::SmplNpz => {
             let forced = opts.format.filter(|f| !f.is_pickle());
@@ -446,9 +371,7 @@ pub fn prepare_input(file: &InputFile, opts: &PrepareOptions) -> Vec<Outcome> {
             };
             match format {
                 Format::DipNn => prepare_dip_nn(file, opts),
-                _ => keep(file.name.clone(), Some(Split::Train), opts, || {
-                    prepare_smpl_params(file, opts, None)
-                }),
+                _ => keep_motion(file, opts, || prepare_smpl_params(file, opts, None)),
             }
         }
         InputKind::Pickle => {
@@ -467,9 +390,7 @@ pub fn prepare_input(file: &InputFile, opts: &PrepareOptions) -> Vec<Outcome> {
                 },
             };
             if format == Format::SmplParams {
-                return keep(file.name.clone(), Some(Split::Train), opts, || {
-                    prepare_smpl_params(file, opts, Some(&value))
-                });
+                return keep_motion(file, opts, || prepare_smpl_params(file, opts, Some(&value)));
             }
             let skeleton = Skeleton::smpl(opts.body);
             let (split, label) = match format {
@@ -493,12 +414,55 @@ pub fn prepare_input(file: &InputFile, opts: &PrepareOptions) -> Vec<Outcome> {
     }
 }
 
+/// [`keep`] for a motion file (mocap, SMPL parameters): its split is its group's part in the
+/// committed real split ([`splits::real_split`]; files it does not name are training data), and
+/// the group and its licence are recorded in the manifest entry. `prepare` gives one result
+/// per sequence (the quality gate may split a file).
+fn keep_motion(
+    file: &InputFile,
+    opts: &PrepareOptions,
+    prepare: impl FnOnce() -> Result<Vec<Result<Prepared>>>,
+) -> Vec<Outcome> {
+    let real = splits::real_split();
+    let group = real.group_of(&file.path);
+    let split = group.map_or(Split::Train, |g| g.part);
+    if opts.commercial_only
+        && let Some((g, l)) = group.and_then(|g| Some((g, real.licence_of(g)?)))
+        && !l.commercial
+    {
+        return vec![Outcome::Skipped {
+            name: file.name.clone(),
+            reason: format!("licence {} of group {} (commercial use only)", l.name, g.id),
+        }];
+    }
+    let mut out = keep_all(file.name.clone(), Some(split), opts, prepare);
+    if let Some(g) = group {
+        for o in &mut out {
+            if let Outcome::Prepared(p) = o {
+                p.meta.group = Some(g.id.clone());
+                p.meta.licence = Some(g.licence.clone());
+            }
+        }
+    }
+    out
+}
+
 /// Applies the split filter, then prepares (only when kept) and records the split.
 fn keep(
     name: String,
     split: Option<Split>,
     opts: &PrepareOptions,
     prepare: impl FnOnce() -> Result<Prepared>,
+) -> Vec<Outcome> {
+    keep_all(name, split, opts, || prepare().map(|p| vec![Ok(p)]))
+}
+
+/// [`keep`] for a file that may give several sequences (one result each).
+fn keep_all(
+    name: String,
+    split: Option<Split>,
+    opts: &PrepareOptions,
+    prepare: impl FnOnce() -> Result<Vec<Result<Prepared>>>,
 ) -> Vec<Outcome> {
     if let Some(want) = opts.split.filter(|w| split != Some(*w)) {
         let reason = match split {
@@ -507,16 +471,70 @@ fn keep(
         };
         return vec![Outcome::Skipped { name, reason }];
     }
-    vec![match prepare() {
-        Ok(mut p) => {
-            if let Some(s) = split {
-                p.meta.notes.push(format!("split: {s}"));
+    let results = match prepare() {
+        Ok(r) => r,
+        Err(e) => return vec![Outcome::Failed(e)],
+    };
+    results
+        .into_iter()
+        .map(|r| match r {
+            Ok(mut p) => {
+                if let Some(s) = split {
+                    p.meta.notes.push(format!("split: {s}"));
+                }
+                p.split = split;
+                Outcome::Prepared(Box::new(p))
             }
-            p.split = split;
-            Outcome::Prepared(Box::new(p))
-        }
-        Err(e) => Outcome::Failed(e),
-    }]
+            Err(e) => Outcome::Failed(e),
+        })
+        .collect()
+}
+
+/// The quality gate on a motion at the source rate ([`gate::gate`]), then per kept piece 60 Hz,
+/// IMUs by `synth`, the acceleration check ([`gate::check_acceleration`]) and the tensors. A
+/// file split into several pieces gives sequences `NAME#p1`, `NAME#p2`, …; the gate's report
+/// goes into each entry's `gate` field and notes. With the gate off ([`GateOptions::enabled`]),
+/// the motion as read.
+fn gated_sequences(
+    file: &InputFile,
+    format: &str,
+    source_fps: f64,
+    motion: &Motion,
+    edge: EdgeRest,
+    opts: &PrepareOptions,
+    notes: Vec<String>,
+    synth: impl Fn(&Motion) -> Result<Imu>,
+) -> Result<Vec<Result<Prepared>>> {
+    let finish = |name: &str, m: &Motion, notes: Vec<String>| -> Result<Prepared> {
+        let m = resample::to_target_fps(m);
+        check_motion(&file.path, &m)?;
+        let imu = synth(&m)?;
+        prepare_with_imu(
+            name, &file.path, format, source_fps, opts.body, m, imu, notes,
+        )
+    };
+    if !opts.gate.enabled {
+        let mut notes = notes;
+        notes.push("quality gate off".into());
+        return Ok(vec![finish(&file.name, motion, notes)]);
+    }
+    let pieces = gate::gate(&file.path, motion, edge, &opts.gate)?;
+    let count = pieces.len();
+    Ok(pieces
+        .into_iter()
+        .map(|piece| {
+            let name = match piece.report.part {
+                Some([k, _]) if count > 1 => format!("{}#p{k}", file.name),
+                _ => file.name.clone(),
+            };
+            let mut notes = notes.clone();
+            notes.extend(piece.report.notes());
+            let mut p = finish(&name, &piece.motion, notes)?;
+            gate::check_acceleration(&file.path, &name, &p.meta.acc_rms)?;
+            p.meta.gate = Some(piece.report);
+            Ok(p)
+        })
+        .collect())
 }
 
 fn measured_sequence(
@@ -526,7 +544,7 @@ fn measured_sequence(
     opts: &PrepareOptions,
     seq: MeasuredSequence,
 ) -> Result<Prepared> {
-    crate::measured::prepare_measured(name, path, label, opts.body, seq)
+    crate::datasets::measured::prepare_measured(name, path, label, opts.body, seq)
 }
 
 /// Which npz reader a file's keys call for.
@@ -615,7 +633,7 @@ fn prepare_smpl_params(
     file: &InputFile,
     opts: &PrepareOptions,
     dict: Option<&pickle::PyValue>,
-) -> Result<Prepared> {
+) -> Result<Vec<Result<Prepared>>> {
     let (label, what) = match dict {
         Some(_) => ("smpl-pkl", "SMPL parameters (pickle)"),
         None => ("smpl-npz", "SMPL parameters"),
@@ -636,34 +654,25 @@ fn prepare_smpl_params(
             model.num_betas.min(info.betas.as_ref().map_or(0, Vec::len)),
             info.betas.as_ref().map_or(0, Vec::len),
         ));
-        let motion = resample::to_target_fps(&m);
-        check_motion(&file.path, &motion)?;
-        let imu = model.synthesize(&betas, &motion, opts.smoothing)?;
-        return prepare_with_imu(
-            &file.name, &file.path, label, info.fps, opts.body, motion, imu, notes,
-        );
+        let edge = gate::smpl_edge_rest(&m);
+        return gated_sequences(file, label, info.fps, &m, edge, opts, notes, |motion| {
+            model.synthesize(&betas, motion, opts.smoothing)
+        });
     }
     let (m, info) = read(&Skeleton::smpl(opts.body))?;
     notes.push(format!("{:?} {what}", info.kind));
     if info.betas.is_some() {
         notes.push("betas recorded in the file are not applied (mean-shape skeleton; pass --smpl-model to apply them)".into());
     }
-    let motion = resample::to_target_fps(&m);
-    prepare_motion(
-        &file.name,
-        &file.path,
-        label,
-        info.fps,
-        opts.body,
-        motion,
-        opts.smoothing,
-        notes,
-    )
+    let edge = gate::smpl_edge_rest(&m);
+    gated_sequences(file, label, info.fps, &m, edge, opts, notes, |motion| {
+        Ok(imu::synthesize(motion, opts.smoothing))
+    })
 }
 
-fn prepare_mocap(file: &InputFile, opts: &PrepareOptions) -> Result<Prepared> {
+fn prepare_mocap(file: &InputFile, opts: &PrepareOptions) -> Result<Vec<Result<Prepared>>> {
     let mut notes = Vec::new();
-    let (motion, format, source_fps) = match &file.kind {
+    let (motion, format, source_fps, edge) = match &file.kind {
         InputKind::Bvh | InputKind::AsfAmc { .. } => {
             let (src, map) = match &file.kind {
                 InputKind::AsfAmc { asf } => {
@@ -717,27 +726,21 @@ fn prepare_mocap(file: &InputFile, opts: &PrepareOptions) -> Result<Prepared> {
                 report.up,
                 report.source_height_m
             ));
+            notes.push(report.alignment.clone());
             if report.reference_frames_dropped > 0 {
                 notes.push(format!(
-                    "{} reference frame(s) dropped",
-                    report.reference_frames_dropped
+                    "{} reference frame(s) dropped (joint map {})",
+                    report.reference_frames_dropped, map.name
                 ));
             }
-            (m, src.format, src.fps)
+            let edge = gate::source_edge_rest(&src, &map);
+            (m, src.format, src.fps, edge)
         }
         _ => return Err(DataError::invalid(&file.path, "not BVH or ASF/AMC")),
     };
-    let motion = resample::to_target_fps(&motion);
-    prepare_motion(
-        &file.name,
-        &file.path,
-        format,
-        source_fps,
-        opts.body,
-        motion,
-        opts.smoothing,
-        notes,
-    )
+    gated_sequences(file, format, source_fps, &motion, edge, opts, notes, |m| {
+        Ok(imu::synthesize(m, opts.smoothing))
+    })
 }
 
 #[cfg(test)]

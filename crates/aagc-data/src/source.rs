@@ -1,8 +1,14 @@
-//! A motion in a source file's own skeleton, units and axes, before retargeting.
+//! What readers hand on before any processing: a motion in a source file's own skeleton, units
+//! and axes, before retargeting; and measured IMU data as read ([`RawImu`]), before gap filling
+//! and normalisation. Also how readers open text files ([`read_text`]: gzip-compressed ones are
+//! decompressed transparently) and how a file's kind and sequence stem are told from its name
+//! ([`motion_extension`], [`motion_stem`]: a trailing `.gz` is looked through).
 
+use aagc_body::rotation::project_so3;
+use aagc_body::sensors::{NUM_SENSORS, SENSOR_NAMES};
 use aagc_body::{Mat3, Vec3};
 use serde::{Deserialize, Serialize};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 /// The vertical axis of a source file's world.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -121,5 +127,179 @@ impl SourceMotion {
             p.push(v);
         }
         p
+    }
+}
+
+/// Largest entry of `RᵀR − I` accepted for a measured orientation before projection.
+pub const ORTHONORMAL_TOL: f64 = 0.05;
+
+/// Measured IMU data in sensor order, possibly with missing (non-finite) values.
+///
+/// # Shapes
+/// `ori: [T][6]` (sensor → world), `acc: [T][6]` (world, m/s²).
+#[derive(Clone, Debug, PartialEq)]
+pub struct RawImu {
+    /// Orientations.
+    pub ori: Vec<[Mat3; NUM_SENSORS]>,
+    /// Free accelerations.
+    pub acc: Vec<[Vec3; NUM_SENSORS]>,
+}
+
+impl RawImu {
+    /// Number of frames.
+    pub fn frames(&self) -> usize {
+        self.ori.len()
+    }
+
+    /// Drops `start` frames at the beginning and `end` at the end.
+    pub fn trim(&mut self, start: usize, end: usize) {
+        let t = self.frames();
+        let keep = start.min(t)..t.saturating_sub(end).max(start.min(t));
+        self.ori = self.ori[keep.clone()].to_vec();
+        self.acc = self.acc[keep].to_vec();
+    }
+}
+
+/// Projects every orientation onto SO(3); `Err` names the first frame and sensor further than
+/// [`ORTHONORMAL_TOL`] from orthonormal.
+pub fn project_orientations(raw: &mut RawImu) -> std::result::Result<(), String> {
+    for (t, frame) in raw.ori.iter_mut().enumerate() {
+        for (k, r) in frame.iter_mut().enumerate() {
+            let dev = (r.transpose() * *r - Mat3::identity()).amax();
+            if dev.is_nan() || dev > ORTHONORMAL_TOL || r.determinant() <= 0.0 {
+                return Err(format!(
+                    "frame {t}, sensor {k} ({}): orientation is not a rotation (max |RᵀR − I| = {dev:.3}, det {:.3})",
+                    SENSOR_NAMES[k],
+                    r.determinant()
+                ));
+            }
+            *r = project_so3(r);
+        }
+    }
+    Ok(())
+}
+
+/// `true` when the file name ends in `.gz` (any case): the file is gzip-compressed.
+pub fn is_gzip(path: &Path) -> bool {
+    path.extension()
+        .and_then(|e| e.to_str())
+        .is_some_and(|e| e.eq_ignore_ascii_case("gz"))
+}
+
+/// Reads a UTF-8 text file whole; a name ending in `.gz` ([`is_gzip`]) is gunzipped on the fly
+/// (every gzip member, as `gzip -d` does). Errors are [`crate::DataError::Io`] naming the file
+/// (missing file, corrupt or truncated gzip data, invalid UTF-8).
+pub fn read_text(path: &Path) -> crate::Result<String> {
+    use std::io::Read;
+    if !is_gzip(path) {
+        return std::fs::read_to_string(path).map_err(|e| crate::DataError::io(path, e));
+    }
+    let file = std::fs::File::open(path).map_err(|e| crate::DataError::io(path, e))?;
+    let mut text = String::new();
+    flate2::read::MultiGzDecoder::new(std::io::BufReader::new(file))
+        .read_to_string(&mut text)
+        .map_err(|e| crate::DataError::io(path, e))?;
+    Ok(text)
+}
+
+/// The file name without a trailing `.gz` (any case), e.g. `walk.bvh.gz` → `walk.bvh`.
+fn name_without_gz(path: &Path) -> Option<&str> {
+    let name = path.file_name()?.to_str()?;
+    Some(match name.len().checked_sub(3) {
+        Some(k) if name.is_char_boundary(k) && name[k..].eq_ignore_ascii_case(".gz") => &name[..k],
+        _ => name,
+    })
+}
+
+/// The extension that decides a file's kind, lower case, looking through a trailing `.gz`:
+/// `walk.BVH` → `bvh`, `02_01.amc.gz` → `amc`, `x.gz` → `""`, `README` → `""`.
+pub fn motion_extension(path: &Path) -> String {
+    match name_without_gz(path).and_then(|n| n.rsplit_once('.')) {
+        Some((stem, ext)) if !stem.is_empty() => ext.to_ascii_lowercase(),
+        _ => String::new(),
+    }
+}
+
+/// The file name without `.gz` and without the kind extension ([`motion_extension`]):
+/// `02_01.amc.gz` → `02_01`, `02.asf` → `02`, `walk.bvh.gz` → `walk`.
+pub fn motion_stem(path: &Path) -> Option<String> {
+    let name = name_without_gz(path)?;
+    Some(match name.rsplit_once('.') {
+        Some((stem, _)) if !stem.is_empty() => stem.to_string(),
+        _ => name.to_string(),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::io::Write;
+
+    /// gzip-compresses `text` into `path` as `members` concatenated gzip members.
+    fn write_gz(path: &Path, text: &str, members: usize) {
+        let mut out = Vec::new();
+        let chunk = text.len().div_ceil(members.max(1));
+        for part in text.as_bytes().chunks(chunk.max(1)) {
+            let mut enc = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::default());
+            enc.write_all(part).unwrap();
+            out.extend(enc.finish().unwrap());
+        }
+        std::fs::write(path, out).unwrap();
+    }
+
+    #[test]
+    fn file_kinds_and_stems_look_through_gz() {
+        // (file name, kind extension, stem).
+        let cases = [
+            ("walk.bvh", "bvh", "walk"),
+            ("walk.BVH", "bvh", "walk"),
+            ("walk.bvh.gz", "bvh", "walk"),
+            ("walk.bvh.GZ", "bvh", "walk"),
+            ("02_01.amc.gz", "amc", "02_01"),
+            ("02.asf.gz", "asf", "02"),
+            ("a.b.npz.gz", "npz", "a.b"),
+            ("x.gz", "", "x"),
+            ("README", "", "README"),
+            (".bvh", "", ".bvh"),
+        ];
+        for (name, ext, stem) in cases {
+            let p = Path::new("/data/sub").join(name);
+            assert_eq!(motion_extension(&p), ext, "{name}");
+            assert_eq!(motion_stem(&p).as_deref(), Some(stem), "{name}");
+            assert_eq!(
+                is_gzip(&p),
+                name.to_ascii_lowercase().ends_with(".gz"),
+                "{name}"
+            );
+        }
+    }
+
+    #[test]
+    fn read_text_gunzips_every_member_and_names_the_file_on_errors() {
+        let dir = tempfile::tempdir().unwrap();
+        let text = "HIERARCHY\nROOT a\n{\n  OFFSET 0 0 0\n}\nMOTION\n".repeat(50);
+        let plain = dir.path().join("m.bvh");
+        std::fs::write(&plain, &text).unwrap();
+        assert_eq!(read_text(&plain).unwrap(), text);
+        for members in [1, 3] {
+            let gz = dir.path().join(format!("m{members}.bvh.gz"));
+            write_gz(&gz, &text, members);
+            assert_eq!(read_text(&gz).unwrap(), text, "{members} member(s)");
+        }
+        // Not gzip data, a truncated stream, a missing file: I/O errors naming the file.
+        let bad = dir.path().join("bad.bvh.gz");
+        std::fs::write(&bad, &text).unwrap();
+        let cut = dir.path().join("cut.bvh.gz");
+        write_gz(&cut, &text, 1);
+        let bytes = std::fs::read(&cut).unwrap();
+        std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
+        for p in [bad, cut, dir.path().join("none.bvh.gz")] {
+            match read_text(&p) {
+                Err(e @ crate::DataError::Io { .. }) => {
+                    assert!(e.to_string().contains(&p.display().to_string()), "{e}")
+                }
+                other => panic!("{}: expected an I/O error, got {other:?}", p.display()),
+            }
+        }
     }
 }

@@ -14,7 +14,7 @@
 //! Percentiles are linear interpolations between the order statistics (`p · (n − 1)`, the usual
 //! "type 7"). With no frames every value is NaN. Axes are SMPL axes (+Y up, +Z front, +X left).
 
-use crate::procedural::{JOINT_LIMITS, joint_euler_deg};
+use crate::procedural::limits::{JOINT_LIMITS, joint_euler_deg};
 use aagc_body::rotation::{Axis, geodesic_angle};
 use aagc_body::skeleton::{JOINT_NAMES, NUM_JOINTS};
 use aagc_body::{Mat3, Motion};
@@ -209,27 +209,11 @@ pub fn format_table(rows: &[(&str, [JointRange; NUM_JOINTS])]) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::procedural::generate_clip;
-    use aagc_body::fk::{self, Pose};
-    use aagc_body::{Skeleton, Vec3};
+    use crate::test_data::motion_of;
+    use aagc_body::Vec3;
 
     /// Percentiles of hand-built data are exact to rounding.
     const PCT_TOL_DEG: f64 = 1e-9;
-
-    /// A motion whose joint `j` rotates about `axis` by the angles `deg`, one frame each, all
-    /// other local rotations identity.
-    fn motion_of(j: usize, axis: Vec3, deg: &[f64]) -> Motion {
-        let local: Vec<Pose> = deg
-            .iter()
-            .map(|d| {
-                let mut p = fk::identity_pose();
-                p[j] = aagc_body::rotation::axis_angle_to_matrix(axis * d.to_radians());
-                p
-            })
-            .collect();
-        let n = local.len();
-        Motion::from_local(60.0, Skeleton::default(), vec![Vec3::zeros(); n], &local)
-    }
 
     #[test]
     fn percentiles_of_a_ramp() {
@@ -288,38 +272,5 @@ mod tests {
         assert!(r[0].angle_deg[1].is_nan());
         let t = format_table(&[("none", r)]);
         assert!(t.contains("nan"));
-    }
-
-    #[test]
-    fn table_lists_every_joint_and_group_with_units() {
-        let skel = Skeleton::default();
-        let synth = generate_clip(1, 0, 10.0, &skel);
-        let manual = motion_of(16, Vec3::z(), &[-80.0; 30]);
-        let rows = [
-            ("synthetic", joint_angle_ranges(&[&synth])),
-            ("by hand", joint_angle_ranges(&[&manual])),
-        ];
-        let t = format_table(&rows);
-        eprintln!("{t}");
-        assert!(t.contains("degrees"));
-        assert!(t.contains("synthetic (600 frames)") && t.contains("by hand (30 frames)"));
-        for name in JOINT_NAMES {
-            assert!(t.lines().any(|l| l.starts_with(name)), "{name} missing");
-        }
-        // The hand-built shoulder: z = −80 exactly.
-        let line = t.lines().find(|l| l.starts_with("L_Shoulder")).unwrap();
-        assert!(line.contains("-80..-80"), "{line}");
-        // Procedural motion lies inside the generator's limits.
-        for j in 0..NUM_JOINTS {
-            for k in 0..3 {
-                let [lo, hi] = JOINT_LIMITS[j].range_deg[k];
-                let [p1, p99] = rows[0].1[j].euler_deg[k];
-                assert!(
-                    p1 >= lo - 1e-6 && p99 <= hi + 1e-6,
-                    "{} axis {k}",
-                    JOINT_NAMES[j]
-                );
-            }
-        }
     }
 }

@@ -28,13 +28,13 @@ use aagc_body::sensors::NUM_SENSORS;
 use aagc_body::{Mat3, Vec3};
 use aagc_runtime::calibration::{
     AccFrame, Calibration, CalibrationOptions, DEFAULT_MAX_REST_ACC, DEFAULT_MAX_SPREAD_DEG,
-    DEFAULT_MIN_HELD_FRAMES, Heading, HeldPose, RawFrame, STANDARD_GRAVITY,
+    DEFAULT_MIN_HELD_FRAMES, HeadingMethod, HeldPose, MAX_CALIBRATION_FRAMES, RawFrame, Recorder,
+    Recording, STANDARD_GRAVITY,
 };
 
 use crate::error::{AagcStatus, FfiError, FfiResult, guard};
 use crate::handles::{Registry, lock};
 use crate::ptr::{Out, clear_handle_out, handle, read_in, token};
-use crate::session::{AagcSession, session_of};
 use crate::types::{AAGC_ORIENTATION_MATRIX, AagcFrame, frame_inputs};
 
 /// `held_pose`: the T-pose (SMPL rest pose: arms straight out to the sides, palms down).
@@ -57,8 +57,11 @@ pub const AAGC_HEADING_KNOWN: u32 = 2;
 /// `AagcHeading::kind`: heading from a held T-pose followed by a held N-pose facing the same
 /// way (needs frames of both; no alignment frames).
 pub const AAGC_HEADING_TPOSE_NPOSE: u32 = 3;
-/// Most frames one recording of a calibration (alignment, T-pose or N-pose) holds.
+/// Most frames one recording of a calibration (alignment, T-pose or N-pose) holds (the
+/// runtime's `MAX_CALIBRATION_FRAMES`).
 pub const AAGC_MAX_CALIBRATION_FRAMES: u32 = 36_000;
+// A literal for cbindgen, checked against the runtime's limit at compile time.
+const _: () = assert!(AAGC_MAX_CALIBRATION_FRAMES as usize == MAX_CALIBRATION_FRAMES);
 
 /// Options of a calibration (`aagc_calibration_default_options` fills the defaults).
 ///
@@ -125,23 +128,10 @@ pub struct AagcCalibration {
     _opaque: [u8; 0],
 }
 
-/// What a calibration handle holds.
-pub(crate) enum CalState {
-    /// Collecting frames.
-    Recording {
-        opts: CalibrationOptions,
-        align: Vec<RawFrame>,
-        /// Held frames per pose (index `AAGC_TPOSE` / `AAGC_NPOSE`).
-        held: [Vec<RawFrame>; 2],
-    },
-    /// Finished (boxed: far larger than the recording's vectors).
-    Done(Box<Calibration>),
-}
+/// The live calibrations: each handle holds the runtime's recorder (recording, then finished).
+pub(crate) static CALIBRATIONS: Registry<Mutex<Recorder>> = Registry::new("AagcCalibration", 3);
 
-/// The live calibrations.
-pub(crate) static CALIBRATIONS: Registry<Mutex<CalState>> = Registry::new("AagcCalibration", 3);
-
-fn calibration_of(c: *const AagcCalibration) -> FfiResult<Arc<Mutex<CalState>>> {
+fn calibration_of(c: *const AagcCalibration) -> FfiResult<Arc<Mutex<Recorder>>> {
     CALIBRATIONS.get(token(c), "calibration")
 }
 
@@ -194,7 +184,7 @@ fn default_options() -> AagcCalibrationOptions {
 }
 
 /// A caller's raw frame (frame index `index` for messages) as a runtime [`RawFrame`].
-pub(crate) fn raw_in(f: &AagcFrame, what: &str, index: usize) -> FfiResult<RawFrame> {
+fn raw_in(f: &AagcFrame, what: &str, index: usize) -> FfiResult<RawFrame> {
     let (ori, acc) = frame_inputs(f, what)?;
     Ok(RawFrame::from_matrices(index, ori, acc)?)
 }
@@ -251,12 +241,7 @@ pub unsafe extern "C" fn aagc_calibration_new(
             // SAFETY: non-NULL and readable by the caller's contract.
             unsafe { read_in(opts, "opts")? }
         };
-        let opts = options_in(&o)?;
-        let t = CALIBRATIONS.insert(Mutex::new(CalState::Recording {
-            opts,
-            align: Vec::new(),
-            held: [Vec::new(), Vec::new()],
-        }));
+        let t = CALIBRATIONS.insert(Mutex::new(Recorder::new(&options_in(&o)?)?));
         // SAFETY: checked non-NULL, writable by the caller's contract.
         unsafe { out.write(handle(t)) };
         Ok(())
@@ -278,34 +263,19 @@ pub unsafe extern "C" fn aagc_calibration_free(calibration: *mut AagcCalibration
     })
 }
 
-/// Appends one raw frame to a recording (`list` 0 = alignment, 1 = T-pose, 2 = N-pose).
-fn add_frame(calibration: *mut AagcCalibration, raw: *const AagcFrame, list: usize) -> FfiResult {
+/// Appends one raw frame to a recording.
+fn add_frame(
+    calibration: *mut AagcCalibration,
+    raw: *const AagcFrame,
+    rec: Recording,
+) -> FfiResult {
     // SAFETY: NULL or readable (the caller's contract, stated on the entry points).
     let f = unsafe { read_in(raw, "raw")? };
     let c = calibration_of(calibration)?;
     let mut st = lock(&c, "calibration")?;
-    let CalState::Recording { align, held, .. } = &mut *st else {
-        return Err(FfiError::state(
-            "the calibration is finished: frames can no longer be added (make a new one)",
-        ));
-    };
-    let frames = match list {
-        0 => align,
-        k => &mut held[k - 1],
-    };
-    let name = ["alignment", "T-pose", "N-pose"][list];
-    if frames.len() >= AAGC_MAX_CALIBRATION_FRAMES as usize {
-        return Err(FfiError::new(
-            AagcStatus::AAGC_BAD_LENGTH,
-            format!(
-                "the {name} recording already holds AAGC_MAX_CALIBRATION_FRAMES = \
-                 {AAGC_MAX_CALIBRATION_FRAMES} frames"
-            ),
-        ));
-    }
-    let index = frames.len();
-    frames.push(raw_in(&f, &format!("{name} frame {index}"), index)?);
-    Ok(())
+    let what = format!("{} frame {}", rec.name(), st.frames(rec));
+    let (ori, acc) = frame_inputs(&f, &what)?;
+    Ok(st.add_frame(rec, &ori, &acc)?)
 }
 
 /// Adds one raw frame of the aligned-sensor recording (for `AAGC_HEADING_ALIGNED_SENSOR`:
@@ -321,7 +291,7 @@ pub unsafe extern "C" fn aagc_calibration_add_alignment_frame(
     raw: *const AagcFrame,
 ) -> AagcStatus {
     guard("aagc_calibration_add_alignment_frame", || {
-        add_frame(calibration, raw, 0)
+        add_frame(calibration, raw, Recording::Alignment)
     })
 }
 
@@ -338,16 +308,16 @@ pub unsafe extern "C" fn aagc_calibration_add_held_frame(
     raw: *const AagcFrame,
 ) -> AagcStatus {
     guard("aagc_calibration_add_held_frame", || {
-        let list = match held_pose {
-            AAGC_TPOSE => 1,
-            AAGC_NPOSE => 2,
+        let pose = match held_pose {
+            AAGC_TPOSE => HeldPose::TPose,
+            AAGC_NPOSE => HeldPose::NPose,
             v => {
                 return Err(FfiError::value(format!(
                     "held_pose = {v}, must be AAGC_TPOSE (0) or AAGC_NPOSE (1)"
                 )));
             }
         };
-        add_frame(calibration, raw, list)
+        add_frame(calibration, raw, Recording::Held(pose))
     })
 }
 
@@ -376,57 +346,13 @@ pub unsafe extern "C" fn aagc_calibration_finish(
     guard("aagc_calibration_finish", || {
         // SAFETY: NULL or readable (the caller's contract).
         let h = unsafe { read_in(heading, "heading")? };
-        let c = calibration_of(calibration)?;
-        let mut st = lock(&c, "calibration")?;
-        let CalState::Recording { opts, align, held } = &*st else {
-            return Err(FfiError::state("the calibration is already finished"));
-        };
-        let [tpose, npose] = held;
-        let one_pose = || -> FfiResult<(&[RawFrame], HeldPose)> {
-            match (tpose.is_empty(), npose.is_empty()) {
-                (false, true) => Ok((tpose, HeldPose::TPose)),
-                (true, false) => Ok((npose, HeldPose::NPose)),
-                (true, true) => Err(FfiError::state(
-                    "no held frames: add the held pose first (aagc_calibration_add_held_frame)",
-                )),
-                (false, false) => Err(FfiError::state(
-                    "held frames of both the T-pose and the N-pose were added; this heading \
-                     method uses one pose (AAGC_HEADING_TPOSE_NPOSE uses both)",
-                )),
-            }
-        };
-        let cal = match h.kind {
-            AAGC_HEADING_ALIGNED_SENSOR | AAGC_HEADING_FACING | AAGC_HEADING_KNOWN => {
-                let heading = match h.kind {
-                    AAGC_HEADING_ALIGNED_SENSOR => {
-                        if align.is_empty() {
-                            return Err(FfiError::state(
-                                "no alignment frames: add them first \
-                                 (aagc_calibration_add_alignment_frame)",
-                            ));
-                        }
-                        Heading::AlignedSensor {
-                            frames: align,
-                            sensor: h.sensor as usize,
-                        }
-                    }
-                    AAGC_HEADING_FACING => Heading::Facing(Vec3::from(h.facing)),
-                    _ => Heading::Known(mat_in(&h.r_mi)),
-                };
-                let (frames, pose) = one_pose()?;
-                Calibration::from_held_pose(heading, frames, pose, opts)?
-            }
-            AAGC_HEADING_TPOSE_NPOSE => {
-                if tpose.is_empty() || npose.is_empty() {
-                    return Err(FfiError::state(format!(
-                        "AAGC_HEADING_TPOSE_NPOSE needs frames of both poses; have {} T-pose \
-                         and {} N-pose frames",
-                        tpose.len(),
-                        npose.len()
-                    )));
-                }
-                Calibration::from_tpose_npose(tpose, npose, opts)?
-            }
+        let method = match h.kind {
+            AAGC_HEADING_ALIGNED_SENSOR => HeadingMethod::AlignedSensor {
+                sensor: h.sensor as usize,
+            },
+            AAGC_HEADING_FACING => HeadingMethod::Facing(Vec3::from(h.facing)),
+            AAGC_HEADING_KNOWN => HeadingMethod::Known(mat_in(&h.r_mi)),
+            AAGC_HEADING_TPOSE_NPOSE => HeadingMethod::TPoseNPose,
             v => {
                 return Err(FfiError::value(format!(
                     "heading.kind = {v}, must be one of AAGC_HEADING_ALIGNED_SENSOR (0), \
@@ -434,7 +360,9 @@ pub unsafe extern "C" fn aagc_calibration_finish(
                 )));
             }
         };
-        *st = CalState::Done(Box::new(cal));
+        let c = calibration_of(calibration)?;
+        let mut st = lock(&c, "calibration")?;
+        st.finish(method)?;
         Ok(())
     })
 }
@@ -453,21 +381,18 @@ pub unsafe extern "C" fn aagc_calibration_is_finished(
         let c = calibration_of(calibration)?;
         let st = lock(&c, "calibration")?;
         // SAFETY: checked non-NULL, writable by the caller's contract.
-        unsafe { finished.write(u8::from(matches!(*st, CalState::Done(_)))) };
+        unsafe { finished.write(u8::from(st.is_finished())) };
         Ok(())
     })
 }
 
 /// The finished calibration behind a handle (a copy), or `AAGC_WRONG_STATE`.
-fn finished_of(calibration: *const AagcCalibration) -> FfiResult<Calibration> {
+pub(crate) fn finished_of(calibration: *const AagcCalibration) -> FfiResult<Calibration> {
     let c = calibration_of(calibration)?;
     let st = lock(&c, "calibration")?;
-    match &*st {
-        CalState::Done(cal) => Ok((**cal).clone()),
-        CalState::Recording { .. } => Err(FfiError::state(
-            "the calibration is not finished: call aagc_calibration_finish first",
-        )),
-    }
+    st.calibration()
+        .cloned()
+        .map_err(|e| FfiError::from(e).hint_state("aagc_calibration_finish"))
 }
 
 /// Writes a finished calibration's numbers to `*out` (caller-owned, not NULL), to store it
@@ -524,7 +449,7 @@ pub unsafe extern "C" fn aagc_calibration_from_parts(
         let r_sb: [Mat3; NUM_SENSORS] = std::array::from_fn(|k| mat_in(&p.r_sb[k]));
         let acc: [Vec3; NUM_SENSORS] = std::array::from_fn(|k| Vec3::from(p.acc_offset[k]));
         let cal = Calibration::from_parts(mat_in(&p.r_mi), r_sb, acc, &opts)?;
-        let t = CALIBRATIONS.insert(Mutex::new(CalState::Done(Box::new(cal))));
+        let t = CALIBRATIONS.insert(Mutex::new(Recorder::finished(cal)));
         // SAFETY: checked non-NULL, writable by the caller's contract.
         unsafe { out.write(handle(t)) };
         Ok(())
@@ -556,46 +481,6 @@ pub unsafe extern "C" fn aagc_calibration_apply(
         unsafe { out.write(frame) };
         Ok(())
     })
-}
-
-/// Attaches a copy of a finished calibration to a session: from then on
-/// `aagc_session_push` takes raw sensor data and calibrates each frame. Must be called before
-/// the first push or right after `aagc_session_reset` (`AAGC_WRONG_STATE` otherwise, and when
-/// the calibration is not finished). Replaces an earlier calibration; the calibration handle
-/// stays owned by the caller (it may be freed at once).
-///
-/// # Safety
-/// None (both handles are checked).
-#[unsafe(no_mangle)]
-pub unsafe extern "C" fn aagc_session_set_calibration(
-    session: *mut AagcSession,
-    calibration: *const AagcCalibration,
-) -> AagcStatus {
-    guard("aagc_session_set_calibration", || {
-        let s = session_of(session)?;
-        let cal = finished_of(calibration)?;
-        let mut st = lock(&s, "session")?;
-        if st.session.frames_pushed() > 0 {
-            return Err(FfiError::state(format!(
-                "the session has had {} frames pushed: attach the calibration before the \
-                 first push or right after aagc_session_reset",
-                st.session.frames_pushed()
-            )));
-        }
-        st.calibration = Some(cal);
-        Ok(())
-    })
-}
-
-/// Calibrates one raw frame (already checked) for a session push.
-pub(crate) fn apply(
-    cal: &Calibration,
-    ori: &[Mat3; NUM_SENSORS],
-    acc: &[Vec3; NUM_SENSORS],
-    index: u64,
-) -> FfiResult<([Mat3; NUM_SENSORS], [Vec3; NUM_SENSORS])> {
-    let raw = RawFrame::from_matrices(index as usize, *ori, *acc)?;
-    Ok(cal.apply(&raw))
 }
 
 #[cfg(test)]

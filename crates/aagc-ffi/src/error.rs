@@ -112,6 +112,15 @@ impl FfiError {
     pub fn state(msg: impl Into<String>) -> Self {
         FfiError::new(AAGC_WRONG_STATE, msg)
     }
+
+    /// For an `AAGC_WRONG_STATE` error, names the C function that gets out of that state
+    /// (the runtime's messages name its operations, not the C entry points).
+    pub fn hint_state(mut self, c_function: &str) -> Self {
+        if self.status == AAGC_WRONG_STATE {
+            self.msg = format!("{} ({c_function})", self.msg);
+        }
+        self
+    }
 }
 
 impl From<RuntimeError> for FfiError {
@@ -123,6 +132,8 @@ impl From<RuntimeError> for FfiError {
             } => AAGC_IO,
             RuntimeError::Load { .. } | RuntimeError::Tract { .. } => AAGC_BAD_MODEL,
             RuntimeError::Input { .. } => AAGC_BAD_VALUE,
+            RuntimeError::State { .. } => AAGC_WRONG_STATE,
+            RuntimeError::Capacity { .. } => AAGC_BAD_LENGTH,
             _ => AAGC_INTERNAL,
         };
         let msg = match &e {

@@ -4,6 +4,7 @@ use std::sync::{Arc, Mutex};
 
 use aagc_runtime::Session;
 
+use crate::calibration::{AagcCalibration, finished_of};
 use crate::error::{AagcStatus, FfiError, FfiResult, guard};
 use crate::handles::{Registry, lock};
 use crate::model::{AagcModel, model_of};
@@ -19,22 +20,12 @@ pub struct AagcSession {
     _opaque: [u8; 0],
 }
 
-/// What a session handle holds.
-pub(crate) struct SessionState {
-    pub session: Session,
-    /// The calibration raw frames go through, if one is attached.
-    pub calibration: Option<aagc_runtime::calibration::Calibration>,
-    /// Frames pushed but not emitted (the runtime session keeps at most `lookahead`).
-    pub pending: usize,
-    /// `aagc_session_flush` was called: the stream has ended until a reset.
-    pub ended: bool,
-}
-
-/// The live sessions.
-pub(crate) static SESSIONS: Registry<Mutex<SessionState>> = Registry::new("AagcSession", 2);
+/// The live sessions: each handle holds a runtime session (which keeps the stream's state and
+/// its calibration).
+pub(crate) static SESSIONS: Registry<Mutex<Session>> = Registry::new("AagcSession", 2);
 
 /// The session behind a handle argument.
-pub(crate) fn session_of(s: *const AagcSession) -> FfiResult<Arc<Mutex<SessionState>>> {
+pub(crate) fn session_of(s: *const AagcSession) -> FfiResult<Arc<Mutex<Session>>> {
     SESSIONS.get(token(s), "session")
 }
 
@@ -65,13 +56,7 @@ pub unsafe extern "C" fn aagc_session_new(
         let m = model_of(model, "model")?;
         let lookahead = usize::try_from(lookahead)
             .map_err(|_| FfiError::value(format!("lookahead {lookahead} exceeds usize")))?;
-        let session = Session::new(&m, lookahead)?;
-        let t = SESSIONS.insert(Mutex::new(SessionState {
-            session,
-            calibration: None,
-            pending: 0,
-            ended: false,
-        }));
+        let t = SESSIONS.insert(Mutex::new(Session::new(&m, lookahead)?));
         // SAFETY: checked non-NULL, writable by the caller's contract.
         unsafe { out.write(handle(t)) };
         Ok(())
@@ -104,10 +89,7 @@ pub unsafe extern "C" fn aagc_session_reset(session: *mut AagcSession) -> AagcSt
     guard("aagc_session_reset", || {
         let s = session_of(session)?;
         s.clear_poison();
-        let mut st = lock(&s, "session")?;
-        st.session.reset();
-        st.pending = 0;
-        st.ended = false;
+        lock(&s, "session")?.reset();
         Ok(())
     })
 }
@@ -128,7 +110,7 @@ pub unsafe extern "C" fn aagc_session_latency(
         let seconds = Out::new(seconds, "seconds")?;
         let s = session_of(session)?;
         let st = lock(&s, "session")?;
-        let l = u32::try_from(st.session.lookahead()).map_err(|_| {
+        let l = u32::try_from(st.lookahead()).map_err(|_| {
             FfiError::new(
                 AagcStatus::AAGC_INTERNAL,
                 "lookahead exceeds u32".to_string(),
@@ -137,7 +119,7 @@ pub unsafe extern "C" fn aagc_session_latency(
         // SAFETY: checked non-NULL, writable by the caller's contract.
         unsafe {
             frames.write(l);
-            seconds.write(st.session.latency_seconds());
+            seconds.write(st.latency_seconds());
         }
         Ok(())
     })
@@ -158,7 +140,7 @@ pub unsafe extern "C" fn aagc_session_pending(
         let s = session_of(session)?;
         let st = lock(&s, "session")?;
         // SAFETY: checked non-NULL, writable by the caller's contract.
-        unsafe { pending.write(st.pending) };
+        unsafe { pending.write(st.pending()) };
         Ok(())
     })
 }
@@ -193,23 +175,11 @@ pub unsafe extern "C" fn aagc_session_push(
         let has_pose = Out::new(has_pose, "has_pose")?;
         // SAFETY: NULL or readable (the caller's contract).
         let frame = unsafe { read_in(frame, "frame")? };
-        let s = session_of(session)?;
-        let mut st = lock(&s, "session")?;
-        if st.ended {
-            return Err(FfiError::state(
-                "the stream has ended (aagc_session_flush was called): call \
-                 aagc_session_reset to start a new one",
-            ));
-        }
         let (ori, acc) = frame_inputs(&frame, "frame")?;
-        let (ori, acc) = match &st.calibration {
-            Some(c) => crate::calibration::apply(c, &ori, &acc, st.session.frames_pushed())?,
-            None => (ori, acc),
-        };
-        let pose = st.session.push(&ori, &acc)?;
-        if pose.is_none() {
-            st.pending += 1;
-        }
+        let s = session_of(session)?;
+        let pose = lock(&s, "session")?
+            .push(&ori, &acc)
+            .map_err(|e| FfiError::from(e).hint_state("aagc_session_reset"))?;
         // SAFETY: checked non-NULL, writable by the caller's contract.
         unsafe {
             match pose {
@@ -248,7 +218,7 @@ pub unsafe extern "C" fn aagc_session_flush(
         let written = Out::new(written, "written")?;
         let s = session_of(session)?;
         let mut st = lock(&s, "session")?;
-        let need = st.pending;
+        let need = st.pending();
         if capacity < need {
             // SAFETY: checked non-NULL, writable by the caller's contract.
             unsafe { written.write(need) };
@@ -261,21 +231,42 @@ pub unsafe extern "C" fn aagc_session_flush(
             return Err(FfiError::null("out"));
         }
         let out = Out::nullable(out);
-        let poses = st.session.flush()?;
+        let poses = st.flush()?;
         if poses.len() != need {
             return Err(FfiError::new(
                 AagcStatus::AAGC_INTERNAL,
                 format!("flushed {} poses, {need} were pending", poses.len()),
             ));
         }
-        st.pending = 0;
-        st.ended = true;
         for (i, p) in poses.iter().enumerate() {
             // SAFETY: `i < need <= capacity` elements are writable by the caller's contract.
             unsafe { out.write_at(i, pose_out(p)) };
         }
         // SAFETY: checked non-NULL, writable by the caller's contract.
         unsafe { written.write(poses.len()) };
+        Ok(())
+    })
+}
+
+/// Attaches a copy of a finished calibration to a session: from then on
+/// `aagc_session_push` takes raw sensor data and calibrates each frame. Must be called before
+/// the first push or right after `aagc_session_reset` (`AAGC_WRONG_STATE` otherwise, and when
+/// the calibration is not finished). Replaces an earlier calibration; the calibration handle
+/// stays owned by the caller (it may be freed at once).
+///
+/// # Safety
+/// None (both handles are checked).
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn aagc_session_set_calibration(
+    session: *mut AagcSession,
+    calibration: *const AagcCalibration,
+) -> AagcStatus {
+    guard("aagc_session_set_calibration", || {
+        let s = session_of(session)?;
+        let cal = finished_of(calibration)?;
+        lock(&s, "session")?
+            .set_calibration(Some(cal))
+            .map_err(|e| FfiError::from(e).hint_state("aagc_session_reset"))?;
         Ok(())
     })
 }

@@ -544,7 +544,7 @@ impl ModelConfig {
     pub fn save(&self, path: &std::path::Path) -> Result<()> {
         let json = serde_json::to_string_pretty(self)
             .map_err(|e| ModelError::invalid(path, format!("serialising the config: {e}")))?;
-        crate::params::write_atomic(path, json.as_bytes())
+        Ok(aagc_body::atomic::write_atomic(path, json.as_bytes())?)
     }
 }
 

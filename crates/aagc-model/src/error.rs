@@ -52,6 +52,15 @@ pub enum ModelError {
     },
 }
 
+impl From<aagc_body::atomic::AtomicWriteError> for ModelError {
+    fn from(e: aagc_body::atomic::AtomicWriteError) -> Self {
+        ModelError::Io {
+            path: e.path,
+            source: e.source,
+        }
+    }
+}
+
 impl ModelError {
     pub(crate) fn io(path: &Path, source: std::io::Error) -> Self {
         ModelError::Io {

@@ -40,7 +40,7 @@
 //!
 //! # Rounding
 //! All arithmetic is f32; GEMMs accumulate in f32 in faer's blocked order, and σ / tanh are
-//! this module's branch-free [`sigmoid_fast`] / [`tanh_fast`] (≤ 3 ulp, tested; glibc's
+//! the branch-free [`sigmoid_fast`] / [`tanh_fast`] of [`crate::kernels`] (≤ 3 ulp, tested; glibc's
 //! `tanhf` was half the forward's time), so results differ from the reference in the last
 //! bits (tests: < 1e-5 relative to the f64 reference, paper size included). One documented
 //! difference beyond rounding: `sigmoid_fast(x)` for `x < −80` is `≈ 1.8e−35` where the
@@ -55,33 +55,14 @@
 //!
 //! # Performance note (x86-64)
 //! faer's AVX-512 kernels leave the upper vector-register state dirty; every GEMM here is
-//! followed by `vzeroupper` ([`clear_upper_simd_state`]), without which this crate's SSE code
+//! followed by `vzeroupper` ([`crate::kernels::clear_upper_simd_state`]), without which this crate's SSE code
 //! ran up to 12× slower.
-
-use std::sync::Mutex;
-use std::sync::atomic::{AtomicUsize, Ordering};
-
-use faer::linalg::matmul::matmul;
-use faer::{Accum, MatMut, MatRef, Par};
 
 use crate::config::CellKind;
 use crate::error::{ModelError, Result};
+use crate::kernels::{Mixing, gemm, mix, par_map, sigmoid_fast, tanh_fast, view, view_mut};
 use crate::params::{Cell, Dims, Params};
 use crate::reference::{CellMasks, Dropout, SeqShape};
-
-/// How the per-gate adjacency products `A[k] Z_k` (`[N, N] × [N, H]`, and their transposes in
-/// the backward pass) are computed. Both give the same values up to rounding.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub enum Mixing {
-    /// A tight loop: for every output row `r` and source row `m`, `out[r] += A[r, m] · z[m]`
-    /// over the `H` contiguous features (auto-vectorised axpy, baseline SSE2).
-    Loop,
-    /// One faer GEMM (`Par::Seq`) per gate and step. The default: faster than the loop in the
-    /// `train_step` bench (small 1 thread: 3,818 vs 2,993 frames/s; paper: 105 vs 99), since
-    /// faer uses AVX-512 / AVX2 where this crate is compiled for baseline x86-64.
-    #[default]
-    Gemm,
-}
 
 /// Options of the fast kernels.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -146,206 +127,6 @@ pub struct FastTrace {
     pub items: Vec<ItemTrace>,
     /// `[B, T, N, F_out]`: the prediction (zero on padding).
     pub pred: Vec<f32>,
-}
-
-/// A row-major `[rows, cols]` view of `data` whose rows start `stride` values apart.
-///
-/// # Panics
-/// If `data` is too short for the view (an internal bug, never bad user input).
-pub fn view(data: &[f32], rows: usize, cols: usize, stride: usize) -> MatRef<'_, f32> {
-    MatRef::from_row_major_slice_with_stride(data, rows, cols, stride)
-}
-
-/// The mutable form of [`view`].
-///
-/// Built as the transpose of a column-major view: faer 0.24.4's
-/// `MatMut::from_row_major_slice_with_stride_mut` passes its strides in the wrong order (it
-/// returns a *column*-major view, and GEMMs into it write out of bounds), so it is not used.
-pub fn view_mut(data: &mut [f32], rows: usize, cols: usize, stride: usize) -> MatMut<'_, f32> {
-    MatMut::from_column_major_slice_with_stride_mut(data, cols, rows, stride).transpose_mut()
-}
-
-/// `dst = lhs · rhs` (`accumulate = false`) or `dst += lhs · rhs`, sequential faer GEMM,
-/// followed by [`clear_upper_simd_state`].
-pub fn gemm(dst: MatMut<'_, f32>, accumulate: bool, lhs: MatRef<'_, f32>, rhs: MatRef<'_, f32>) {
-    let beta = if accumulate {
-        Accum::Add
-    } else {
-        Accum::Replace
-    };
-    matmul(dst, beta, lhs, rhs, 1.0, Par::Seq);
-    clear_upper_simd_state();
-}
-
-/// Executes `vzeroupper` on x86-64 CPUs with AVX (a no-op elsewhere).
-///
-/// faer 0.24's AVX-512 GEMM kernels (crate `private-gemm-x86`, hand-written assembly) return
-/// without `vzeroupper`, leaving the upper halves of the vector registers "dirty". Until the
-/// next `vzeroupper`, every legacy-SSE instruction (all of this crate's code, compiled for
-/// baseline x86-64, and glibc's `tanhf`) pays a state-transition penalty: measured here, a
-/// sigmoid + tanh went from 12 ns to 150 ns per element, and the whole fast forward of `small`
-/// ran 5× slower. Every GEMM of this module is followed by this call (through [`gemm`]).
-pub fn clear_upper_simd_state() {
-    #[cfg(target_arch = "x86_64")]
-    if let Some(v3) = faer::traits::pulp::x86::V3::try_new() {
-        v3.avx._mm256_zeroupper();
-    }
-}
-
-/// `dst[r, 0..w] += Σ_m a[r, m] · src[m, 0..w]` (`transpose = false`) or
-/// `dst[m, 0..w] += Σ_r a[r, m] · src[r, 0..w]` (`transpose = true`, i.e. `Aᵀ src`).
-///
-/// # Shapes
-/// `a [N, N]` row-major; `src`, `dst`: `N` rows of `w` features, rows `src_stride` /
-/// `dst_stride` values apart (so a gate block of a `[N, 4H]` row can be addressed in place).
-pub fn mix(
-    mixing: Mixing,
-    transpose: bool,
-    a: &[f32],
-    n: usize,
-    w: usize,
-    src: &[f32],
-    src_stride: usize,
-    dst: &mut [f32],
-    dst_stride: usize,
-) {
-    match mixing {
-        Mixing::Loop => {
-            for r in 0..n {
-                for m in 0..n {
-                    let (coef, from, to) = if transpose {
-                        (a[r * n + m], r, m)
-                    } else {
-                        (a[r * n + m], m, r)
-                    };
-                    let s = &src[from * src_stride..from * src_stride + w];
-                    let d = &mut dst[to * dst_stride..to * dst_stride + w];
-                    for (dv, sv) in d.iter_mut().zip(s) {
-                        *dv += coef * *sv;
-                    }
-                }
-            }
-        }
-        Mixing::Gemm => {
-            let am = view(a, n, n, n);
-            let am = if transpose { am.transpose() } else { am };
-            gemm(
-                view_mut(dst, n, w, dst_stride),
-                true,
-                am,
-                view(src, n, w, src_stride),
-            );
-        }
-    }
-}
-
-/// `ga[r, m] += Σ_j d[r, j] · z[m, j]` over `w` features: the adjacency gradient `δ zᵀ`.
-///
-/// # Shapes
-/// `ga [N, N]`; `d`, `z`: `N` rows of `w` features, rows `d_stride` / `z_stride` apart.
-pub fn outer_acc(
-    mixing: Mixing,
-    ga: &mut [f32],
-    n: usize,
-    w: usize,
-    d: &[f32],
-    d_stride: usize,
-    z: &[f32],
-    z_stride: usize,
-) {
-    match mixing {
-        Mixing::Loop => {
-            for r in 0..n {
-                let dr = &d[r * d_stride..r * d_stride + w];
-                for m in 0..n {
-                    let zm = &z[m * z_stride..m * z_stride + w];
-                    ga[r * n + m] += dot(dr, zm);
-                }
-            }
-        }
-        Mixing::Gemm => gemm(
-            view_mut(ga, n, n, n),
-            true,
-            view(d, n, w, d_stride),
-            view(z, n, w, z_stride).transpose(),
-        ),
-    }
-}
-
-/// Dot product with 8 independent partial sums (vectorisable, fixed summation order).
-pub fn dot(a: &[f32], b: &[f32]) -> f32 {
-    let mut acc = [0.0_f32; 8];
-    let ca = a.chunks_exact(8);
-    let cb = b.chunks_exact(8);
-    let (ra, rb) = (ca.remainder(), cb.remainder());
-    for (x, y) in ca.zip(cb) {
-        for k in 0..8 {
-            acc[k] += x[k] * y[k];
-        }
-    }
-    let mut tail = 0.0;
-    for (x, y) in ra.iter().zip(rb) {
-        tail += x * y;
-    }
-    ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7])) + tail
-}
-
-/// A deterministic parallel map: `f(i, inputs[i])` for every `i`, results in input order.
-/// `threads` workers (clamped to `1..=inputs.len()`; 1 = on the calling thread) take indices
-/// from a shared counter. The result does not depend on `threads` as long as `f` itself is
-/// deterministic. A panic in `f` is re-raised on the calling thread.
-pub fn par_map<I: Send, R: Send>(
-    inputs: Vec<I>,
-    threads: usize,
-    f: impl Fn(usize, I) -> R + Sync,
-) -> Vec<R> {
-    let count = inputs.len();
-    let threads = threads.clamp(1, count.max(1));
-    if threads == 1 {
-        return inputs
-            .into_iter()
-            .enumerate()
-            .map(|(i, v)| f(i, v))
-            .collect();
-    }
-    let slots: Vec<Mutex<Option<I>>> = inputs.into_iter().map(|v| Mutex::new(Some(v))).collect();
-    let next = AtomicUsize::new(0);
-    let mut out: Vec<Option<R>> = (0..count).map(|_| None).collect();
-    std::thread::scope(|s| {
-        let workers: Vec<_> = (0..threads)
-            .map(|_| {
-                s.spawn(|| {
-                    let mut done = Vec::new();
-                    loop {
-                        let i = next.fetch_add(1, Ordering::Relaxed);
-                        if i >= count {
-                            break;
-                        }
-                        let v = slots[i]
-                            .lock()
-                            .unwrap_or_else(|e| e.into_inner())
-                            .take()
-                            .expect("each index is taken once");
-                        done.push((i, f(i, v)));
-                    }
-                    done
-                })
-            })
-            .collect();
-        for w in workers {
-            match w.join() {
-                Ok(done) => {
-                    for (i, r) in done {
-                        out[i] = Some(r);
-                    }
-                }
-                Err(panic) => std::panic::resume_unwind(panic),
-            }
-        }
-    });
-    out.into_iter()
-        .map(|r| r.expect("every index ran"))
-        .collect()
 }
 
 /// Checks the arguments shared by the fast forward and backward; returns the sizes.
@@ -1009,57 +790,6 @@ fn lstm_update(gates: &mut [f32], c_prev: &[f32], c: &mut [f32], h: &mut [f32], 
     }
 }
 
-/// `e^x` for `x ≤ 80` in f32, branch-free (vectorisable): Cody–Waite reduction
-/// `x = n ln 2 + r`, `|r| ≤ ln 2 / 2`, and the Cephes `expf` polynomial (≈ 1 ulp). The
-/// argument is clamped to `[−87, 80]`, so the result is never infinite nor subnormal
-/// (`e^−87 ≈ 1.6e−38`, `e^80 ≈ 5.5e34`); NaN stays NaN.
-#[inline(always)]
-pub fn exp_sat(x: f32) -> f32 {
-    const LOG2E: f32 = std::f32::consts::LOG2_E;
-    // 1.5 · 2^23: adding and subtracting it rounds to the nearest integer.
-    const ROUND: f32 = 12_582_912.0;
-    const LN2_HI: f32 = 0.693_359_4; // = 355 / 512 exactly
-    const LN2_LO: f32 = -2.121_944_4e-4;
-    let x = x.clamp(-87.0, 80.0);
-    let t = x * LOG2E + ROUND;
-    let n = t - ROUND;
-    let r = x - n * LN2_HI - n * LN2_LO;
-    let p = ((((1.987_569_1e-4 * r + 1.398_199_9e-3) * r + 8.333_452e-3) * r + 4.166_579_6e-2) * r
-        + 1.666_666_5e-1)
-        * r
-        + 0.5;
-    let y = p * r * r + r + 1.0;
-    // n (in −126..=115) sits in the low mantissa bits of t: read it as an integer without a
-    // float-to-int conversion (which would not vectorise), then build 2^n.
-    let n_int = t.to_bits().wrapping_sub(ROUND.to_bits());
-    y * f32::from_bits(n_int.wrapping_add(127) << 23)
-}
-
-/// The logistic sigmoid `1 / (1 + e^{−x})` with [`exp_sat`]: for `x < −80` it returns
-/// `1 / (1 + e^80) ≈ 1.8e−35` instead of a value in `[0, 1.8e−35)` (never subnormal).
-#[inline(always)]
-pub fn sigmoid_fast(x: f32) -> f32 {
-    1.0 / (1.0 + exp_sat(-x))
-}
-
-/// `tanh x` in f32, branch-free (vectorisable; glibc's `tanhf` costs ≈ 14 ns): the Cephes
-/// `tanhf` scheme, an odd polynomial for `|x| < 0.625`, else `1 − 2 / (e^{2|x|} + 1)` with
-/// [`exp_sat`] and the sign of x (which saturates it to exactly ±1 from `|x| ≈ 9`); NaN stays
-/// NaN.
-#[inline(always)]
-pub fn tanh_fast(x: f32) -> f32 {
-    let a = x.abs();
-    let s = x * x;
-    let small =
-        ((((-5.704_988_7e-3 * s + 2.063_909e-2) * s - 5.373_971_6e-2) * s + 1.333_144_2e-1) * s
-            - 3.333_328e-1)
-            * s
-            * x
-            + x;
-    let large = (1.0 - 2.0 / (exp_sat(2.0 * a) + 1.0)).copysign(x);
-    if a < 0.625 { small } else { large }
-}
-
 #[cfg(test)]
 mod tests {
     //! The shared fast-vs-reference suite (CONVENTIONS.md item 2): every case runs the f32 fast
@@ -1068,6 +798,7 @@ mod tests {
     use super::*;
     use crate::config::ModelConfig;
     use crate::reference;
+    use aagc_testkit::max_rel;
     use proptest::prelude::*;
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
@@ -1077,31 +808,11 @@ mod tests {
     const FORWARD_REL_TOL: f64 = 1e-5;
     /// Loop vs GEMM mixing inside the fast forward (both f32, different summation order).
     const MIXING_REL_TOL: f64 = 1e-5;
-    /// `exp_sat` vs f64 `exp`, relative: 3 f32 ulps (2⁻²³ ≈ 1.19e−7 each).
-    const EXP_REL_TOL: f64 = 3.6e-7;
-    /// `sigmoid_fast` vs f64, relative, for x ≥ −80: 3 ulps.
-    const SIGMOID_REL_TOL: f64 = 3.6e-7;
-    /// `sigmoid_fast` below −80: positive and at most `1 / (1 + e^80)` (documented floor).
-    const SIGMOID_FLOOR: f64 = 1.9e-35;
-    /// `tanh_fast` vs f64 `tanh`, relative: 3 ulps.
-    const TANH_REL_TOL: f64 = 3.6e-7;
 
-    #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-    enum Drop {
-        None,
-        Shared,
-        PerStep,
-    }
+    use crate::testing::{Case, DropDraw as Drop, ParamDraw};
 
-    struct Case {
-        params: Params<f32>,
-        x: Vec<f32>,
-        shape: SeqShape,
-        dropout: Option<Dropout<f32>>,
-    }
-
-    /// Parameters: the paper's init (`perturb = 0`) or init plus U(±perturb) noise, so that
-    /// adjacencies and biases are not the symmetric init values.
+    /// Parameters: the initialisation (`perturb = 0`) or the initialisation plus U(±perturb)
+    /// noise, so that adjacencies and biases are not the symmetric initial values.
     fn case(
         config: &ModelConfig,
         frames: usize,
@@ -1110,46 +821,17 @@ mod tests {
         perturb: f32,
         seed: u64,
     ) -> Case {
-        let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        let params = Params::<f32>::init(config, seed).unwrap().map(|v| {
-            if perturb > 0.0 {
-                v + rng.random_range(-perturb..perturb)
-            } else {
-                v
-            }
-        });
-        let shape = SeqShape::padded(frames, lengths).unwrap();
-        let x = (0..shape.batch * frames * config.nodes * config.input_features)
-            .map(|_| rng.random_range(-1.0..1.0))
-            .collect();
-        let dims = params.dims().unwrap();
-        let dropout = match drop {
-            Drop::None => None,
-            Drop::Shared => Some(Dropout::sample(&mut rng, &dims, &shape, 0.2, 0.3, false)),
-            Drop::PerStep => Some(Dropout::sample(&mut rng, &dims, &shape, 0.2, 0.3, true)),
+        let draw = if perturb > 0.0 {
+            ParamDraw::InitPlus(perturb)
+        } else {
+            ParamDraw::Init
         };
-        Case {
-            params,
-            x,
-            shape,
-            dropout,
-        }
+        crate::testing::case(config, frames, lengths, draw, drop, seed)
     }
 
     fn reference64(c: &Case) -> Vec<f64> {
-        let x: Vec<f64> = c.x.iter().map(|v| *v as f64).collect();
-        let d = c.dropout.as_ref().map(Dropout::cast::<f64>);
-        reference::forward(&c.params.cast::<f64>(), &x, &c.shape, d.as_ref()).unwrap()
-    }
-
-    fn max_rel(fast: &[f32], reference: &[f64]) -> f64 {
-        assert_eq!(fast.len(), reference.len());
-        let scale = reference.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
-        let err = fast
-            .iter()
-            .zip(reference)
-            .fold(0.0_f64, |m, (a, b)| m.max((*a as f64 - b).abs()));
-        if scale == 0.0 { err } else { err / scale }
+        let d = c.dropout64();
+        reference::forward(&c.params.cast::<f64>(), &c.x64(), &c.shape, d.as_ref()).unwrap()
     }
 
     fn fast(c: &Case, mixing: Mixing, threads: usize) -> FastTrace {
@@ -1315,115 +997,6 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("dropout.l2b.x"), "{e}");
-    }
-
-    #[test]
-    fn kernels_match_plain_loops() {
-        let mut rng = ChaCha8Rng::seed_from_u64(6);
-        let (n, w, stride) = (5, 3, 7);
-        let a: Vec<f32> = (0..n * n).map(|_| rng.random_range(-1.0..1.0)).collect();
-        let src: Vec<f32> = (0..n * stride)
-            .map(|_| rng.random_range(-1.0..1.0))
-            .collect();
-        let d0: Vec<f32> = (0..n * stride)
-            .map(|_| rng.random_range(-1.0..1.0))
-            .collect();
-        for transpose in [false, true] {
-            let mut want = d0.clone();
-            for r in 0..n {
-                for j in 0..w {
-                    let mut s = 0.0;
-                    for m in 0..n {
-                        let coef = if transpose {
-                            a[m * n + r]
-                        } else {
-                            a[r * n + m]
-                        };
-                        s += coef * src[m * stride + j];
-                    }
-                    want[r * stride + j] += s;
-                }
-            }
-            for mixing in [Mixing::Loop, Mixing::Gemm] {
-                let mut got = d0.clone();
-                mix(mixing, transpose, &a, n, w, &src, stride, &mut got, stride);
-                for (g, v) in got.iter().zip(&want) {
-                    assert!((g - v).abs() < 1e-6, "{mixing:?} {transpose}");
-                }
-                let mut ga = a.clone();
-                outer_acc(mixing, &mut ga, n, w, &src, stride, &d0, stride);
-                for r in 0..n {
-                    for m in 0..n {
-                        let s: f32 = (0..w)
-                            .map(|j| src[r * stride + j] * d0[m * stride + j])
-                            .sum();
-                        assert!((ga[r * n + m] - a[r * n + m] - s).abs() < 1e-6);
-                    }
-                }
-            }
-        }
-        let v: Vec<f32> = (0..19).map(|i| i as f32).collect();
-        assert_eq!(dot(&v, &v), (0..19).map(|i| (i * i) as f32).sum::<f32>());
-        assert_eq!(
-            par_map(vec![3, 1, 2], 2, |i, v| i * 10 + v),
-            vec![3, 11, 22]
-        );
-        assert!(par_map(Vec::<u8>::new(), 4, |_, v| v).is_empty());
-    }
-
-    /// The elementwise functions against f64 `std` on a dense grid of [−100, 100], tiny and
-    /// special values: relative error, except where documented (sigmoid below −80).
-    #[test]
-    fn elementwise_functions_are_accurate() {
-        let mut xs: Vec<f32> = (-1_000_000..=1_000_000).map(|i| i as f32 * 1e-4).collect();
-        xs.extend((-400..=400).map(|i| i as f32 * 0.25));
-        xs.extend([
-            1e-30,
-            -1e-30,
-            1e-10,
-            1e-40,
-            0.0,
-            -0.0,
-            0.625,
-            -0.625,
-            0.624_999_9,
-        ]);
-        let (mut e_exp, mut e_sig, mut e_tanh) = (0.0_f64, 0.0_f64, 0.0_f64);
-        for &x in &xs {
-            let xd = x as f64;
-            if (-87.0..=80.0).contains(&x) {
-                let want = xd.exp();
-                e_exp = e_exp.max((exp_sat(x) as f64 - want).abs() / want);
-            }
-            let want = 1.0 / (1.0 + (-xd).exp());
-            let got = sigmoid_fast(x) as f64;
-            if x >= -80.0 {
-                e_sig = e_sig.max((got - want).abs() / want);
-            } else {
-                assert!(got > 0.0 && got <= SIGMOID_FLOOR, "sigmoid({x}) = {got}");
-            }
-            let want = xd.tanh();
-            let got = tanh_fast(x) as f64;
-            let e = if want == 0.0 {
-                got.abs()
-            } else {
-                (got - want).abs() / want.abs()
-            };
-            e_tanh = e_tanh.max(e);
-        }
-        println!("max rel err: exp {e_exp:.2e}, sigmoid {e_sig:.2e}, tanh {e_tanh:.2e}");
-        assert!(e_exp < EXP_REL_TOL, "exp {e_exp:e}");
-        assert!(e_sig < SIGMOID_REL_TOL, "sigmoid {e_sig:e}");
-        assert!(e_tanh < TANH_REL_TOL, "tanh {e_tanh:e}");
-        for x in [f32::INFINITY, 1e30, 100.0] {
-            assert_eq!(tanh_fast(x), 1.0);
-            assert_eq!(tanh_fast(-x), -1.0);
-            assert_eq!(sigmoid_fast(x), 1.0);
-        }
-        assert!(tanh_fast(f32::NAN).is_nan() && sigmoid_fast(f32::NAN).is_nan());
-        assert!(exp_sat(f32::NAN).is_nan());
-        assert_eq!(exp_sat(1000.0), exp_sat(80.0));
-        assert!(exp_sat(-1000.0) > 0.0 && exp_sat(-1000.0).is_normal());
     }
 
     fn arb_drop() -> impl Strategy<Value = Drop> {

@@ -1,7 +1,8 @@
-//! The golden file `../shared/golden/aagc_lstm_tiny.npz`: forward output, LLW loss and every
-//! gradient of a tiny network from an independent float64 JAX implementation (see its README),
-//! in this crate's parameter layout. For tests (this crate's, and others' with the `golden`
-//! feature).
+//! The golden file `tests/golden/aagc_lstm_tiny.npz` of this crate (a copy of
+//! `../shared/golden/aagc_lstm_tiny.npz`, see the README beside it): forward output, LLW loss
+//! and every gradient of a tiny network from an independent float64 JAX implementation, in this
+//! crate's parameter layout. For tests (this crate's, and others' with the `testing` feature);
+//! committed, so the golden tests always run.
 
 use crate::params::Tensor;
 use crate::reference::SeqShape;
@@ -32,22 +33,17 @@ pub struct Golden {
     pub shape: SeqShape,
 }
 
-/// Where the golden file is expected (beside the workspace, in `../shared`).
+/// The golden file (committed in this crate).
 pub fn path() -> PathBuf {
     PathBuf::from(concat!(
         env!("CARGO_MANIFEST_DIR"),
-        "/../../../shared/golden/aagc_lstm_tiny.npz"
+        "/tests/golden/aagc_lstm_tiny.npz"
     ))
 }
 
-/// Reads the golden file, or `None` after printing `skipped: <path> not found`. Panics on a
-/// malformed file (it is a test fixture).
-pub fn load() -> Option<Golden> {
+/// Reads the golden file. Panics on a missing or malformed file (it is a committed fixture).
+pub fn load() -> Golden {
     let path = path();
-    if !path.exists() {
-        println!("skipped: {} not found", path.display());
-        return None;
-    }
     let mut npz =
         ndarray_npy::NpzReader::new(std::fs::File::open(&path).expect("golden file opens"))
             .expect("golden file is an npz");
@@ -71,7 +67,7 @@ pub fn load() -> Option<Golden> {
         let (shape, data) = read(&format!("grad.{}", s.name));
         gnamed.insert(s.name.clone(), Tensor { shape, data });
     }
-    Some(Golden {
+    Golden {
         params: Params::from_named(&config, named).expect("golden parameters fit the layout"),
         grads: Params::from_named(&config, gnamed).expect("golden gradients fit the layout"),
         config,
@@ -81,5 +77,48 @@ pub fn load() -> Option<Golden> {
         loss: loss[0],
         grad_x,
         shape: SeqShape::full(xs[0], xs[1]),
-    })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    //! The reference forward against the golden values (kept here rather than in
+    //! `reference`'s tests, so that `reference` does not depend on this module).
+    use super::*;
+    use crate::reference;
+    use aagc_testkit::max_rel;
+
+    /// Golden values (independent float64 JAX implementation) vs our float64 reference:
+    /// relative to the largest magnitude of each reference tensor.
+    const GOLDEN_REL_TOL: f64 = 1e-10;
+    /// f32 vs f64 forward on the same parameters (f32 rounding through ~10 layers of ops).
+    const F32_REL_TOL: f64 = 1e-4;
+
+    #[test]
+    fn golden_forward() {
+        let Golden {
+            config,
+            params,
+            x,
+            pred,
+            shape,
+            ..
+        } = load();
+        assert_eq!(config.hidden, 4);
+        let ours = reference::forward(&params, &x, &shape, None).unwrap();
+        let e = max_rel(&ours, &pred);
+        println!("golden pred max rel err {e:.3e}");
+        assert!(e < GOLDEN_REL_TOL, "pred rel err {e}");
+        // The same in f32.
+        let p32 = params.cast::<f32>();
+        let x32: Vec<f32> = x.iter().map(|v| *v as f32).collect();
+        let o32: Vec<f64> = reference::forward(&p32, &x32, &shape, None)
+            .unwrap()
+            .iter()
+            .map(|v| *v as f64)
+            .collect();
+        let e32 = max_rel(&o32, &pred);
+        println!("golden pred f32 max rel err {e32:.3e}");
+        assert!(e32 < F32_REL_TOL, "f32 rel err {e32}");
+    }
 }

@@ -13,10 +13,13 @@ pub mod config;
 pub mod error;
 pub mod fast;
 pub mod float;
-#[cfg(any(test, feature = "golden"))]
+#[cfg(any(test, feature = "testing"))]
 pub mod golden;
+pub mod kernels;
 pub mod params;
 pub mod reference;
+#[cfg(any(test, feature = "testing"))]
+pub mod testing;
 
 pub use config::{AdjacencyInit, AdjacencyScale, CellKind, LayerRow, ModelConfig};
 pub use error::{ModelError, Result};

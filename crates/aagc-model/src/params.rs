@@ -32,7 +32,9 @@ use std::borrow::Cow;
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
+#[cfg(any(test, feature = "train"))]
 use rand::{Rng, SeedableRng};
+#[cfg(any(test, feature = "train"))]
 use rand_chacha::ChaCha8Rng;
 
 use crate::config::{CellKind, ModelConfig, TensorSpec, cell_prefix};
@@ -168,12 +170,6 @@ pub struct Params<T> {
     pub cell: CellKind,
 }
 
-/// Writes `bytes` to `path` atomically ([`aagc_body::atomic::write_atomic`]; used for every
-/// parameter, config and checkpoint file).
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    aagc_body::atomic::write_atomic(path, bytes).map_err(|e| ModelError::io(&e.path, e.source))
-}
-
 /// A tensor as raw little-endian bytes, for safetensors serialisation.
 struct Raw {
     dtype: safetensors::Dtype,
@@ -202,7 +198,8 @@ fn memory() -> PathBuf {
 
 impl<T: Float> Params<T> {
     /// Fresh parameters for `config` (see the module doc for the scheme), deterministic in
-    /// `seed`.
+    /// `seed`. Training code (feature `train`, which the runtime does not enable).
+    #[cfg(any(test, feature = "train"))]
     pub fn init(config: &ModelConfig, seed: u64) -> Result<Self> {
         config.validate()?;
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
@@ -540,7 +537,7 @@ impl<T: Float> Params<T> {
             ModelError::Tensor { tensor, msg, .. } => ModelError::tensor(path, &tensor, msg),
             other => other,
         })?;
-        write_atomic(path, &bytes)?;
+        aagc_body::atomic::write_atomic(path, &bytes)?;
         config.save(&config_path(path))
     }
 

@@ -38,13 +38,13 @@
 //! A mask is either shared over time (`[B, N, F]`, the variational / Keras
 //! `recurrent_dropout` form, [`Mask::per_step`] = false) or drawn per frame (`[B, T, N, F]`).
 
+#[cfg(any(test, feature = "train"))]
 use rand::Rng;
 
 use crate::config::CellKind;
 use crate::error::{ModelError, Result};
 use crate::float::{Float, sigmoid};
 use crate::params::{Cell, Dims, Params};
-use aagc_body::graph::{LLW_WEIGHTS, NUM_NODES};
 
 /// Batch size, padded sequence length and the valid length of each sequence.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -150,7 +150,9 @@ impl<T: Float> Mask<T> {
         &self.data[o..o + size]
     }
 
-    /// Inverted-dropout mask: each entry 0 with probability `p`, else `1/(1−p)`.
+    /// Inverted-dropout mask: each entry 0 with probability `p`, else `1/(1−p)`. Training
+    /// code (feature `train`).
+    #[cfg(any(test, feature = "train"))]
     pub fn sample(
         rng: &mut impl Rng,
         p: f64,
@@ -225,7 +227,8 @@ impl<T: Float> Dropout<T> {
     }
 
     /// Draws inverted-dropout masks for every cell of a network of `dims`: probability `p_x`
-    /// on cell inputs, `p_h` on recurrent inputs.
+    /// on cell inputs, `p_h` on recurrent inputs. Training code (feature `train`).
+    #[cfg(any(test, feature = "train"))]
     pub fn sample(
         rng: &mut impl Rng,
         dims: &Dims,
@@ -698,135 +701,12 @@ pub fn forward_trace<T: Float>(
     })
 }
 
-/// The LLW loss (paper Eq. 5) over valid frames:
-/// `(1 / Σ_b len_b) Σ_{b, t < len_b} Σ_n λ_n Σ_f (pred − y)²`, λ = [`LLW_WEIGHTS`]. With no
-/// padding this is the mean over batch and frames.
-///
-/// # Shapes
-/// `pred`, `y`: `[B, T, 15, F]` (a `flat-lstm`'s `[B, T, 1, 15·F]` is the same memory);
-/// padding frames are ignored (any value).
-pub fn llw_loss<T: Float>(pred: &[T], y: &[T], shape: &SeqShape) -> Result<T> {
-    weighted_loss(pred, y, shape, &LLW_WEIGHTS)
-}
-
-/// Node weights of the uniform loss (the no-LLW ablation): 1.0 on every node.
-pub const UNIFORM_WEIGHTS: [f64; NUM_NODES] = [1.0; NUM_NODES];
-
-/// [`llw_loss`] with any node weights λ (e.g. [`UNIFORM_WEIGHTS`]):
-/// `(1 / Σ_b len_b) Σ_{b, t < len_b} Σ_n λ_n Σ_f (pred − y)²`.
-pub fn weighted_loss<T: Float>(
-    pred: &[T],
-    y: &[T],
-    shape: &SeqShape,
-    weights: &[f64; NUM_NODES],
-) -> Result<T> {
-    let per_frame = check_targets(pred, y, shape)?;
-    let f = per_frame / NUM_NODES;
-    let mut total = T::ZERO;
-    for b in 0..shape.batch {
-        for t in 0..shape.lengths[b] {
-            let o = (b * shape.frames + t) * per_frame;
-            for n in 0..NUM_NODES {
-                let mut s = T::ZERO;
-                for k in 0..f {
-                    let d = pred[o + n * f + k] - y[o + n * f + k];
-                    s += d * d;
-                }
-                total += T::from_f64(weights[n]) * s;
-            }
-        }
-    }
-    Ok(total / T::from_f64(shape.valid_frames() as f64))
-}
-
-/// Checks `pred` and `y` against `shape` (15 nodes); returns the values per frame (`15·F`).
-pub fn check_targets<T: Float>(pred: &[T], y: &[T], shape: &SeqShape) -> Result<usize> {
-    shape.check()?;
-    let frames = shape.batch * shape.frames;
-    if frames == 0 || !pred.len().is_multiple_of(frames * NUM_NODES) {
-        return Err(ModelError::input(
-            "pred",
-            format!(
-                "{} values is not [B={}, T={}, {NUM_NODES}, F]",
-                pred.len(),
-                shape.batch,
-                shape.frames
-            ),
-        ));
-    }
-    if y.len() != pred.len() {
-        return Err(ModelError::input(
-            "y",
-            format!("{} values, the prediction has {}", y.len(), pred.len()),
-        ));
-    }
-    if shape.valid_frames() == 0 {
-        return Err(ModelError::input("lengths", "no valid frame in the batch"));
-    }
-    Ok(pred.len() / frames)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::config::ModelConfig;
+    use aagc_testkit::max_rel;
     use rand::SeedableRng;
-
-    /// Golden values (independent float64 JAX implementation) vs our float64 reference:
-    /// relative to the largest magnitude of each reference tensor.
-    const GOLDEN_REL_TOL: f64 = 1e-10;
-    /// f32 vs f64 forward on the same parameters (f32 rounding through ~10 layers of ops).
-    const F32_REL_TOL: f64 = 1e-4;
-
-    /// The golden case: (config, params, x, y, pred, loss, shape).
-    #[allow(clippy::type_complexity)]
-    fn golden() -> Option<(
-        ModelConfig,
-        Params<f64>,
-        Vec<f64>,
-        Vec<f64>,
-        Vec<f64>,
-        f64,
-        SeqShape,
-    )> {
-        let g = crate::golden::load()?;
-        Some((g.config, g.params, g.x, g.y, g.pred, g.loss, g.shape))
-    }
-
-    fn max_rel(a: &[f64], b: &[f64]) -> f64 {
-        assert_eq!(a.len(), b.len());
-        let scale = b.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
-        a.iter()
-            .zip(b)
-            .fold(0.0_f64, |m, (x, y)| m.max((x - y).abs()))
-            / scale
-    }
-
-    #[test]
-    fn golden_forward_and_loss() {
-        let Some((config, params, x, y, pred, loss, shape)) = golden() else {
-            return;
-        };
-        assert_eq!(config.hidden, 4);
-        let ours = forward(&params, &x, &shape, None).unwrap();
-        let e = max_rel(&ours, &pred);
-        let ours_loss = llw_loss(&ours, &y, &shape).unwrap();
-        let el = (ours_loss - loss).abs() / loss.abs();
-        println!("golden pred max rel err {e:.3e}; loss {ours_loss} vs {loss}, rel err {el:.3e}");
-        assert!(e < GOLDEN_REL_TOL, "pred rel err {e}");
-        assert!(el < GOLDEN_REL_TOL, "loss rel err {el}");
-        // The same in f32.
-        let p32 = params.cast::<f32>();
-        let x32: Vec<f32> = x.iter().map(|v| *v as f32).collect();
-        let o32: Vec<f64> = forward(&p32, &x32, &shape, None)
-            .unwrap()
-            .iter()
-            .map(|v| *v as f64)
-            .collect();
-        let e32 = max_rel(&o32, &pred);
-        println!("golden pred f32 max rel err {e32:.3e}");
-        assert!(e32 < F32_REL_TOL, "f32 rel err {e32}");
-    }
 
     fn random_setup(
         config: &ModelConfig,
@@ -1103,26 +983,5 @@ mod tests {
         let e = forward(&p, &x[1..], &shape, None).unwrap_err().to_string();
         assert!(e.contains("`x`"), "{e}");
         assert!(SeqShape::padded(3, vec![4]).is_err());
-        let pred = forward(&p, &x, &shape, None).unwrap();
-        assert!(llw_loss(&pred, &pred[1..], &shape).is_err());
-        assert!(llw_loss(&pred, &pred, &SeqShape::padded(3, vec![0, 0]).unwrap()).is_err());
-        assert_eq!(llw_loss(&pred, &pred, &shape).unwrap(), 0.0);
-    }
-
-    /// The LLW loss against a hand count: one frame, error 1 on every output of node n gives
-    /// 9 λ_n.
-    #[test]
-    fn llw_loss_weights() {
-        let shape = SeqShape::padded(2, vec![1]).unwrap();
-        for n in [0, 2, 8] {
-            let mut pred = vec![0.0; 2 * 15 * 9];
-            for k in 0..9 {
-                pred[n * 9 + k] = 1.0;
-                pred[15 * 9 + n * 9 + k] = 5.0; // padding frame, ignored
-            }
-            let y = vec![0.0; pred.len()];
-            let want = 9.0 * [1.0, 0.0, 0.25, 0.0, 0.0, 0.0, 0.0, 0.0, 0.5][n];
-            assert_eq!(llw_loss(&pred, &y, &shape).unwrap(), want);
-        }
     }
 }

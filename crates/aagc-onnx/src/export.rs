@@ -195,10 +195,12 @@ pub fn encode(model: &ModelProto) -> Vec<u8> {
     model.encode_to_vec()
 }
 
-/// Writes `model` to `path` atomically (temporary file, then rename).
+/// Writes `model` to `path` atomically ([`aagc_body::atomic::write_atomic`]).
 pub fn write(path: &Path, model: &ModelProto) -> Result<()> {
-    aagc_model::params::write_atomic(path, &encode(model))?;
-    Ok(())
+    aagc_body::atomic::write_atomic(path, &encode(model)).map_err(|e| OnnxError::Io {
+        path: e.path,
+        source: e.source,
+    })
 }
 
 /// Decodes a model from `bytes` (`path` names the source in errors) and checks that it has a

@@ -843,6 +843,214 @@ impl Calibration {
     }
 }
 
+/// Most frames one recording of a [`Recorder`] (alignment, T-pose or N-pose) holds: ten
+/// minutes at 60 Hz, which bounds its memory (about 15 MB).
+pub const MAX_CALIBRATION_FRAMES: usize = 36_000;
+
+/// The recordings a [`Recorder`] keeps.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Recording {
+    /// The aligned-sensor frames of [`HeadingMethod::AlignedSensor`].
+    Alignment,
+    /// The subject holding a pose.
+    Held(HeldPose),
+}
+
+impl Recording {
+    /// `"alignment"`, `"T-pose"` or `"N-pose"`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Recording::Alignment => "alignment",
+            Recording::Held(p) => p.name(),
+        }
+    }
+}
+
+/// How [`Recorder::finish`] finds the heading alignment `R_MI`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum HeadingMethod {
+    /// [`Heading::AlignedSensor`] with the [`Recording::Alignment`] frames and one held pose.
+    AlignedSensor {
+        /// The aligned sensor's index 0..5 ([`DEFAULT_ALIGN_SENSOR`] in TransPose).
+        sensor: usize,
+    },
+    /// [`Heading::Facing`] (inertial coordinates) with one held pose.
+    Facing(Vec3),
+    /// [`Heading::Known`] with one held pose.
+    Known(Mat3),
+    /// [`Calibration::from_tpose_npose`]: a held T-pose and a held N-pose, facing the same way.
+    TPoseNPose,
+}
+
+/// A calibration being recorded frame by frame, then finished: the state a live capture
+/// needs (and what the C ABI's `AagcCalibration` handle holds).
+///
+/// Frames are added per recording ([`Recording`]): an optional aligned-sensor recording and
+/// held T-pose and/or N-pose frames. [`Recorder::finish`] computes the [`Calibration`] with a
+/// [`HeadingMethod`] and frees the recordings; a finished recorder accepts no more frames.
+///
+/// # Errors
+/// [`RuntimeError::State`] for a call in the wrong order (frames after finishing, finishing
+/// twice or without the frames a method needs, frames of both poses for a one-pose method, the
+/// calibration of an unfinished recorder); [`RuntimeError::Capacity`] past
+/// [`MAX_CALIBRATION_FRAMES`]; [`RuntimeError::Input`] for bad frames or a calibration that
+/// fails its checks (the recording is kept then: add frames or try another method).
+#[derive(Clone, Debug)]
+pub struct Recorder {
+    opts: CalibrationOptions,
+    align: Vec<RawFrame>,
+    /// Held frames per pose (T-pose, N-pose).
+    held: [Vec<RawFrame>; 2],
+    done: Option<Calibration>,
+}
+
+fn held_index(p: HeldPose) -> usize {
+    match p {
+        HeldPose::TPose => 0,
+        HeldPose::NPose => 1,
+    }
+}
+
+impl Recorder {
+    /// An empty recording with validated options.
+    pub fn new(opts: &CalibrationOptions) -> Result<Self> {
+        Ok(Recorder {
+            opts: opts.validated()?,
+            align: Vec::new(),
+            held: [Vec::new(), Vec::new()],
+            done: None,
+        })
+    }
+
+    /// A finished recorder holding `calibration` (e.g. one restored with
+    /// [`Calibration::from_parts`]).
+    pub fn finished(calibration: Calibration) -> Self {
+        Recorder {
+            opts: *calibration.options(),
+            align: Vec::new(),
+            held: [Vec::new(), Vec::new()],
+            done: Some(calibration),
+        }
+    }
+
+    fn frames_of(&mut self, rec: Recording) -> &mut Vec<RawFrame> {
+        match rec {
+            Recording::Alignment => &mut self.align,
+            Recording::Held(p) => &mut self.held[held_index(p)],
+        }
+    }
+
+    /// Frames in a recording so far (0 once finished).
+    pub fn frames(&self, rec: Recording) -> usize {
+        match rec {
+            Recording::Alignment => self.align.len(),
+            Recording::Held(p) => self.held[held_index(p)].len(),
+        }
+    }
+
+    /// Appends one raw frame (`R_IS_k` sensor → inertial, accelerations as the options say) to
+    /// a recording; checked as [`RawFrame::from_matrices`] (its index in the recording names it
+    /// in errors). For [`Recording::Alignment`] only the aligned sensor's orientation is used,
+    /// but every value must be valid.
+    pub fn add_frame(
+        &mut self,
+        rec: Recording,
+        ori: &[Mat3; NUM_SENSORS],
+        acc: &[Vec3; NUM_SENSORS],
+    ) -> Result<()> {
+        if self.done.is_some() {
+            return Err(RuntimeError::state(
+                "the calibration is finished: frames can no longer be added (start a new one)",
+            ));
+        }
+        let frames = self.frames_of(rec);
+        if frames.len() >= MAX_CALIBRATION_FRAMES {
+            return Err(RuntimeError::Capacity {
+                what: format!("the {} recording", rec.name()),
+                msg: format!("already holds the most frames, {MAX_CALIBRATION_FRAMES}"),
+            });
+        }
+        let frame = RawFrame::from_matrices(frames.len(), *ori, *acc)?;
+        frames.push(frame);
+        Ok(())
+    }
+
+    /// Whether [`Recorder::finish`] has succeeded.
+    pub fn is_finished(&self) -> bool {
+        self.done.is_some()
+    }
+
+    /// The finished calibration, or [`RuntimeError::State`] before [`Recorder::finish`].
+    pub fn calibration(&self) -> Result<&Calibration> {
+        self.done.as_ref().ok_or_else(|| {
+            RuntimeError::state(
+                "the calibration is not finished: finish it with a heading method first",
+            )
+        })
+    }
+
+    /// The one held pose a one-pose method uses.
+    fn one_pose(&self) -> Result<(&[RawFrame], HeldPose)> {
+        let [t, n] = &self.held;
+        match (t.is_empty(), n.is_empty()) {
+            (false, true) => Ok((t, HeldPose::TPose)),
+            (true, false) => Ok((n, HeldPose::NPose)),
+            (true, true) => Err(RuntimeError::state(
+                "no held frames: add frames of the held pose first",
+            )),
+            (false, false) => Err(RuntimeError::state(
+                "held frames of both the T-pose and the N-pose were added; this heading method \
+                 uses one pose (the T-pose + N-pose method uses both)",
+            )),
+        }
+    }
+
+    /// Computes the calibration from the recorded frames with `method` and keeps it; the
+    /// recordings are freed. On error nothing changes.
+    pub fn finish(&mut self, method: HeadingMethod) -> Result<&Calibration> {
+        if self.done.is_some() {
+            return Err(RuntimeError::state("the calibration is already finished"));
+        }
+        let heading = match method {
+            HeadingMethod::TPoseNPose => None,
+            HeadingMethod::AlignedSensor { sensor } => {
+                if self.align.is_empty() {
+                    return Err(RuntimeError::state(
+                        "no alignment frames: add the aligned-sensor recording first",
+                    ));
+                }
+                Some(Heading::AlignedSensor {
+                    frames: &self.align,
+                    sensor,
+                })
+            }
+            HeadingMethod::Facing(f) => Some(Heading::Facing(f)),
+            HeadingMethod::Known(r) => Some(Heading::Known(r)),
+        };
+        let cal = match heading {
+            Some(heading) => {
+                let (frames, pose) = self.one_pose()?;
+                Calibration::from_held_pose(heading, frames, pose, &self.opts)?
+            }
+            None => {
+                let [t, n] = &self.held;
+                if t.is_empty() || n.is_empty() {
+                    return Err(RuntimeError::state(format!(
+                        "the T-pose + N-pose method needs frames of both poses; have {} T-pose \
+                         and {} N-pose frames",
+                        t.len(),
+                        n.len()
+                    )));
+                }
+                Calibration::from_tpose_npose(t, n, &self.opts)?
+            }
+        };
+        self.align = Vec::new();
+        self.held = [Vec::new(), Vec::new()];
+        Ok(self.done.insert(cal))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

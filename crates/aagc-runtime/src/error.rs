@@ -36,6 +36,23 @@ pub enum RuntimeError {
         /// What is wrong and what was expected.
         msg: String,
     },
+    /// The call is not allowed in the object's current state (a push after the stream was
+    /// flushed, a calibration attached after frames were pushed, a calibration that is not
+    /// finished or already finished, frames missing for a heading method).
+    #[error("{msg}")]
+    State {
+        /// What is wrong and what to call first.
+        msg: String,
+    },
+    /// A recording is full (a calibration recording holds at most
+    /// [`crate::calibration::MAX_CALIBRATION_FRAMES`] frames).
+    #[error("{what}: {msg}")]
+    Capacity {
+        /// The recording.
+        what: String,
+        /// How much it holds.
+        msg: String,
+    },
     /// An error of the model crate (kernel argument checks).
     #[error(transparent)]
     Model(#[from] aagc_model::ModelError),
@@ -48,5 +65,10 @@ impl RuntimeError {
             what: what.into(),
             msg: msg.into(),
         }
+    }
+
+    /// A [`RuntimeError::State`].
+    pub fn state(msg: impl Into<String>) -> Self {
+        RuntimeError::State { msg: msg.into() }
     }
 }

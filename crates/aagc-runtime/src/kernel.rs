@@ -13,7 +13,8 @@
 //! `tanh(h_t)` at each frame's own index, and the state after the last visited frame.
 
 use aagc_model::Cell;
-use aagc_model::fast::{self, CellRun, Mixing};
+use aagc_model::fast::{self, CellRun};
+use aagc_model::kernels::Mixing;
 
 use crate::error::Result;
 
@@ -79,24 +80,13 @@ pub fn aagc_lstm_reference(
 mod tests {
     use super::*;
     use aagc_model::{ModelConfig, Params};
+    use aagc_testkit::max_rel;
     use proptest::prelude::*;
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
 
     /// Fast vs reference kernel, max abs difference relative to the largest reference value.
-    const KERNEL_REL_TOL: f32 = 1e-5;
-
-    fn max_rel(a: &[f32], b: &[f32]) -> f32 {
-        assert_eq!(a.len(), b.len());
-        let scale = b
-            .iter()
-            .fold(0.0_f32, |m, v| m.max(v.abs()))
-            .max(f32::MIN_POSITIVE);
-        a.iter()
-            .zip(b)
-            .fold(0.0_f32, |m, (x, y)| m.max((x - y).abs()))
-            / scale
-    }
+    const KERNEL_REL_TOL: f64 = 1e-5;
 
     proptest! {
         #![proptest_config(ProptestConfig { cases: 24, ..ProptestConfig::default() })]

@@ -18,7 +18,7 @@ use crate::error::{Result, RuntimeError};
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum Kernel {
     /// The native op ([`crate::op`], the kernel of [`crate::kernel::aagc_lstm`]). The default:
-    /// faster in the `aagc infer --bench` comparison (docs/benchmarks.md).
+    /// faster in the offline rows of `cargo bench -p aagc-eval` (docs/benchmarks.md).
     #[default]
     Native,
     /// The model-local function bodies, inlined ([`crate::inline`]) and run by tract's own

@@ -12,7 +12,7 @@
 //!   window from zero, and so on up to the output AAGC, which gives frame `t`.
 //!
 //! [`Session::flush`] ends the stream: the frames still waiting are emitted with the shorter
-//! windows `[t, T − 1]`. With `L ≥ T − 1` every window reaches the end of the sequence, and the
+//! windows `[t, T − 1]`, and the session refuses further pushes until [`Session::reset`]. With `L ≥ T − 1` every window reaches the end of the sequence, and the
 //! result equals the offline model (tested to 1e-5). The causal variant has no backward
 //! direction and streams with `L = 0` exactly.
 //!
@@ -23,8 +23,10 @@
 //! Inputs are calibrated sensor data in the SMPL world frame (+Y up, +Z facing, +X the
 //! subject's left, metres): per sensor (order left forearm, right forearm, left shank, right
 //! shank, head, pelvis) the global rotation of the bone it is attached to (sensor → world) and
-//! its free acceleration (gravity removed) in m/s², world frame. Raw sensors go through
-//! [`crate::calibration`] first.
+//! its free acceleration (gravity removed) in m/s², world frame. Raw sensors go through a
+//! [`crate::calibration::Calibration`] first: attach one with [`Session::set_calibration`] and
+//! [`Session::push`] takes raw readings and calibrates each frame (as `aagc_session_push` does
+//! after `aagc_session_set_calibration`).
 
 use std::collections::VecDeque;
 use std::sync::Arc;
@@ -33,13 +35,15 @@ use aagc_body::fk::{self, Pose};
 use aagc_body::graph::{NODE_JOINTS, NUM_NODES};
 use aagc_body::imu::Imu;
 use aagc_body::normalize::network_input;
-use aagc_body::rotation::{is_rotation, project_so3};
+use aagc_body::rotation::is_rotation;
 use aagc_body::sensors::{NUM_SENSORS, PELVIS_SENSOR};
 use aagc_body::skeleton::{NUM_JOINTS, PARENTS};
 use aagc_body::{Body, Mat3, Skeleton, Vec3};
 use aagc_model::Params;
-use aagc_model::fast::{Mixing, aagc_seq};
+use aagc_model::fast::aagc_seq;
+use aagc_model::kernels::Mixing;
 
+use crate::calibration::{Calibration, RawFrame};
 use crate::error::{Result, RuntimeError};
 use crate::kernel::aagc_lstm;
 use crate::model::Model;
@@ -101,6 +105,10 @@ pub struct Session {
     /// Carried forward state `(h, c)` per layer (layer 1: after the last pushed frame; later
     /// layers: after the last emitted frame); `None` = zero.
     fwd_state: Vec<Option<(Vec<f32>, Vec<f32>)>>,
+    /// The calibration raw frames go through, if one is attached.
+    calibration: Option<Calibration>,
+    /// [`Session::flush`] was called: the stream has ended until [`Session::reset`].
+    ended: bool,
 }
 
 impl Session {
@@ -132,6 +140,8 @@ impl Session {
             emitted: 0,
             pending: VecDeque::new(),
             fwd_state: vec![None; c.layers],
+            calibration: None,
+            ended: false,
         })
     }
 
@@ -150,26 +160,79 @@ impl Session {
         self.pushed
     }
 
-    /// Forgets every frame and state: the next push is frame 0 of a new stream.
+    /// Frames pushed but not yet emitted: what [`Session::flush`] will return (at most `L`).
+    pub fn pending(&self) -> usize {
+        self.pending.len()
+    }
+
+    /// Whether the stream has ended ([`Session::flush`] was called, no reset since).
+    pub fn is_ended(&self) -> bool {
+        self.ended
+    }
+
+    /// The attached calibration, if any.
+    pub fn calibration(&self) -> Option<&Calibration> {
+        self.calibration.as_ref()
+    }
+
+    /// Attaches a calibration (or, with `None`, detaches it): from then on [`Session::push`]
+    /// takes raw sensor readings (`R_IS_k` and accelerations as the calibration's options say)
+    /// and calibrates each frame. Replaces an earlier calibration.
+    ///
+    /// # Errors
+    /// [`RuntimeError::State`] once frames have been pushed: attach before the first push or
+    /// right after [`Session::reset`] (a stream is calibrated throughout or not at all).
+    pub fn set_calibration(&mut self, calibration: Option<Calibration>) -> Result<()> {
+        if self.pushed > 0 {
+            return Err(RuntimeError::state(format!(
+                "the session has had {} frames pushed: attach the calibration before the \
+                 first push or right after a reset",
+                self.pushed
+            )));
+        }
+        self.calibration = calibration;
+        Ok(())
+    }
+
+    /// Forgets every frame and state: the next push is frame 0 of a new stream. Keeps the
+    /// lookahead and the attached calibration.
     pub fn reset(&mut self) {
         self.pushed = 0;
         self.emitted = 0;
         self.pending.clear();
         self.fwd_state.iter_mut().for_each(|s| *s = None);
+        self.ended = false;
     }
 
-    /// Pushes one frame (calibrated sensor data, see the module doc: `ori[k]` the bone's
-    /// global rotation, `acc[k]` free acceleration in m/s², world frame). Returns the pose of
-    /// frame `pushed − L` once `L + 1` frames are in, else `None`.
+    /// Pushes one frame and returns the pose of frame `pushed − L` once `L + 1` frames are in,
+    /// else `None`.
+    ///
+    /// Without a calibration, the frame is calibrated sensor data (module doc: `ori[k]` the
+    /// bone's global rotation, `acc[k]` free acceleration in m/s², world frame); with one
+    /// ([`Session::set_calibration`]), raw readings that it converts first.
     ///
     /// # Errors
-    /// A non-finite value or a matrix that is not a rotation (named by sensor); the session is
-    /// unchanged then.
+    /// A non-finite value or a matrix that is not a rotation (named by sensor and frame), or
+    /// [`RuntimeError::State`] after [`Session::flush`]; the session is unchanged then.
     pub fn push(
         &mut self,
         ori: &[Mat3; NUM_SENSORS],
         acc: &[Vec3; NUM_SENSORS],
     ) -> Result<Option<PoseFrame>> {
+        if self.ended {
+            return Err(RuntimeError::state(
+                "the stream has ended (flush was called): reset the session to start a new one",
+            ));
+        }
+        let calibrated;
+        let (ori, acc) = match &self.calibration {
+            Some(c) => {
+                let index = usize::try_from(self.pushed).unwrap_or(usize::MAX);
+                calibrated = c.apply(&RawFrame::from_matrices(index, *ori, *acc)?);
+                (&calibrated.0, &calibrated.1)
+            }
+            None => (ori, acc),
+        };
         for k in 0..NUM_SENSORS {
             if ori[k].iter().any(|v| !v.is_finite()) || !is_rotation(&ori[k], ROTATION_TOL) {
                 return Err(RuntimeError::input(
@@ -213,12 +276,15 @@ impl Session {
         }
     }
 
-    /// Ends the stream: emits every frame still waiting, with the windows that remain.
+    /// Ends the stream: emits every frame still waiting, with the windows that remain (frame
+    /// order). Afterwards [`Session::push`] is refused until [`Session::reset`]; flushing again
+    /// returns nothing.
     pub fn flush(&mut self) -> Result<Vec<PoseFrame>> {
         let mut out = Vec::with_capacity(self.pending.len());
         while !self.pending.is_empty() {
             out.push(self.emit()?);
         }
+        self.ended = true;
         Ok(out)
     }
 
@@ -300,10 +366,7 @@ impl Session {
     }
 
     fn pose(&self, frame: u64, out: &[f32], pelvis: Mat3) -> PoseFrame {
-        let nodes: [Mat3; NUM_NODES] = std::array::from_fn(|k| {
-            let m = &out[k * OUT_FEATURES..(k + 1) * OUT_FEATURES];
-            project_so3(&aagc_body::normalize::mat_from_row_major(m))
-        });
+        let nodes = aagc_body::normalize::output_frame_rotations(out, true);
         let mut global = fk::identity_pose();
         for j in 0..NUM_JOINTS {
             global[j] = match (NODE_JOINTS.iter().position(|&q| q == j), PARENTS[j]) {
@@ -328,7 +391,7 @@ impl Session {
 mod tests {
     use super::*;
     use crate::{LoadOptions, Model};
-    use aagc_body::rotation::{axis_angle_to_matrix, geodesic_angle};
+    use aagc_body::rotation::{axis_angle_to_matrix, geodesic_angle, project_so3};
     use aagc_model::ModelConfig;
     use aagc_onnx::ModelMetadata;
     use rand::{Rng, SeedableRng};
@@ -378,15 +441,7 @@ mod tests {
         let pose = model
             .run(&aagc_body::normalize::network_input(imu))
             .unwrap();
-        pose.chunks_exact(NUM_NODES * 9)
-            .map(|f| {
-                std::array::from_fn(|k| {
-                    project_so3(&aagc_body::normalize::mat_from_row_major(
-                        &f[k * 9..k * 9 + 9],
-                    ))
-                })
-            })
-            .collect()
+        aagc_body::normalize::output_rotations(&pose, true)
     }
 
     fn streamed(model: &Model, imu: &Imu, lookahead: usize) -> Vec<PoseFrame> {
@@ -514,5 +569,89 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("causal"), "{e}");
+    }
+
+    #[test]
+    fn flush_ends_the_stream_until_a_reset() {
+        let m = model("small", 3);
+        let imu = stream(8, 5);
+        let mut s = Session::new(&m, 3).unwrap();
+        let mut emitted = 0;
+        for (t, (o, a)) in imu.ori.iter().zip(&imu.acc).enumerate() {
+            emitted += usize::from(s.push(o, a).unwrap().is_some());
+            assert_eq!(s.pending(), (t + 1).min(3), "after frame {t}");
+        }
+        assert_eq!(emitted, 5);
+        assert!(!s.is_ended());
+        assert_eq!(s.flush().unwrap().len(), 3);
+        assert!(s.is_ended());
+        assert_eq!(s.pending(), 0);
+        let e = s.push(&imu.ori[0], &imu.acc[0]).unwrap_err();
+        assert!(matches!(e, RuntimeError::State { .. }), "{e}");
+        assert!(e.to_string().contains("flush"), "{e}");
+        assert_eq!(s.frames_pushed(), 8, "a refused push changes nothing");
+        assert!(
+            s.flush().unwrap().is_empty(),
+            "a second flush writes nothing"
+        );
+        s.reset();
+        assert!(!s.is_ended());
+        assert!(s.push(&imu.ori[0], &imu.acc[0]).unwrap().is_none());
+        assert_eq!(s.pending(), 1);
+    }
+
+    #[test]
+    fn an_attached_calibration_converts_raw_frames() {
+        use crate::calibration::CalibrationOptions;
+        let m = model("small", 11);
+        let imu = stream(12, 6);
+        let r_mi = axis_angle_to_matrix(Vec3::new(0.3, -1.1, 0.4));
+        let r_sb =
+            std::array::from_fn(|k| axis_angle_to_matrix(Vec3::new(0.1 * k as f64, 0.2, -0.3)));
+        let offset = std::array::from_fn(|k| Vec3::new(0.05 * k as f64, -0.1, 0.2));
+        let opts = CalibrationOptions::default();
+        let cal = Calibration::from_parts(r_mi, r_sb, offset, &opts).unwrap();
+        // Raw readings that the calibration maps back onto `imu`: R_IS = R_MIᵀ R_MB R_SBᵀ and
+        // a_I = R_MIᵀ (a_M + offset) (inertial frame, free acceleration: the default options).
+        let raw: Vec<_> = (0..imu.frames())
+            .map(|t| {
+                let ori = std::array::from_fn(|k| {
+                    project_so3(&(r_mi.transpose() * imu.ori[t][k] * r_sb[k].transpose()))
+                });
+                let acc = std::array::from_fn(|k| r_mi.transpose() * (imu.acc[t][k] + offset[k]));
+                (ori, acc)
+            })
+            .collect();
+        let mut plain = Session::new(&m, 2).unwrap();
+        let mut calibrated = Session::new(&m, 2).unwrap();
+        calibrated.set_calibration(Some(cal.clone())).unwrap();
+        assert_eq!(calibrated.calibration(), Some(&cal));
+        let (mut want, mut got) = (Vec::new(), Vec::new());
+        for t in 0..imu.frames() {
+            want.extend(plain.push(&imu.ori[t], &imu.acc[t]).unwrap());
+            got.extend(calibrated.push(&raw[t].0, &raw[t].1).unwrap());
+        }
+        want.extend(plain.flush().unwrap());
+        got.extend(calibrated.flush().unwrap());
+        assert_eq!(want.len(), imu.frames());
+        let worst = want
+            .iter()
+            .zip(&got)
+            .flat_map(|(a, b)| {
+                a.nodes
+                    .iter()
+                    .zip(&b.nodes)
+                    .map(|(x, y)| (x - y).abs().max())
+            })
+            .fold(0.0, f64::max);
+        assert!(
+            worst < STREAM_ABS_TOL,
+            "calibrated stream differs by {worst:.3e}"
+        );
+        let e = calibrated.set_calibration(None).unwrap_err();
+        assert!(matches!(e, RuntimeError::State { .. }), "{e}");
+        calibrated.reset();
+        calibrated.set_calibration(None).unwrap();
+        assert!(calibrated.calibration().is_none());
     }
 }

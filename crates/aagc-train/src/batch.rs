@@ -9,13 +9,25 @@
 //! - **CDA** (contralateral augmentation, on by default): each window is mirrored with
 //!   probability ½ (`aagc_body::mirror::{mirror_input, mirror_target}`), which in expectation
 //!   trains on every sequence and its mirror image equally. Validation is not mirrored.
+//! - **Sensor errors** ([`BatchSpec::perturb`]): each window's sensor data (the shard's
+//!   `imu_ori`, `imu_acc`) goes through the real-sensor error model of
+//!   [`aagc_data::perturb`] with its standard deviations scaled by a factor drawn uniformly
+//!   from `[0, PERTURB_MAX_SCALE]` (so the network sees clean windows, real-looking ones and
+//!   worse), and the input is computed from it again (`network_input`), before mirroring. The
+//!   target is unchanged: the body did not move differently.
 
+use aagc_body::imu::Imu;
 use aagc_body::mirror::{mirror_input, mirror_target};
-use aagc_body::normalize::{INPUT_FEATURES, OUTPUT_FEATURES};
-use aagc_data::shard::Dataset;
+use aagc_body::normalize::{INPUT_FEATURES, OUTPUT_FEATURES, network_input};
+use aagc_data::perturb::{SensorNoise, perturb};
+use aagc_data::pipeline::shard::Dataset;
 use aagc_model::reference::SeqShape;
 use rand::Rng;
 use std::path::Path;
+
+/// Largest factor on the sensor-error model's standard deviations a training window gets
+/// ([`BatchSpec::perturb`]; drawn uniformly from `[0, PERTURB_MAX_SCALE]`).
+pub const PERTURB_MAX_SCALE: f64 = 1.5;
 
 const NODES: usize = aagc_body::graph::NUM_NODES;
 const X_FRAME: usize = NODES * INPUT_FEATURES;
@@ -32,6 +44,9 @@ pub struct Sequence {
     pub x: Vec<f32>,
     /// Target `[T, 15, 9]`.
     pub y: Vec<f32>,
+    /// The sensor data `x` was made from (world frame), for sensor-error augmentation; `None`
+    /// for sequences given as tensors only.
+    pub imu: Option<Imu>,
 }
 
 /// Every sequence of the datasets in `dirs` (written by `aagc prepare` / `aagc synth`).
@@ -46,11 +61,13 @@ pub fn load_sequences(dirs: &[impl AsRef<Path>]) -> aagc_data::Result<Vec<Sequen
             .unwrap_or_default();
         for (i, meta) in ds.manifest().sequences.iter().enumerate() {
             let d = ds.load(i)?;
+            let imu = Some(d.to_imu());
             out.push(Sequence {
                 name: format!("{label}/{}", meta.name),
                 frames: d.frames,
                 x: d.x,
                 y: d.y,
+                imu,
             });
         }
     }
@@ -58,7 +75,7 @@ pub fn load_sequences(dirs: &[impl AsRef<Path>]) -> aagc_data::Result<Vec<Sequen
 }
 
 /// Batch settings.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub struct BatchSpec {
     /// Windows per batch.
     pub batch: usize,
@@ -66,6 +83,8 @@ pub struct BatchSpec {
     pub window: usize,
     /// Mirror each window with probability ½.
     pub cda: bool,
+    /// Real-sensor errors on each window (module doc), `None` = off.
+    pub perturb: Option<SensorNoise>,
 }
 
 /// A batch: `x [B, T, 15, 12]`, `y [B, T, 15, 9]`, lengths, and where each window came from.
@@ -110,7 +129,22 @@ pub fn sample_batch(seqs: &[Sequence], spec: BatchSpec, rng: &mut impl Rng) -> B
             0
         };
         let mirrored = spec.cda && rng.random::<bool>();
-        let xs = &s.x[start * X_FRAME..(start + len) * X_FRAME];
+        let perturbed = match (&spec.perturb, &s.imu) {
+            (Some(noise), Some(imu)) if !noise.is_none() => {
+                let window = Imu {
+                    fps: imu.fps,
+                    ori: imu.ori[start..start + len].to_vec(),
+                    acc: imu.acc[start..start + len].to_vec(),
+                };
+                let scale = rng.random_range(0.0..=PERTURB_MAX_SCALE);
+                Some(network_input(&perturb(&window, &noise.scaled(scale), rng)))
+            }
+            _ => None,
+        };
+        let xs = match &perturbed {
+            Some(x) => &x[..],
+            None => &s.x[start * X_FRAME..(start + len) * X_FRAME],
+        };
         let ys = &s.y[start * Y_FRAME..(start + len) * Y_FRAME];
         let (xw, yw) = if mirrored {
             (mirror_input(xs), mirror_target(ys))
@@ -146,6 +180,7 @@ mod tests {
             frames,
             x: (0..frames * X_FRAME).map(|i| base + i as f32).collect(),
             y: (0..frames * Y_FRAME).map(|i| base - i as f32).collect(),
+            imu: None,
         }
     }
 
@@ -156,6 +191,7 @@ mod tests {
             batch: 64,
             window: 10,
             cda: true,
+            perturb: None,
         };
         let b = sample_batch(&seqs, spec, &mut ChaCha8Rng::seed_from_u64(3));
         let (mut saw_short, mut saw_mirror, mut saw_plain) = (false, false, false);
@@ -190,11 +226,105 @@ mod tests {
             batch: 4000,
             window: 8,
             cda: false,
+            perturb: None,
         };
         let b = sample_batch(&seqs, spec, &mut ChaCha8Rng::seed_from_u64(9));
         let share_a = b.windows.iter().filter(|w| w.0 == 0).count() as f64 / 4000.0;
         // Binomial standard deviation at n = 4000, p = 0.75 is 0.007: ±0.03 is over 4 sigma.
         assert!((share_a - 0.75).abs() < 0.03, "{share_a}");
         assert!(b.windows.iter().all(|w| !w.2), "no mirroring without CDA");
+    }
+
+    /// A smooth sensor stream and the sequence made from it (`x` from its IMU data).
+    fn imu_seq(frames: usize) -> Sequence {
+        use aagc_body::Vec3;
+        use aagc_body::rotation::axis_angle_to_matrix;
+        let (ori, acc) = (0..frames)
+            .map(|t| {
+                let s = t as f64 / 60.0;
+                let ori = std::array::from_fn(|k| {
+                    axis_angle_to_matrix(
+                        Vec3::new(0.2, 0.4 + 0.1 * k as f64, -0.3) * (1.5 * s).sin(),
+                    )
+                });
+                let acc =
+                    std::array::from_fn(|k| Vec3::new(0.5, -1.0, 2.0) * (2.0 * s + k as f64).cos());
+                (ori, acc)
+            })
+            .unzip();
+        let imu = Imu {
+            fps: 60.0,
+            ori,
+            acc,
+        };
+        Sequence {
+            name: "imu".into(),
+            frames,
+            x: network_input(&imu),
+            y: (0..frames * Y_FRAME).map(|i| i as f32).collect(),
+            imu: Some(imu),
+        }
+    }
+
+    /// With the error model at zero the recomputed input is the stored one; with the default
+    /// errors the input differs by a plausible amount and the target is untouched.
+    #[test]
+    fn perturbed_windows_come_from_the_sensor_data() {
+        let seqs = vec![imu_seq(40)];
+        let spec = |perturb| BatchSpec {
+            batch: 16,
+            window: 20,
+            cda: false,
+            perturb,
+        };
+        let clean = sample_batch(&seqs, spec(None), &mut ChaCha8Rng::seed_from_u64(4));
+        let zero = sample_batch(
+            &seqs,
+            spec(Some(SensorNoise::none())),
+            &mut ChaCha8Rng::seed_from_u64(4),
+        );
+        assert_eq!(
+            clean, zero,
+            "zero errors are no augmentation (and no extra draws)"
+        );
+        // Errors of 1e-9 of the default: the input recomputed from the sensor data is the
+        // stored one up to f32 rounding.
+        let tiny = sample_batch(
+            &seqs,
+            spec(Some(SensorNoise::default().scaled(1e-9))),
+            &mut ChaCha8Rng::seed_from_u64(4),
+        );
+        for (k, &(si, start, _)) in tiny.windows.iter().enumerate() {
+            let len = tiny.shape.lengths[k];
+            let x = &tiny.x[k * 20 * X_FRAME..(k * 20 + len) * X_FRAME];
+            let stored = &seqs[si].x[start * X_FRAME..(start + len) * X_FRAME];
+            let d = x
+                .iter()
+                .zip(stored)
+                .fold(0.0_f32, |m, (a, b)| m.max((a - b).abs()));
+            assert!(d < 1e-5, "window {k}: recomputed input differs by {d}");
+        }
+        let noisy = sample_batch(
+            &seqs,
+            spec(Some(SensorNoise::default())),
+            &mut ChaCha8Rng::seed_from_u64(4),
+        );
+        let mut diffs = 0usize;
+        for (k, &(si, start, _)) in noisy.windows.iter().enumerate() {
+            let len = noisy.shape.lengths[k];
+            let y = &seqs[si].y[start * Y_FRAME..(start + len) * Y_FRAME];
+            assert_eq!(&noisy.y[k * 20 * Y_FRAME..(k * 20 + len) * Y_FRAME], y);
+            let x = &noisy.x[k * 20 * X_FRAME..(k * 20 + len) * X_FRAME];
+            let clean_x = &seqs[si].x[start * X_FRAME..(start + len) * X_FRAME];
+            let d = x
+                .iter()
+                .zip(clean_x)
+                .fold(0.0_f32, |m, (a, b)| m.max((a - b).abs()));
+            // The default errors move rotation entries by up to ~0.2 and accelerations by up
+            // to a few m/s² (scale drawn in [0, 1.5]); a window drawn at scale ≈ 0 may stay close.
+            assert!(d < 10.0, "window {k}: {d}");
+            diffs += usize::from(d > 1e-3);
+        }
+        assert!(diffs >= 12, "only {diffs} of 16 windows perturbed");
     }
 }

@@ -13,8 +13,8 @@
 
 use crate::error::{Result, TrainError};
 use crate::optim::Adam;
-use crate::train::TrainOptions;
-pub use aagc_model::params::write_atomic;
+use crate::options::TrainOptions;
+use aagc_body::atomic::write_atomic;
 use aagc_model::{ModelConfig, Params};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};

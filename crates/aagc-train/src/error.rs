@@ -35,6 +35,15 @@ pub enum TrainError {
     Options(String),
 }
 
+impl From<aagc_body::atomic::AtomicWriteError> for TrainError {
+    fn from(e: aagc_body::atomic::AtomicWriteError) -> Self {
+        TrainError::Io {
+            path: e.path,
+            source: e.source,
+        }
+    }
+}
+
 impl TrainError {
     pub(crate) fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
         TrainError::Io {

@@ -51,9 +51,9 @@
 use aagc_body::graph::{LLW_WEIGHTS, NUM_NODES};
 use aagc_model::config::CellKind;
 use aagc_model::fast::{
-    self, CellTrace, FastOptions, FastTrace, ItemTrace, Mixing, check_inputs, gemm, masked_input,
-    mix, outer_acc, par_map, tanh_fast, view, view_mut, visit_order,
+    self, CellTrace, FastOptions, FastTrace, ItemTrace, check_inputs, masked_input, visit_order,
 };
+use aagc_model::kernels::{Mixing, gemm, mix, outer_acc, par_map, tanh_fast, view, view_mut};
 use aagc_model::params::{Cell, Params};
 use aagc_model::reference::{CellMasks, Dropout, SeqShape};
 use aagc_model::{ModelError, Result};
@@ -79,7 +79,7 @@ pub fn loss_and_grad(
 }
 
 /// [`loss_and_grad`] with node weights `weights` in place of the LLW weights (e.g.
-/// `aagc_model::reference::UNIFORM_WEIGHTS`, the no-LLW ablation). The one dispatch point of
+/// [`crate::loss::UNIFORM_WEIGHTS`], the no-LLW ablation). The one dispatch point of
 /// the trainer's gradient over the cell kinds (see the module doc).
 pub fn loss_and_grad_weighted(
     params: &Params<f32>,
@@ -811,9 +811,8 @@ mod tests {
     use super::*;
     use crate::grad;
     use aagc_model::ModelConfig;
+    use aagc_testkit::max_rel;
     use proptest::prelude::*;
-    use rand::{Rng, SeedableRng};
-    use rand_chacha::ChaCha8Rng;
 
     /// Fast f32 gradient vs f64 reference gradient, per tensor: max abs error / max abs
     /// reference value (the brief's bound).
@@ -823,22 +822,9 @@ mod tests {
     /// Loop vs GEMM mixing, per tensor, same measure (both f32).
     const MIXING_REL_TOL: f64 = 1e-4;
 
-    #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-    enum Drop {
-        None,
-        Shared,
-        PerStep,
-    }
+    use aagc_model::testing::{Case, DropDraw as Drop, ParamDraw};
 
-    struct Case {
-        params: Params<f32>,
-        x: Vec<f32>,
-        y: Vec<f32>,
-        shape: SeqShape,
-        dropout: Option<Dropout<f32>>,
-    }
-
-    /// Parameters uniform in ±`range` (`range = 0`: the paper init), inputs and targets
+    /// Parameters uniform in ±`range` (`range = 0`: the initialisation), inputs and targets
     /// uniform in ±1.
     fn case(
         config: &ModelConfig,
@@ -848,42 +834,20 @@ mod tests {
         range: f32,
         seed: u64,
     ) -> Case {
-        let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        let params = if range > 0.0 {
-            Params::<f32>::zeros(config)
-                .unwrap()
-                .map(|_| rng.random_range(-range..range))
+        let draw = if range > 0.0 {
+            ParamDraw::Uniform(range)
         } else {
-            Params::<f32>::init(config, seed).unwrap()
+            ParamDraw::Init
         };
-        let shape = SeqShape::padded(frames, lengths).unwrap();
-        let mut uniform = |count: usize| -> Vec<f32> {
-            (0..count).map(|_| rng.random_range(-1.0..1.0)).collect()
-        };
-        let x = uniform(shape.batch * frames * config.nodes * config.input_features);
-        let y = uniform(shape.batch * frames * config.nodes * config.output_features);
-        let dims = params.dims().unwrap();
-        let dropout = match drop {
-            Drop::None => None,
-            Drop::Shared => Some(Dropout::sample(&mut rng, &dims, &shape, 0.2, 0.3, false)),
-            Drop::PerStep => Some(Dropout::sample(&mut rng, &dims, &shape, 0.2, 0.3, true)),
-        };
-        Case {
-            params,
-            x,
-            y,
-            shape,
-            dropout,
-        }
+        aagc_model::testing::case(config, frames, lengths, draw, drop, seed)
     }
 
     fn reference64(c: &Case) -> Gradients<f64> {
-        let w = |v: &[f32]| v.iter().map(|v| *v as f64).collect::<Vec<_>>();
-        let d = c.dropout.as_ref().map(Dropout::cast::<f64>);
+        let d = c.dropout64();
         grad::loss_and_grad(
             &c.params.cast::<f64>(),
-            &w(&c.x),
-            &w(&c.y),
+            &c.x64(),
+            &c.y64(),
             &c.shape,
             d.as_ref(),
         )
@@ -900,16 +864,6 @@ mod tests {
             FastOptions { threads, mixing },
         )
         .unwrap()
-    }
-
-    fn max_rel(fast: &[f32], reference: &[f64]) -> f64 {
-        assert_eq!(fast.len(), reference.len());
-        let scale = reference.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
-        let err = fast
-            .iter()
-            .zip(reference)
-            .fold(0.0_f64, |m, (a, b)| m.max((*a as f64 - b).abs()));
-        if scale == 0.0 { err } else { err / scale }
     }
 
     /// Worst per-tensor relative error of `g` against `want` (parameters and `x`), with the
@@ -1078,7 +1032,7 @@ mod tests {
             assert_eq!(fast(&c, Mixing::Gemm, 3), one, "{name}: threads");
         }
         // Uniform loss: fast vs reference, both weighted by 1.0.
-        use aagc_model::reference::UNIFORM_WEIGHTS;
+        use crate::loss::UNIFORM_WEIGHTS;
         let c = case(
             &ModelConfig::with_hidden("u", 5),
             6,
@@ -1142,16 +1096,13 @@ mod tests {
     /// f32 backward.
     #[test]
     fn golden_gradients() {
-        let Some(grad::golden::Golden {
+        let grad::golden::Golden {
             params,
             x,
             y,
             shape,
             want,
-        }) = grad::golden::load()
-        else {
-            return;
-        };
+        } = grad::golden::load();
         let narrow = |v: &[f64]| v.iter().map(|v| *v as f32).collect::<Vec<_>>();
         let g = loss_and_grad(
             &params.cast::<f32>(),

@@ -37,10 +37,10 @@ use aagc_body::graph::{LLW_WEIGHTS, NUM_NODES};
 use aagc_model::config::CellKind;
 use aagc_model::float::Float;
 use aagc_model::params::{Aagc, Cell, Params};
-use aagc_model::reference::{
-    Dropout, SeqShape, StepTrace, Trace, check_input, check_targets, forward_trace, weighted_loss,
-};
+use aagc_model::reference::{Dropout, SeqShape, StepTrace, Trace, check_input, forward_trace};
 use aagc_model::{ModelError, Result};
+
+use crate::loss::{check_targets, weighted_loss};
 
 /// The loss and its gradients.
 #[derive(Clone, Debug, PartialEq)]
@@ -66,7 +66,7 @@ pub fn loss_and_grad<T: Float>(
 }
 
 /// [`loss_and_grad`] with node weights `weights` in place of the LLW weights (e.g.
-/// `aagc_model::reference::UNIFORM_WEIGHTS` for the no-LLW ablation).
+/// [`crate::loss::UNIFORM_WEIGHTS`] for the no-LLW ablation).
 pub fn loss_and_grad_weighted<T: Float>(
     params: &Params<T>,
     x: &[T],
@@ -97,7 +97,7 @@ pub fn llw_loss_grad<T: Float>(pred: &[T], y: &[T], shape: &SeqShape) -> Result<
     weighted_loss_grad(pred, y, shape, &LLW_WEIGHTS)
 }
 
-/// The weighted loss (`aagc_model::reference::weighted_loss`, node weights `weights`) and
+/// The weighted loss ([`crate::loss::weighted_loss`], node weights `weights`) and
 /// `∂L/∂pred` (`[B, T, 15, F]`, zero on padding frames).
 pub fn weighted_loss_grad<T: Float>(
     pred: &[T],
@@ -503,10 +503,10 @@ pub(crate) mod golden {
         pub want: Gradients<f64>,
     }
 
-    /// The golden case, or `None` (after printing `skipped: …`) without `../shared`.
-    pub(crate) fn load() -> Option<Golden> {
-        let g = aagc_model::golden::load()?;
-        Some(Golden {
+    /// The golden case (committed in `aagc-model`).
+    pub(crate) fn load() -> Golden {
+        let g = aagc_model::golden::load();
+        Golden {
             params: g.params,
             x: g.x,
             y: g.y,
@@ -516,15 +516,17 @@ pub(crate) mod golden {
                 params: g.grads,
                 x: g.grad_x,
             },
-        })
+        }
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::loss::{UNIFORM_WEIGHTS, llw_loss};
     use aagc_model::ModelConfig;
-    use aagc_model::reference::{UNIFORM_WEIGHTS, forward, llw_loss};
+    use aagc_model::reference::forward;
+    use aagc_testkit::max_rel;
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
 
@@ -554,27 +556,15 @@ mod tests {
     /// Sums over a handful of frames of values of order 1–100: a few ulps of the largest term.
     const SUM_TOL: f64 = 1e-12;
 
-    fn max_rel(a: &[f64], b: &[f64]) -> f64 {
-        assert_eq!(a.len(), b.len());
-        let scale = b.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
-        a.iter()
-            .zip(b)
-            .fold(0.0_f64, |m, (x, y)| m.max((x - y).abs()))
-            / scale
-    }
-
     #[test]
     fn golden_gradients() {
-        let Some(golden::Golden {
+        let golden::Golden {
             params,
             x,
             y,
             shape,
             want,
-        }) = golden::load()
-        else {
-            return;
-        };
+        } = golden::load();
         let (loss, grad_x, want) = (vec![want.loss], want.x, want.params);
         let g = loss_and_grad(&params, &x, &y, &shape, None).unwrap();
         assert!((g.loss - loss[0]).abs() < GOLDEN_GRAD_REL_TOL * loss[0].abs());

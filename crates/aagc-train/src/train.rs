@@ -19,18 +19,26 @@
 //!
 //! Dropout masks are shared over the frames of a window (the Keras LSTM `dropout` /
 //! `recurrent_dropout` form, which the paper's TensorFlow code used).
+//!
+//! Model selection: every validation that improves on the best so far (on
+//! [`ValLog::selection_ang_err`]: the perturbed validation Ang Err when
+//! [`TrainOptions::val_perturb`] is set, else the clean one) writes its parameters to
+//! `RUN/best/` ([`BEST_DIR`]), so the stopping point is chosen on validation data only; the
+//! last parameters stay in `RUN/model.safetensors` and the checkpoints.
 
 use crate::batch::{Batch, BatchSpec, Sequence, sample_batch};
 use crate::checkpoint::{self, TrainState};
 use crate::error::{Result, TrainError};
-use crate::optim::{Adam, AdamConfig};
-use aagc_body::graph::{LLW_WEIGHTS, NUM_NODES};
+use crate::loss::{UNIFORM_WEIGHTS, llw_loss};
+use crate::optim::Adam;
+use crate::options::TrainOptions;
+use aagc_body::Skeleton;
+use aagc_body::graph::LLW_WEIGHTS;
 use aagc_body::metrics::{MeanStd, paper_errors};
-use aagc_body::normalize::{OUTPUT_FEATURES, mat_from_row_major};
-use aagc_body::rotation::project_so3;
-use aagc_body::{Mat3, Skeleton};
+use aagc_body::normalize::{network_input, output_rotations};
+use aagc_data::perturb::{SensorNoise, perturb};
 use aagc_model::params::Dims;
-use aagc_model::reference::{Dropout, SeqShape, UNIFORM_WEIGHTS, llw_loss};
+use aagc_model::reference::{Dropout, SeqShape};
 use aagc_model::{ModelConfig, Params};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -39,61 +47,13 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-/// Options of a training run (`RUN/checkpoints/*/state.json` keeps them).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct TrainOptions {
-    /// Total updates.
-    pub steps: u64,
-    /// Windows per batch.
-    pub batch: usize,
-    /// Frames per window.
-    pub window: usize,
-    /// Seed of initialisation, batches and dropout.
-    pub seed: u64,
-    /// Worker threads for the gradient (results are identical for a given count).
-    pub threads: usize,
-    /// Validate every this many updates (and at the end).
-    pub val_every: u64,
-    /// Checkpoint every this many updates (and at the end).
-    pub checkpoint_every: u64,
-    /// Log a training line every this many updates.
-    pub log_every: u64,
-    /// Contralateral augmentation.
-    pub cda: bool,
-    /// Optimiser.
-    pub adam: AdamConfig,
-    /// Fine-tuning: start from these parameters ([`checkpoint::load_init`]: a run folder or a
-    /// `.safetensors` file) instead of a fresh initialisation; Adam starts fresh at step 0.
-    #[serde(default)]
-    pub init: Option<PathBuf>,
-    /// Train on the LLW-weighted loss (paper Eq. 5, default); `false`: weight 1.0 on every node
-    /// (the no-LLW ablation). Validation reports the LLW loss either way.
-    #[serde(default = "default_llw")]
-    pub llw: bool,
-}
+/// The folder of a run that holds the parameters of the best validation so far
+/// (`model.safetensors`, `config.json`, `val.json`): a run folder of its own for `aagc eval`,
+/// `aagc export` and `aagc train --init`. Chosen on [`ValLog::selection_ang_err`].
+pub const BEST_DIR: &str = "best";
 
-fn default_llw() -> bool {
-    true
-}
-
-impl Default for TrainOptions {
-    fn default() -> Self {
-        TrainOptions {
-            steps: 2000,
-            batch: 8,
-            window: 128,
-            seed: 1,
-            threads: 1,
-            val_every: 100,
-            checkpoint_every: 100,
-            log_every: 10,
-            cda: true,
-            adam: AdamConfig::default(),
-            init: None,
-            llw: true,
-        }
-    }
-}
+/// Seed of the fixed sensor-error draw of validation sequence `i`: `VAL_PERTURB_SEED + i`.
+pub const VAL_PERTURB_SEED: u64 = 0x5e_11_50_12;
 
 /// One logged training update.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -123,6 +83,29 @@ pub struct ValLog {
     pub pos_err_cm: f64,
     /// DIP Err, degrees.
     pub dip_err_deg: f64,
+    /// The same metrics on the validation sequences with sensor errors
+    /// ([`TrainOptions::val_perturb`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub perturbed: Option<ValErrors>,
+}
+
+/// Validation errors on perturbed sensor data.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ValErrors {
+    /// Ang Err, degrees.
+    pub ang_err_deg: f64,
+    /// Pos Err, centimetres.
+    pub pos_err_cm: f64,
+    /// DIP Err, degrees.
+    pub dip_err_deg: f64,
+}
+
+impl ValLog {
+    /// What the best model is chosen on: the perturbed Ang Err when there is one, else the clean
+    /// Ang Err.
+    pub fn selection_ang_err(&self) -> f64 {
+        self.perturbed.map_or(self.ang_err_deg, |p| p.ang_err_deg)
+    }
 }
 
 /// What the loop reports as it goes.
@@ -139,6 +122,8 @@ pub enum Event {
     Val(ValLog),
     /// A checkpoint was written.
     Checkpoint(PathBuf),
+    /// A validation improved on the best so far; its parameters are in [`BEST_DIR`].
+    Best(ValLog),
 }
 
 #[derive(Serialize, Deserialize)]
@@ -163,6 +148,7 @@ pub fn step_inputs(
         batch: opts.batch,
         window: opts.window,
         cda: opts.cda,
+        perturb: opts.perturb,
     };
     let batch = sample_batch(seqs, spec, &mut rng);
     let dropout = Dropout::<f32>::sample(
@@ -182,31 +168,44 @@ fn rng_for(seed: u64, step: u64) -> ChaCha8Rng {
     rng
 }
 
-/// Validation metrics of `params` on whole sequences (no dropout).
+/// Validation metrics of `params` on whole sequences (no dropout); with `noise`, also on the
+/// sequences' sensor data with those errors (draw `VAL_PERTURB_SEED + i` for sequence `i`;
+/// sequences without sensor data count clean).
 pub fn validate(
     params: &Params<f32>,
     seqs: &[Sequence],
     skeleton: &Skeleton,
     threads: usize,
+    noise: Option<&SensorNoise>,
 ) -> Result<ValLog> {
     let (mut loss_sum, mut frames) = (0.0, 0usize);
     let (mut ang, mut pos, mut dip) = (vec![], vec![], vec![]);
-    for s in seqs {
+    let (mut p_ang, mut p_pos, mut p_dip) = (vec![], vec![], vec![]);
+    let rots = |v: &[f32]| output_rotations(v, true);
+    for (i, s) in seqs.iter().enumerate() {
         let shape = SeqShape::full(1, s.frames);
         let pred = aagc_model::fast::forward(params, &s.x, &shape, None, threads.max(1))?;
         loss_sum += f64::from(llw_loss(&pred, &s.y, &shape)?) * s.frames as f64;
         frames += s.frames;
-        let rots = |v: &[f32]| -> Vec<[Mat3; NUM_NODES]> {
-            v.chunks_exact(NUM_NODES * OUTPUT_FEATURES)
-                .map(|f| {
-                    std::array::from_fn(|n| project_so3(&mat_from_row_major(&f[n * 9..n * 9 + 9])))
-                })
-                .collect()
-        };
-        let m = paper_errors(&rots(&pred), &rots(&s.y), skeleton, 60.0).means();
+        let truth = rots(&s.y);
+        let m = paper_errors(&rots(&pred), &truth, skeleton, 60.0).means();
         ang.push(m.ang_err_deg);
         pos.push(m.pos_err_cm);
         dip.push(m.dip_err_deg);
+        if let Some(noise) = noise {
+            let m = match &s.imu {
+                Some(imu) => {
+                    let mut rng = ChaCha8Rng::seed_from_u64(VAL_PERTURB_SEED + i as u64);
+                    let x = network_input(&perturb(imu, noise, &mut rng));
+                    let pred = aagc_model::fast::forward(params, &x, &shape, None, threads.max(1))?;
+                    paper_errors(&rots(&pred), &truth, skeleton, 60.0).means()
+                }
+                None => m,
+            };
+            p_ang.push(m.ang_err_deg);
+            p_pos.push(m.pos_err_cm);
+            p_dip.push(m.dip_err_deg);
+        }
     }
     Ok(ValLog {
         step: 0,
@@ -214,7 +213,56 @@ pub fn validate(
         ang_err_deg: MeanStd::of(ang).mean,
         pos_err_cm: MeanStd::of(pos).mean,
         dip_err_deg: MeanStd::of(dip).mean,
+        perturbed: noise.map(|_| ValErrors {
+            ang_err_deg: MeanStd::of(p_ang).mean,
+            pos_err_cm: MeanStd::of(p_pos).mean,
+            dip_err_deg: MeanStd::of(p_dip).mean,
+        }),
     })
+}
+
+/// The best validation recorded in `run`'s [`BEST_DIR`], if any (restoring a best folder whose
+/// replacement was interrupted).
+pub fn best_so_far(run: &Path) -> Result<Option<ValLog>> {
+    let best = run.join(BEST_DIR);
+    let old = run.join(format!(".{BEST_DIR}.old"));
+    if !best.exists() && old.exists() {
+        std::fs::rename(&old, &best).map_err(|e| TrainError::io(&best, e))?;
+    }
+    let path = best.join("val.json");
+    match std::fs::read_to_string(&path) {
+        Ok(text) => Ok(Some(
+            serde_json::from_str(&text).map_err(|e| TrainError::run(&path, e.to_string()))?,
+        )),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+        Err(e) => Err(TrainError::io(&path, e)),
+    }
+}
+
+/// Writes `params` as the run's best ([`BEST_DIR`]): a complete folder made beside it, then
+/// swapped in (the previous best stays until the new one is complete).
+fn save_best(run: &Path, config: &ModelConfig, params: &Params<f32>, v: &ValLog) -> Result<()> {
+    let tmp = run.join(format!(".{BEST_DIR}.{}.tmp", std::process::id()));
+    if tmp.exists() {
+        std::fs::remove_dir_all(&tmp).map_err(|e| TrainError::io(&tmp, e))?;
+    }
+    std::fs::create_dir_all(&tmp).map_err(|e| TrainError::io(&tmp, e))?;
+    params.save(&tmp.join("model.safetensors"), config)?;
+    let json = serde_json::to_vec_pretty(v).expect("validation serialises");
+    aagc_body::atomic::write_atomic(&tmp.join("val.json"), &json)?;
+    let best = run.join(BEST_DIR);
+    let old = run.join(format!(".{BEST_DIR}.old"));
+    if old.exists() {
+        std::fs::remove_dir_all(&old).map_err(|e| TrainError::io(&old, e))?;
+    }
+    if best.exists() {
+        std::fs::rename(&best, &old).map_err(|e| TrainError::io(&best, e))?;
+    }
+    std::fs::rename(&tmp, &best).map_err(|e| TrainError::io(&best, e))?;
+    if old.exists() {
+        std::fs::remove_dir_all(&old).map_err(|e| TrainError::io(&old, e))?;
+    }
+    Ok(())
 }
 
 /// Keeps the lines of `metrics.jsonl` up to `step` (used on resume), atomically.
@@ -234,7 +282,7 @@ fn truncate_log(path: &Path, step: u64) -> Result<()> {
             kept.push('\n');
         }
     }
-    Ok(checkpoint::write_atomic(path, kept.as_bytes())?)
+    Ok(aagc_body::atomic::write_atomic(path, kept.as_bytes())?)
 }
 
 /// Trains in `run` (created if needed). With `resume`, continues from the newest checkpoint of
@@ -323,10 +371,33 @@ pub fn train(
         created_by: format!("aagc-train {}", env!("CARGO_PKG_VERSION")),
     };
     let mut last_val = None;
+    let mut best = if start == 0 {
+        let _ = std::fs::remove_dir_all(run.join(BEST_DIR));
+        None
+    } else {
+        best_so_far(run)?.map(|v| v.selection_ang_err())
+    };
+    let mut record =
+        |v: &ValLog, params: &Params<f32>, on_event: &mut dyn FnMut(Event)| -> Result<()> {
+            let sel = v.selection_ang_err();
+            if best.is_none_or(|b| sel < b) {
+                save_best(run, &config, params, v)?;
+                best = Some(sel);
+                on_event(Event::Best(v.clone()));
+            }
+            Ok(())
+        };
     if start == 0 && opts.init.is_some() && !val.1.is_empty() {
-        let v = validate(&params, val.1, &skeleton, opts.threads)?;
+        let v = validate(
+            &params,
+            val.1,
+            &skeleton,
+            opts.threads,
+            opts.val_perturb.as_ref(),
+        )?;
         write_line(&Line::Val(v.clone()))?;
         on_event(Event::Val(v.clone()));
+        record(&v, &params, on_event)?;
         last_val = Some(v);
     }
     let mut interval = (Instant::now(), 0usize);
@@ -373,10 +444,17 @@ pub fn train(
         }
         on_event(Event::Step { log: entry, logged });
         if !val.1.is_empty() && (done % opts.val_every.max(1) == 0 || done == opts.steps) {
-            let mut v = validate(&params, val.1, &skeleton, opts.threads)?;
+            let mut v = validate(
+                &params,
+                val.1,
+                &skeleton,
+                opts.threads,
+                opts.val_perturb.as_ref(),
+            )?;
             v.step = done;
             write_line(&Line::Val(v.clone()))?;
             on_event(Event::Val(v.clone()));
+            record(&v, &params, on_event)?;
             last_val = Some(v);
         }
         if done % opts.checkpoint_every.max(1) == 0 || done == opts.steps {
@@ -390,6 +468,8 @@ pub fn train(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::optim::AdamConfig;
+    use aagc_body::graph::NUM_NODES;
     use rand::Rng;
 
     fn toy_sequences(n: usize, frames: usize, seed: u64) -> Vec<Sequence> {
@@ -404,6 +484,7 @@ mod tests {
                 y: (0..frames * NUM_NODES * 9)
                     .map(|_| rng.random_range(-1.0..1.0))
                     .collect(),
+                imu: None,
             })
             .collect()
     }
@@ -583,8 +664,7 @@ mod tests {
         let pred =
             aagc_model::fast::forward(&init, &batch.x, &batch.shape, Some(&dropout), 1).unwrap();
         let uniform =
-            aagc_model::reference::weighted_loss(&pred, &batch.y, &batch.shape, &UNIFORM_WEIGHTS)
-                .unwrap();
+            crate::loss::weighted_loss(&pred, &batch.y, &batch.shape, &UNIFORM_WEIGHTS).unwrap();
         let llw = llw_loss(&pred, &batch.y, &batch.shape).unwrap();
         const LOSS_REL_TOL: f64 = 1e-6;
         let (lu, ll) = (
@@ -714,7 +794,7 @@ mod tests {
             "one fresh Adam step from the init parameters"
         );
         assert_eq!(train_lines(&b)[0].1, f64::from(g.loss));
-        let v0 = validate(&init, &val, &Skeleton::default(), 1).unwrap();
+        let v0 = validate(&init, &val, &Skeleton::default(), 1, None).unwrap();
         assert_eq!(vals[0], v0, "step-0 validation of the init parameters");
         assert_eq!(vals.len(), 2);
 

@@ -1,10 +1,8 @@
-//! GIF and PNG encoding of rendered canvases, and the atomic file write.
+//! GIF and PNG encoding of rendered canvases.
 
 use crate::canvas::Canvas;
 use crate::render::{Renderer, ix};
-use crate::{Result, VizError};
 use std::borrow::Cow;
-use std::path::Path;
 
 /// The changed rectangle of `cur` against `prev`: `(x0, y0, x1, y1)` half-open, or `None`.
 fn changed_rect(prev: &Canvas, cur: &Canvas) -> Option<(u32, u32, u32, u32)> {
@@ -110,15 +108,6 @@ pub(crate) fn png_bytes(c: &Canvas, palette: &[u8]) -> std::result::Result<Vec<u
         w.finish().map_err(|e| e.to_string())?;
     }
     Ok(out)
-}
-
-/// Writes `bytes` to `path` atomically ([`aagc_body::atomic::write_atomic`]: a temporary file in
-/// the same folder, fsynced, then renamed). The folder must exist.
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    aagc_body::atomic::write_atomic(path, bytes).map_err(|e| VizError::Io {
-        path: e.path,
-        source: e.source,
-    })
 }
 
 #[cfg(test)]

@@ -1,8 +1,9 @@
 //! Layout and drawing of one frame (see the crate doc for the layout and the decisions).
 
 use crate::canvas::Canvas;
+use crate::clip::{Clip, RenderOptions, RgbImage, View};
+use crate::error::{Result, VizError};
 use crate::font::{self, LINE_H};
-use crate::{Clip, RenderOptions, Result, RgbImage, View, VizError};
 use aagc_body::skeleton::{JOINT_NAMES, NUM_JOINTS, PARENTS};
 
 /// Palette indices of the fixed colours.
@@ -99,7 +100,7 @@ impl Bounds {
     }
 
     fn extent(&self, a: usize) -> f64 {
-        (self.max[a] - self.min[a]).max(crate::MIN_EXTENT_M)
+        (self.max[a] - self.min[a]).max(crate::clip::MIN_EXTENT_M)
     }
 
     fn mid(&self, a: usize) -> f64 {

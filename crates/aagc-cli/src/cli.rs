@@ -1,0 +1,78 @@
+//! Helpers the subcommand modules share: progress bars, the streaming-mode phrase and the
+//! picture writer that prints what it wrote. Subcommand modules use this module and the
+//! libraries, never each other.
+
+use std::path::Path;
+use std::time::Instant;
+
+use aagc_viz::{Clip, RenderOptions};
+use anyhow::{Context, Result};
+use indicatif::{ProgressBar, ProgressStyle};
+
+/// A progress bar of `len` items with the prefix `what`.
+pub fn progress(len: u64, what: &str) -> ProgressBar {
+    let pb = ProgressBar::new(len);
+    pb.set_style(
+        ProgressStyle::with_template(
+            "{spinner} {prefix} [{elapsed_precise}] {bar:30} {pos}/{len} {wide_msg}",
+        )
+        .expect("valid template")
+        .progress_chars("=> "),
+    );
+    pb.set_prefix(what.to_string());
+    pb
+}
+
+/// `streaming, lookahead 5 frames (83 ms)`.
+pub fn streaming_mode(lookahead: usize) -> String {
+    format!(
+        "streaming, lookahead {lookahead} frames ({:.0} ms)",
+        lookahead as f64 / 0.06
+    )
+}
+
+/// Writes the GIF `out` and the contact sheet `sheet` of `clip` (creating their folder) and
+/// prints what was written where.
+pub fn write_pictures(
+    out: &Path,
+    sheet: &Path,
+    clip: &Clip,
+    opts: &RenderOptions,
+    sheet_frames: usize,
+) -> Result<()> {
+    for dir in [out, sheet]
+        .iter()
+        .filter_map(|p| p.parent())
+        .filter(|d| !d.as_os_str().is_empty())
+    {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    let t0 = Instant::now();
+    let gif = aagc_viz::write_gif(out, clip, opts)?;
+    println!(
+        "wrote {} ({} frames of source frames {}..={} every {}, {}×{} px, {:.1} KB, plays {:.2} s; {:.1} s)",
+        gif.path.display(),
+        gif.frames,
+        gif.source_range.0,
+        gif.source_range.1,
+        opts.stride,
+        gif.width,
+        gif.height,
+        gif.bytes as f64 / 1e3,
+        gif.duration_s,
+        t0.elapsed().as_secs_f64()
+    );
+    let sheet = aagc_viz::write_contact_sheet(sheet, clip, opts, sheet_frames)?;
+    println!(
+        "wrote {} ({} frames {:?}, grid {}×{}, {}×{} px, {:.1} KB)",
+        sheet.path.display(),
+        sheet.frames.len(),
+        sheet.frames,
+        sheet.grid.0,
+        sheet.grid.1,
+        sheet.width,
+        sheet.height,
+        sheet.bytes as f64 / 1e3
+    );
+    Ok(())
+}

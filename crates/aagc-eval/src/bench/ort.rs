@@ -1,0 +1,293 @@
+//! onnxruntime beside our runtime: finding a Python that has it, and timing it in a child
+//! process on the same ONNX bytes and input ([`ORT_SCRIPT`]).
+//!
+//! Looked up as `$AAGC_PYTHON`, then `./.venv/bin/python` (relative to the working
+//! directory), then `python3` ([`python_candidates`]); the first that imports numpy and
+//! onnxruntime is used ([`find_onnxruntime`]). It gets the model bytes, the input and our
+//! output on stdin (nothing is written to disk) and runs with 1 intra-op and 1 inter-op
+//! thread, sequential execution, CPU provider, graph optimisation level "all" or "disabled"
+//! ([`OrtLevel`]).
+
+use std::io::Write;
+use std::path::PathBuf;
+use std::process::{Command, Stdio};
+
+use serde_json::Value;
+
+use crate::error::{EvalError, Result};
+
+/// The Python used for onnxruntime.
+#[derive(Clone, Debug)]
+pub struct Ort {
+    /// The program.
+    pub python: PathBuf,
+    /// `onnxruntime.__version__`.
+    pub version: String,
+}
+
+/// onnxruntime's graph optimisation level.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum OrtLevel {
+    /// `ORT_ENABLE_ALL` (what a user gets by default).
+    All,
+    /// `ORT_DISABLE_ALL`: the graph as exported.
+    Disabled,
+}
+
+impl OrtLevel {
+    /// The script's argument and the table's word: `all` or `disabled`.
+    pub fn name(self) -> &'static str {
+        match self {
+            OrtLevel::All => "all",
+            OrtLevel::Disabled => "disabled",
+        }
+    }
+}
+
+/// The embedded onnxruntime timing script. Without arguments it prints
+/// `{"version": …}` (the probe); with `FRAMES SECONDS MAX_RUNS [LEVEL]` it reads from stdin the
+/// input `imu [FRAMES, 15, 12]` (f32 little-endian), our output `pose [FRAMES, 15, 9]`, then the
+/// ONNX bytes, runs the model once (warm-up), times `InferenceSession.run` for at least SECONDS
+/// (at least once, at most MAX_RUNS) with graph optimisation LEVEL (`all`, the default, or
+/// `disabled`), and prints one JSON object. Exit status 3 (and `{"error": …}`) when numpy or
+/// onnxruntime cannot be imported.
+pub const ORT_SCRIPT: &str = r#"
+import json, sys, time
+try:
+    import numpy as np
+    import onnxruntime as ort
+except Exception as e:
+    print(json.dumps({"error": "%s: %s" % (type(e).__name__, e)}))
+    sys.exit(3)
+if len(sys.argv) < 4:
+    print(json.dumps({"version": ort.__version__}))
+    sys.exit(0)
+frames, seconds, max_runs = int(sys.argv[1]), float(sys.argv[2]), int(sys.argv[3])
+level = sys.argv[4] if len(sys.argv) > 4 else "all"
+data = sys.stdin.buffer.read()
+nx, ny = frames * 15 * 12, frames * 15 * 9
+x = np.frombuffer(data, dtype="<f4", count=nx).reshape(frames, 15, 12)
+ours = np.frombuffer(data, dtype="<f4", count=ny, offset=4 * nx).reshape(frames, 15, 9)
+opts = ort.SessionOptions()
+opts.intra_op_num_threads = 1
+opts.inter_op_num_threads = 1
+opts.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
+opts.graph_optimization_level = {
+    "all": ort.GraphOptimizationLevel.ORT_ENABLE_ALL,
+    "disabled": ort.GraphOptimizationLevel.ORT_DISABLE_ALL,
+}[level]
+session = ort.InferenceSession(data[4 * (nx + ny):], opts, providers=["CPUExecutionProvider"])
+pose = session.run(["pose"], {"imu": x})[0]
+times, start = [], time.perf_counter()
+while not times or (len(times) < max_runs and time.perf_counter() - start < seconds):
+    t = time.perf_counter()
+    session.run(["pose"], {"imu": x})
+    times.append(time.perf_counter() - t)
+peak = None
+try:
+    for line in open("/proc/self/status"):
+        if line.startswith("VmHWM:"):
+            peak = float(line.split()[1]) / 1024.0
+except OSError:
+    pass
+print(json.dumps({"version": ort.__version__, "runs": len(times), "seconds": sum(times),
+                  "max_abs_diff": float(np.max(np.abs(pose - ours))), "peak_mb": peak}))
+"#;
+
+/// Where onnxruntime is looked for, in order: `(what the table calls it, program)`; `None` as
+/// program when the candidate is not set.
+pub fn python_candidates() -> Vec<(String, Option<PathBuf>)> {
+    let env = std::env::var_os("AAGC_PYTHON").filter(|v| !v.is_empty());
+    vec![
+        (
+            match &env {
+                Some(v) => format!("$AAGC_PYTHON={}", v.to_string_lossy()),
+                None => "$AAGC_PYTHON".to_string(),
+            },
+            env.map(PathBuf::from),
+        ),
+        (
+            "./.venv/bin/python".to_string(),
+            Some(PathBuf::from("./.venv/bin/python")),
+        ),
+        ("python3".to_string(), Some(PathBuf::from("python3"))),
+    ]
+}
+
+/// The last non-empty line of a text, for error notes.
+fn last_line(s: &str) -> &str {
+    s.lines()
+        .rev()
+        .find(|l| !l.trim().is_empty())
+        .unwrap_or("")
+        .trim()
+}
+
+/// The first candidate that imports numpy and onnxruntime, or what each one said.
+pub fn find_onnxruntime(
+    candidates: &[(String, Option<PathBuf>)],
+) -> std::result::Result<Ort, Vec<String>> {
+    let mut searched = Vec::new();
+    for (name, program) in candidates {
+        let Some(program) = program else {
+            searched.push(format!("{name} unset"));
+            continue;
+        };
+        if program.components().count() > 1 && !program.exists() {
+            searched.push(format!("{name}: missing"));
+            continue;
+        }
+        match Command::new(program)
+            .args(["-c", ORT_SCRIPT])
+            .stdin(Stdio::null())
+            .output()
+        {
+            Err(e) => searched.push(format!("{name}: {e}")),
+            Ok(out) => {
+                let stdout = String::from_utf8_lossy(&out.stdout);
+                let v: Option<Value> = serde_json::from_str(last_line(&stdout)).ok();
+                match v.as_ref().and_then(|v| v["version"].as_str()) {
+                    Some(version) if out.status.success() => {
+                        return Ok(Ort {
+                            python: program.clone(),
+                            version: version.to_string(),
+                        });
+                    }
+                    _ => {
+                        let why = v
+                            .as_ref()
+                            .and_then(|v| v["error"].as_str())
+                            .map(str::to_string)
+                            .unwrap_or_else(|| {
+                                let err = String::from_utf8_lossy(&out.stderr);
+                                format!("{} ({})", last_line(&err), out.status)
+                            });
+                        searched.push(format!("{name}: {why}"));
+                    }
+                }
+            }
+        }
+    }
+    Err(searched)
+}
+
+/// Figures of onnxruntime on one model.
+#[derive(Clone, Debug)]
+pub struct OrtRow {
+    /// Frames per second (frames × timed runs / their total wall time).
+    pub frames_per_s: f64,
+    /// Timed runs.
+    pub runs: u64,
+    /// `max |ours − onnxruntime|` over the output.
+    pub max_abs_diff: f64,
+    /// The child's peak resident set, MB, when it could read it.
+    pub peak_mb: Option<f64>,
+}
+
+/// Runs [`ORT_SCRIPT`] on the ONNX `bytes` with input `x [frames, 15, 12]` and our output
+/// `ours [frames, 15, 9]`: timed for at least `seconds` (at least once, at most `max_runs`).
+pub fn ort_offline(
+    ort: &Ort,
+    bytes: &[u8],
+    x: &[f32],
+    ours: &[f32],
+    frames: usize,
+    (seconds, max_runs): (f64, usize),
+    level: OrtLevel,
+) -> Result<OrtRow> {
+    let fail = |msg: String| EvalError::Onnxruntime {
+        python: ort.python.clone(),
+        msg,
+    };
+    let max_runs = max_runs.min(1 << 30).to_string();
+    let mut args = vec![frames.to_string(), seconds.to_string(), max_runs];
+    if level != OrtLevel::All {
+        args.push(level.name().to_string());
+    }
+    let mut child = Command::new(&ort.python)
+        .args(["-c", ORT_SCRIPT])
+        .args(args)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .map_err(|e| fail(format!("could not be started: {e}")))?;
+    let mut payload = Vec::with_capacity(4 * (x.len() + ours.len()) + bytes.len());
+    for v in x.iter().chain(ours) {
+        payload.extend_from_slice(&v.to_le_bytes());
+    }
+    payload.extend_from_slice(bytes);
+    let mut stdin = child.stdin.take().expect("piped stdin");
+    // Written from a thread: the child may fail and write to stderr before reading it all.
+    let writer = std::thread::spawn(move || stdin.write_all(&payload));
+    let out = child
+        .wait_with_output()
+        .map_err(|e| fail(format!("could not be waited for: {e}")))?;
+    let written = writer.join().expect("stdin writer");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    if !out.status.success() {
+        return Err(fail(format!(
+            "failed, {}: {}",
+            out.status,
+            last_line(&String::from_utf8_lossy(&out.stderr))
+        )));
+    }
+    written.map_err(|e| fail(format!("did not read the model from stdin: {e}")))?;
+    let v: Value = serde_json::from_str(last_line(&stdout))
+        .map_err(|_| fail(format!("printed no JSON: {stdout}")))?;
+    let (Some(runs), Some(seconds), Some(diff)) = (
+        v["runs"].as_u64(),
+        v["seconds"].as_f64(),
+        v["max_abs_diff"].as_f64(),
+    ) else {
+        return Err(fail(format!(
+            "printed JSON without runs, seconds or max_abs_diff: {v}"
+        )));
+    };
+    Ok(OrtRow {
+        frames_per_s: (runs as f64 * frames as f64) / seconds,
+        runs,
+        max_abs_diff: diff,
+        peak_mb: v["peak_mb"].as_f64(),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn missing_pythons_are_listed() {
+        let candidates = vec![
+            ("$AAGC_PYTHON".to_string(), None),
+            (
+                "./no-such-dir/bin/python".to_string(),
+                Some(PathBuf::from("./no-such-dir/bin/python")),
+            ),
+            (
+                "no-such-python-aagc".to_string(),
+                Some(PathBuf::from("no-such-python-aagc")),
+            ),
+        ];
+        let searched = find_onnxruntime(&candidates).unwrap_err();
+        assert_eq!(searched.len(), 3, "{searched:?}");
+        assert_eq!(searched[0], "$AAGC_PYTHON unset");
+        assert_eq!(searched[1], "./no-such-dir/bin/python: missing");
+        assert!(
+            searched[2].starts_with("no-such-python-aagc: "),
+            "{searched:?}"
+        );
+    }
+
+    #[test]
+    fn last_lines_and_levels() {
+        let cases = [("a\nb\n\n", "b"), ("", ""), ("  x  \n \n", "x")];
+        for (text, want) in cases {
+            assert_eq!(last_line(text), want, "{text:?}");
+        }
+        assert_eq!(OrtLevel::All.name(), "all");
+        assert_eq!(OrtLevel::Disabled.name(), "disabled");
+        // The script knows both level names.
+        assert!(ORT_SCRIPT.contains("\"disabled\": ort.GraphOptimizationLevel.ORT_DISABLE_ALL"));
+    }
+}

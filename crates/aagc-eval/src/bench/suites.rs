@@ -1,0 +1,1049 @@
+//! The suites — streaming, offline (against onnxruntime), training, memory — and [`run`],
+//! which measures them in that order and returns the table and the JSON.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use aagc_body::{Body, Skeleton};
+use aagc_model::fast::FastOptions;
+use aagc_model::kernels::Mixing;
+use aagc_model::reference::{Dropout, SeqShape};
+use aagc_model::{ModelConfig, Params};
+use aagc_onnx::ModelMetadata;
+use aagc_runtime::{Kernel, LoadOptions, Model, Optimization, Session};
+use aagc_train::{fast_grad, grad};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde_json::{Value, json};
+
+use super::harness::{cpu_name, load_average, peak_mb, percentile, repeat_timed, reset_peak};
+use super::ort::{Ort, OrtLevel, find_onnxruntime, ort_offline, python_candidates};
+use super::table::{Row, format_table, ratio_x};
+use crate::error::{EvalError, Result};
+use crate::predict::SensorFrame;
+
+/// The frame period at 60 Hz, ms: the budget a streaming push has to fit.
+pub const FRAME_BUDGET_MS: f64 = 1000.0 / 60.0;
+/// Frames pushed into a new session before timing starts (more than any lookahead benched).
+pub const STREAM_WARMUP_FRAMES: usize = 20;
+/// Frames of the procedural clip the streaming rows cycle through (20 s at 60 Hz).
+pub const STREAM_CLIP_FRAMES: usize = 1200;
+/// Lookaheads of the streaming rows, frames.
+pub const LOOKAHEADS: [usize; 2] = [0, 5];
+/// Relative difference allowed between the reference's and the fast path's loss on the
+/// reference batch, and between the two mixing kernels' losses (f32, different summation
+/// order).
+pub const LOSS_REL_TOL: f32 = 1e-4;
+/// Largest absolute difference of the input gradient `∂L/∂x` between the reference and the
+/// fast path on the reference batch, over the reference's largest absolute value (the
+/// measure and bound of `aagc_train::fast_grad`'s tests).
+pub const GRAD_REL_TOL: f64 = 1e-4;
+/// Largest absolute difference between our offline output and onnxruntime's (or between our
+/// two kernels') that the table reports as agreement (both f32, same graph; the export tests
+/// hold them to 1e-5).
+pub const OUTPUT_AGREE_TOL: f64 = 1e-4;
+
+/// What a bench run measures.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct BenchOptions {
+    /// Shrink every measurement (a few frames and one run each; seconds in total): for tests,
+    /// the figures are not meaningful.
+    pub quick: bool,
+    /// Worker threads of the second training row (`None`: the cores available).
+    pub threads: Option<usize>,
+    /// Bench these exported models (streaming and offline rows) instead of untrained `small`
+    /// and `paper`. The training rows always use the presets.
+    pub models: Vec<PathBuf>,
+    /// Add the finer-grained rows (`cargo bench -p aagc-eval`): offline with the function
+    /// kernel and onnxruntime without graph optimisation; training with the loop mixing kernel
+    /// and the inference forward alone.
+    pub detail: bool,
+    /// The first word of the table's header (`aagc bench`; empty: `aagc bench`).
+    pub title: String,
+}
+
+/// A bench run's results.
+#[derive(Clone, Debug)]
+pub struct BenchReport {
+    /// The rows, in phase order.
+    pub rows: Vec<Row>,
+    /// The table: header (machine, threads, onnxruntime), column titles, one line per row.
+    pub table: String,
+    /// Every figure: machine, threads, onnxruntime, and per phase the records of its rows.
+    pub json: Value,
+}
+
+/// One progress item of a bench run (a measured row, a lookup, a skipped row).
+#[derive(Clone, Copy, Debug)]
+pub struct BenchItem<'a> {
+    /// Items started so far, this one included.
+    pub done: usize,
+    /// Items in the run.
+    pub total: usize,
+    /// Seconds since the run started.
+    pub elapsed_s: f64,
+    /// What is measured now.
+    pub what: &'a str,
+}
+
+impl std::fmt::Display for BenchItem<'_> {
+    /// `bench [ 3/17,    1.2 s] streaming small L=0`.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "bench [{:>2}/{}, {:>6.1} s] {}",
+            self.done, self.total, self.elapsed_s, self.what
+        )
+    }
+}
+
+/// Sizes and time budgets of one bench run.
+#[derive(Clone, Debug)]
+struct Sizes {
+    /// Timed pushes per streaming row, at most.
+    stream_max_frames: usize,
+    /// Timed pushes per streaming row, at least.
+    stream_min_frames: usize,
+    /// Seconds a streaming row runs once it has its minimum.
+    stream_seconds: f64,
+    /// Frames of the offline sequence.
+    offline_frames: usize,
+    /// Seconds of timed offline runs (at least one run).
+    offline_seconds: f64,
+    /// Timed offline runs, at most.
+    offline_max_runs: usize,
+    /// Training rows: (preset, batch, frames, reference batch, reference frames).
+    train: Vec<(&'static str, usize, usize, usize, usize)>,
+    /// Seconds of timed training steps (at least one).
+    train_seconds: f64,
+    /// Timed training steps, at most.
+    train_max_runs: usize,
+}
+
+impl Sizes {
+    fn new(quick: bool) -> Self {
+        if quick {
+            Sizes {
+                stream_max_frames: 8,
+                stream_min_frames: 4,
+                stream_seconds: 0.0,
+                offline_frames: 30,
+                offline_seconds: 0.0,
+                offline_max_runs: 1,
+                train: vec![("small", 2, 8, 1, 2), ("paper", 1, 2, 1, 1)],
+                train_seconds: 0.0,
+                train_max_runs: 1,
+            }
+        } else {
+            Sizes {
+                stream_max_frames: 3000,
+                stream_min_frames: 200,
+                stream_seconds: 3.0,
+                offline_frames: 600,
+                offline_seconds: 2.0,
+                offline_max_runs: usize::MAX,
+                // The reference runs ~1 frame/s at paper size: 4 frames keep it to seconds.
+                train: vec![("small", 8, 128, 2, 32), ("paper", 2, 64, 1, 4)],
+                train_seconds: 2.0,
+                train_max_runs: 20,
+            }
+        }
+    }
+}
+
+/// What a bench run collects: progress items, peak memory per row and phase, the table rows
+/// and the JSON records per phase.
+struct Recorder<'p> {
+    done: usize,
+    total: usize,
+    start: Instant,
+    progress: &'p mut dyn FnMut(&BenchItem),
+    /// False once a VmHWM reset was refused.
+    peak_reset: bool,
+    /// Largest row peak per phase, in phase order.
+    phase_peak: Vec<(&'static str, f64)>,
+    rows: Vec<Row>,
+    /// JSON records per phase, in phase order.
+    json: Vec<(&'static str, Vec<Value>)>,
+}
+
+impl<'p> Recorder<'p> {
+    fn new(total: usize, start: Instant, progress: &'p mut dyn FnMut(&BenchItem)) -> Self {
+        Recorder {
+            done: 0,
+            total,
+            start,
+            progress,
+            peak_reset: true,
+            phase_peak: Vec::new(),
+            rows: Vec::new(),
+            json: Vec::new(),
+        }
+    }
+
+    /// Reports the next item.
+    fn item(&mut self, what: &str) {
+        self.done += 1;
+        (self.progress)(&BenchItem {
+            done: self.done,
+            total: self.total,
+            elapsed_s: self.start.elapsed().as_secs_f64(),
+            what,
+        });
+    }
+
+    /// Starts a measured item: the progress item and a VmHWM reset.
+    fn begin(&mut self, what: &str) {
+        self.item(what);
+        self.peak_reset &= reset_peak();
+    }
+
+    /// Ends a measured item of `phase`: its peak resident set, MB (also kept for the phase).
+    fn end(&mut self, phase: &'static str) -> f64 {
+        let mb = peak_mb();
+        match self.phase_peak.iter_mut().find(|(p, _)| *p == phase) {
+            Some((_, m)) => *m = m.max(mb),
+            None => self.phase_peak.push((phase, mb)),
+        }
+        mb
+    }
+
+    /// Adds a table row and its JSON record under `phase`.
+    fn push(&mut self, row: Row, record: Value) {
+        let phase = row.phase;
+        self.rows.push(row);
+        match self.json.iter_mut().find(|(p, _)| *p == phase) {
+            Some((_, v)) => v.push(record),
+            None => self.json.push((phase, vec![record])),
+        }
+    }
+
+    /// Appends the memory rows (one per phase seen so far).
+    fn memory_rows(&mut self) {
+        let what = if self.peak_reset {
+            "largest row peak (VmHWM reset per row)"
+        } else {
+            "peak since start (VmHWM reset refused)"
+        };
+        for (phase, mb) in self.phase_peak.clone() {
+            let mut row = Row::new("memory", "-", format!("{phase} phase"));
+            row.peak_mb = Some(mb);
+            row.note = what.to_string();
+            let record = json!({"phase": phase, "peak_mb": mb, "peak_reset": self.peak_reset});
+            self.push(row, record);
+        }
+    }
+
+    /// The JSON records of `phase` (empty when it has none).
+    fn records(&self, phase: &str) -> Value {
+        self.json
+            .iter()
+            .find(|(p, _)| *p == phase)
+            .map_or(json!([]), |(_, v)| Value::from(v.clone()))
+    }
+}
+
+/// One model to stream and run offline.
+struct Bench {
+    /// Shown in the table: the preset or the file name.
+    label: String,
+    /// Where it came from (JSON).
+    source: String,
+    /// What errors call it (the file, or `<memory: …>`).
+    path: PathBuf,
+    model: Model,
+    /// The ONNX bytes (what onnxruntime loads).
+    bytes: Vec<u8>,
+}
+
+/// The untrained preset exported in memory and loaded from the proto.
+fn preset_bench(preset: &str) -> Result<Bench> {
+    let config = ModelConfig::preset(preset)?;
+    let params = Params::<f32>::init(&config, 1)?;
+    let meta = ModelMetadata::new(
+        config,
+        json!({"untrained": true, "preset": preset, "seed": 1, "bench": true}),
+    );
+    let proto = aagc_onnx::export::export(&params, &meta)
+        .map_err(|e| EvalError::from(e).in_bench(format!("exporting untrained `{preset}`")))?;
+    let path = PathBuf::from(format!("<memory: untrained {preset}>"));
+    let model = Model::from_proto(&proto, &path, LoadOptions::default())
+        .map_err(|e| EvalError::from(e).in_bench(format!("loading untrained `{preset}`")))?;
+    Ok(Bench {
+        label: preset.to_string(),
+        source: format!("untrained preset `{preset}` (seed 1), exported in memory"),
+        bytes: aagc_onnx::export::encode(&proto),
+        path,
+        model,
+    })
+}
+
+/// A model file given in [`BenchOptions::models`].
+fn file_bench(path: &Path) -> Result<Bench> {
+    let bytes = std::fs::read(path).map_err(|error| EvalError::Io {
+        path: path.to_path_buf(),
+        error,
+    })?;
+    let model = Model::from_bytes(&bytes, path, LoadOptions::default())
+        .map_err(|e| EvalError::from(e).in_bench(format!("loading {}", path.display())))?;
+    let label = path
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| path.display().to_string());
+    Ok(Bench {
+        label,
+        source: path.display().to_string(),
+        path: path.to_path_buf(),
+        model,
+        bytes,
+    })
+}
+
+/// A procedural clip's virtual IMUs: at least `frames` frames (60 Hz).
+fn sensor_stream(frames: usize) -> aagc_body::imu::Imu {
+    let skeleton = Skeleton::smpl(Body::Neutral);
+    let motion = aagc_data::procedural::generate_clip(1, 0, frames.max(1) as f64 / 60.0, &skeleton);
+    aagc_body::imu::synthesize(&motion, aagc_body::imu::DEFAULT_SMOOTHING)
+}
+
+/// Figures of one streaming row.
+struct StreamRow {
+    frames: usize,
+    mean_ms: f64,
+    p50_ms: f64,
+    p99_ms: f64,
+}
+
+/// Times single pushes into a fresh session with `lookahead` (frames cycle through `stream`).
+fn stream_latency(
+    model: &Model,
+    lookahead: usize,
+    stream: &[SensorFrame],
+    sizes: &Sizes,
+) -> Result<StreamRow> {
+    let mut session = Session::new(model, lookahead)?;
+    let mut t = 0usize;
+    let mut next = || {
+        let f = &stream[t % stream.len()];
+        t += 1;
+        f
+    };
+    for _ in 0..STREAM_WARMUP_FRAMES {
+        let (o, a) = next();
+        session.push(o, a)?;
+    }
+    let mut times = Vec::with_capacity(sizes.stream_max_frames);
+    let start = Instant::now();
+    while times.len() < sizes.stream_min_frames
+        || (times.len() < sizes.stream_max_frames
+            && start.elapsed().as_secs_f64() < sizes.stream_seconds)
+    {
+        let (o, a) = next();
+        let t0 = Instant::now();
+        let pose = session.push(o, a)?;
+        times.push(t0.elapsed().as_secs_f64() * 1e3);
+        if pose.is_none() {
+            return Err(EvalError::Check(format!(
+                "session with lookahead {lookahead} emitted no pose after {} frames",
+                session.frames_pushed()
+            )));
+        }
+    }
+    let mean_ms = times.iter().sum::<f64>() / times.len() as f64;
+    times.sort_by(f64::total_cmp);
+    Ok(StreamRow {
+        frames: times.len(),
+        mean_ms,
+        p50_ms: percentile(&times, 0.5),
+        p99_ms: percentile(&times, 0.99),
+    })
+}
+
+/// A random training batch of a preset (parameters at the preset's init, x and y uniform in
+/// ±1, dropout masks at the configuration's rates, shared over time as in training).
+struct Batch {
+    params: Params<f32>,
+    x: Vec<f32>,
+    y: Vec<f32>,
+    shape: SeqShape,
+    dropout: Dropout<f32>,
+}
+
+fn batch(preset: &str, batch: usize, frames: usize) -> Result<Batch> {
+    let config = ModelConfig::preset(preset)?;
+    let params = Params::<f32>::init(&config, 1)?;
+    let mut rng = ChaCha8Rng::seed_from_u64(2);
+    let shape = SeqShape::full(batch, frames);
+    let mut uniform =
+        |n: usize| -> Vec<f32> { (0..n).map(|_| rng.random_range(-1.0..1.0)).collect() };
+    let x = uniform(batch * frames * config.nodes * config.input_features);
+    let y = uniform(batch * frames * config.nodes * config.output_features);
+    let dims = params.dims()?;
+    let dropout = Dropout::sample(
+        &mut rng,
+        &dims,
+        &shape,
+        config.dropout_input,
+        config.dropout_hidden,
+        false,
+    );
+    Ok(Batch {
+        params,
+        x,
+        y,
+        shape,
+        dropout,
+    })
+}
+
+/// Phase 1: per-push latency of each model, each lookahead.
+fn bench_streaming(
+    rec: &mut Recorder,
+    benches: &[Bench],
+    stream: &[SensorFrame],
+    sizes: &Sizes,
+) -> Result<()> {
+    for b in benches {
+        for &l in &LOOKAHEADS {
+            if l > 0 && !b.model.metadata().config.bidirectional {
+                rec.item(&format!(
+                    "streaming {} L={l}: skipped (causal model)",
+                    b.label
+                ));
+                let mut row = Row::new("streaming", &b.label, format!("L={l}"));
+                row.note = "skipped: a causal model has no lookahead".into();
+                let record = json!({"model": b.label, "source": b.source, "lookahead": l,
+                                    "skipped": "causal model"});
+                rec.push(row, record);
+                continue;
+            }
+            rec.begin(&format!("streaming {} L={l}", b.label));
+            let r = stream_latency(&b.model, l, stream, sizes)
+                .map_err(|e| e.in_bench(format!("streaming {} with lookahead {l}", b.label)))?;
+            let peak = rec.end("streaming");
+            let fps = 1e3 / r.mean_ms;
+            let ratio = r.mean_ms / FRAME_BUDGET_MS;
+            let mut row = Row::new(
+                "streaming",
+                &b.label,
+                format!("L={l} ({} pushes, 1 thread)", r.frames),
+            )
+            .with_rate(r.mean_ms, fps, peak);
+            row.p50_ms = Some(r.p50_ms);
+            row.p99_ms = Some(r.p99_ms);
+            row.note = format!(
+                "{} budget ({FRAME_BUDGET_MS:.1} ms at 60 Hz); p99 {}",
+                ratio_x(ratio),
+                ratio_x(r.p99_ms / FRAME_BUDGET_MS)
+            );
+            let record = json!({
+                "model": b.label, "source": b.source, "lookahead": l, "frames": r.frames,
+                "threads": 1, "mean_ms": r.mean_ms, "p50_ms": r.p50_ms, "p99_ms": r.p99_ms,
+                "frames_per_s": fps, "budget_ms": FRAME_BUDGET_MS, "budget_ratio": ratio,
+                "peak_mb": peak,
+            });
+            rec.push(row, record);
+        }
+    }
+    Ok(())
+}
+
+/// Phase 2: offline throughput of each model, ours and onnxruntime's, on the first
+/// `sizes.offline_frames` frames of `imu`; with `detail`, also the function kernel and
+/// onnxruntime without graph optimisation.
+fn bench_offline(
+    rec: &mut Recorder,
+    benches: &[Bench],
+    imu: &aagc_body::imu::Imu,
+    ort: &std::result::Result<Ort, Vec<String>>,
+    ort_note: &str,
+    sizes: &Sizes,
+    detail: bool,
+) -> Result<()> {
+    let frames = sizes.offline_frames;
+    let budget = (sizes.offline_seconds, sizes.offline_max_runs);
+    for b in benches {
+        rec.begin(&format!(
+            "offline {} ({frames} frames, ours{})",
+            b.label,
+            if ort.is_ok() { " and onnxruntime" } else { "" }
+        ));
+        let meta = b.model.metadata();
+        let mut x = aagc_body::normalize::network_input(&aagc_body::imu::Imu {
+            fps: imu.fps,
+            ori: imu.ori[..frames].to_vec(),
+            acc: imu.acc[..frames].to_vec(),
+        });
+        if meta.acc_scale != 1.0 {
+            for node in x.chunks_exact_mut(meta.config.input_features) {
+                node[9..]
+                    .iter_mut()
+                    .for_each(|a| *a *= meta.acc_scale as f32);
+            }
+        }
+        let t = repeat_timed(true, sizes.offline_seconds, sizes.offline_max_runs, || {
+            Ok(b.model.run(&x)?)
+        })
+        .map_err(|e| e.in_bench(format!("offline run of {}", b.label)))?;
+        let peak = rec.end("offline");
+        let mean_s = t.mean_s();
+        let fps = frames as f64 / mean_s;
+        let mut ort_fps = None;
+        let (ort_json, ratio, note) = match ort {
+            Err(_) => (Value::Null, None, ort_note.to_string()),
+            Ok(o) => match ort_offline(o, &b.bytes, &x, &t.first, frames, budget, OrtLevel::All) {
+                Err(e) => (
+                    json!({"version": o.version, "python": o.python.display().to_string(),
+                           "error": e.to_string()}),
+                    None,
+                    format!("onnxruntime {} failed: {e}", o.version),
+                ),
+                Ok(r) => {
+                    let ratio = fps / r.frames_per_s;
+                    ort_fps = Some(r.frames_per_s);
+                    let agree = if r.max_abs_diff <= OUTPUT_AGREE_TOL {
+                        "outputs agree"
+                    } else {
+                        "OUTPUTS DIFFER"
+                    };
+                    let note = format!(
+                        "{} onnxruntime {} ({:.1} frames/s, 1 thread, optimisation all); \
+                         {agree}, max |Δ| {:.1e}",
+                        ratio_x(ratio),
+                        o.version,
+                        r.frames_per_s,
+                        r.max_abs_diff
+                    );
+                    let v = json!({"version": o.version, "python": o.python.display().to_string(),
+                                   "frames_per_s": r.frames_per_s, "runs": r.runs,
+                                   "max_abs_diff": r.max_abs_diff, "peak_mb": r.peak_mb});
+                    (v, Some(ratio), note)
+                }
+            },
+        };
+        let mut row = Row::new(
+            "offline",
+            &b.label,
+            format!("{frames} frames, native kernel, 1 thread"),
+        )
+        .with_rate(mean_s * 1e3, fps, peak);
+        row.note = note;
+        let record = json!({
+            "model": b.label, "source": b.source, "frames": frames, "threads": 1,
+            "kernel": "native", "runs": t.times.len(), "mean_ms": mean_s * 1e3,
+            "frames_per_s": fps, "peak_mb": peak, "onnxruntime": ort_json,
+            "ratio_onnxruntime": ratio,
+            "onnxruntime_note": if ort.is_err() { Value::from(ort_note) } else { Value::Null },
+        });
+        rec.push(row, record);
+        if detail {
+            offline_detail(rec, b, &x, (&t.first, fps, ort_fps), ort, sizes)?;
+        }
+    }
+    Ok(())
+}
+
+/// The finer offline rows of one model: tract running the function bodies in its own ops,
+/// and onnxruntime without graph optimisation. `native` is our output, native frames/s and
+/// onnxruntime's frames/s (optimisation all) when it ran.
+fn offline_detail(
+    rec: &mut Recorder,
+    b: &Bench,
+    x: &[f32],
+    (native_out, native_fps, ort_fps): (&[f32], f64, Option<f64>),
+    ort: &std::result::Result<Ort, Vec<String>>,
+    sizes: &Sizes,
+) -> Result<()> {
+    let frames = sizes.offline_frames;
+    rec.begin(&format!(
+        "offline {} ({frames} frames, function kernel)",
+        b.label
+    ));
+    let function = LoadOptions {
+        kernel: Kernel::Function,
+        optimization: Optimization::Optimized,
+    };
+    let model = Model::from_bytes(&b.bytes, &b.path, function).map_err(|e| {
+        EvalError::from(e).in_bench(format!("loading {} (function kernel)", b.label))
+    })?;
+    let t = repeat_timed(true, sizes.offline_seconds, sizes.offline_max_runs, || {
+        Ok(model.run(x)?)
+    })
+    .map_err(|e| e.in_bench(format!("offline run of {} (function kernel)", b.label)))?;
+    drop(model);
+    let peak = rec.end("offline");
+    let mean_s = t.mean_s();
+    let fps = frames as f64 / mean_s;
+    let diff = aagc_testkit::max_abs(&t.first, native_out);
+    let agree = if diff <= OUTPUT_AGREE_TOL {
+        "outputs agree"
+    } else {
+        "OUTPUTS DIFFER"
+    };
+    let mut row = Row::new(
+        "offline",
+        &b.label,
+        format!("{frames} frames, function kernel, 1 thread"),
+    )
+    .with_rate(mean_s * 1e3, fps, peak);
+    row.note = format!(
+        "{} native kernel{}; {agree} with native, max |Δ| {diff:.1e}",
+        ratio_x(fps / native_fps),
+        ort_fps.map_or(String::new(), |o| format!(
+            ", {} onnxruntime (all)",
+            ratio_x(fps / o)
+        ))
+    );
+    let record = json!({
+        "model": b.label, "source": b.source, "frames": frames, "threads": 1,
+        "kernel": "function", "runs": t.times.len(), "mean_ms": mean_s * 1e3,
+        "frames_per_s": fps, "peak_mb": peak, "ratio_native": fps / native_fps,
+        "max_abs_diff_native": diff,
+    });
+    rec.push(row, record);
+
+    let Ok(o) = ort else {
+        rec.item(&format!(
+            "offline {}: onnxruntime, optimisation disabled: skipped (not found)",
+            b.label
+        ));
+        return Ok(());
+    };
+    rec.item(&format!(
+        "offline {} ({frames} frames, onnxruntime, optimisation disabled)",
+        b.label
+    ));
+    let budget = (sizes.offline_seconds, sizes.offline_max_runs);
+    let mut row = Row::new(
+        "offline",
+        &b.label,
+        format!(
+            "{frames} frames, onnxruntime {} optimisation disabled, 1 thread",
+            o.version
+        ),
+    );
+    let record = match ort_offline(
+        o,
+        &b.bytes,
+        x,
+        native_out,
+        frames,
+        budget,
+        OrtLevel::Disabled,
+    ) {
+        Err(e) => {
+            row.note = format!("onnxruntime {} failed: {e}", o.version);
+            json!({"model": b.label, "kernel": "onnxruntime", "optimisation": "disabled",
+                   "error": e.to_string()})
+        }
+        Ok(r) => {
+            row.mean_ms = Some(frames as f64 / r.frames_per_s * 1e3);
+            row.frames_per_s = Some(r.frames_per_s);
+            row.peak_mb = r.peak_mb;
+            row.note = format!(
+                "{} native kernel{}; max |Δ| {:.1e} (its own process's peak)",
+                ratio_x(r.frames_per_s / native_fps),
+                ort_fps.map_or(String::new(), |a| format!(
+                    ", {} onnxruntime (all)",
+                    ratio_x(r.frames_per_s / a)
+                )),
+                r.max_abs_diff
+            );
+            json!({"model": b.label, "source": b.source, "frames": frames, "threads": 1,
+                   "kernel": "onnxruntime", "optimisation": "disabled", "version": o.version,
+                   "runs": r.runs, "frames_per_s": r.frames_per_s,
+                   "max_abs_diff": r.max_abs_diff, "peak_mb": r.peak_mb,
+                   "ratio_native": r.frames_per_s / native_fps})
+        }
+    };
+    rec.push(row, record);
+    Ok(())
+}
+
+/// Phase 3: per preset, the plain reference on its reduced batch (checked against the fast
+/// path on that batch), then the fast path on the full batch with each thread count; with
+/// `detail`, after each fast row the loop mixing kernel and the inference forward alone.
+fn bench_training(
+    rec: &mut Recorder,
+    train_threads: &[usize],
+    sizes: &Sizes,
+    detail: bool,
+) -> Result<()> {
+    for &(preset, b, f, rb, rf) in &sizes.train {
+        let r = batch(preset, rb, rf)?;
+        rec.begin(&format!("training {preset}: reference {rb}×{rf}"));
+        let rt = repeat_timed(false, 0.0, 1, || {
+            Ok(grad::loss_and_grad(
+                &r.params,
+                &r.x,
+                &r.y,
+                &r.shape,
+                Some(&r.dropout),
+            )?)
+        })?;
+        let ref_peak = rec.end("training");
+        let fast = fast_grad::loss_and_grad(&r.params, &r.x, &r.y, &r.shape, Some(&r.dropout), 1)?;
+        let ref_loss = rt.first.loss;
+        let loss_rel = ((fast.loss - ref_loss) / ref_loss).abs();
+        let dx_rel = aagc_testkit::max_rel(&fast.x, &rt.first.x);
+        if !(loss_rel <= LOSS_REL_TOL && dx_rel <= GRAD_REL_TOL) {
+            return Err(EvalError::Check(format!(
+                "training {preset}: the reference and the fast path disagree on the same batch: \
+                 loss {ref_loss} vs {} (relative {loss_rel:.2e}, allowed {LOSS_REL_TOL:.0e}), \
+                 ∂L/∂x relative {dx_rel:.2e} (allowed {GRAD_REL_TOL:.0e})",
+                fast.loss
+            )));
+        }
+        drop((fast, rt.first, r));
+        let ref_mean = rt.times[0];
+        let ref_fps = (rb * rf) as f64 / ref_mean;
+        let mut row = Row::new(
+            "training",
+            preset,
+            format!("{rb}×{rf} plain reference (f32), 1 thread"),
+        )
+        .with_rate(ref_mean * 1e3, ref_fps, ref_peak);
+        row.note =
+            format!("fast path on this batch: loss rel. diff {loss_rel:.0e}, ∂L/∂x {dx_rel:.0e}");
+        let record = json!({
+            "model": preset, "kind": "reference", "batch": rb, "frames": rf, "threads": 1,
+            "runs": 1, "mean_ms": ref_mean * 1e3, "frames_per_s": ref_fps,
+            "loss": ref_loss, "fast_loss_rel_diff": loss_rel, "fast_dx_rel_diff": dx_rel,
+            "peak_mb": ref_peak,
+        });
+        rec.push(row, record);
+
+        let s = batch(preset, b, f)?;
+        let mut one_thread_fps = None;
+        for &threads in train_threads {
+            rec.begin(&format!(
+                "training {preset}: fast {b}×{f}, {threads} thread(s)"
+            ));
+            let t = repeat_timed(true, sizes.train_seconds, sizes.train_max_runs, || {
+                Ok(fast_grad::loss_and_grad(
+                    &s.params,
+                    &s.x,
+                    &s.y,
+                    &s.shape,
+                    Some(&s.dropout),
+                    threads,
+                )?
+                .loss)
+            })?;
+            let peak = rec.end("training");
+            let mean = t.mean_s();
+            let fps = (b * f) as f64 / mean;
+            let speedup = fps / *one_thread_fps.get_or_insert(fps);
+            let x_ref = fps / ref_fps;
+            let plural = if threads == 1 { "" } else { "s" };
+            let mut row = Row::new(
+                "training",
+                preset,
+                format!("{b}×{f} fast, {threads} thread{plural}"),
+            )
+            .with_rate(mean * 1e3, fps, peak);
+            row.note = format!(
+                "{} 1 thread, {} reference ({rb}×{rf})",
+                ratio_x(speedup),
+                ratio_x(x_ref)
+            );
+            let record = json!({
+                "model": preset, "kind": "fast", "batch": b, "frames": f, "threads": threads,
+                "runs": t.times.len(), "mean_ms": mean * 1e3, "frames_per_s": fps,
+                "speedup_vs_1_thread": speedup, "x_reference": x_ref,
+                "reference_batch": rb, "reference_frames": rf, "peak_mb": peak,
+            });
+            rec.push(row, record);
+            if detail {
+                training_detail(rec, preset, &s, threads, (t.first, fps, ref_fps), sizes)?;
+            }
+        }
+    }
+    Ok(())
+}
+
+/// The finer training rows of one preset and thread count: the fast path with the loop
+/// mixing kernel (checked against the GEMM kernel's loss), and the inference forward alone
+/// (`aagc_model::fast::forward`). `gemm` is the GEMM row's loss and frames/s and the
+/// reference's frames/s.
+fn training_detail(
+    rec: &mut Recorder,
+    preset: &str,
+    s: &Batch,
+    threads: usize,
+    (gemm_loss, gemm_fps, ref_fps): (f32, f64, f64),
+    sizes: &Sizes,
+) -> Result<()> {
+    let (b, f) = (s.shape.batch, s.shape.frames);
+    let plural = if threads == 1 { "" } else { "s" };
+    rec.begin(&format!(
+        "training {preset}: fast {b}×{f}, loop mixing, {threads} thread(s)"
+    ));
+    let options = FastOptions {
+        threads,
+        mixing: Mixing::Loop,
+    };
+    let t = repeat_timed(true, sizes.train_seconds, sizes.train_max_runs, || {
+        Ok(fast_grad::loss_and_grad_with(
+            &s.params,
+            &s.x,
+            &s.y,
+            &s.shape,
+            Some(&s.dropout),
+            options,
+        )?
+        .loss)
+    })?;
+    let peak = rec.end("training");
+    let rel = ((t.first - gemm_loss) / gemm_loss).abs();
+    if rel.is_nan() || rel > LOSS_REL_TOL {
+        return Err(EvalError::Check(format!(
+            "training {preset}: the loop and GEMM mixing kernels disagree on the same batch: \
+             loss {} vs {gemm_loss} (relative {rel:.2e}, allowed {LOSS_REL_TOL:.0e})",
+            t.first
+        )));
+    }
+    let fps = (b * f) as f64 / t.mean_s();
+    let mut row = Row::new(
+        "training",
+        preset,
+        format!("{b}×{f} fast, loop mixing, {threads} thread{plural}"),
+    )
+    .with_rate(t.mean_s() * 1e3, fps, peak);
+    row.note = format!(
+        "{} GEMM mixing, {} reference; loss rel. diff {rel:.0e}",
+        ratio_x(fps / gemm_fps),
+        ratio_x(fps / ref_fps)
+    );
+    let record = json!({
+        "model": preset, "kind": "fast-loop", "batch": b, "frames": f, "threads": threads,
+        "runs": t.times.len(), "mean_ms": t.mean_s() * 1e3, "frames_per_s": fps,
+        "x_gemm": fps / gemm_fps, "x_reference": fps / ref_fps, "loss_rel_diff_gemm": rel,
+        "peak_mb": peak,
+    });
+    rec.push(row, record);
+
+    rec.begin(&format!(
+        "training {preset}: forward only {b}×{f}, {threads} thread(s)"
+    ));
+    let t = repeat_timed(true, sizes.train_seconds, sizes.train_max_runs, || {
+        Ok(aagc_model::fast::forward(&s.params, &s.x, &s.shape, None, threads)?.len())
+    })?;
+    let peak = rec.end("training");
+    let fps = (b * f) as f64 / t.mean_s();
+    let mut row = Row::new(
+        "training",
+        preset,
+        format!("{b}×{f} forward only (inference), {threads} thread{plural}"),
+    )
+    .with_rate(t.mean_s() * 1e3, fps, peak);
+    row.note = format!("{} forward + backward (GEMM)", ratio_x(fps / gemm_fps));
+    let record = json!({
+        "model": preset, "kind": "forward", "batch": b, "frames": f, "threads": threads,
+        "runs": t.times.len(), "mean_ms": t.mean_s() * 1e3, "frames_per_s": fps,
+        "x_forward_backward": fps / gemm_fps, "peak_mb": peak,
+    });
+    rec.push(row, record);
+    Ok(())
+}
+
+/// Measures the suites — streaming, offline, training, memory — as `options` say, reporting
+/// each item to `progress` as it starts; returns the rows, the table and the JSON.
+///
+/// The models are untrained `small` and `paper` (seed 1; timing does not depend on the
+/// values), exported in memory and loaded with [`Model::from_proto`], or
+/// [`BenchOptions::models`]. Streaming and offline run on the calling thread; the training
+/// rows run on 1 thread and on [`BenchOptions::threads`].
+pub fn run(options: &BenchOptions, progress: &mut dyn FnMut(&BenchItem)) -> Result<BenchReport> {
+    let started = Instant::now();
+    let sizes = Sizes::new(options.quick);
+    let detail = options.detail;
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let threads = options.threads.unwrap_or(cores).max(1);
+    let train_threads: Vec<usize> = if threads == 1 {
+        vec![1]
+    } else {
+        vec![1, threads]
+    };
+    let sources: Vec<std::result::Result<&str, &PathBuf>> = if options.models.is_empty() {
+        ["small", "paper"].into_iter().map(Ok).collect()
+    } else {
+        options.models.iter().map(Err).collect()
+    };
+    // onnxruntime, per model (load, streaming rows, offline), per preset (reference, threads);
+    // with detail, per model two more offline items and per training row two more.
+    let mut total =
+        1 + sources.len() * (2 + LOOKAHEADS.len()) + sizes.train.len() * (1 + train_threads.len());
+    if detail {
+        total += sources.len() * 2 + sizes.train.len() * train_threads.len() * 2;
+    }
+    let mut rec = Recorder::new(total, started, progress);
+
+    rec.item("looking for onnxruntime");
+    let ort = find_onnxruntime(&python_candidates());
+    let ort_note = match &ort {
+        Ok(o) => format!("onnxruntime {} ({})", o.version, o.python.display()),
+        Err(searched) => format!(
+            "onnxruntime: not installed (searched {})",
+            searched.join("; ")
+        ),
+    };
+
+    // Export and tract plans.
+    let mut benches = Vec::new();
+    for src in sources {
+        let b = match src {
+            Ok(p) => {
+                rec.begin(&format!(
+                    "load: export untrained `{p}` and build its tract plan"
+                ));
+                preset_bench(p)?
+            }
+            Err(path) => {
+                rec.begin(&format!("load: {}", path.display()));
+                file_bench(path)?
+            }
+        };
+        rec.end("load");
+        benches.push(b);
+    }
+    let stream_frames = sizes.stream_max_frames + STREAM_WARMUP_FRAMES;
+    let imu = sensor_stream(
+        sizes
+            .offline_frames
+            .max(stream_frames.min(STREAM_CLIP_FRAMES)),
+    );
+    let stream: Vec<SensorFrame> = imu
+        .ori
+        .iter()
+        .copied()
+        .zip(imu.acc.iter().copied())
+        .collect();
+
+    bench_streaming(&mut rec, &benches, &stream, &sizes)?;
+    bench_offline(&mut rec, &benches, &imu, &ort, &ort_note, &sizes, detail)?;
+    drop(benches);
+    bench_training(&mut rec, &train_threads, &sizes, detail)?;
+    rec.memory_rows();
+
+    let wall = started.elapsed().as_secs_f64();
+    let build = if cfg!(debug_assertions) {
+        "debug build: figures not representative"
+    } else {
+        "release build"
+    };
+    let threads_list = train_threads
+        .iter()
+        .map(usize::to_string)
+        .collect::<Vec<_>>()
+        .join(" and ");
+    let title = if options.title.is_empty() {
+        "aagc bench"
+    } else {
+        options.title.as_str()
+    };
+    let header = format!(
+        "{title} {}{} ({build}), {wall:.0} s: {cores} core(s){}{}; streaming and offline \
+         1 thread, training {threads_list} thread(s); {ort_note}; peak MB = {}",
+        env!("CARGO_PKG_VERSION"),
+        if options.quick { " --quick" } else { "" },
+        cpu_name().map(|c| format!(" ({c})")).unwrap_or_default(),
+        load_average()
+            .map(|l| format!(", load average {l:.2}"))
+            .unwrap_or_default(),
+        if rec.peak_reset {
+            "VmHWM of this process, reset per row"
+        } else {
+            "VmHWM peak since start (reset refused)"
+        }
+    );
+    let table = format_table(&header, &rec.rows);
+    let json = json!({
+        "version": env!("CARGO_PKG_VERSION"),
+        "build": if cfg!(debug_assertions) { "debug" } else { "release" },
+        "quick": options.quick,
+        "wall_seconds": wall,
+        "machine": {"cores": cores, "cpu": cpu_name(), "load_average": load_average()},
+        "threads": {"streaming": 1, "offline": 1, "training": train_threads},
+        "peak_reset": rec.peak_reset,
+        "onnxruntime": match &ort {
+            Ok(o) => json!({"found": true, "version": o.version,
+                            "python": o.python.display().to_string()}),
+            Err(searched) => json!({"found": false, "searched": searched, "note": ort_note}),
+        },
+        "streaming": rec.records("streaming"),
+        "offline": rec.records("offline"),
+        "training": rec.records("training"),
+        "memory": rec.records("memory"),
+    });
+    Ok(BenchReport {
+        rows: rec.rows,
+        table,
+        json,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The quick sizes keep every row to a few frames and one run, and the full sizes run the
+    /// reference on a smaller batch than the fast path.
+    #[test]
+    fn sizes() {
+        let (q, f) = (Sizes::new(true), Sizes::new(false));
+        assert_eq!((q.offline_max_runs, q.train_max_runs), (1, 1));
+        assert!(q.stream_min_frames <= q.stream_max_frames);
+        assert!(f.stream_min_frames <= f.stream_max_frames);
+        for (_, b, fr, rb, rf) in f.train.iter().chain(&q.train) {
+            assert!(rb * rf <= b * fr);
+        }
+        assert!(STREAM_WARMUP_FRAMES > *LOOKAHEADS.iter().max().unwrap());
+    }
+
+    #[test]
+    fn progress_items() {
+        let item = BenchItem {
+            done: 3,
+            total: 17,
+            elapsed_s: 1.25,
+            what: "streaming small L=0",
+        };
+        assert_eq!(
+            item.to_string(),
+            "bench [ 3/17,    1.2 s] streaming small L=0"
+        );
+    }
+
+    /// A recorder keeps the rows in order, the records per phase and the largest peak per
+    /// phase, and reports every item.
+    #[test]
+    fn recorder_collects_rows_and_phases() {
+        let mut seen = Vec::new();
+        let progress: &mut dyn FnMut(&BenchItem) =
+            &mut |i| seen.push((i.done, i.total, i.what.to_string()));
+        let mut rec = Recorder::new(3, Instant::now(), progress);
+        for (phase, model) in [("streaming", "a"), ("offline", "a"), ("streaming", "b")] {
+            rec.begin(&format!("{phase} {model}"));
+            let mb = rec.end(phase);
+            let mut row = Row::new(phase, model, "s".into());
+            row.peak_mb = Some(mb);
+            rec.push(row, json!({"model": model}));
+        }
+        rec.memory_rows();
+        let phases: Vec<&str> = rec.rows.iter().map(|r| r.phase).collect();
+        assert_eq!(
+            phases,
+            ["streaming", "offline", "streaming", "memory", "memory"]
+        );
+        assert_eq!(
+            rec.records("streaming"),
+            json!([{"model": "a"}, {"model": "b"}])
+        );
+        assert_eq!(rec.records("training"), json!([]));
+        assert_eq!(rec.rows[3].setting, "streaming phase");
+        drop(rec);
+        assert_eq!(seen.len(), 3);
+        assert_eq!(seen[2], (3, 3, "streaming b".to_string()));
+    }
+}

@@ -19,13 +19,18 @@ use aagc_viz::{Clip, RenderOptions};
 /// The shipped default model (see models/README.md).
 pub const SHIPPED_MODEL: &[u8] = include_bytes!("../../../models/aagc-small.onnx");
 
-/// The real clips of `../shared/data` held out from the shipped model's training (paths
-/// relative to the data folder). models/README.md lists the same clips.
-pub const HELD_OUT_CLIPS: [&str; 4] = [
+/// Real clips of `../shared/data` from the **test** part of the committed split
+/// (`crates/aagc-data/splits/real-v1.json`: subjects, dancers and actors no part of the shipped
+/// model's training or model choice saw; paths relative to the data folder), one per convention:
+/// the 3dsMax-friendly BVH, ASF/AMC, DAZ BVH, the CC rig, AIST++, Bandai-Namco. models/README.md
+/// reports the whole test part.
+pub const HELD_OUT_CLIPS: [&str; 6] = [
     "mocap/cmu/131_03.bvh",
-    "mocap/fair/wave_hello.bvh",
     "mocap/cmu/asf_amc/11_01.amc",
-    "smpl_motion/aistpp_gBR_sBM_cAll_d04_mBR0_ch01.npz",
+    "corpus/cmu/przestr_daz/data/08/08_02.bvh.gz",
+    "corpus/cmu/dragonforged_ccrig/All_BVH/subjects/006/006_07.bvh.gz",
+    "corpus/aistpp/motions/gPO_sFM_cAll_d12_mPO0_ch15.pkl",
+    "corpus/bandai_namco_nc/dataset/Bandai-Namco-Research-Motiondataset-1/data/dataset-1_walk_normal_001.bvh.gz",
 ];
 
 /// Seed of the procedural test motion: the shipped model was trained on seed 1 and validated
@@ -210,4 +215,27 @@ fn write_pictures(
         &opts,
         6,
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use aagc_data::datasets::splits::real_split;
+    use aagc_data::pipeline::sequence::Split;
+
+    /// The demo's real clips are test-part files of the committed split (no training or model
+    /// choice saw their subjects), one per convention.
+    #[test]
+    fn demo_clips_are_in_the_test_part() {
+        let split = real_split();
+        let mut groups = std::collections::HashSet::new();
+        for c in HELD_OUT_CLIPS {
+            let g = split
+                .group_of(Path::new("/d/shared/data").join(c).as_path())
+                .unwrap_or_else(|| panic!("{c} is in no group of the split"));
+            assert_eq!(g.part, Split::Test, "{c}: group {} is {}", g.id, g.part);
+            groups.insert(g.id.as_str());
+        }
+        assert_eq!(groups.len(), HELD_OUT_CLIPS.len(), "one clip per group");
+    }
 }

@@ -6,7 +6,7 @@ use std::path::PathBuf;
 
 use aagc_body::{Body, Skeleton};
 use aagc_data::perturb::SensorNoise;
-use aagc_eval::evaluate::{evaluate, load_dataset, perturb_all};
+use aagc_eval::evaluate::{evaluate, load_dataset, perturb_all, source_label};
 use aagc_eval::{Predictor, Summary};
 use anyhow::{Context, Result, bail};
 use clap::Args;
@@ -45,6 +45,11 @@ pub struct EvalArgs {
     /// Seed of the first sequence's sensor errors (with `--perturb`).
     #[arg(long, default_value_t = 1000)]
     pub perturb_seed: u64,
+    /// One table row per source collection of each dataset (`CMU ASF/AMC`, `CMU DAZ BVH`,
+    /// `AIST++`, `Bandai-Namco`, `older clips`, …: from the manifest's source paths, see
+    /// `aagc_eval::evaluate::source_label`) instead of one per dataset folder.
+    #[arg(long)]
+    pub by_source: bool,
 }
 
 /// `aagc eval`.
@@ -95,6 +100,40 @@ pub fn run_eval(args: EvalArgs) -> Result<()> {
             || dir.display().to_string(),
             |n| n.to_string_lossy().into_owned(),
         );
+        if args.by_source {
+            let ds = aagc_data::pipeline::shard::Dataset::open(dir)?;
+            let src: std::collections::HashMap<&str, String> = ds
+                .manifest()
+                .sequences
+                .iter()
+                .map(|m| (m.name.as_str(), source_label(&m.source)))
+                .collect();
+            let mut groups: Vec<(String, Vec<_>)> = Vec::new();
+            for s in &scores {
+                let g = src
+                    .get(s.name.as_str())
+                    .cloned()
+                    .unwrap_or_else(|| "other".into());
+                match groups.iter_mut().find(|(k, _)| *k == g) {
+                    Some((_, v)) => v.push(s.clone()),
+                    None => groups.push((g, vec![s.clone()])),
+                }
+            }
+            for (g, sc) in &groups {
+                json_sets.push(json!({
+                    "data": dir.display().to_string(),
+                    "source": g,
+                    "sequences": sc.iter().map(|s| s.to_json()).collect::<Vec<_>>(),
+                    "summary": Summary::of(sc).to_json(),
+                }));
+            }
+            rows.extend(
+                groups
+                    .into_iter()
+                    .map(|(g, sc)| (format!("{label}: {g}"), sc)),
+            );
+            continue;
+        }
         json_sets.push(json!({
             "data": dir.display().to_string(),
             "sequences": scores.iter().map(|s| s.to_json()).collect::<Vec<_>>(),

@@ -669,19 +669,31 @@ fn run_train(
     if !(options.adam.lr.is_finite() && options.adam.lr > 0.0) {
         bail!("--lr must be a positive number, got {}", options.adam.lr);
     }
+    // A resumed run continues with its checkpoint's network and a fine-tune with its init's;
+    // --config/--hidden may only repeat what they hold.
+    let stored = |flag: &str, path: &Path, c: aagc_model::config::ModelConfig| {
+        let asked = match &config {
+            Some(n) => Some(model_config(n, hidden)?),
+            None => None,
+        };
+        if asked.is_some_and(|a| a.name != c.name) || hidden.is_some_and(|h| h != c.hidden) {
+            bail!(
+                "{flag} {} holds configuration `{}` (hidden {}); drop --config/--hidden or make them match",
+                path.display(),
+                c.name,
+                c.hidden
+            );
+        }
+        Ok(c)
+    };
     let cfg = match &options.init {
+        _ if resume => stored(
+            "--resume:",
+            &out,
+            aagc_train::checkpoint::load_latest(&out)?.config,
+        )?,
         Some(init) => {
-            let (c, _) = aagc_train::checkpoint::load_init(init)?;
-            if config.as_ref().is_some_and(|n| *n != c.name)
-                || hidden.is_some_and(|h| h != c.hidden)
-            {
-                bail!(
-                    "--init {} holds configuration `{}` (hidden {}); drop --config/--hidden or make them match",
-                    init.display(),
-                    c.name,
-                    c.hidden
-                );
-            }
+            let c = stored("--init", init, aagc_train::checkpoint::load_init(init)?.0)?;
             println!(
                 "fine-tuning from {} (configuration `{}`), fresh Adam, lr {:.1e}",
                 init.display(),
@@ -698,8 +710,10 @@ fn run_train(
             c
         }
     };
-    if options.init.is_some() && adjacency.is_some() {
-        bail!("--adjacency sets the initial A of a new network; it does not apply with --init");
+    if (resume || options.init.is_some()) && adjacency.is_some() {
+        bail!(
+            "--adjacency sets the initial A of a new network; it does not apply with --init or --resume"
+        );
     }
     let train_seqs = aagc_train::batch::load_sequences(&data)?;
     let val_seqs = aagc_train::batch::load_sequences(&val)?;

@@ -303,6 +303,18 @@ fn killed_training_resumes_identically() {
         model(&whole) == model(&killed),
         "final parameters are the same"
     );
+    // A resumed run keeps its network: a different --hidden is refused, naming the stored one.
+    let o = aagc()
+        .args([
+            "train", "--resume", "--hidden", "8", "--steps", "61", "--data",
+        ])
+        .arg(&data)
+        .arg("--out")
+        .arg(&killed)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("(hidden 4)"), "{err}");
 }
 
 fn fixtures() -> std::path::PathBuf {

@@ -47,6 +47,10 @@ fn export_a_run_and_infer_on_its_data() {
         "1",
         "--data",
         s(&data),
+        "--val",
+        s(&data),
+        "--val-every",
+        "1",
         "--out",
         s(&run),
     ]));
@@ -95,6 +99,38 @@ fn export_a_run_and_infer_on_its_data() {
         text.contains("aagc.training") && text.contains("created_by"),
         "no summary"
     );
+    assert!(
+        text.contains("minutes_by_licence") && text.contains("procedural"),
+        "no training data by licence"
+    );
+
+    // The best-on-validation model with a model card: the summary is the run's, plus the
+    // validation it was selected on and the card.
+    let card = tmp.path().join("card.json");
+    std::fs::write(&card, r#"{"licence": "test-licence-xyz"}"#).unwrap();
+    let best = tmp.path().join("best.onnx");
+    ok(&aagc(&[
+        "export",
+        s(&run.join("best")),
+        "--card",
+        s(&card),
+        "-o",
+        s(&best),
+    ]));
+    let text = String::from_utf8_lossy(&std::fs::read(&best).unwrap()).into_owned();
+    for key in ["selected_on_validation", "test-licence-xyz", "created_by"] {
+        assert!(text.contains(key), "no `{key}` in the metadata of RUN/best");
+    }
+    std::fs::write(&card, "[1, 2]").unwrap();
+    let e = fails(&aagc(&[
+        "export",
+        s(&run),
+        "--card",
+        s(&card),
+        "-o",
+        s(&best),
+    ]));
+    assert!(e.contains("card.json") && e.contains("JSON object"), "{e}");
 }
 
 #[test]

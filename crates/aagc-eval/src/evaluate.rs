@@ -71,6 +71,35 @@ impl EvalSeq {
     }
 }
 
+/// The source a prepared sequence of `../shared/data` came from, for per-source tables, from its
+/// manifest `source` path: below a `corpus` folder the collection (`CMU ASF/AMC`, `CMU DAZ BVH`,
+/// `CMU DAZ martial arts`, `CMU CC rig`, `AIST++`, `Bandai-Namco`; another folder by its
+/// name), below `mocap` or `smpl_motion` `older clips`, anything else `other`.
+pub fn source_label(source: &str) -> String {
+    let comps: Vec<&str> = source
+        .split(['/', '\\'])
+        .filter(|c| !c.is_empty())
+        .collect();
+    if let Some(i) = comps.iter().rposition(|c| *c == "corpus") {
+        let (a, b) = (comps.get(i + 1).copied(), comps.get(i + 2).copied());
+        return match (a, b) {
+            (Some("cmu"), Some("cyun9601_asfamc")) => "CMU ASF/AMC".into(),
+            (Some("cmu"), Some("przestr_daz")) => "CMU DAZ BVH".into(),
+            (Some("cmu"), Some("papagina_daz")) => "CMU DAZ martial arts".into(),
+            (Some("cmu"), Some("dragonforged_ccrig")) => "CMU CC rig".into(),
+            (Some("aistpp"), _) => "AIST++".into(),
+            (Some("bandai_namco_nc"), _) => "Bandai-Namco".into(),
+            (Some(a), Some(b)) => format!("corpus/{a}/{b}"),
+            (Some(a), None) => format!("corpus/{a}"),
+            _ => "other".into(),
+        };
+    }
+    if comps.iter().any(|c| *c == "mocap" || *c == "smpl_motion") {
+        return "older clips".into();
+    }
+    "other".into()
+}
+
 /// Every sequence [`EvalSeq::perturbed`], sequence `i` with seed `seed + i` (so a table is
 /// reproducible and every model sees the same errors).
 pub fn perturb_all(seqs: Vec<EvalSeq>, noise: &SensorNoise, seed: u64) -> Vec<EvalSeq> {
@@ -267,6 +296,39 @@ mod tests {
     /// with ground truth, and gives the same numbers on 1 and 2 threads.
     /// No errors leave a sequence as it is (to f32 rounding of the recomputed input); errors
     /// change the input, not the truth, and the same seed gives the same draw.
+    #[test]
+    fn source_labels() {
+        let cases = [
+            (
+                "/d/shared/data/corpus/cmu/przestr_daz/data/08/08_02.bvh.gz",
+                "CMU DAZ BVH",
+            ),
+            (
+                "../shared/data/corpus/cmu/cyun9601_asfamc/data/x/02_01.amc.gz",
+                "CMU ASF/AMC",
+            ),
+            (
+                "corpus/cmu/dragonforged_ccrig/All_BVH/subjects/006/006_07.bvh.gz",
+                "CMU CC rig",
+            ),
+            (
+                "corpus/aistpp/motions/gPO_sFM_cAll_d12_mPO0_ch15.pkl",
+                "AIST++",
+            ),
+            (
+                "corpus/bandai_namco_nc/dataset/x/data/y.bvh.gz",
+                "Bandai-Namco",
+            ),
+            ("corpus/newset/sub/a.bvh", "corpus/newset/sub"),
+            ("../shared/data/mocap/cmu/131_03.bvh", "older clips"),
+            ("../shared/data/smpl_motion/a.npz", "older clips"),
+            ("/home/me/walk.bvh", "other"),
+        ];
+        for (src, want) in cases {
+            assert_eq!(source_label(src), want, "{src}");
+        }
+    }
+
     #[test]
     fn perturbed_sequences() {
         let clip = procedural_sequences(3, 1.0).unwrap().remove(0);

@@ -1,9 +1,9 @@
 //! `aagc_calibration_*`: calibrating real sensors (`aagc_runtime::calibration`) over the ABI.
 //!
-//! A calibration handle collects raw frames — an optional aligned-sensor recording and the
-//! held T-pose and/or N-pose — and is then finished with a heading method
-//! ([`AagcHeading`]): one of the runtime's [`Heading`] variants with one held pose, or the
-//! T-pose + N-pose method. A finished calibration is immutable; it is copied into sessions
+//! A calibration handle holds the runtime's `aagc_runtime::calibration::Recorder`: it collects
+//! raw frames — an optional aligned-sensor recording and the held T-pose and/or N-pose — and is
+//! then finished with a heading method ([`AagcHeading`], the runtime's `HeadingMethod`). A
+//! finished calibration is immutable; it is copied into sessions
 //! (`aagc_session_set_calibration`), can convert single frames (`aagc_calibration_apply`) and
 //! be stored and restored as its parts (`aagc_calibration_parts` /
 //! `aagc_calibration_from_parts`).

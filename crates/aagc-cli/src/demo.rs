@@ -1,4 +1,4 @@
-//! `aagc demo`: the README's main command. The shipped model (`models/aagc-small.onnx`, built
+//! `aagc demo`: the README's main command. The shipped model (`models/aagc-medium.onnx`, built
 //! into the binary) runs through a streaming session on built-in procedural test motion and,
 //! when `../shared/data` is found, on the real clips the model never saw in training; it prints
 //! the metrics table and writes `demo.gif` (ground truth beside the streamed prediction) and a
@@ -17,7 +17,7 @@ use clap::Args;
 use aagc_viz::{Clip, RenderOptions};
 
 /// The shipped default model (see models/README.md).
-pub const SHIPPED_MODEL: &[u8] = include_bytes!("../../../models/aagc-small.onnx");
+pub const SHIPPED_MODEL: &[u8] = include_bytes!("../../../models/aagc-medium.onnx");
 
 /// Real clips of `../shared/data` from the **test** part of the committed split
 /// (`crates/aagc-data/splits/real-v1.json`: subjects, dancers and actors no part of the shipped
@@ -96,8 +96,8 @@ pub fn run_demo(args: DemoArgs) -> Result<()> {
     let (predictor, model_name) = match &args.model {
         Some(p) => (Predictor::load(p)?, p.display().to_string()),
         None => (
-            Predictor::from_onnx_bytes(SHIPPED_MODEL, Path::new("models/aagc-small.onnx"))?,
-            "the shipped model models/aagc-small.onnx (built in)".to_string(),
+            Predictor::from_onnx_bytes(SHIPPED_MODEL, Path::new("models/aagc-medium.onnx"))?,
+            "the shipped model models/aagc-medium.onnx (built in)".to_string(),
         ),
     };
     let config = predictor.config();

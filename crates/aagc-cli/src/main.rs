@@ -157,7 +157,8 @@ enum Command {
     },
     /// Train an AAGC-LSTM on prepared datasets (resumable; metrics in RUN/metrics.jsonl).
     Train {
-        /// Network configuration: paper (H = 512), small (H = 64), causal (H = 64, forward only),
+        /// Network configuration: paper (H = 512), medium (H = 128, Kipf init: the shipped
+        /// model's), small (H = 64), causal (H = 64, forward only),
         /// or a baseline: gcn-lstm, flat-lstm, g-gru. Default: small, or the configuration of
         /// --init.
         #[arg(long)]
@@ -232,7 +233,7 @@ enum Command {
     },
     /// The layer table and parameter count of a network configuration.
     Info {
-        /// paper, small, causal, gcn-lstm, flat-lstm or g-gru.
+        /// paper, medium, small, causal, gcn-lstm, flat-lstm or g-gru.
         #[arg(long, default_value = "paper")]
         config: String,
         /// Override the hidden size per node.

@@ -30,8 +30,8 @@ pub struct ExportArgs {
     /// writes), or a parameter file `*.safetensors` with its `config.json` beside it.
     #[arg(required_unless_present = "preset", conflicts_with = "preset")]
     run: Option<PathBuf>,
-    /// Export an untrained network of this preset (paper, small, causal) instead of a run: for
-    /// benchmarks and for testing an integration before a model is trained.
+    /// Export an untrained network of this preset (paper, medium, small, causal, …) instead of
+    /// a run: for benchmarks and for testing an integration before a model is trained.
     #[arg(long)]
     preset: Option<String>,
     /// Seed of the untrained parameters (with --preset).

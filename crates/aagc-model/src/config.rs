@@ -277,10 +277,18 @@ fn default_dropout_hidden() -> f64 {
 }
 
 /// Names of the presets of [`ModelConfig::preset`].
-pub const PRESETS: [&str; 6] = ["paper", "small", "causal", "gcn-lstm", "flat-lstm", "g-gru"];
+pub const PRESETS: [&str; 7] = [
+    "paper",
+    "medium",
+    "small",
+    "causal",
+    "gcn-lstm",
+    "flat-lstm",
+    "g-gru",
+];
 
 impl Default for ModelConfig {
-    /// The `small` preset (H = 64, bidirectional), the shipped default model.
+    /// The `small` preset (H = 64, bidirectional).
     fn default() -> Self {
         ModelConfig::with_hidden("small", 64)
     }
@@ -324,7 +332,9 @@ pub fn cell_prefix(layer: usize, backward: bool) -> String {
 }
 
 impl ModelConfig {
-    /// A named preset: `paper` (H = 512, bidirectional), `small` (H = 64, bidirectional),
+    /// A named preset: `paper` (H = 512, bidirectional), `medium` (H = 128, bidirectional, Kipf
+    /// adjacency init: the shipped model's network, chosen on validation; docs/decisions.md),
+    /// `small` (H = 64, bidirectional),
     /// `causal` (H = 64, forward only), and the baselines, each bidirectional with 2 layers
     /// like `small`: `gcn-lstm` (H = 64), `flat-lstm` (H = [`FLAT_HIDDEN`] = 61, one node of
     /// 180 → 135 features), `g-gru` (H = 64). Other fields take their defaults (2 layers,
@@ -332,6 +342,10 @@ impl ModelConfig {
     pub fn preset(name: &str) -> Result<Self> {
         match name {
             "paper" => Ok(ModelConfig::with_hidden("paper", 512)),
+            "medium" => Ok(ModelConfig {
+                adjacency: AdjacencyInit::Kipf,
+                ..ModelConfig::with_hidden("medium", 128)
+            }),
             "small" => Ok(ModelConfig::with_hidden("small", 64)),
             "causal" => Ok(ModelConfig {
                 bidirectional: false,
@@ -657,6 +671,13 @@ mod tests {
             println!("{name}: {} parameters", group_thousands(c.param_count()));
         }
         assert_eq!(ModelConfig::preset("small").unwrap().param_count(), 137_563);
+        // medium, H = 128: inp 225 + 12·128 + 128, 4 cells of 4·(225 + 256·128 + 128), out
+        // 225 + 128·9 + 9.
+        let medium = ModelConfig::preset("medium").unwrap();
+        let want = (225 + 12 * 128 + 128) + 4 * 4 * (225 + 256 * 128 + 128) + (225 + 128 * 9 + 9);
+        assert_eq!(medium.param_count(), want);
+        assert_eq!(medium.param_count(), 533_211);
+        assert_eq!(medium.adjacency, AdjacencyInit::Kipf);
         assert_eq!(ModelConfig::preset("causal").unwrap().param_count(), 69_715);
     }
 
@@ -821,11 +842,28 @@ mod tests {
         }
     }
 
+    /// The shipped model's network (`models/config.json`) is the `medium` preset; only the
+    /// stored name differs (it was trained as `--config small --hidden 128 --adjacency kipf`).
+    #[test]
+    fn shipped_model_is_the_medium_preset() {
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../models/config.json");
+        let text = std::fs::read_to_string(path).unwrap();
+        let shipped: ModelConfig = serde_json::from_str(&text).unwrap();
+        let medium = ModelConfig::preset("medium").unwrap();
+        assert_eq!(
+            ModelConfig {
+                name: medium.name.clone(),
+                ..shipped
+            },
+            medium
+        );
+    }
+
     #[test]
     fn unknown_preset_is_a_clear_error() {
         let e = ModelConfig::preset("huge").unwrap_err().to_string();
         assert!(
-            e.contains("huge") && e.contains("paper, small, causal"),
+            e.contains("huge") && e.contains("paper, medium, small, causal"),
             "{e}"
         );
     }

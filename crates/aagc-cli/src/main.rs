@@ -691,7 +691,7 @@ fn run_train(
         _ if resume => stored(
             "--resume:",
             &out,
-            aagc_train::checkpoint::load_latest(&out)?.config,
+            aagc_train::checkpoint::latest_config(&out)?,
         )?,
         Some(init) => {
             let c = stored("--init", init, aagc_train::checkpoint::load_init(init)?.0)?;

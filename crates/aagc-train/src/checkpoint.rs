@@ -126,8 +126,8 @@ pub fn load_init(path: &Path) -> Result<(ModelConfig, Params<f32>)> {
     Ok(Params::<f32>::load(path)?)
 }
 
-/// Loads the newest complete checkpoint of `run`.
-pub fn load_latest(run: &Path) -> Result<Checkpoint> {
+/// The folder of the newest complete checkpoint of `run`.
+fn latest_dir(run: &Path) -> Result<PathBuf> {
     let root = checkpoints_dir(run);
     let latest = root.join("latest");
     let name = std::fs::read_to_string(&latest).map_err(|e| {
@@ -140,7 +140,18 @@ pub fn load_latest(run: &Path) -> Result<Checkpoint> {
             TrainError::io(&latest, e)
         }
     })?;
-    let dir = root.join(name.trim());
+    Ok(root.join(name.trim()))
+}
+
+/// The network configuration of the newest checkpoint of `run` (its `config.json`), without
+/// loading its parameters.
+pub fn latest_config(run: &Path) -> Result<ModelConfig> {
+    Ok(ModelConfig::load(&latest_dir(run)?.join("config.json"))?)
+}
+
+/// Loads the newest complete checkpoint of `run`.
+pub fn load_latest(run: &Path) -> Result<Checkpoint> {
+    let dir = latest_dir(run)?;
     let state_path = dir.join("state.json");
     let text = std::fs::read_to_string(&state_path).map_err(|e| TrainError::io(&state_path, e))?;
     let state: TrainState =

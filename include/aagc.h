@@ -368,6 +368,12 @@ typedef struct AagcPose {
      * world axes, pelvis at the origin.
      */
     float positions[24][3];
+    /**
+     * Always 0. Names the 4 bytes that would otherwise be padding (the struct is aligned to
+     * 8), so every byte the library writes is defined and two equal poses compare equal with
+     * `memcmp`.
+     */
+    uint32_t reserved;
 } AagcPose;
 
 #ifdef __cplusplus
@@ -512,8 +518,9 @@ void aagc_clear_last_error(void);
  *
  * Writes at most `len - 1` bytes of the message and a terminating NUL (nothing when `buf` is
  * NULL or `len` is 0) and returns the message's full length in bytes, without the NUL (0 when
- * there is no error). A message longer than `len - 1` is cut; call again with a larger buffer
- * (`returned + 1` bytes) to get all of it.
+ * there is no error). A message longer than `len - 1` is cut, at a UTF-8 character boundary
+ * (so the copy is valid UTF-8, possibly a few bytes shorter than `len - 1`); call again with
+ * a larger buffer (`returned + 1` bytes) to get all of it.
  *
  * Every failing `aagc_` call sets the message (UTF-8, starting with the function's name); a
  * successful call leaves it unchanged.
@@ -612,12 +619,14 @@ enum AagcStatus aagc_session_latency(const struct AagcSession *session,
  *
  * - `model`: a live model handle (not NULL), borrowed: the session keeps what it needs, so
  *   the model may be freed before the session.
- * - `lookahead`: 0 for a causal model; any value for a bidirectional one (a lookahead of at
- *   least the stream's length gives exactly the offline result).
+ * - `lookahead`: 0 for a causal model; 0 to 600 (10 s at 60 Hz) for a bidirectional one (a
+ *   lookahead of at least the stream's length gives exactly the offline result). A session
+ *   buffers at most `lookahead` frames (about 3 KB each), so its memory stays bounded however
+ *   long the stream runs.
  * - `out`: receives the new handle, owned by the caller (release with `aagc_session_free`);
  *   NULL on failure. Must not be NULL.
  *
- * Returns `AAGC_BAD_VALUE` for a lookahead > 0 on a causal model. Thread-safe.
+ * Returns `AAGC_BAD_VALUE` for a lookahead > 0 on a causal model or above 600. Thread-safe.
  *
  * # Safety
  * `out` is NULL or points to a writable `AagcSession *`.
@@ -641,8 +650,9 @@ enum AagcStatus aagc_session_pending(const struct AagcSession *session, size_t *
  * - `frame`: caller-owned, read during the call, not NULL. Calibrated data in the SMPL world
  *   frame, or raw sensor data when a calibration is attached (`aagc_session_set_calibration`).
  *   NaN or infinite values, quaternions whose norm is not 1 within 1e-3, matrices that are
- *   not rotations within 1e-3 and unknown `orientation_kind`s give `AAGC_BAD_VALUE`, naming
- *   the sensor.
+ *   not rotations within 1e-3, (calibrated) accelerations beyond ±10,000 m/s² (about
+ *   1000 g: a unit error) and unknown `orientation_kind`s give `AAGC_BAD_VALUE`, naming the
+ *   sensor.
  * - `out`: caller-owned, not NULL; filled when `*has_pose` is 1 (the pose of frame
  *   `pushed − 1 − lookahead`), untouched otherwise.
  * - `has_pose`: caller-owned, not NULL; set to 1 or 0.

@@ -138,6 +138,8 @@ namespace Aagc
         public fixed float LocalQuatWxyz[96];
         /// <summary>[24][3] joint positions, metres, world axes, pelvis at the origin.</summary>
         public fixed float Positions[72];
+        /// <summary>Always 0 (names the padding, so every byte is defined).</summary>
+        public uint Reserved;
     }
 
     /// <summary>C AagcModelInfo.</summary>

@@ -11,6 +11,7 @@
  */
 #include "aagc.h"
 
+#include <cstddef>
 #include <cstdio>
 #include <cstring>
 #include <string>
@@ -22,6 +23,7 @@ static_assert(std::is_standard_layout<AagcPose>::value && std::is_trivially_copy
               "AagcPose is plain data");
 static_assert(sizeof(AagcFrame) == 292 && alignof(AagcFrame) == 4, "AagcFrame layout");
 static_assert(sizeof(AagcPose) == 2952 && alignof(AagcPose) == 8, "AagcPose layout");
+static_assert(offsetof(AagcPose, reserved) == 2948, "AagcPose has no padding: reserved is the last 4 bytes");
 static_assert(sizeof(AagcModelInfo) == 24, "AagcModelInfo layout");
 static_assert(sizeof(AagcCalibrationOptions) == 64, "AagcCalibrationOptions layout");
 static_assert(sizeof(AagcHeading) == 104, "AagcHeading layout");

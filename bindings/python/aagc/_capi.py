@@ -58,6 +58,7 @@ class AagcPose(ctypes.Structure):
         ("local", (c_float * 9) * NUM_JOINTS),
         ("local_quat_wxyz", (c_float * 4) * NUM_JOINTS),
         ("positions", (c_float * 3) * NUM_JOINTS),
+        ("reserved", c_uint32),
     ]
 
 

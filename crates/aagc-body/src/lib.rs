@@ -17,6 +17,7 @@ pub mod atomic;
 pub mod fk;
 pub mod graph;
 pub mod imu;
+pub mod isolate;
 pub mod metrics;
 pub mod mirror;
 pub mod motion;

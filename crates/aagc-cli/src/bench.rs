@@ -5,7 +5,11 @@
 
 use std::path::PathBuf;
 
+use std::path::Path;
+
+use aagc_eval::bench::soak::{SoakOptions, soak};
 use aagc_eval::bench::{BenchOptions, run};
+use aagc_runtime::{LoadOptions, Model};
 use anyhow::{Context, Result};
 use clap::Args;
 
@@ -26,10 +30,79 @@ pub struct BenchArgs {
     /// and `paper`; repeatable. The training rows always use the presets.
     #[arg(long = "model", value_name = "M.onnx")]
     models: Vec<PathBuf>,
+    /// Instead of the table: stream sessions for MINUTES with resets and calibrations, and
+    /// report the resident set, push latency and a bitwise repeat check per interval (the
+    /// model: the first --model, else the shipped models/aagc-medium.onnx).
+    #[arg(long, value_name = "MINUTES")]
+    soak: Option<f64>,
+    /// Sessions streamed side by side in --soak.
+    #[arg(long, default_value_t = 4, value_parser = clap::value_parser!(u64).range(1..=1024))]
+    sessions: u64,
+    /// Seconds between two report lines of --soak.
+    #[arg(long, default_value_t = 60.0, value_name = "SECONDS")]
+    interval: f64,
+}
+
+/// `aagc bench --soak`.
+fn run_soak(args: &BenchArgs, minutes: f64) -> Result<()> {
+    if !(args.interval.is_finite() && args.interval > 0.0) {
+        anyhow::bail!(
+            "--interval must be a positive number of seconds, got {}",
+            args.interval
+        );
+    }
+    let (model, name) = match args.models.first() {
+        Some(p) => (
+            Model::load(p, LoadOptions::default())?,
+            p.display().to_string(),
+        ),
+        None => (
+            Model::from_bytes(
+                crate::demo::SHIPPED_MODEL,
+                Path::new("models/aagc-medium.onnx"),
+                LoadOptions::default(),
+            )?,
+            "models/aagc-medium.onnx (built in)".to_string(),
+        ),
+    };
+    let options = SoakOptions {
+        minutes,
+        model: args.models.first().cloned(),
+        sessions: args.sessions as usize,
+        interval_s: args.interval,
+        ..SoakOptions::default()
+    };
+    eprintln!(
+        "soak: {} session(s) of {name}, lookahead {}, a {}-frame clip per round, {minutes} min",
+        options.sessions, options.lookahead, options.clip_frames
+    );
+    let report = soak(&options, &model, &name, &mut |s| println!("{s}"))?;
+    let (first, last) = report.rss_first_last_mb;
+    println!(
+        "soak: {} rounds, {} not bitwise identical to their reference; RSS {first:.1} MB at the \
+         first report, {last:.1} MB at the last",
+        report.rounds, report.mismatched_rounds
+    );
+    if let Some(path) = &args.json {
+        let text = serde_json::to_string_pretty(&report.json)?;
+        aagc_body::atomic::write_atomic(path, text.as_bytes())
+            .with_context(|| format!("writing {}", path.display()))?;
+        eprintln!("soak: wrote {}", path.display());
+    }
+    if report.mismatched_rounds > 0 {
+        anyhow::bail!(
+            "{} round(s) differed from their reference: a reset did not restore the session",
+            report.mismatched_rounds
+        );
+    }
+    Ok(())
 }
 
 /// `aagc bench`.
 pub fn run_bench(args: BenchArgs) -> Result<()> {
+    if let Some(minutes) = args.soak {
+        return run_soak(&args, minutes);
+    }
     let options = BenchOptions {
         quick: args.quick,
         threads: args.threads.map(|t| t as usize),

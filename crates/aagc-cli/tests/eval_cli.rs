@@ -117,8 +117,10 @@ fn eval_agrees_across_runtimes_and_streaming() {
         "--data",
         s(&data),
         "--json",
+        // The largest lookahead a session takes (MAX_LOOKAHEAD), more than the 180 frames of
+        // the 3-second sequences: every window reaches the end, so streaming equals offline.
         "--lookahead",
-        "100000",
+        "600",
     ]));
     assert_close(
         &b,

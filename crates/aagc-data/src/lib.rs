@@ -27,6 +27,7 @@
 pub mod datasets;
 mod error;
 pub mod formats;
+pub mod limits;
 pub mod perturb;
 pub mod pipeline;
 pub mod prepare;

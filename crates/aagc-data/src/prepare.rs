@@ -139,18 +139,54 @@ pub struct Discovery {
     pub errors: Vec<DataError>,
 }
 
-fn walk(dir: &Path, out: &mut Vec<PathBuf>, errors: &mut Vec<DataError>) {
+/// What [`walk`] has seen: folders and files by their canonical path, so that symbolic links
+/// (loops among them) lead to each folder and each file once.
+#[derive(Default)]
+struct Visited {
+    dirs: HashSet<PathBuf>,
+    files: HashSet<PathBuf>,
+}
+
+/// The files under `dir`, sorted per folder; links are followed, a folder or file reached a
+/// second time (a link loop, two links to one place) is passed over, and anything that is not
+/// a regular file or a folder (a FIFO, a socket, a device) is skipped with the reason.
+fn walk(dir: &Path, seen: &mut Visited, d: &mut Discovery, out: &mut Vec<PathBuf>) {
+    match std::fs::canonicalize(dir) {
+        Ok(c) => {
+            if !seen.dirs.insert(c) {
+                d.skipped.push((
+                    dir.to_path_buf(),
+                    "folder already visited (a symbolic link loop or a second link)".into(),
+                ));
+                return;
+            }
+        }
+        Err(e) => return d.errors.push(DataError::io(dir, e)),
+    }
     let entries = match std::fs::read_dir(dir) {
         Ok(e) => e,
-        Err(e) => return errors.push(DataError::io(dir, e)),
+        Err(e) => return d.errors.push(DataError::io(dir, e)),
     };
     let mut paths: Vec<PathBuf> = entries.filter_map(|e| e.ok().map(|e| e.path())).collect();
     paths.sort();
     for p in paths {
-        if p.is_dir() {
-            walk(&p, out, errors);
-        } else {
-            out.push(p);
+        match std::fs::metadata(&p) {
+            Ok(m) if m.is_dir() => walk(&p, seen, d, out),
+            Ok(m) if m.is_file() => {
+                let canonical = std::fs::canonicalize(&p).unwrap_or_else(|_| p.clone());
+                if seen.files.insert(canonical) {
+                    out.push(p);
+                } else {
+                    d.skipped
+                        .push((p, "file already found through another link".into()));
+                }
+            }
+            Ok(_) => d.skipped.push((
+                p,
+                "not a regular file (a FIFO, socket or device is not read)".into(),
+            )),
+            // A dangling link.
+            Err(e) => d.errors.push(DataError::io(&p, e)),
         }
     }
 }
@@ -169,10 +205,11 @@ fn sequence_stem(p: &Path) -> String {
 pub fn discover(inputs: &[PathBuf]) -> Discovery {
     let mut d = Discovery::default();
     let mut names = HashSet::new();
+    let mut seen = Visited::default();
     for input in inputs {
         let mut paths = Vec::new();
         let base = if input.is_dir() {
-            walk(input, &mut paths, &mut d.errors);
+            walk(input, &mut seen, &mut d, &mut paths);
             Some(input.as_path())
         } else if input.exists() {
             paths.push(input.clone());
@@ -351,7 +388,22 @@ pub fn prepare_file(file: &InputFile, opts: &PrepareOptions) -> Result<Prepared>
 /// for DIP network files), with its built-in split; sequences of other splits than
 /// [`PrepareOptions::split`] are [`Outcome::Skipped`]. A file that cannot be read at all gives
 /// one [`Outcome::Failed`].
+///
+/// Each file is isolated: a panic while reading or preparing it (a bug, never a property of a
+/// valid file) becomes one `Failed` naming the file, and the other inputs go on.
 pub fn prepare_input(file: &InputFile, opts: &PrepareOptions) -> Vec<Outcome> {
+    aagc_body::isolate::catch(|| prepare_input_unguarded(file, opts)).unwrap_or_else(|text| {
+        vec![Outcome::Failed(DataError::invalid(
+            &file.path,
+            format!(
+                "internal error while preparing this file ({text}); the other inputs go on \
+                 (please report it with the file)"
+            ),
+        ))]
+    })
+}
+
+fn prepare_input_unguarded(file: &InputFile, opts: &PrepareOptions) -> Vec<Outcome> {
     let fail = |e: DataError| vec![Outcome::Failed(e)];
     match &file.kind {
         InputKind::Bvh | InputKind::AsfAmc { .. } => {
@@ -506,6 +558,9 @@ fn gated_sequences(
     synth: impl Fn(&Motion) -> Result<Imu>,
 ) -> Result<Vec<Result<Prepared>>> {
     let finish = |name: &str, m: &Motion, notes: Vec<String>| -> Result<Prepared> {
+        crate::limits::check_fps(m.fps, "the source")
+            .and_then(|()| crate::limits::check_source_size(m.frames(), 1, m.fps))
+            .map_err(|msg| DataError::invalid(&file.path, msg))?;
         let m = resample::to_target_fps(m);
         check_motion(&file.path, &m)?;
         let imu = synth(&m)?;

@@ -190,16 +190,27 @@ pub fn is_gzip(path: &Path) -> bool {
 /// (every gzip member, as `gzip -d` does). Errors are [`crate::DataError::Io`] naming the file
 /// (missing file, corrupt or truncated gzip data, invalid UTF-8).
 pub fn read_text(path: &Path) -> crate::Result<String> {
-    use std::io::Read;
-    if !is_gzip(path) {
-        return std::fs::read_to_string(path).map_err(|e| crate::DataError::io(path, e));
-    }
-    let file = std::fs::File::open(path).map_err(|e| crate::DataError::io(path, e))?;
-    let mut text = String::new();
-    flate2::read::MultiGzDecoder::new(std::io::BufReader::new(file))
-        .read_to_string(&mut text)
-        .map_err(|e| crate::DataError::io(path, e))?;
-    Ok(text)
+    use crate::limits::{MAX_INPUT_FILE_BYTES, open_regular, read_capped};
+    let file = open_regular(path)?;
+    let bytes = if is_gzip(path) {
+        read_capped(
+            path,
+            flate2::read::MultiGzDecoder::new(std::io::BufReader::new(file)),
+            "the decompressed text",
+            MAX_INPUT_FILE_BYTES,
+        )?
+    } else {
+        read_capped(path, file, "the file", MAX_INPUT_FILE_BYTES)?
+    };
+    String::from_utf8(bytes).map_err(|e| {
+        crate::DataError::io(
+            path,
+            std::io::Error::new(
+                std::io::ErrorKind::InvalidData,
+                format!("not UTF-8 text (byte {})", e.utf8_error().valid_up_to()),
+            ),
+        )
+    })
 }
 
 /// The file name without a trailing `.gz` (any case), e.g. `walk.bvh.gz` → `walk.bvh`.

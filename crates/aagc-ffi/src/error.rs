@@ -1,8 +1,8 @@
 //! Status codes, the thread-local last error and the guard every entry point runs in.
 
+use aagc_body::isolate::catch;
 use std::cell::RefCell;
 use std::ffi::{CStr, c_char};
-use std::panic::{AssertUnwindSafe, catch_unwind};
 
 use aagc_onnx::OnnxError;
 use aagc_runtime::RuntimeError;
@@ -174,28 +174,16 @@ pub fn last_error_message() -> Option<String> {
     LAST_ERROR.with(|e| e.borrow().clone())
 }
 
-/// The text of a panic payload.
-fn panic_text(payload: &(dyn std::any::Any + Send)) -> String {
-    if let Some(s) = payload.downcast_ref::<&str>() {
-        (*s).to_string()
-    } else if let Some(s) = payload.downcast_ref::<String>() {
-        s.clone()
-    } else {
-        "(a panic payload that is not a string)".to_string()
-    }
-}
-
 /// Runs the body of the entry point `name`: its error or a caught panic becomes the status
 /// and the thread's last error (`"<name>: <message>"`); success leaves the last error as it
 /// was.
 pub(crate) fn guard(name: &str, body: impl FnOnce() -> FfiResult) -> AagcStatus {
-    let (status, msg) = match catch_unwind(AssertUnwindSafe(body)) {
+    // A panic is caught without the hook printing it into the host's stderr: the last error
+    // is its one report.
+    let (status, msg) = match catch(body) {
         Ok(Ok(())) => return AAGC_OK,
         Ok(Err(e)) => (e.status, e.msg),
-        Err(payload) => (
-            AAGC_PANIC,
-            format!("panic (a bug in libaagc): {}", panic_text(&*payload)),
-        ),
+        Err(text) => (AAGC_PANIC, format!("panic (a bug in libaagc): {text}")),
     };
     // Formatting cannot panic short of allocation failure, which aborts anyway.
     set_last_error(format!("{name}: {msg}"));
@@ -205,13 +193,10 @@ pub(crate) fn guard(name: &str, body: impl FnOnce() -> FfiResult) -> AagcStatus 
 /// Runs `body` for an entry point that cannot return a status; a panic is recorded as the
 /// last error and `fallback` is returned.
 pub(crate) fn guard_value<T>(name: &str, fallback: T, body: impl FnOnce() -> T) -> T {
-    match catch_unwind(AssertUnwindSafe(body)) {
+    match catch(body) {
         Ok(v) => v,
-        Err(payload) => {
-            set_last_error(format!(
-                "{name}: panic (a bug in libaagc): {}",
-                panic_text(&*payload)
-            ));
+        Err(text) => {
+            set_last_error(format!("{name}: panic (a bug in libaagc): {text}"));
             fallback
         }
     }
@@ -221,8 +206,9 @@ pub(crate) fn guard_value<T>(name: &str, fallback: T, body: impl FnOnce() -> T) 
 ///
 /// Writes at most `len - 1` bytes of the message and a terminating NUL (nothing when `buf` is
 /// NULL or `len` is 0) and returns the message's full length in bytes, without the NUL (0 when
-/// there is no error). A message longer than `len - 1` is cut; call again with a larger buffer
-/// (`returned + 1` bytes) to get all of it.
+/// there is no error). A message longer than `len - 1` is cut, at a UTF-8 character boundary
+/// (so the copy is valid UTF-8, possibly a few bytes shorter than `len - 1`); call again with
+/// a larger buffer (`returned + 1` bytes) to get all of it.
 ///
 /// Every failing `aagc_` call sets the message (UTF-8, starting with the function's name); a
 /// successful call leaves it unchanged.
@@ -245,7 +231,11 @@ pub unsafe extern "C" fn aagc_last_error(buf: *mut c_char, len: usize) -> usize 
                 return 0;
             };
             if !buf.is_null() && len > 0 {
-                let n = msg.len().min(len - 1);
+                // Cut at a character boundary: the copy is always valid UTF-8.
+                let mut n = msg.len().min(len - 1);
+                while !msg.is_char_boundary(n) {
+                    n -= 1;
+                }
                 // SAFETY: `n + 1 <= len` bytes are writable at `buf` (the caller's contract);
                 // `msg` is a live Rust string that does not overlap the caller's buffer.
                 unsafe {
@@ -363,5 +353,24 @@ mod tests {
         set_last_error("mine".into());
         let other = std::thread::spawn(last_error_message).join().unwrap();
         assert_eq!(other, None);
+    }
+
+    #[test]
+    fn last_error_cuts_at_a_character_boundary() {
+        // "ab" then "°" (2 bytes) then "€" (3 bytes): every buffer length gives valid UTF-8,
+        // the longest prefix of whole characters that fits.
+        let msg = "ab°€";
+        set_last_error(msg.to_string());
+        for len in 1..=msg.len() + 1 {
+            let mut buf = vec![b'x' as c_char; len];
+            // SAFETY: `len` writable bytes.
+            let n = unsafe { aagc_last_error(buf.as_mut_ptr(), len) };
+            assert_eq!(n, msg.len());
+            // SAFETY: the function NUL-terminated the buffer.
+            let got = unsafe { CStr::from_ptr(buf.as_ptr()) }.to_str();
+            let got = got.unwrap_or_else(|e| panic!("len {len}: not UTF-8: {e}"));
+            let want = (0..len).rev().find(|&k| msg.is_char_boundary(k)).unwrap();
+            assert_eq!(got, &msg[..want], "len {len}");
+        }
     }
 }

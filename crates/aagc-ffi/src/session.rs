@@ -34,12 +34,14 @@ pub(crate) fn session_of(s: *const AagcSession) -> FfiResult<Arc<Mutex<Session>>
 ///
 /// - `model`: a live model handle (not NULL), borrowed: the session keeps what it needs, so
 ///   the model may be freed before the session.
-/// - `lookahead`: 0 for a causal model; any value for a bidirectional one (a lookahead of at
-///   least the stream's length gives exactly the offline result).
+/// - `lookahead`: 0 for a causal model; 0 to 600 (10 s at 60 Hz) for a bidirectional one (a
+///   lookahead of at least the stream's length gives exactly the offline result). A session
+///   buffers at most `lookahead` frames (about 3 KB each), so its memory stays bounded however
+///   long the stream runs.
 /// - `out`: receives the new handle, owned by the caller (release with `aagc_session_free`);
 ///   NULL on failure. Must not be NULL.
 ///
-/// Returns `AAGC_BAD_VALUE` for a lookahead > 0 on a causal model. Thread-safe.
+/// Returns `AAGC_BAD_VALUE` for a lookahead > 0 on a causal model or above 600. Thread-safe.
 ///
 /// # Safety
 /// `out` is NULL or points to a writable `AagcSession *`.
@@ -150,8 +152,9 @@ pub unsafe extern "C" fn aagc_session_pending(
 /// - `frame`: caller-owned, read during the call, not NULL. Calibrated data in the SMPL world
 ///   frame, or raw sensor data when a calibration is attached (`aagc_session_set_calibration`).
 ///   NaN or infinite values, quaternions whose norm is not 1 within 1e-3, matrices that are
-///   not rotations within 1e-3 and unknown `orientation_kind`s give `AAGC_BAD_VALUE`, naming
-///   the sensor.
+///   not rotations within 1e-3, (calibrated) accelerations beyond ±10,000 m/s² (about
+///   1000 g: a unit error) and unknown `orientation_kind`s give `AAGC_BAD_VALUE`, naming the
+///   sensor.
 /// - `out`: caller-owned, not NULL; filled when `*has_pose` is 1 (the pose of frame
 ///   `pushed − 1 − lookahead`), untouched otherwise.
 /// - `has_pose`: caller-owned, not NULL; set to 1 or 0.

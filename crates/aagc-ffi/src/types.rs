@@ -67,6 +67,10 @@ pub struct AagcPose {
     /// The 24 joint positions by forward kinematics on the SMPL neutral skeleton, metres,
     /// world axes, pelvis at the origin.
     pub positions: [[f32; 3]; 24],
+    /// Always 0. Names the 4 bytes that would otherwise be padding (the struct is aligned to
+    /// 8), so every byte the library writes is defined and two equal poses compare equal with
+    /// `memcmp`.
+    pub reserved: u32,
 }
 
 /// Sizes and facts of a loaded model.
@@ -94,6 +98,7 @@ impl AagcPose {
         local: [[0.0; 9]; 24],
         local_quat_wxyz: [[0.0; 4]; 24],
         positions: [[0.0; 3]; 24],
+        reserved: 0,
     };
 }
 
@@ -224,6 +229,7 @@ pub(crate) fn pose_out(p: &PoseFrame) -> AagcPose {
             matrix_to_quat_wxyz(&p.local[j]).map(|v| v as f32)
         }),
         positions: std::array::from_fn(|j| vec_to_f32(&p.positions[j])),
+        reserved: 0,
     }
 }
 

@@ -763,3 +763,56 @@ fn raw_sensors_through_a_calibration_equal_perfect_mounting() {
         assert_eq!(aagc_model_free(model), AAGC_OK);
     }
 }
+
+/// Every byte of a pose is defined (no padding: `reserved` is the last 4 bytes, always 0), so
+/// two sessions fed the same frames give byte-identical poses; and the lookahead is capped.
+#[test]
+fn poses_are_byte_identical_and_lookahead_is_capped() {
+    let dir = tempfile::tempdir().unwrap();
+    let model = load(&export(dir.path(), "small", 21));
+    let mut s = null_mut();
+    // SAFETY: a live model and a valid out-pointer.
+    let st = unsafe { aagc_session_new(model, u32::MAX, &mut s) };
+    assert_eq!(st, AAGC_BAD_VALUE);
+    assert!(
+        s.is_null() && last_error().contains("MAX_LOOKAHEAD"),
+        "{}",
+        last_error()
+    );
+    let (a, b) = (new_session(model, 2), new_session(model, 2));
+    let mut bytes: [Vec<u8>; 2] = [Vec::new(), Vec::new()];
+    for (o, acc) in stream(12, 5) {
+        let frame = AagcFrame::from_matrices(&o, &acc);
+        for (k, session) in [a, b].into_iter().enumerate() {
+            // Different garbage in the two output buffers before the call.
+            let mut pose = std::mem::MaybeUninit::<AagcPose>::uninit();
+            // SAFETY: writing bytes into a MaybeUninit buffer of the right size.
+            unsafe {
+                std::ptr::write_bytes(pose.as_mut_ptr(), 0x55 + k as u8 * 0x22, 1);
+            }
+            let mut has = 0u8;
+            // SAFETY: live handles, valid pointers.
+            let st = unsafe { aagc_session_push(session, &frame, pose.as_mut_ptr(), &mut has) };
+            assert_eq!(st, AAGC_OK, "{}", last_error());
+            if has == 1 {
+                // SAFETY: the call wrote the whole pose; `AagcPose` has no padding, so every
+                // byte is initialised.
+                let raw = unsafe {
+                    std::slice::from_raw_parts(
+                        pose.as_ptr().cast::<u8>(),
+                        std::mem::size_of::<AagcPose>(),
+                    )
+                };
+                bytes[k].extend_from_slice(raw);
+            }
+        }
+    }
+    assert!(!bytes[0].is_empty());
+    assert!(bytes[0] == bytes[1], "poses differ byte for byte");
+    // SAFETY: live handles.
+    unsafe {
+        aagc_session_free(a);
+        aagc_session_free(b);
+        aagc_model_free(model);
+    }
+}

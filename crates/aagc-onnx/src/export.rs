@@ -294,6 +294,54 @@ pub fn check_graph(model: &ModelProto) -> Result<()> {
     Ok(())
 }
 
+/// Checks that `model`'s graph is the one [`export`] writes for its own metadata and
+/// parameters: the same nodes, inputs, outputs, function bodies and non-parameter initializers
+/// (the shape constants of the zero states, the axes). Only the weights and the metadata may
+/// differ. A runtime that loads only such graphs cannot be led into an allocation or an op
+/// that a mutated graph asks for (a zero-state shape of 10¹¹ elements, a dangling output).
+pub fn check_structure(
+    model: &ModelProto,
+    params: &Params<f32>,
+    meta: &ModelMetadata,
+) -> Result<()> {
+    let fresh = export(params, meta)?;
+    let weights: Vec<String> = meta
+        .config
+        .tensor_specs()
+        .into_iter()
+        .map(|s| s.name)
+        .collect();
+    let (Some(a), Some(b)) = (model.graph.as_ref(), fresh.graph.as_ref()) else {
+        return Err(OnnxError::Graph("no graph".into()));
+    };
+    let others = |g: &crate::pb::GraphProto| -> Vec<crate::pb::TensorProto> {
+        g.initializer
+            .iter()
+            .filter(|t| !weights.contains(&t.name))
+            .cloned()
+            .collect()
+    };
+    let differs = if a.node != b.node {
+        Some("its nodes")
+    } else if a.input != b.input || a.output != b.output {
+        Some("its inputs or outputs")
+    } else if others(a) != others(b) {
+        Some("its constant (non-weight) initializers")
+    } else if model.functions != fresh.functions {
+        Some("its function bodies")
+    } else {
+        None
+    };
+    match differs {
+        None => Ok(()),
+        Some(what) => Err(OnnxError::Graph(format!(
+            "{what} differ from the graph aagc's exporter writes for config `{}`: not a model \
+             this runtime runs (export it again with `aagc export`)",
+            meta.config.name
+        ))),
+    }
+}
+
 /// The network parameters stored as initializers (names of `aagc_model`), for the
 /// configuration in the model's metadata. Errors name the missing or misshapen tensor.
 pub fn params(model: &ModelProto) -> Result<Params<f32>> {
@@ -320,6 +368,13 @@ pub fn params(model: &ModelProto) -> Result<Params<f32>> {
                 t.name
             ))
         })?;
+        if let Some(i) = data.iter().position(|v| !v.is_finite()) {
+            return Err(OnnxError::Graph(format!(
+                "initializer `{}` holds a non-finite weight ({} at flat index {i}): not a \
+                 usable model",
+                t.name, data[i]
+            )));
+        }
         named.insert(t.name.clone(), Tensor { shape, data });
     }
     Ok(Params::from_named(&meta.config, named)?)

@@ -200,7 +200,7 @@ pub fn read_f32(t: &TensorProto) -> Option<(Vec<usize>, Vec<f32>)> {
         .iter()
         .map(|&d| usize::try_from(d).ok())
         .collect::<Option<_>>()?;
-    let count: usize = shape.iter().product();
+    let count = shape.iter().try_fold(1usize, |a, &d| a.checked_mul(d))?;
     let values: Vec<f32> = if !t.raw_data.is_empty() {
         t.raw_data
             .chunks_exact(4)

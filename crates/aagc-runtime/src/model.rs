@@ -65,6 +65,24 @@ fn load_err(path: &Path, source: OnnxError) -> RuntimeError {
     }
 }
 
+/// Refuses an output with a non-finite value (weights that overflow on this input): an error
+/// naming the frame and node rather than NaN poses.
+pub(crate) fn check_output(pose: &[f32], per_frame: usize, path: &Path) -> Result<()> {
+    match pose.iter().position(|v| !v.is_finite()) {
+        None => Ok(()),
+        Some(i) => Err(RuntimeError::Tract {
+            path: path.to_path_buf(),
+            msg: format!(
+                "the network's output is not finite ({} at frame {}, value {} of the frame): the \
+                 model's weights overflow on this input",
+                pose[i],
+                i / per_frame.max(1),
+                i % per_frame.max(1)
+            ),
+        }),
+    }
+}
+
 fn tract_err(path: &Path, e: impl std::fmt::Debug) -> RuntimeError {
     RuntimeError::Tract {
         path: path.to_path_buf(),
@@ -121,6 +139,35 @@ fn check_io(model: &ModelProto, meta: &ModelMetadata) -> std::result::Result<(),
     Ok(())
 }
 
+/// tract's runnable plan of a checked model.
+fn build_plan(
+    proto: &ModelProto,
+    path: &Path,
+    options: LoadOptions,
+) -> Result<Arc<TypedRunnableModel>> {
+    let mut onnx = tract_onnx::onnx();
+    let inferred = match options.kernel {
+        Kernel::Native => {
+            crate::op::register(&mut onnx.op_register);
+            onnx.model_for_proto_model(proto)
+        }
+        Kernel::Function => {
+            let inlined = crate::inline::inline_functions(proto)
+                .map_err(|m| load_err(path, OnnxError::Graph(m)))?;
+            onnx.model_for_proto_model(&inlined)
+        }
+    }
+    .map_err(|e| tract_err(path, e))?;
+    let typed = inferred.into_typed().map_err(|e| tract_err(path, e))?;
+    let typed = match options.optimization {
+        Optimization::Plain => Ok(typed),
+        Optimization::Decluttered => typed.into_decluttered(),
+        Optimization::Optimized => typed.into_optimized(),
+    }
+    .map_err(|e| tract_err(path, e))?;
+    typed.into_runnable().map_err(|e| tract_err(path, e))
+}
+
 impl Model {
     /// Loads `path` (an `aagc export` file).
     ///
@@ -129,6 +176,18 @@ impl Model {
     /// or bad metadata, wrong op domain or version, wrong input or output shape, missing
     /// parameter); [`RuntimeError::Tract`] if tract cannot type or optimise the graph.
     pub fn load(path: &Path, options: LoadOptions) -> Result<Model> {
+        if std::fs::metadata(path).is_ok_and(|m| !m.is_file()) {
+            return Err(load_err(
+                path,
+                OnnxError::Io {
+                    path: path.to_path_buf(),
+                    source: std::io::Error::new(
+                        std::io::ErrorKind::InvalidInput,
+                        "not a regular file (a folder, FIFO or device is not read)",
+                    ),
+                },
+            ));
+        }
         let bytes = std::fs::read(path).map_err(|source| {
             load_err(
                 path,
@@ -153,27 +212,17 @@ impl Model {
         aagc_onnx::export::check_graph(proto).map_err(|e| load_err(path, e))?;
         check_io(proto, &meta).map_err(|e| load_err(path, e))?;
         let params = aagc_onnx::export::params(proto).map_err(|e| load_err(path, e))?;
-        let mut onnx = tract_onnx::onnx();
-        let inferred = match options.kernel {
-            Kernel::Native => {
-                crate::op::register(&mut onnx.op_register);
-                onnx.model_for_proto_model(proto)
-            }
-            Kernel::Function => {
-                let inlined = crate::inline::inline_functions(proto)
-                    .map_err(|m| load_err(path, OnnxError::Graph(m)))?;
-                onnx.model_for_proto_model(&inlined)
-            }
-        }
-        .map_err(|e| tract_err(path, e))?;
-        let typed = inferred.into_typed().map_err(|e| tract_err(path, e))?;
-        let typed = match options.optimization {
-            Optimization::Plain => Ok(typed),
-            Optimization::Decluttered => typed.into_decluttered(),
-            Optimization::Optimized => typed.into_optimized(),
-        }
-        .map_err(|e| tract_err(path, e))?;
-        let plan = typed.into_runnable().map_err(|e| tract_err(path, e))?;
+        aagc_onnx::export::check_structure(proto, &params, &meta).map_err(|e| load_err(path, e))?;
+        // tract panics on some malformed graphs (a dangling output, say); such a file is not a
+        // valid model, reported as an error like any other.
+        let plan = aagc_body::isolate::catch(|| build_plan(proto, path, options)).unwrap_or_else(
+            |text| {
+                Err(RuntimeError::Tract {
+                    path: path.to_path_buf(),
+                    msg: format!("not a valid model: tract failed on its graph ({text})"),
+                })
+            },
+        )?;
         Ok(Model {
             path: path.to_path_buf(),
             meta,
@@ -253,6 +302,7 @@ impl Model {
             .try_as_plain_ram()
             .and_then(|v| v.as_slice::<f32>().map(<[f32]>::to_vec))
             .map_err(|e| tract_err(&self.path, e))?;
+        check_output(&pose, c.nodes * c.output_features, &self.path)?;
         Ok(pose)
     }
 }

@@ -111,15 +111,34 @@ pub struct Session {
     ended: bool,
 }
 
+/// Largest lookahead a session takes, frames (10 s at 60 Hz). A session buffers `L` frames and
+/// runs each window of `L + 1`, so memory and time per frame grow with `L`; past a few
+/// seconds offline inference ([`Model::run`]) is the better tool.
+pub const MAX_LOOKAHEAD: usize = 600;
+
+/// Largest free acceleration a session takes, m/s² (about 1000 g, beyond any IMU's range:
+/// consumer sensors saturate at 16 g, impact sensors at 200–400 g). A larger value is a unit
+/// or parsing error upstream, refused rather than fed to the network.
+pub const MAX_ACCELERATION: f64 = 1e4;
+
 impl Session {
     /// A session on `model` with lookahead `lookahead` frames (latency `lookahead / 60` s).
     ///
     /// # Errors
     /// A causal model (forward directions only) with `lookahead > 0`: it has nothing to look
-    /// ahead with.
+    /// ahead with; a lookahead above [`MAX_LOOKAHEAD`].
     pub fn new(model: &Model, lookahead: usize) -> Result<Session> {
         let meta = model.metadata();
         let c = &meta.config;
+        if lookahead > MAX_LOOKAHEAD {
+            return Err(RuntimeError::input(
+                "lookahead",
+                format!(
+                    "{lookahead} frames is more than the {MAX_LOOKAHEAD} (10 s) a session takes \
+                     (aagc_runtime::session::MAX_LOOKAHEAD); run the model offline instead"
+                ),
+            ));
+        }
         if !c.bidirectional && lookahead > 0 {
             return Err(RuntimeError::input(
                 "lookahead",
@@ -246,6 +265,16 @@ impl Session {
                     format!("frame {}: not finite", self.pushed),
                 ));
             }
+            if let Some(v) = acc[k].iter().find(|v| v.abs() > MAX_ACCELERATION) {
+                return Err(RuntimeError::input(
+                    format!("acceleration of sensor {k}"),
+                    format!(
+                        "frame {}: {v} m/s² is beyond the {MAX_ACCELERATION} m/s² a session \
+                         takes (aagc_runtime::session::MAX_ACCELERATION): check the unit",
+                        self.pushed
+                    ),
+                ));
+            }
         }
         let x = self.features(ori, acc);
         let p = &self.params;
@@ -359,6 +388,7 @@ impl Session {
             h,
             OUT_FEATURES,
         );
+        crate::model::check_output(&out, out.len(), std::path::Path::new("<session>"))?;
         let done = self.pending.pop_front().expect("emit with a pending frame");
         let frame = self.emitted;
         self.emitted += 1;

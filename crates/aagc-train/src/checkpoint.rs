@@ -58,6 +58,32 @@ fn step_name(step: u64) -> String {
     format!("step-{step:08}")
 }
 
+/// Removes the temporary folders (`.<name>.<pid>.tmp`) in `dir` that a killed process left:
+/// those whose process no longer runs. Returns how many.
+pub(crate) fn remove_stale_dirs(dir: &Path) -> usize {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return 0;
+    };
+    let mut removed = 0;
+    for e in entries.flatten() {
+        let name = e.file_name().to_string_lossy().into_owned();
+        let pid = name
+            .strip_prefix('.')
+            .and_then(|n| n.strip_suffix(".tmp"))
+            .and_then(|n| n.rsplit_once('.'))
+            .and_then(|(_, pid)| pid.parse::<u32>().ok());
+        let is_dir = e.file_type().is_ok_and(|t| t.is_dir());
+        if let Some(pid) = pid
+            && is_dir
+            && !aagc_body::atomic::process_is_running(pid)
+            && std::fs::remove_dir_all(e.path()).is_ok()
+        {
+            removed += 1;
+        }
+    }
+    removed
+}
+
 /// Saves a checkpoint of `step` into `run/checkpoints/` and updates `run/model.safetensors`.
 pub fn save(
     run: &Path,
@@ -68,6 +94,7 @@ pub fn save(
 ) -> Result<PathBuf> {
     let root = checkpoints_dir(run);
     std::fs::create_dir_all(&root).map_err(|e| TrainError::io(&root, e))?;
+    remove_stale_dirs(&root);
     let name = step_name(state.step);
     let tmp = root.join(format!(".{name}.{}.tmp", std::process::id()));
     if tmp.exists() {

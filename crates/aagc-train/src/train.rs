@@ -242,6 +242,7 @@ pub fn best_so_far(run: &Path) -> Result<Option<ValLog>> {
 /// Writes `params` as the run's best ([`BEST_DIR`]): a complete folder made beside it, then
 /// swapped in (the previous best stays until the new one is complete).
 fn save_best(run: &Path, config: &ModelConfig, params: &Params<f32>, v: &ValLog) -> Result<()> {
+    checkpoint::remove_stale_dirs(run);
     let tmp = run.join(format!(".{BEST_DIR}.{}.tmp", std::process::id()));
     if tmp.exists() {
         std::fs::remove_dir_all(&tmp).map_err(|e| TrainError::io(&tmp, e))?;

@@ -418,6 +418,8 @@ fn parse_root(path: &Path, line: usize, body: &[Line<'_>]) -> Result<Root> {
 }
 
 fn parse_bonedata(path: &Path, body: &[Line<'_>], bones: &mut Vec<Bone>) -> Result<()> {
+    let mut seen: std::collections::HashSet<String> =
+        bones.iter().map(|b| b.name.clone()).collect();
     let mut k = 0;
     while k < body.len() {
         let (ln, t) = &body[k];
@@ -437,7 +439,17 @@ fn parse_bonedata(path: &Path, body: &[Line<'_>], bones: &mut Vec<Bone>) -> Resu
             ));
         };
         let bone = parse_bone(path, begin, &body[k + 1..k + 1 + len])?;
-        if bone.name == ROOT_NAME || bones.iter().any(|b| b.name == bone.name) {
+        if bones.len() >= crate::limits::MAX_JOINTS {
+            return Err(parse_err(
+                path,
+                bone.line,
+                format!(
+                    "more than {} bones (aagc_data::limits::MAX_JOINTS)",
+                    crate::limits::MAX_JOINTS
+                ),
+            ));
+        }
+        if bone.name == ROOT_NAME || !seen.insert(bone.name.clone()) {
             return Err(parse_err(
                 path,
                 bone.line,
@@ -607,8 +619,12 @@ fn build_asf(
         }
     }
     if order.len() != n {
+        let mut reached = vec![false; n];
+        for &j in &order {
+            reached[j] = true;
+        }
         let missing: Vec<&str> = (1..n)
-            .filter(|j| !order.contains(j))
+            .filter(|&j| !reached[j])
             .map(|j| bones[j - 1].name.as_str())
             .collect();
         return Err(DataError::invalid(
@@ -627,6 +643,23 @@ fn build_asf(
         .iter()
         .map(|&j| parent_of[j].map(|p| new_index[p]))
         .collect();
+    // Depth of each joint (parents come first in depth-first order).
+    let mut depth = vec![0usize; n];
+    for (k, p) in parents.iter().enumerate() {
+        if let Some(p) = p {
+            depth[k] = depth[*p] + 1;
+            if depth[k] > crate::limits::MAX_DEPTH {
+                return Err(DataError::invalid(
+                    path,
+                    format!(
+                        "`:hierarchy` nests bones more than {} levels deep \
+                         (aagc_data::limits::MAX_DEPTH)",
+                        crate::limits::MAX_DEPTH
+                    ),
+                ));
+            }
+        }
+    }
     let leaf: Vec<bool> = order.iter().map(|&j| children[j].is_empty()).collect();
     let mut slots: Vec<Option<Bone>> = bones.into_iter().map(Some).collect();
     let bones: Vec<Bone> = order[1..]
@@ -707,6 +740,8 @@ fn parse_amc(path: &Path, text: &str, asf: &Asf) -> Result<AmcFrames> {
                 ),
             ));
         }
+        crate::limits::check_source_size(local.len() + 1, joints, CMU_FPS)
+            .map_err(|m| parse_err(path, f.line, m))?;
         root_pos.push(f.root_pos);
         local.push(f.local);
         Ok(())

@@ -193,6 +193,7 @@ fn parse_hierarchy(tok: &mut Tokens<'_>) -> Result<Vec<RawJoint>> {
         return Err(tok.err(line, format!("expected `HIERARCHY`, found `{first}`")));
     }
     let mut joints: Vec<RawJoint> = Vec::new();
+    let mut seen: std::collections::HashSet<String> = std::collections::HashSet::new();
     // Open `{` of joints; `None` marks an open End Site block.
     let mut stack: Vec<Option<usize>> = Vec::new();
     loop {
@@ -227,8 +228,27 @@ fn parse_hierarchy(tok: &mut Tokens<'_>) -> Result<Vec<RawJoint>> {
                     return Err(tok.err(line, format!("{t} without a name")));
                 }
                 let name = name_toks.join(" ");
-                if joints.iter().any(|j| j.name == name) {
+                if !seen.insert(name.clone()) {
                     return Err(tok.err(line, format!("duplicate joint name `{name}`")));
+                }
+                if joints.len() >= crate::limits::MAX_JOINTS {
+                    return Err(tok.err(
+                        line,
+                        format!(
+                            "more than {} joints (aagc_data::limits::MAX_JOINTS)",
+                            crate::limits::MAX_JOINTS
+                        ),
+                    ));
+                }
+                if stack.len() >= crate::limits::MAX_DEPTH {
+                    return Err(tok.err(
+                        line,
+                        format!(
+                            "joint `{name}` is nested more than {} levels deep \
+                             (aagc_data::limits::MAX_DEPTH)",
+                            crate::limits::MAX_DEPTH
+                        ),
+                    ));
                 }
                 if !brace_on_line {
                     tok.expect("{")?;
@@ -424,6 +444,8 @@ pub fn parse_bvh(path: &Path, text: &str) -> Result<SourceMotion> {
     if dt <= 0.0 {
         return Err(err(tline, format!("Frame Time {dt} is not positive")));
     }
+    crate::limits::check_fps(1.0 / dt, &format!("Frame Time {tval} s"))
+        .map_err(|m| err(tline, m))?;
 
     // Channel layout.
     let n_chan: usize = raw.iter().map(|j| j.channels.len()).sum();
@@ -431,6 +453,7 @@ pub fn parse_bvh(path: &Path, text: &str) -> Result<SourceMotion> {
     let offsets: Vec<Vec3> = raw.iter().map(|j| j.offset.unwrap_or_default()).collect();
     // Capacity bounded by the lines present, so a bogus `Frames:` cannot exhaust memory.
     let cap = n_frames.min(all.len());
+    crate::limits::check_source_size(cap, n_joints, 1.0 / dt).map_err(|m| err(fline, m))?;
     let mut root_pos = Vec::with_capacity(cap);
     let mut local = Vec::with_capacity(cap);
     // Per non-root joint with position channels: its translation in frame 0 (later frames must

@@ -13,8 +13,8 @@ use crate::{DataError, Result};
 use std::io::{Cursor, Read};
 use std::path::{Path, PathBuf};
 
-/// Largest entry (uncompressed) read from an npz, bytes.
-pub const MAX_ENTRY_BYTES: u64 = 16 << 30;
+/// Largest entry (uncompressed) read from an npz, bytes ([`crate::limits::MAX_NPZ_ENTRY_BYTES`]).
+pub const MAX_ENTRY_BYTES: u64 = crate::limits::MAX_NPZ_ENTRY_BYTES;
 
 /// An open npz archive (read into memory).
 pub struct Npz {
@@ -35,7 +35,12 @@ impl std::fmt::Debug for Npz {
 impl Npz {
     /// Opens `path`; the keys are the entry names without `.npy`.
     pub fn open(path: &Path) -> Result<Self> {
-        let bytes = std::fs::read(path).map_err(|e| DataError::io(path, e))?;
+        let bytes = crate::limits::read_file(path, crate::limits::MAX_INPUT_FILE_BYTES)?;
+        Self::from_bytes(path, bytes)
+    }
+
+    /// An archive already in memory; `path` names it in messages.
+    pub fn from_bytes(path: &Path, bytes: Vec<u8>) -> Result<Self> {
         let zip = zip::ZipArchive::new(Cursor::new(bytes)).map_err(|e| {
             DataError::invalid(path, format!("not an npz (zip) archive or truncated: {e}"))
         })?;
@@ -89,19 +94,18 @@ impl Npz {
             .zip
             .by_name(&name)
             .map_err(|e| DataError::invalid(&path, format!("npz entry `{key}`: {e}")))?;
-        if entry.size() > MAX_ENTRY_BYTES {
-            return Err(DataError::invalid(
-                &path,
-                format!(
-                    "npz entry `{key}` is {} bytes, more than this reader takes",
-                    entry.size()
-                ),
-            ));
+        // The declared size is checked, but not trusted: the read itself stops one byte past
+        // the limit (a deflate bomb, or a size that lies), and the buffer grows with the bytes
+        // that really arrive.
+        let limit = crate::limits::byte_limit(MAX_ENTRY_BYTES);
+        let what = format!("npz entry `{key}` (uncompressed)");
+        if entry.size() > limit {
+            return Err(crate::limits::too_large(&path, &what, limit));
         }
-        let mut buf = Vec::with_capacity(entry.size() as usize);
+        let mut buf = Vec::with_capacity((entry.size() as usize).min(1 << 26));
         entry
             .by_ref()
-            .take(MAX_ENTRY_BYTES)
+            .take(limit + 1)
             .read_to_end(&mut buf)
             .map_err(|e| {
                 DataError::invalid(
@@ -109,6 +113,9 @@ impl Npz {
                     format!("npz entry `{key}` truncated or corrupt: {e}"),
                 )
             })?;
+        if buf.len() as u64 > limit {
+            return Err(crate::limits::too_large(&path, &what, limit));
+        }
         drop(entry);
         parse_npy(&buf).map_err(|msg| self.key_err(key, msg))
     }

@@ -554,8 +554,10 @@ pub fn load_with(bytes: &[u8], classes: &[&str]) -> Result<PyValue, PickleError>
 }
 
 /// Drops a value without recursion (a pickle can nest containers a million deep, which a
-/// recursive drop would overflow the stack on). Shared parts are released by their last
-/// holder; reference cycles are leaked (bounded by the input size).
+/// recursive drop would overflow the stack on). Called only on values that are garbage (after
+/// [`to_owned`] copied the result, or when the machine is dropped), so a container still shared
+/// is emptied in place: that breaks reference cycles (`]2a`, a list appended to itself), which
+/// would otherwise leak.
 fn dismantle(root: V) {
     let mut work = vec![root];
     while let Some(v) = work.pop() {
@@ -565,33 +567,46 @@ fn dismantle(root: V) {
                     work.extend(items);
                 }
             }
-            V::List(l) | V::Set(l) => {
-                if let Ok(cell) = Rc::try_unwrap(l) {
-                    work.extend(cell.into_inner());
-                }
-            }
+            V::List(l) | V::Set(l) => match Rc::try_unwrap(l) {
+                Ok(cell) => work.extend(cell.into_inner()),
+                Err(shared) => work.extend(shared.borrow_mut().drain(..)),
+            },
             V::Dict(d) => {
-                if let Ok(cell) = Rc::try_unwrap(d) {
-                    for (k, x) in cell.into_inner() {
-                        work.push(k);
-                        work.push(x);
-                    }
+                let pairs = match Rc::try_unwrap(d) {
+                    Ok(cell) => cell.into_inner(),
+                    Err(shared) => shared.borrow_mut().drain(..).collect(),
+                };
+                for (k, x) in pairs {
+                    work.push(k);
+                    work.push(x);
                 }
             }
             V::Object(o) => {
-                if let Ok(cell) = Rc::try_unwrap(o) {
-                    let o = cell.into_inner();
-                    work.extend(o.args);
-                    work.extend(o.state);
-                }
+                let (args, state) = match Rc::try_unwrap(o) {
+                    Ok(cell) => {
+                        let o = cell.into_inner();
+                        (o.args, o.state)
+                    }
+                    Err(shared) => {
+                        let mut o = shared.borrow_mut();
+                        (std::mem::take(&mut o.args), o.state.take())
+                    }
+                };
+                work.extend(args);
+                work.extend(state);
             }
-            V::Array(a) => {
-                if let Ok(ArrayBuild::Objects { items, .. }) =
-                    Rc::try_unwrap(a).map(RefCell::into_inner)
-                {
-                    work.extend(items);
+            V::Array(a) => match Rc::try_unwrap(a) {
+                Ok(cell) => {
+                    if let ArrayBuild::Objects { items, .. } = cell.into_inner() {
+                        work.extend(items);
+                    }
                 }
-            }
+                Err(shared) => {
+                    if let ArrayBuild::Objects { items, .. } = &mut *shared.borrow_mut() {
+                        work.append(items);
+                    }
+                }
+            },
             _ => {}
         }
     }
@@ -609,7 +624,7 @@ impl Drop for Machine<'_> {
 
 /// Reads a pickle file (see [`load_with`]); errors name the file.
 pub fn load_file(path: &Path, classes: &[&str]) -> crate::Result<PyValue> {
-    let bytes = std::fs::read(path).map_err(|e| crate::DataError::io(path, e))?;
+    let bytes = crate::limits::read_file(path, crate::limits::MAX_INPUT_FILE_BYTES)?;
     load_with(&bytes, classes)
         .map_err(|e| crate::DataError::invalid(path, format!("pickle not read: {e}")))
 }
@@ -1812,6 +1827,25 @@ fn to_owned(v: &V, depth: usize, budget: &mut usize) -> Result<PyValue, PickleEr
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_container_holding_itself_is_freed() {
+        // `]2a` (a list appended to itself) and a dict that is its own value.
+        let list = Rc::new(RefCell::new(Vec::new()));
+        list.borrow_mut().push(V::List(Rc::clone(&list)));
+        let dict = Rc::new(RefCell::new(Vec::new()));
+        dict.borrow_mut()
+            .push((V::Int(1), V::Dict(Rc::clone(&dict))));
+        let (wl, wd) = (Rc::downgrade(&list), Rc::downgrade(&dict));
+        dismantle(V::List(list));
+        dismantle(V::Dict(dict));
+        assert!(
+            wl.upgrade().is_none() && wd.upgrade().is_none(),
+            "cycles leaked"
+        );
+        // And through the loader: an unfinished pickle leaves the cycle on the stack.
+        assert!(load(b"]2a").is_err());
+    }
 
     /// A tiny pickle assembler for the tests.
     #[derive(Default)]

@@ -65,18 +65,15 @@ pub fn is_recording_dir(dir: &Path) -> bool {
 
 /// Reads `file` as a numeric npy of shape `[T, ..tail]`: `(T, values in C order)`.
 fn read_npy(file: &Path, tail: &[usize], layout: &str) -> Result<(usize, Vec<f64>)> {
-    let bytes = std::fs::read(file).map_err(|e| {
-        if e.kind() == std::io::ErrorKind::NotFound {
-            DataError::invalid(
-                file,
-                format!(
-                    "missing: a recording folder holds {ORI_FILE} [T, 6, 3, 3] and {ACC_FILE} [T, 6, 3]"
-                ),
-            )
-        } else {
-            DataError::io(file, e)
-        }
-    })?;
+    if !file.exists() {
+        return Err(DataError::invalid(
+            file,
+            format!(
+                "missing: a recording folder holds {ORI_FILE} [T, 6, 3, 3] and {ACC_FILE} [T, 6, 3]"
+            ),
+        ));
+    }
+    let bytes = crate::limits::read_file(file, crate::limits::MAX_INPUT_FILE_BYTES)?;
     let a = parse_npy(&bytes).map_err(|m| DataError::invalid(file, m))?;
     if a.shape.len() != tail.len() + 1 || a.shape[1..] != *tail {
         return Err(DataError::invalid(

@@ -40,14 +40,13 @@
 //! key. Non-finite pose or translation values: [`DataError::Frame`] with the frame. Not a zip
 //! archive, truncated or corrupt entries: [`DataError::Invalid`].
 
+use crate::formats::npz::Npz;
 use crate::{DataError, Result, UpAxis};
 use aagc_body::fk::{Pose, identity_pose};
 use aagc_body::rotation::axis_angle_to_matrix;
 use aagc_body::skeleton::NUM_JOINTS;
 use aagc_body::{Motion, Skeleton, Vec3};
 use ndarray::{ArrayD, IxDyn};
-use ndarray_npy::{NpzReader, ReadNpyError, ReadNpzError, ReadableElement};
-use std::io::Cursor;
 use std::path::Path;
 
 /// Number of SMPL body joints every layout stores first (66 values).
@@ -92,13 +91,8 @@ pub struct NpzInfo {
 /// Reads an AMASS or AIST++ npz into a motion on `skeleton` at the file's frame rate, in SMPL
 /// axes (+Y up), metres. See the module doc for the conventions and errors.
 pub fn read_smpl_npz(path: &Path, skeleton: &Skeleton) -> Result<(Motion, NpzInfo)> {
-    let bytes = std::fs::read(path).map_err(|e| DataError::io(path, e))?;
-    let mut npz = NpzReader::new(Cursor::new(bytes.as_slice())).map_err(|e| {
-        DataError::invalid(path, format!("not an npz (zip) archive or truncated: {e}"))
-    })?;
-    let names = npz
-        .names()
-        .map_err(|e| DataError::invalid(path, format!("unreadable npz directory: {e}")))?;
+    let mut npz = Npz::open(path)?;
+    let names = npz.keys().to_vec();
     let has = |k: &str| names.iter().any(|n| n == k);
 
     let kind = match (has("poses"), has("smpl_poses")) {
@@ -187,7 +181,10 @@ pub fn read_smpl_npz(path: &Path, skeleton: &Skeleton) -> Result<(Motion, NpzInf
                 None
             };
             let gender = if has("gender") {
-                stored_npy_string(&bytes, "gender")
+                npz.array("gender")
+                    .ok()
+                    .and_then(|a| a.to_strings().ok())
+                    .and_then(|v| v.into_iter().next())
             } else {
                 None
             };
@@ -207,10 +204,29 @@ pub fn read_smpl_npz(path: &Path, skeleton: &Skeleton) -> Result<(Motion, NpzInf
                 ));
             }
             let scale = positive_scalar(&mut npz, path, "smpl_scaling")?;
+            let (lo, hi) = crate::limits::SCALING_RANGE;
+            if !(lo..=hi).contains(&scale) {
+                return Err(key_err(
+                    path,
+                    "smpl_scaling",
+                    format!(
+                        "value {scale:e}: outside the accepted {lo}–{hi} \
+                         (aagc_data::limits::SCALING_RANGE)"
+                    ),
+                ));
+            }
             (fps, scale, None, None)
         }
     };
 
+    let fps_key = match kind {
+        NpzKind::Amass if has("mocap_frame_rate") && !has("mocap_framerate") => "mocap_frame_rate",
+        NpzKind::Amass => "mocap_framerate",
+        NpzKind::AistPlusPlus => "fps",
+    };
+    crate::limits::check_fps(fps, &format!("`{fps_key}` = {fps}"))
+        .and_then(|()| crate::limits::check_source_size(frames, joints_of(cols), fps))
+        .map_err(|m| key_err(path, fps_key, m))?;
     let c = match kind {
         NpzKind::Amass => UpAxis::Z.to_smpl(),
         NpzKind::AistPlusPlus => UpAxis::Y.to_smpl(),
@@ -246,6 +262,18 @@ pub fn read_smpl_npz(path: &Path, skeleton: &Skeleton) -> Result<(Motion, NpzInf
         pose[0] = c * pose[0];
         local.push(pose);
         let tr = Vec3::new(row(&trans, 0), row(&trans, 1), row(&trans, 2)) / scale;
+        if tr.amax() > crate::limits::MAX_POSITION_M {
+            return Err(frame_err(
+                path,
+                t,
+                format!(
+                    "`{trans_key}` puts the root {:.3e} m from the origin, beyond {} m \
+                     (aagc_data::limits::MAX_POSITION_M)",
+                    tr.amax(),
+                    crate::limits::MAX_POSITION_M
+                ),
+            ));
+        }
         pelvis.push(c * (tr + j0));
     }
 
@@ -258,6 +286,11 @@ pub fn read_smpl_npz(path: &Path, skeleton: &Skeleton) -> Result<(Motion, NpzInf
         gender,
     };
     Ok((motion, info))
+}
+
+/// Joints stored per frame for `cols` pose values.
+fn joints_of(cols: usize) -> usize {
+    cols / 3
 }
 
 fn key_err(path: &Path, key: &str, msg: impl Into<String>) -> DataError {
@@ -276,53 +309,25 @@ fn frame_err(path: &Path, frame: usize, msg: impl Into<String>) -> DataError {
     }
 }
 
-type Npz<'a> = NpzReader<Cursor<&'a [u8]>>;
-
-/// Reads one array as f64, accepting f64, f32, i64 and i32 elements.
-fn read_array(npz: &mut Npz<'_>, path: &Path, key: &str) -> Result<ArrayD<f64>> {
-    let present = npz
-        .names()
-        .map_err(|e| DataError::invalid(path, format!("unreadable npz directory: {e}")))?;
-    if !present.iter().any(|n| n == key) {
-        return Err(key_err(path, key, "missing"));
-    }
-    fn attempt<T: ReadableElement>(
-        npz: &mut Npz<'_>,
-        key: &str,
-    ) -> std::result::Result<ArrayD<T>, ReadNpzError> {
-        npz.by_name::<_, IxDyn>(key)
-    }
-    let wrong_type = |e: &ReadNpzError| {
-        matches!(
-            e,
-            ReadNpzError::Npy(ReadNpyError::WrongDescriptor(_) | ReadNpyError::ParseData(_))
-        )
-    };
-    let result = match attempt::<f64>(npz, key) {
-        Ok(a) => Ok(a),
-        Err(e) if wrong_type(&e) => match attempt::<f32>(npz, key) {
-            Ok(a) => Ok(a.mapv(f64::from)),
-            Err(e) if wrong_type(&e) => match attempt::<i64>(npz, key) {
-                Ok(a) => Ok(a.mapv(|v| v as f64)),
-                Err(e) if wrong_type(&e) => attempt::<i32>(npz, key).map(|a| a.mapv(f64::from)),
-                Err(e) => Err(e),
-            },
-            Err(e) => Err(e),
-        },
-        Err(e) => Err(e),
-    };
-    result.map_err(|e| match e {
-        ReadNpzError::Zip(z) => DataError::invalid(path, format!("npz entry `{key}`: {z}")),
-        ReadNpzError::Npy(n @ (ReadNpyError::Io(_) | ReadNpyError::MissingData)) => {
-            DataError::invalid(path, format!("npz entry `{key}` truncated or corrupt: {n}"))
-        }
-        ReadNpzError::Npy(ReadNpyError::WrongDescriptor(d)) => key_err(
-            path,
+/// Reads one array as f64, accepting f64, f32, i64 and i32 elements. The npz reader checks the
+/// entry's size and the shape against the bytes present before anything is allocated
+/// ([`crate::limits`]).
+fn read_array(npz: &mut Npz, _path: &Path, key: &str) -> Result<ArrayD<f64>> {
+    let a = npz.array(key)?;
+    if !matches!(
+        (a.dtype.kind, a.dtype.itemsize),
+        ('f', 8 | 4) | ('i', 8 | 4)
+    ) {
+        return Err(npz.key_err(
             key,
-            format!("element type {d}: expected float32, float64 or an integer"),
-        ),
-        ReadNpzError::Npy(n) => key_err(path, key, format!("unreadable array: {n}")),
-    })
+            format!(
+                "element type {}: expected float32, float64 or an integer",
+                a.dtype.descr()
+            ),
+        ));
+    }
+    let v = a.to_f64().map_err(|m| npz.key_err(key, m))?;
+    ArrayD::from_shape_vec(IxDyn(&a.shape), v).map_err(|e| npz.key_err(key, e.to_string()))
 }
 
 /// The `[rows, cols]` of a 2-D array, or a key error.
@@ -338,7 +343,7 @@ fn matrix_shape(path: &Path, key: &str, a: &ArrayD<f64>) -> Result<(usize, usize
 }
 
 /// A scalar (shape `[]` or `[1]`) that must be finite and positive.
-fn positive_scalar(npz: &mut Npz<'_>, path: &Path, key: &str) -> Result<f64> {
+fn positive_scalar(npz: &mut Npz, path: &Path, key: &str) -> Result<f64> {
     let a = read_array(npz, path, key)?;
     if a.len() != 1 {
         return Err(key_err(
@@ -356,92 +361,6 @@ fn positive_scalar(npz: &mut Npz<'_>, path: &Path, key: &str) -> Result<f64> {
         ));
     }
     Ok(v)
-}
-
-/// The first element of a numpy string array (`<U…`, `>U…`, `|S…`) stored **uncompressed** in
-/// the zip `bytes` under `<key>.npy`; `None` when absent, compressed or of another type.
-///
-/// Finds the entry by its local file header (signature, name), which works for `numpy.savez`
-/// archives including their zip64 extra fields; the npy header gives the element size.
-fn stored_npy_string(bytes: &[u8], key: &str) -> Option<String> {
-    let name = format!("{key}.npy");
-    let u16_at = |i: usize| Some(u16::from_le_bytes(bytes.get(i..i + 2)?.try_into().ok()?));
-    let mut i = 0;
-    while let Some(off) = find(&bytes[i..], b"PK\x03\x04") {
-        let h = i + off;
-        i = h + 4;
-        let (Some(method), Some(nlen), Some(xlen)) =
-            (u16_at(h + 8), u16_at(h + 26), u16_at(h + 28))
-        else {
-            return None;
-        };
-        let nstart = h + 30;
-        if bytes.get(nstart..nstart + nlen as usize) != Some(name.as_bytes()) {
-            continue;
-        }
-        if method != 0 {
-            return None;
-        }
-        let data = bytes.get(nstart + nlen as usize + xlen as usize..)?;
-        return npy_first_string(data);
-    }
-    None
-}
-
-fn find(hay: &[u8], needle: &[u8]) -> Option<usize> {
-    hay.windows(needle.len()).position(|w| w == needle)
-}
-
-/// Parses a `.npy` byte stream holding a string array and returns its first element.
-fn npy_first_string(data: &[u8]) -> Option<String> {
-    if data.get(..6)? != b"\x93NUMPY" {
-        return None;
-    }
-    let (hlen, hstart) = match *data.get(6)? {
-        1 => (
-            u16::from_le_bytes(data.get(8..10)?.try_into().ok()?) as usize,
-            10,
-        ),
-        _ => (
-            u32::from_le_bytes(data.get(8..12)?.try_into().ok()?) as usize,
-            12,
-        ),
-    };
-    let header = std::str::from_utf8(data.get(hstart..hstart + hlen)?).ok()?;
-    let descr = {
-        let k = header.find("'descr'")?;
-        let rest = &header[k + 7..];
-        let q0 = rest.find('\'')?;
-        let rest = &rest[q0 + 1..];
-        &rest[..rest.find('\'')?]
-    };
-    let body = &data[hstart + hlen..];
-    let (order, kind, n) = {
-        let mut ch = descr.chars();
-        let order = ch.next()?;
-        let kind = ch.next()?;
-        let n: usize = ch.as_str().parse().ok()?;
-        (order, kind, n)
-    };
-    let s = match kind {
-        'U' => {
-            let raw = body.get(..4 * n)?;
-            raw.chunks_exact(4)
-                .map(|c| {
-                    let b: [u8; 4] = c.try_into().unwrap_or([0; 4]);
-                    let v = if order == '>' {
-                        u32::from_be_bytes(b)
-                    } else {
-                        u32::from_le_bytes(b)
-                    };
-                    char::from_u32(v)
-                })
-                .collect::<Option<String>>()?
-        }
-        'S' => String::from_utf8(body.get(..n)?.to_vec()).ok()?,
-        _ => return None,
-    };
-    Some(s.trim_end_matches('\0').to_string())
 }
 
 #[cfg(test)]
@@ -639,8 +558,7 @@ mod tests {
         assert_eq!((info.frames, m.frames()), (720, 720));
         assert_eq!(info.fps, 60.0);
         assert!(m.validate().is_ok());
-        let bytes = std::fs::read(&path).unwrap();
-        let mut npz = NpzReader::new(Cursor::new(bytes.as_slice())).unwrap();
+        let mut npz = Npz::open(&path).unwrap();
         let tm = read_array(&mut npz, &path, "trans_m").unwrap();
         let mut max_err = 0f64;
         for t in 0..720 {

@@ -785,7 +785,9 @@ pub fn from_json_str(path: &Path, text: &str) -> Result<Vec<JointMap>> {
 
 /// Reads joint maps from a JSON file (shapes as in [`from_json_str`]).
 pub fn from_json_file(path: &Path) -> Result<Vec<JointMap>> {
-    let text = std::fs::read_to_string(path).map_err(|e| DataError::io(path, e))?;
+    let bytes = crate::limits::read_file(path, crate::limits::MAX_INPUT_FILE_BYTES)?;
+    let text = String::from_utf8(bytes)
+        .map_err(|e| DataError::invalid(path, format!("not UTF-8 text: {e}")))?;
     from_json_str(path, &text)
 }
 

@@ -81,6 +81,22 @@ pub(crate) fn check_motion(source: &Path, motion: &Motion) -> Result<()> {
             format!("after retargeting: {defect}"),
         ));
     }
+    if let Some((t, p)) = motion
+        .pelvis
+        .iter()
+        .enumerate()
+        .find(|(_, p)| p.amax() > crate::limits::MAX_POSITION_M)
+    {
+        return Err(DataError::invalid(
+            source,
+            format!(
+                "frame {t} (60 Hz): the root is {:.3e} m from the origin, beyond {} m \
+                 (aagc_data::limits::MAX_POSITION_M); check the length unit (--unit)",
+                p.amax(),
+                crate::limits::MAX_POSITION_M
+            ),
+        ));
+    }
     if motion.frames() < MIN_FRAMES {
         return Err(DataError::invalid(
             source,

@@ -24,11 +24,11 @@
 //!   take its tensors past the limit ([`DEFAULT_SHARD_BYTES`], 64 MiB); a sequence larger than
 //!   the limit gets a shard of its own.
 //! - Every file is written atomically ([`aagc_body::atomic::write_atomic_with`]): to
-//!   `.<name>.<pid>.tmp` in the same directory, fsynced, renamed over the final name, then the
+//!   `.<name>.<pid>.<random>.tmp` in the same directory (created new), fsynced, renamed over the final name, then the
 //!   directory is fsynced. The manifest is written last, so a
 //!   crashed run leaves no `manifest.json` and [`Dataset::open`] refuses the directory.
-//! - [`DatasetWriter::create`] removes stale `shard-*.safetensors` and `.…tmp` files of this
-//!   format left by a crashed run (a directory without a manifest holds no dataset). With
+//! - [`DatasetWriter::create`] removes stale `shard-*.safetensors` and the temporary files of
+//!   this format that a killed run left (their process no longer runs) (a directory without a manifest holds no dataset). With
 //!   `overwrite` it first removes the old manifest, then those files.
 //! - Sequence names are unique within a dataset (so [`Dataset::find`] is unambiguous); every
 //!   sequence has the dataset's frame rate (default [`crate::TARGET_FPS`]); tensors must be
@@ -54,7 +54,7 @@ use serde::{Deserialize, Serialize};
 use std::borrow::Cow;
 use std::collections::{BTreeMap, HashMap, HashSet};
 use std::fs::File;
-use std::io::{Read, Seek, SeekFrom};
+use std::io::{Read, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
 
 /// The manifest's `format` value.
@@ -91,9 +91,32 @@ pub fn tensor_name(index: usize, field: &str) -> String {
     format!("{index:06}/{field}")
 }
 
-/// The file name of shard `k`: `shard-00000.safetensors`.
+/// The file name of shard `k` of a new dataset: `shard-00000.safetensors`.
 pub fn shard_name(k: usize) -> String {
-    format!("shard-{k:05}.safetensors")
+    generation_shard_name(0, k)
+}
+
+/// The file name of shard `k` of generation `g` (the number of times the folder's dataset was
+/// overwritten): `shard-00000.safetensors` for 0, `shard-g1-00000.safetensors` after that.
+fn generation_shard_name(g: u64, k: usize) -> String {
+    if g == 0 {
+        format!("shard-{k:05}.safetensors")
+    } else {
+        format!("shard-g{g}-{k:05}.safetensors")
+    }
+}
+
+/// The generation of a shard file name, if it is one ([`generation_shard_name`]).
+fn shard_generation(name: &str) -> Option<u64> {
+    let inner = name.strip_prefix("shard-")?.strip_suffix(".safetensors")?;
+    let (g, k) = match inner.strip_prefix('g') {
+        Some(rest) => {
+            let (g, k) = rest.split_once('-')?;
+            (g.parse().ok()?, k)
+        }
+        None => (0, inner),
+    };
+    (!k.is_empty() && k.bytes().all(|b| b.is_ascii_digit())).then_some(g)
 }
 
 /// The prepared tensors of one sequence, flat row-major `f32` (see the module table).
@@ -373,6 +396,8 @@ pub struct DatasetWriter {
     shards: Vec<String>,
     sequences: Vec<SequenceMeta>,
     names: HashSet<String>,
+    /// Generation of the shards this writer makes ([`generation_shard_name`]).
+    generation: u64,
 }
 
 impl DatasetWriter {
@@ -382,11 +407,19 @@ impl DatasetWriter {
         Self::create_with(dir, false)
     }
 
-    /// As [`create`](Self::create); with `overwrite` an existing dataset in `dir` is removed
-    /// (manifest first, then its shards).
+    /// As [`create`](Self::create); with `overwrite` an existing dataset in `dir` is replaced.
+    ///
+    /// The old dataset stays whole until the new manifest lands: the new shards get names of a
+    /// new generation (`shard-g<N>-…`) beside the old ones, [`finish`](Self::finish) renames
+    /// the new manifest over the old one and only then removes the old shards. A run killed at
+    /// any moment leaves the old dataset or the new one, complete. Shard files that no
+    /// manifest lists (a killed run's) and our temporary files of dead processes are removed
+    /// here.
     pub fn create_with(dir: &Path, overwrite: bool) -> Result<Self> {
         std::fs::create_dir_all(dir).map_err(|e| DataError::io(dir, e))?;
         let manifest = dir.join(MANIFEST);
+        let mut keep: HashSet<String> = HashSet::new();
+        let mut generation = 0;
         if manifest.exists() {
             if !overwrite {
                 return Err(DataError::invalid(
@@ -395,13 +428,26 @@ impl DatasetWriter {
                      overwrite it",
                 ));
             }
-            std::fs::remove_file(&manifest).map_err(|e| DataError::io(&manifest, e))?;
-            sync_dir(dir)?;
+            match Dataset::open(dir) {
+                Ok(old) => {
+                    keep = old.manifest.shards.iter().cloned().collect();
+                    generation = keep
+                        .iter()
+                        .filter_map(|s| shard_generation(s))
+                        .max()
+                        .map_or(1, |g| g + 1);
+                }
+                // A broken dataset has nothing to keep.
+                Err(_) => {
+                    std::fs::remove_file(&manifest).map_err(|e| DataError::io(&manifest, e))?;
+                    sync_dir(dir)?;
+                }
+            }
         }
         for entry in std::fs::read_dir(dir).map_err(|e| DataError::io(dir, e))? {
             let entry = entry.map_err(|e| DataError::io(dir, e))?;
             let name = entry.file_name().to_string_lossy().into_owned();
-            if is_shard_name(&name) || is_our_tmp(&name) {
+            if (is_shard_name(&name) && !keep.contains(&name)) || is_our_stale_tmp(&name) {
                 let p = entry.path();
                 std::fs::remove_file(&p).map_err(|e| DataError::io(&p, e))?;
             }
@@ -415,6 +461,7 @@ impl DatasetWriter {
             shards: Vec::new(),
             sequences: Vec::new(),
             names: HashSet::new(),
+            generation,
         })
     }
 
@@ -486,7 +533,7 @@ impl DatasetWriter {
             ));
         }
         self.pending_bytes += bytes;
-        meta.shard = shard_name(self.shards.len());
+        meta.shard = generation_shard_name(self.generation, self.shards.len());
         self.names.insert(meta.name.clone());
         self.sequences.push(meta);
         Ok(())
@@ -497,7 +544,7 @@ impl DatasetWriter {
         if self.pending.is_empty() {
             return Ok(());
         }
-        let name = shard_name(self.shards.len());
+        let name = generation_shard_name(self.generation, self.shards.len());
         let path = self.dir.join(&name);
         // One metadata entry: safetensors takes a HashMap, whose iteration order (and so the
         // header bytes) would differ between runs with two. Same seed, same bytes.
@@ -505,10 +552,9 @@ impl DatasetWriter {
             [("format".to_string(), format!("{FORMAT}/{VERSION}"))].into();
         let tensors: Vec<(&str, &Pending)> =
             self.pending.iter().map(|(n, p)| (n.as_str(), p)).collect();
-        write_atomic_with(&path, |tmp| {
-            safetensors::serialize_to_file(tensors, Some(info), tmp)
-                .map_err(|e| std::io::Error::other(format!("writing safetensors: {e}")))
-        })?;
+        let bytes = safetensors::serialize(tensors, Some(info))
+            .map_err(|e| DataError::invalid(&path, format!("writing safetensors: {e}")))?;
+        write_atomic_with(&path, |f| f.write_all(&bytes))?;
         self.shards.push(name);
         self.pending.clear();
         self.pending_bytes = 0;
@@ -531,27 +577,41 @@ impl DatasetWriter {
         let json = serde_json::to_string_pretty(&manifest)
             .map_err(|e| DataError::invalid(&path, format!("serialising the manifest: {e}")))?;
         write_atomic(&path, json.as_bytes())?;
+        // The new dataset is in place: the shards no manifest lists (the old generation's) go.
+        let listed: HashSet<&String> = manifest.shards.iter().collect();
+        for entry in std::fs::read_dir(&self.dir).map_err(|e| DataError::io(&self.dir, e))? {
+            let entry = entry.map_err(|e| DataError::io(&self.dir, e))?;
+            let name = entry.file_name().to_string_lossy().into_owned();
+            if is_shard_name(&name) && !listed.contains(&name) {
+                let p = entry.path();
+                std::fs::remove_file(&p).map_err(|e| DataError::io(&p, e))?;
+            }
+        }
+        sync_dir(&self.dir)?;
         Ok(manifest)
     }
 }
 
 fn is_shard_name(name: &str) -> bool {
-    name.strip_prefix("shard-")
-        .and_then(|s| s.strip_suffix(".safetensors"))
-        .is_some_and(|d| !d.is_empty() && d.bytes().all(|b| b.is_ascii_digit()))
+    shard_generation(name).is_some()
 }
 
-/// A temporary file of ours: `.<manifest or shard name>.<pid>.tmp`
-/// ([`aagc_body::atomic::temporary_path`]) or the older `.<name>.tmp`.
-fn is_our_tmp(name: &str) -> bool {
-    let Some(s) = name.strip_prefix('.').and_then(|s| s.strip_suffix(".tmp")) else {
+/// A temporary file that a killed writer of this format left: `.<manifest or shard
+/// name>.<pid>.<random>.tmp` ([`aagc_body::atomic::write_atomic_with`]) of a process that no
+/// longer runs. Other tools' files, and those of a running writer, are not ours to remove.
+fn is_our_stale_tmp(name: &str) -> bool {
+    let Some(inner) = name.strip_prefix('.').and_then(|s| s.strip_suffix(".tmp")) else {
         return false;
     };
-    let ours = |s: &str| s == MANIFEST || is_shard_name(s);
-    ours(s)
-        || s.rsplit_once('.').is_some_and(|(base, pid)| {
-            !pid.is_empty() && pid.bytes().all(|b| b.is_ascii_digit()) && ours(base)
-        })
+    let Some((base, _)) = inner
+        .rsplit_once('.')
+        .and_then(|(rest, _)| rest.rsplit_once('.'))
+    else {
+        return false;
+    };
+    (base == MANIFEST || is_shard_name(base))
+        && aagc_body::atomic::temporary_owner(name, base)
+            .is_some_and(|pid| !aagc_body::atomic::process_is_running(pid))
 }
 
 /// Fsyncs a directory so a rename in it is durable (a no-op where directories cannot be opened).
@@ -867,6 +927,64 @@ mod tests {
         (w.finish().unwrap(), datas)
     }
 
+    /// Overwriting keeps the old dataset whole until the new manifest lands; a writer dropped
+    /// half-way (a killed run) leaves the old one, whose next overwrite clears the orphans.
+    #[test]
+    fn overwrite_replaces_a_dataset_only_when_the_new_one_is_complete() {
+        let dir = tempfile::tempdir().unwrap();
+        write(dir.path(), &[20, 20], 20 * FLOATS_PER_FRAME * 4);
+        assert_eq!(
+            files(dir.path()),
+            [MANIFEST, &shard_name(0), &shard_name(1)]
+        );
+        let add = |w: &mut DatasetWriter, name: &str, n: usize| {
+            let m = motion(n, 1.0);
+            let imu = synthesize(&m, DEFAULT_SMOOTHING);
+            w.add(meta(name, &m, &imu), &SequenceData::from_motion(&m, &imu))
+                .unwrap();
+        };
+        // Killed: the new generation's first shard is written, then the writer is dropped.
+        {
+            let mut w = DatasetWriter::create_with(dir.path(), true)
+                .unwrap()
+                .with_shard_bytes(10 * FLOATS_PER_FRAME * 4);
+            add(&mut w, "new0", 10);
+            add(&mut w, "new1", 10);
+        }
+        assert!(files(dir.path()).contains(&"shard-g1-00000.safetensors".to_string()));
+        let old = Dataset::open(dir.path()).unwrap();
+        assert_eq!(old.len(), 2);
+        for i in 0..2 {
+            old.load(i).unwrap();
+        }
+        // The rerun clears the orphan and replaces the old dataset when it finishes.
+        let mut w = DatasetWriter::create_with(dir.path(), true).unwrap();
+        assert_eq!(
+            files(dir.path()),
+            [MANIFEST, &shard_name(0), &shard_name(1)]
+        );
+        add(&mut w, "new", 12);
+        let man = w.finish().unwrap();
+        assert_eq!(man.shards, ["shard-g1-00000.safetensors"]);
+        assert_eq!(files(dir.path()), [MANIFEST, "shard-g1-00000.safetensors"]);
+        let ds = Dataset::open(dir.path()).unwrap();
+        assert_eq!((ds.len(), ds.load(0).unwrap().frames), (1, 12));
+        // The next generation is 2.
+        let mut w = DatasetWriter::create_with(dir.path(), true).unwrap();
+        add(&mut w, "newer", 12);
+        assert_eq!(w.finish().unwrap().shards, ["shard-g2-00000.safetensors"]);
+        for (name, g) in [
+            ("shard-00000.safetensors", Some(0)),
+            ("shard-g12-00003.safetensors", Some(12)),
+            ("shard-g-00003.safetensors", None),
+            ("shard-gx-00003.safetensors", None),
+            ("shard-.safetensors", None),
+            ("shard-g1-.safetensors", None),
+        ] {
+            assert_eq!(shard_generation(name), g, "{name}");
+        }
+    }
+
     fn files(dir: &Path) -> Vec<String> {
         let mut v: Vec<String> = std::fs::read_dir(dir)
             .unwrap()
@@ -1008,10 +1126,11 @@ mod tests {
             Err(DataError::Invalid { .. })
         ));
         let mut w = DatasetWriter::create_with(dir.path(), true).unwrap();
-        assert!(!dir.path().join(MANIFEST).exists(), "old manifest removed");
-        assert!(
-            !dir.path().join(shard_name(0)).exists(),
-            "old shards removed"
+        // Until the new manifest lands, the old dataset is whole.
+        assert_eq!(
+            Dataset::open(dir.path()).unwrap().len(),
+            1,
+            "old dataset kept"
         );
         let m = motion(10, 0.0);
         let imu = synthesize(&m, DEFAULT_SMOOTHING);
@@ -1067,9 +1186,29 @@ mod tests {
             Dataset::open(dir.path()),
             Err(DataError::Io { .. })
         ));
-        std::fs::write(dir.path().join(".shard-00007.safetensors.tmp"), b"x").unwrap();
+        // A killed writer's temporary (its pid above pid_max cannot run) is removed; a running
+        // writer's and other tools' temporary files are not ours to remove.
+        std::fs::write(
+            dir.path()
+                .join(".shard-00007.safetensors.4194999999.a1b2c3.tmp"),
+            b"x",
+        )
+        .unwrap();
+        let keep = [
+            ".shard-00007.safetensors.1.a1b2c3.tmp",
+            ".notes.txt.tmp",
+            ".manifest.json.tmp",
+        ];
+        for k in keep {
+            std::fs::write(dir.path().join(k), b"theirs").unwrap();
+        }
         let w = DatasetWriter::create(dir.path()).unwrap();
-        assert!(files(dir.path()).is_empty(), "{:?}", files(dir.path()));
+        let mut want: Vec<String> = keep.iter().map(|k| k.to_string()).collect();
+        want.sort();
+        assert_eq!(files(dir.path()), want);
+        for k in keep {
+            std::fs::remove_file(dir.path().join(k)).unwrap();
+        }
         let man = w.finish().unwrap();
         assert!(man.sequences.is_empty() && man.shards.is_empty());
         assert!(Dataset::open(dir.path()).unwrap().is_empty());

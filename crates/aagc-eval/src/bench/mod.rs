@@ -53,6 +53,7 @@
 
 pub mod harness;
 pub mod ort;
+pub mod soak;
 pub mod suites;
 pub mod table;
 

@@ -300,7 +300,7 @@ fn file_bench(path: &Path) -> Result<Bench> {
 }
 
 /// A procedural clip's virtual IMUs: at least `frames` frames (60 Hz).
-fn sensor_stream(frames: usize) -> aagc_body::imu::Imu {
+pub(crate) fn sensor_stream(frames: usize) -> aagc_body::imu::Imu {
     let skeleton = Skeleton::smpl(Body::Neutral);
     let motion = aagc_data::procedural::generate_clip(1, 0, frames.max(1) as f64 / 60.0, &skeleton);
     aagc_body::imu::synthesize(&motion, aagc_body::imu::DEFAULT_SMOOTHING)

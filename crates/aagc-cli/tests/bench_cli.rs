@@ -98,7 +98,7 @@ fn bench_quick_json_has_every_row() {
 
         let row = format!("offline {model}");
         let r = find(&v["offline"], &[("model", model.into())]);
-        for key in ["mean_ms", "frames_per_s", "peak_mb"] {
+        for key in ["mean_ms", "frames_per_s", "gflop_per_s", "peak_mb"] {
             positive(r, key, &row);
         }
         if v["onnxruntime"]["found"] == Value::Bool(true) {
@@ -121,7 +121,13 @@ fn bench_quick_json_has_every_row() {
             &v["training"],
             &[("model", model.into()), ("kind", "reference".into())],
         );
-        for key in ["mean_ms", "frames_per_s", "peak_mb"] {
+        for key in [
+            "mean_ms",
+            "frames_per_s",
+            "peak_mb",
+            "fast_same_batch_frames_per_s",
+            "fast_same_batch_x",
+        ] {
             positive(r, key, &row);
         }
         for threads in [1, 2] {
@@ -134,13 +140,7 @@ fn bench_quick_json_has_every_row() {
                     ("threads", threads.into()),
                 ],
             );
-            for key in [
-                "mean_ms",
-                "frames_per_s",
-                "speedup_vs_1_thread",
-                "x_reference",
-                "peak_mb",
-            ] {
+            for key in ["mean_ms", "frames_per_s", "speedup_vs_1_thread", "peak_mb"] {
                 positive(r, key, &row);
             }
             if threads == 1 {

@@ -50,7 +50,7 @@
 //! `aagc-lstm`, `gcn-lstm` and `flat-lstm` run the code above (their fixed `A` are ordinary
 //! values; `flat-lstm` has `N = 1`). `g-gru` runs its own recurrence (`gru_forward`, same
 //! hoisting: `X W_x` for all steps in one GEMM, per step two small GEMMs for the hidden
-//! part), dispatched on [`Params::cell`]. [`cell_sequence`] (the runtime's kernel) is
+//! part), dispatched on [`Params::cell`]. [`cell_sequence`] (one cell on its own) is
 //! AAGC-LSTM only.
 //!
 //! # Performance note (x86-64)
@@ -436,8 +436,8 @@ pub struct CellRun {
 }
 
 /// One direction of one AAGC-LSTM cell over a whole sequence without dropout, from an optional
-/// initial state: the kernel the inference runtime calls (the forward pass above runs the same
-/// code).
+/// initial state, by the code of the forward pass above (the inference runtime runs
+/// [`crate::packed::PackedCell`] instead, with the same semantics).
 ///
 /// # Shapes
 /// `input [L, N, H]` (the cell's input sequence, `In = H`), `init` `(h_0, c_0)` each `[N, H]`;
@@ -761,9 +761,16 @@ fn split_prev_cur(
 
 /// The elementwise LSTM update of one node: activates the gate pre-activations in `gates`
 /// (`[4H]` = i, f, g, o, overwritten with σ, σ, tanh, σ), then `c = f ⊙ c_prev + i ⊙ g`,
-/// `h = tanh(c) ⊙ o`, `out += tanh(h)` (all `[H]`).
-#[inline]
-fn lstm_update(gates: &mut [f32], c_prev: &[f32], c: &mut [f32], h: &mut [f32], out: &mut [f32]) {
+/// `h = tanh(c) ⊙ o`, `out += tanh(h)` (all `[H]`). Inlined always, so that the packed
+/// kernels' copy compiles for their instruction set (`crate::packed`).
+#[inline(always)]
+pub(crate) fn lstm_update(
+    gates: &mut [f32],
+    c_prev: &[f32],
+    c: &mut [f32],
+    h: &mut [f32],
+    out: &mut [f32],
+) {
     // Separate simple passes: each vectorises (one fused loop with six transcendental calls
     // did not).
     let hn = c.len();

@@ -16,6 +16,7 @@ pub mod float;
 #[cfg(any(test, feature = "testing"))]
 pub mod golden;
 pub mod kernels;
+pub mod packed;
 pub mod params;
 pub mod reference;
 #[cfg(any(test, feature = "testing"))]

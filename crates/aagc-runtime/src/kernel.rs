@@ -1,9 +1,11 @@
 //! The recurrent kernel behind the `ai.aagc::AagcLstm` op: one direction of one AAGC-LSTM layer
 //! over a sequence, from an optional initial state.
 //!
-//! Two implementations with one signature, run against each other by this module's tests:
-//! - [`aagc_lstm`]: the fast kernel, `aagc_model::fast::cell_sequence` (input projection hoisted
-//!   into one faer GEMM, per-step recurrent GEMM and per-gate adjacency GEMMs, f32);
+//! Two implementations, run against each other by this module's tests:
+//! - [`aagc_lstm`]: the fast kernel on weights packed once ([`PackedCell`], built when a model
+//!   loads): input projection of all frames in one packed GEMM, per step the recurrent packed
+//!   GEMM, the per-gate adjacency mixing and the LSTM update (`aagc_model::packed`, f32, AVX2 +
+//!   FMA where the CPU has them);
 //! - [`aagc_lstm_reference`]: plain loops in f64 (`aagc_model::reference::cell_sequence`),
 //!   rounded to f32 at the end.
 //!
@@ -15,30 +17,21 @@
 use aagc_model::Cell;
 use aagc_model::fast::{self, CellRun};
 use aagc_model::kernels::Mixing;
+use aagc_model::packed::{Isa, PackedCell};
 
 use crate::error::Result;
 
-/// The fast kernel (see the module doc).
+/// The fast kernel (see the module doc) on a packed cell.
 ///
 /// # Errors
-/// Lengths of `x` or `init` that do not fit `[·, N, H]`, or a cell whose shapes do not.
+/// Lengths of `x` or `init` that do not fit `[·, N, H]`.
 pub fn aagc_lstm(
-    cell: &Cell<f32>,
-    n: usize,
-    h: usize,
+    cell: &PackedCell,
     x: &[f32],
     backward: bool,
     init: Option<(&[f32], &[f32])>,
 ) -> Result<CellRun> {
-    Ok(fast::cell_sequence(
-        cell,
-        n,
-        h,
-        x,
-        backward,
-        init,
-        Mixing::Gemm,
-    )?)
+    Ok(cell.run(Isa::Best, x, backward, init)?)
 }
 
 /// The reference kernel: the same function by plain f64 loops (slow; for tests).
@@ -109,7 +102,8 @@ mod tests {
             };
             let (x, h0, c0) = (rand(t * 15 * h), rand(15 * h), rand(15 * h));
             let init = with_init.then_some((&h0[..], &c0[..]));
-            let a = aagc_lstm(cell, 15, h, &x, backward, init).unwrap();
+            let packed = PackedCell::new(cell, 15, h).unwrap();
+            let a = aagc_lstm(&packed, &x, backward, init).unwrap();
             let b = aagc_lstm_reference(cell, 15, h, &x, backward, init).unwrap();
             prop_assert!(max_rel(&a.out, &b.out) <= KERNEL_REL_TOL);
             prop_assert!(max_rel(&a.h_last, &b.h_last) <= KERNEL_REL_TOL);
@@ -123,8 +117,9 @@ mod tests {
         let params = Params::<f32>::init(&config, 1).unwrap();
         let cell = &params.layers[0].fwd;
         let x = vec![0.0; 2 * 15 * 4 + 1];
+        let packed = PackedCell::new(cell, 15, 4).unwrap();
         for r in [
-            aagc_lstm(cell, 15, 4, &x, false, None),
+            aagc_lstm(&packed, &x, false, None),
             aagc_lstm_reference(cell, 15, 4, &x, false, None),
         ] {
             let e = r.unwrap_err().to_string();

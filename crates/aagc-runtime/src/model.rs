@@ -1,9 +1,10 @@
 //! Loading an exported model with tract and running it on whole sequences.
 
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
+use std::sync::{Arc, OnceLock};
 
 use aagc_model::Params;
+use aagc_model::packed::PackedNet;
 use aagc_onnx::export::{INPUT, OUTPUT};
 use aagc_onnx::pb::ModelProto;
 use aagc_onnx::pb::tensor_shape_proto::dimension;
@@ -54,6 +55,9 @@ pub struct Model {
     path: PathBuf,
     meta: ModelMetadata,
     params: Arc<Params<f32>>,
+    /// The parameters packed for sessions, made by the first [`Model::packed`] call (offline
+    /// runs use the plan's own packed copy) and shared by every clone.
+    packed: Arc<OnceLock<Arc<PackedNet>>>,
     plan: Arc<TypedRunnableModel>,
     options: LoadOptions,
 }
@@ -227,6 +231,7 @@ impl Model {
             path: path.to_path_buf(),
             meta,
             params: Arc::new(params),
+            packed: Arc::default(),
             plan,
             options,
         })
@@ -240,6 +245,18 @@ impl Model {
     /// The parameters read from the file's initializers.
     pub fn params(&self) -> &Arc<Params<f32>> {
         &self.params
+    }
+
+    /// The parameters packed for the streaming kernels (made on the first call, then shared).
+    ///
+    /// # Errors
+    /// Parameters that do not form an AAGC-LSTM network of the metadata's node count.
+    pub fn packed(&self) -> Result<Arc<PackedNet>> {
+        if let Some(p) = self.packed.get() {
+            return Ok(Arc::clone(p));
+        }
+        let p = Arc::new(PackedNet::new(&self.params, self.meta.config.nodes)?);
+        Ok(Arc::clone(self.packed.get_or_init(|| p)))
     }
 
     /// The options it was loaded with.

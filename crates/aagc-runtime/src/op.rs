@@ -3,11 +3,13 @@
 //!
 //! tract matches ONNX ops by `op_type` alone; [`build`] checks the node's domain and refuses
 //! any other. When `W`, `A` and `B` are constants (always, in exported files), the typed op
-//! takes them into itself at wiring time (one `Arc`'d [`Cell`], shared by every plan built
-//! from the model), so only `X` and the optional state are inputs at run time.
+//! takes them into itself at wiring time, packed once for the kernel (one `Arc`'d
+//! [`PackedCell`], shared by every plan built from the model), so only `X` and the optional
+//! state are inputs at run time. Weights given as inputs are packed at every run.
 
 use std::sync::Arc;
 
+use aagc_model::packed::PackedCell;
 use aagc_model::{Cell, Tensor};
 use aagc_onnx::op::{ATTR_DIRECTION, ATTR_HIDDEN, BACKWARD, DOMAIN, FORWARD, OP_TYPE};
 use aagc_onnx::pb::NodeProto;
@@ -164,11 +166,17 @@ impl Expansion for AagcLstmExpansion {
             })))
         };
         let weights = match (konst(1)?, konst(2)?, konst(3)?) {
-            (Some(w), Some(a), Some(b)) => Some(Arc::new(Cell {
-                w: Arc::unwrap_or_clone(w),
-                a: Arc::unwrap_or_clone(a),
-                b: Arc::unwrap_or_clone(b),
-            })),
+            (Some(w), Some(a), Some(b)) => {
+                let n = a.shape.get(1).copied().unwrap_or(0);
+                let cell = Cell {
+                    w: Arc::unwrap_or_clone(w),
+                    a: Arc::unwrap_or_clone(a),
+                    b: Arc::unwrap_or_clone(b),
+                };
+                let packed = PackedCell::new(&cell, n, self.hidden)
+                    .map_err(|e| anyhow!("{OP_TYPE} `{prefix}`: {e}"))?;
+                Some(Arc::new(packed))
+            }
             _ => None,
         };
         let op = AagcLstmOp {
@@ -203,8 +211,8 @@ pub struct AagcLstmOp {
     pub with_state: bool,
     /// Number of outputs (1 to 3).
     pub outputs: usize,
-    /// The constant weights, when taken in at wiring time.
-    pub weights: Option<Arc<Cell<f32>>>,
+    /// The constant weights, packed, when taken in at wiring time.
+    pub weights: Option<Arc<PackedCell>>,
 }
 
 impl PartialEq for AagcLstmOp {
@@ -275,7 +283,8 @@ impl EvalOp for AagcLstmOp {
         let (cell, rest) = match &self.weights {
             Some(c) => (&**c, &inputs[1..]),
             None => {
-                owned = to_cell(&inputs[1], &inputs[2], &inputs[3])?;
+                let cell = to_cell(&inputs[1], &inputs[2], &inputs[3])?;
+                owned = PackedCell::new(&cell, n, h).map_err(|e| anyhow!("{OP_TYPE}: {e}"))?;
                 (&owned, &inputs[4..])
             }
         };
@@ -286,7 +295,7 @@ impl EvalOp for AagcLstmOp {
         };
         let init = state.as_ref().map(|(a, b)| (&a[..], &b[..]));
         let xs = x.try_as_plain_ram()?.as_slice::<f32>()?;
-        let run = crate::kernel::aagc_lstm(cell, n, h, xs, self.backward, init)
+        let run = crate::kernel::aagc_lstm(cell, xs, self.backward, init)
             .map_err(|e| anyhow!("{OP_TYPE}: {e}"))?;
         let mut out = tvec![
             tract_onnx::prelude::Tensor::from_shape(&[frames, n, h], &run.out)?.into_tvalue()

@@ -17,7 +17,11 @@
 //! direction and streams with `L = 0` exactly.
 //!
 //! Every recurrent step is the kernel of the `AagcLstm` op ([`crate::kernel::aagc_lstm`]) with
-//! an explicit initial state; the session holds the model's parameters and no tract plan.
+//! an explicit initial state, on the model's parameters packed once ([`Model::packed`], shared
+//! by its sessions); the session holds no tract plan. Layer 1's backward input projection
+//! `u_0 W_x` of a frame is computed once, when the frame is pushed, and reused by every window
+//! the frame is in. No GEMM of a session keeps thread-local scratch, so pushing from many
+//! threads costs no memory per thread.
 //!
 //! # Frames and units
 //! Inputs are calibrated sensor data in the SMPL world frame (+Y up, +Z facing, +X the
@@ -39,9 +43,7 @@ use aagc_body::rotation::is_rotation;
 use aagc_body::sensors::{NUM_SENSORS, PELVIS_SENSOR};
 use aagc_body::skeleton::{NUM_JOINTS, PARENTS};
 use aagc_body::{Body, Mat3, Skeleton, Vec3};
-use aagc_model::Params;
-use aagc_model::fast::aagc_seq;
-use aagc_model::kernels::Mixing;
+use aagc_model::packed::{Isa, PackedNet};
 
 use crate::calibration::{Calibration, RawFrame};
 use crate::error::{Result, RuntimeError};
@@ -50,8 +52,6 @@ use crate::model::Model;
 
 /// Input features per node (9 rotation entries, 3 accelerations).
 const FEATURES: usize = 12;
-/// Output features per node (a row-major 3×3).
-const OUT_FEATURES: usize = 9;
 /// Tolerance of the orthonormality check on input rotations (|R Rᵀ − I| entries).
 pub const ROTATION_TOL: f64 = 1e-3;
 
@@ -79,8 +79,9 @@ pub struct PoseFrame {
 /// A frame waiting for its window to fill.
 #[derive(Clone, Debug)]
 struct Pending {
-    /// `[N, H]` input-AAGC output.
-    u0: Vec<f32>,
+    /// `[N, 4H]` layer 1's backward input projection of this frame (`u_0 W_x`, computed once
+    /// at push and reused by every window the frame is in); empty for a causal model.
+    zb1: Vec<f32>,
     /// `[N, H]` layer-1 forward output `tanh(h)` (carried state).
     f1: Vec<f32>,
     /// The pelvis sensor's rotation (for world-frame outputs).
@@ -91,7 +92,8 @@ struct Pending {
 /// `Send`, not shared between threads (make one per stream).
 #[derive(Clone, Debug)]
 pub struct Session {
-    params: Arc<Params<f32>>,
+    /// The model's parameters packed for the kernels (shared by the model's sessions).
+    net: Arc<PackedNet>,
     n: usize,
     h: usize,
     lookahead: usize,
@@ -149,7 +151,7 @@ impl Session {
             ));
         }
         Ok(Session {
-            params: Arc::clone(model.params()),
+            net: model.packed()?,
             n: c.nodes,
             h: c.hidden,
             lookahead,
@@ -277,23 +279,18 @@ impl Session {
             }
         }
         let x = self.features(ori, acc);
-        let p = &self.params;
-        let (_, u0) = aagc_seq(
-            Mixing::Gemm,
-            &p.inp.a.data,
-            &p.inp.w.data,
-            &p.inp.b.data,
-            &x,
-            1,
-            self.n,
-            FEATURES,
-            self.h,
-        );
+        let net = &self.net;
+        let u0 = net.inp.run(Isa::Best, &x)?;
+        let (fwd, bwd) = &net.layers[0];
         let init = self.fwd_state[0].as_ref().map(|(h, c)| (&h[..], &c[..]));
-        let run = aagc_lstm(&p.layers[0].fwd, self.n, self.h, &u0, false, init)?;
+        let run = aagc_lstm(fwd, &u0, false, init)?;
+        let zb1 = match bwd {
+            Some(b) => b.project(Isa::Best, &u0)?,
+            None => Vec::new(),
+        };
         self.fwd_state[0] = Some((run.h_last, run.c_last));
         self.pending.push_back(Pending {
-            u0,
+            zb1,
             f1: run.out,
             pelvis: ori[PELVIS_SENSOR],
         });
@@ -338,7 +335,7 @@ impl Session {
     fn emit(&mut self) -> Result<PoseFrame> {
         let (n, h) = (self.n, self.h);
         let nh = n * h;
-        let p = Arc::clone(&self.params);
+        let p = Arc::clone(&self.net);
         let win = self.pending.len();
         let window = |f: &dyn Fn(&Pending) -> &[f32]| -> Vec<f32> {
             self.pending
@@ -348,46 +345,36 @@ impl Session {
         };
         // Layer 1 on the window.
         let mut y = window(&|q| &q.f1);
-        if let Some(bwd) = &p.layers[0].bwd {
-            let u0 = window(&|q| &q.u0);
-            let b = aagc_lstm(bwd, n, h, &u0, true, None)?;
+        if let Some(bwd) = &p.layers[0].1 {
+            let z = window(&|q| &q.zb1);
+            let b = bwd.run_projected(Isa::Best, z, true, None)?;
             y.iter_mut().zip(&b.out).for_each(|(a, b)| *a += b);
         }
         // Later layers: forward from the carried state over the window (keeping the state
         // after frame t), backward from zero.
         let layers = p.layers.len();
         for l in 1..layers {
-            let layer = &p.layers[l];
+            let (fwd, bwd) = &p.layers[l];
             let last = l + 1 == layers;
             // The last layer's forward output is needed at frame t only.
             let span = if last { 1 } else { win };
             let input = &y[..span * nh];
             let init = self.fwd_state[l].as_ref().map(|(a, b)| (&a[..], &b[..]));
-            let first = aagc_lstm(&layer.fwd, n, h, &input[..nh], false, init)?;
+            let first = aagc_lstm(fwd, &input[..nh], false, init)?;
             let mut next = first.out.clone();
             if span > 1 {
                 let init = Some((&first.h_last[..], &first.c_last[..]));
-                let rest = aagc_lstm(&layer.fwd, n, h, &input[nh..], false, init)?;
+                let rest = aagc_lstm(fwd, &input[nh..], false, init)?;
                 next.extend_from_slice(&rest.out);
             }
             self.fwd_state[l] = Some((first.h_last, first.c_last));
-            if let Some(bwd) = &layer.bwd {
-                let b = aagc_lstm(bwd, n, h, &y, true, None)?;
+            if let Some(bwd) = bwd {
+                let b = aagc_lstm(bwd, &y, true, None)?;
                 next.iter_mut().zip(&b.out).for_each(|(a, b)| *a += b);
             }
             y = next;
         }
-        let (_, out) = aagc_seq(
-            Mixing::Gemm,
-            &p.out.a.data,
-            &p.out.w.data,
-            &p.out.b.data,
-            &y[..nh],
-            1,
-            n,
-            h,
-            OUT_FEATURES,
-        );
+        let out = p.out.run(Isa::Best, &y[..nh])?;
         crate::model::check_output(&out, out.len(), std::path::Path::new("<session>"))?;
         let done = self.pending.pop_front().expect("emit with a pending frame");
         let frame = self.emitted;
@@ -422,7 +409,7 @@ mod tests {
     use super::*;
     use crate::{LoadOptions, Model};
     use aagc_body::rotation::{axis_angle_to_matrix, geodesic_angle, project_so3};
-    use aagc_model::ModelConfig;
+    use aagc_model::{ModelConfig, Params};
     use aagc_onnx::ModelMetadata;
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;

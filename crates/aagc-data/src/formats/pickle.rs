@@ -560,13 +560,21 @@ pub fn load_with(bytes: &[u8], classes: &[&str]) -> Result<PyValue, PickleError>
 /// would otherwise leak.
 fn dismantle(root: V) {
     let mut work = vec![root];
+    // Shared tuples already expanded (by address; all stay alive while `work` holds them).
+    let mut expanded = std::collections::HashSet::new();
     while let Some(v) = work.pop() {
         match v {
-            V::Tuple(t) => {
-                if let Ok(items) = Rc::try_unwrap(t) {
-                    work.extend(items);
+            V::Tuple(t) => match Rc::try_unwrap(t) {
+                Ok(items) => work.extend(items),
+                // A tuple cannot be emptied, but a cycle may run through it (a list holding a
+                // tuple that holds the list, reachable only from the tuple): its items are
+                // visited too, once per tuple, so the containers inside are emptied.
+                Err(shared) => {
+                    if expanded.insert(Rc::as_ptr(&shared) as usize) {
+                        work.extend(shared.iter().cloned());
+                    }
                 }
-            }
+            },
             V::List(l) | V::Set(l) => match Rc::try_unwrap(l) {
                 Ok(cell) => work.extend(cell.into_inner()),
                 Err(shared) => work.extend(shared.borrow_mut().drain(..)),
@@ -1845,6 +1853,29 @@ mod tests {
         );
         // And through the loader: an unfinished pickle leaves the cycle on the stack.
         assert!(load(b"]2a").is_err());
+    }
+
+    #[test]
+    fn a_cycle_through_a_shared_tuple_is_freed() {
+        // Found by the fuzzer (pickle and npy targets): a list L holding a tuple T = (L,), with
+        // only T reachable from outside (the memo); T could not be unwrapped, so L was never
+        // emptied and both leaked.
+        let list = Rc::new(RefCell::new(Vec::new()));
+        let tuple = Rc::new(vec![V::List(Rc::clone(&list))]);
+        list.borrow_mut().push(V::Tuple(Rc::clone(&tuple)));
+        let memo = V::Tuple(Rc::clone(&tuple));
+        let (wl, wt) = (Rc::downgrade(&list), Rc::downgrade(&tuple));
+        drop((list, tuple));
+        dismantle(memo);
+        assert!(
+            wl.upgrade().is_none() && wt.upgrade().is_none(),
+            "cycle leaked"
+        );
+        // Through the loader: `]2\x85q\x00a0N.` builds it with T memoised, returns None.
+        assert!(matches!(
+            load(b"\x80\x02]2\x85q\x00a0N."),
+            Ok(PyValue::None)
+        ));
     }
 
     /// A tiny pickle assembler for the tests.

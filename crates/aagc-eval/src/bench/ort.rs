@@ -45,12 +45,14 @@ impl OrtLevel {
 }
 
 /// The embedded onnxruntime timing script. Without arguments it prints
-/// `{"version": …}` (the probe); with `FRAMES SECONDS MAX_RUNS [LEVEL]` it reads from stdin the
+/// `{"version": …}` (the probe); with `FRAMES SECONDS MAX_RUNS LEVEL TOL` it reads from stdin the
 /// input `imu [FRAMES, 15, 12]` (f32 little-endian), our output `pose [FRAMES, 15, 9]`, then the
-/// ONNX bytes, runs the model once (warm-up), times `InferenceSession.run` for at least SECONDS
-/// (at least once, at most MAX_RUNS) with graph optimisation LEVEL (`all`, the default, or
-/// `disabled`), and prints one JSON object. Exit status 3 (and `{"error": …}`) when numpy or
-/// onnxruntime cannot be imported.
+/// ONNX bytes, runs the model once (warm-up) with graph optimisation LEVEL (`all` or
+/// `disabled`) and compares its output with ours **before timing**: a difference above TOL (or
+/// a non-finite one) prints `{"mismatch": …}` and exits with status 4, untimed. Otherwise it
+/// times `InferenceSession.run` for at least SECONDS (at least once, at most MAX_RUNS) and
+/// prints one JSON object. Exit status 3 (and `{"error": …}`) when numpy or onnxruntime cannot
+/// be imported.
 pub const ORT_SCRIPT: &str = r#"
 import json, sys, time
 try:
@@ -63,7 +65,7 @@ if len(sys.argv) < 4:
     print(json.dumps({"version": ort.__version__}))
     sys.exit(0)
 frames, seconds, max_runs = int(sys.argv[1]), float(sys.argv[2]), int(sys.argv[3])
-level = sys.argv[4] if len(sys.argv) > 4 else "all"
+level, tol = sys.argv[4], float(sys.argv[5])
 data = sys.stdin.buffer.read()
 nx, ny = frames * 15 * 12, frames * 15 * 9
 x = np.frombuffer(data, dtype="<f4", count=nx).reshape(frames, 15, 12)
@@ -78,6 +80,11 @@ opts.graph_optimization_level = {
 }[level]
 session = ort.InferenceSession(data[4 * (nx + ny):], opts, providers=["CPUExecutionProvider"])
 pose = session.run(["pose"], {"imu": x})[0]
+diff = float(np.max(np.abs(pose - ours))) if pose.size else 0.0
+if not diff <= tol:
+    finite = diff == diff and abs(diff) != float("inf")
+    print(json.dumps({"version": ort.__version__, "mismatch": diff if finite else str(diff)}))
+    sys.exit(4)
 times, start = [], time.perf_counter()
 while not times or (len(times) < max_runs and time.perf_counter() - start < seconds):
     t = time.perf_counter()
@@ -91,7 +98,7 @@ try:
 except OSError:
     pass
 print(json.dumps({"version": ort.__version__, "runs": len(times), "seconds": sum(times),
-                  "max_abs_diff": float(np.max(np.abs(pose - ours))), "peak_mb": peak}))
+                  "max_abs_diff": diff, "peak_mb": peak}))
 "#;
 
 /// Where onnxruntime is looked for, in order: `(what the table calls it, program)`; `None` as
@@ -185,7 +192,9 @@ pub struct OrtRow {
 }
 
 /// Runs [`ORT_SCRIPT`] on the ONNX `bytes` with input `x [frames, 15, 12]` and our output
-/// `ours [frames, 15, 9]`: timed for at least `seconds` (at least once, at most `max_runs`).
+/// `ours [frames, 15, 9]`: compared first (an error, [`EvalError::Check`], when they differ by
+/// more than `tol`, before anything is timed), then timed for at least `seconds` (at least
+/// once, at most `max_runs`).
 pub fn ort_offline(
     ort: &Ort,
     bytes: &[u8],
@@ -194,16 +203,20 @@ pub fn ort_offline(
     frames: usize,
     (seconds, max_runs): (f64, usize),
     level: OrtLevel,
+    tol: f64,
 ) -> Result<OrtRow> {
     let fail = |msg: String| EvalError::Onnxruntime {
         python: ort.python.clone(),
         msg,
     };
     let max_runs = max_runs.min(1 << 30).to_string();
-    let mut args = vec![frames.to_string(), seconds.to_string(), max_runs];
-    if level != OrtLevel::All {
-        args.push(level.name().to_string());
-    }
+    let args = [
+        frames.to_string(),
+        seconds.to_string(),
+        max_runs,
+        level.name().to_string(),
+        tol.to_string(),
+    ];
     let mut child = Command::new(&ort.python)
         .args(["-c", ORT_SCRIPT])
         .args(args)
@@ -225,6 +238,21 @@ pub fn ort_offline(
         .map_err(|e| fail(format!("could not be waited for: {e}")))?;
     let written = writer.join().expect("stdin writer");
     let stdout = String::from_utf8_lossy(&out.stdout);
+    if out.status.code() == Some(4)
+        && let Ok(v) = serde_json::from_str::<Value>(last_line(&stdout))
+        && !v["mismatch"].is_null()
+    {
+        let diff = match &v["mismatch"] {
+            Value::Number(d) => format!("{:.3e}", d.as_f64().unwrap_or(f64::NAN)),
+            d => d.to_string(),
+        };
+        return Err(EvalError::Check(format!(
+            "onnxruntime {} (optimisation {}) and our runtime give different outputs on the \
+             same model and input: max |Δ| {diff} > {tol:.0e}; nothing was timed",
+            ort.version,
+            level.name()
+        )));
+    }
     if !out.status.success() {
         return Err(fail(format!(
             "failed, {}: {}",
@@ -277,6 +305,50 @@ mod tests {
             searched[2].starts_with("no-such-python-aagc: "),
             "{searched:?}"
         );
+    }
+
+    /// A stand-in "python" that answers the timing script as onnxruntime's child does on a
+    /// mismatch (status 4 and `{"mismatch": …}`), or with a normal timing line.
+    #[cfg(unix)]
+    fn fake_python(dir: &std::path::Path, status: i32, line: &str) -> Ort {
+        use std::os::unix::fs::PermissionsExt;
+        let path = dir.join(format!("python-{status}"));
+        let script = format!("#!/bin/sh\ncat > /dev/null\necho '{line}'\nexit {status}\n");
+        std::fs::write(&path, script).unwrap();
+        std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o755)).unwrap();
+        Ort {
+            python: path,
+            version: "fake".into(),
+        }
+    }
+
+    #[test]
+    #[cfg(unix)]
+    fn a_mismatch_stops_before_timing() {
+        let dir = tempfile::tempdir().unwrap();
+        let (x, ours) = (vec![0.0; 15 * 12], vec![0.0; 15 * 9]);
+        let bad = fake_python(dir.path(), 4, r#"{"version": "fake", "mismatch": 0.25}"#);
+        let e = ort_offline(&bad, b"m", &x, &ours, 1, (0.0, 1), OrtLevel::All, 1e-4).unwrap_err();
+        assert!(matches!(e, EvalError::Check(_)), "{e}");
+        let msg = e.to_string();
+        assert!(
+            msg.contains("2.500e-1") && msg.contains("nothing was timed"),
+            "{msg}"
+        );
+        let nan = fake_python(dir.path(), 4, r#"{"version": "fake", "mismatch": "nan"}"#);
+        let e = ort_offline(&nan, b"m", &x, &ours, 1, (0.0, 1), OrtLevel::All, 1e-4).unwrap_err();
+        assert!(e.to_string().contains("\"nan\""), "{e}");
+        let good = fake_python(
+            dir.path(),
+            0,
+            r#"{"runs": 2, "seconds": 0.5, "max_abs_diff": 1e-7, "peak_mb": 10}"#,
+        );
+        let r = ort_offline(&good, b"m", &x, &ours, 1, (0.0, 1), OrtLevel::All, 1e-4).unwrap();
+        assert_eq!((r.runs, r.frames_per_s), (2, 4.0));
+        // Another failure of the child is not a mismatch: the bench notes it and goes on.
+        let crash = fake_python(dir.path(), 1, "Traceback");
+        let e = ort_offline(&crash, b"m", &x, &ours, 1, (0.0, 1), OrtLevel::All, 1e-4).unwrap_err();
+        assert!(!matches!(e, EvalError::Check(_)), "{e}");
     }
 
     #[test]

@@ -4,7 +4,8 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use aagc_body::{Body, Skeleton};
+use aagc_body::sensors::NUM_SENSORS;
+use aagc_body::{Body, Mat3, Skeleton, Vec3};
 use aagc_model::fast::FastOptions;
 use aagc_model::kernels::Mixing;
 use aagc_model::reference::{Dropout, SeqShape};
@@ -17,7 +18,7 @@ use rand_chacha::ChaCha8Rng;
 use serde_json::{Value, json};
 
 use super::harness::{cpu_name, load_average, peak_mb, percentile, repeat_timed, reset_peak};
-use super::ort::{Ort, OrtLevel, find_onnxruntime, ort_offline, python_candidates};
+use super::ort::{Ort, OrtLevel, OrtRow, find_onnxruntime, ort_offline, python_candidates};
 use super::table::{Row, format_table, ratio_x};
 use crate::error::{EvalError, Result};
 use crate::predict::SensorFrame;
@@ -328,10 +329,14 @@ fn stream_latency(
         t += 1;
         f
     };
+    let mut first = None;
     for _ in 0..STREAM_WARMUP_FRAMES {
         let (o, a) = next();
-        session.push(o, a)?;
+        if let Some(pose) = session.push(o, a)? {
+            first.get_or_insert(pose);
+        }
     }
+    check_first_pose(model, lookahead, stream, first.as_ref())?;
     let mut times = Vec::with_capacity(sizes.stream_max_frames);
     let start = Instant::now();
     while times.len() < sizes.stream_min_frames
@@ -357,6 +362,68 @@ fn stream_latency(
         p50_ms: percentile(&times, 0.5),
         p99_ms: percentile(&times, 0.99),
     })
+}
+
+/// The network input `[T, N, 12]` of calibrated sensor frames, accelerations scaled by the
+/// model's `acc_scale` (what a session computes per frame).
+fn model_input(
+    model: &Model,
+    ori: &[[Mat3; NUM_SENSORS]],
+    acc: &[[Vec3; NUM_SENSORS]],
+) -> Vec<f32> {
+    let meta = model.metadata();
+    let mut x = aagc_body::normalize::network_input(&aagc_body::imu::Imu {
+        fps: 60.0,
+        ori: ori.to_vec(),
+        acc: acc.to_vec(),
+    });
+    if meta.acc_scale != 1.0 {
+        for node in x.chunks_exact_mut(meta.config.input_features) {
+            node[9..]
+                .iter_mut()
+                .for_each(|a| *a *= meta.acc_scale as f32);
+        }
+    }
+    x
+}
+
+/// Largest difference of a rotation-matrix entry between a session's first pose and the
+/// offline run it must equal (both f32; the session tests hold L ≥ T − 1 to 1e-5).
+pub const STREAM_AGREE_TOL: f64 = 1e-4;
+
+/// Checks a streaming row's output before it is timed: a session's first pose (frame 0,
+/// emitted when frame `L` arrives) comes from the window `[0, L]` with every carried state
+/// still zero, so it equals frame 0 of the offline model (tract) run on frames `0..=L`.
+fn check_first_pose(
+    model: &Model,
+    lookahead: usize,
+    stream: &[SensorFrame],
+    first: Option<&aagc_runtime::PoseFrame>,
+) -> Result<()> {
+    let Some(pose) = first else {
+        return Err(EvalError::Check(format!(
+            "session with lookahead {lookahead} emitted no pose in {STREAM_WARMUP_FRAMES} frames"
+        )));
+    };
+    let window = &stream[..=lookahead];
+    let (ori, acc): (Vec<_>, Vec<_>) = window.iter().copied().unzip();
+    let out = model.run(&model_input(model, &ori, &acc))?;
+    let nodes = aagc_body::normalize::output_frame_rotations(&out, true);
+    let diff = nodes
+        .iter()
+        .zip(&pose.nodes)
+        .flat_map(|(a, b)| (a - b).iter().map(|v| v.abs()).collect::<Vec<_>>())
+        .fold(0.0, f64::max);
+    if pose.frame == 0 && diff <= STREAM_AGREE_TOL {
+        Ok(())
+    } else {
+        Err(EvalError::Check(format!(
+            "session with lookahead {lookahead}: its first pose (frame {}) differs from the \
+             offline run of frames 0..={lookahead} by {diff:.3e} (allowed \
+             {STREAM_AGREE_TOL:.0e}); nothing was timed",
+            pose.frame
+        )))
+    }
 }
 
 /// A random training batch of a preset (parameters at the preset's init, x and y uniform in
@@ -468,30 +535,33 @@ fn bench_offline(
             b.label,
             if ort.is_ok() { " and onnxruntime" } else { "" }
         ));
-        let meta = b.model.metadata();
-        let mut x = aagc_body::normalize::network_input(&aagc_body::imu::Imu {
-            fps: imu.fps,
-            ori: imu.ori[..frames].to_vec(),
-            acc: imu.acc[..frames].to_vec(),
-        });
-        if meta.acc_scale != 1.0 {
-            for node in x.chunks_exact_mut(meta.config.input_features) {
-                node[9..]
-                    .iter_mut()
-                    .for_each(|a| *a *= meta.acc_scale as f32);
-            }
-        }
-        let t = repeat_timed(true, sizes.offline_seconds, sizes.offline_max_runs, || {
+        let x = model_input(&b.model, &imu.ori[..frames], &imu.acc[..frames]);
+        // Our output once, untimed (also the warm-up): onnxruntime compares with it before it
+        // times anything, and a mismatch stops the bench.
+        let ours = b
+            .model
+            .run(&x)
+            .map_err(|e| EvalError::from(e).in_bench(format!("offline run of {}", b.label)))?;
+        let ort_row = match ort {
+            Err(_) => None,
+            Ok(o) => Some((
+                o,
+                ort_checked(o, &b.bytes, &x, &ours, frames, budget, OrtLevel::All)
+                    .map_err(|e| e.in_bench(format!("offline {}", b.label)))?,
+            )),
+        };
+        let t = repeat_timed(false, sizes.offline_seconds, sizes.offline_max_runs, || {
             Ok(b.model.run(&x)?)
         })
         .map_err(|e| e.in_bench(format!("offline run of {}", b.label)))?;
+        check_repeat(&t.first, &ours, &format!("offline {}", b.label))?;
         let peak = rec.end("offline");
         let mean_s = t.mean_s();
         let fps = frames as f64 / mean_s;
         let mut ort_fps = None;
-        let (ort_json, ratio, note) = match ort {
-            Err(_) => (Value::Null, None, ort_note.to_string()),
-            Ok(o) => match ort_offline(o, &b.bytes, &x, &t.first, frames, budget, OrtLevel::All) {
+        let (ort_json, ratio, note) = match ort_row {
+            None => (Value::Null, None, ort_note.to_string()),
+            Some((o, r)) => match r {
                 Err(e) => (
                     json!({"version": o.version, "python": o.python.display().to_string(),
                            "error": e.to_string()}),
@@ -501,14 +571,9 @@ fn bench_offline(
                 Ok(r) => {
                     let ratio = fps / r.frames_per_s;
                     ort_fps = Some(r.frames_per_s);
-                    let agree = if r.max_abs_diff <= OUTPUT_AGREE_TOL {
-                        "outputs agree"
-                    } else {
-                        "OUTPUTS DIFFER"
-                    };
                     let note = format!(
                         "{} onnxruntime {} ({:.1} frames/s, 1 thread, optimisation all); \
-                         {agree}, max |Δ| {:.1e}",
+                         outputs agree (checked before timing), max |Δ| {:.1e}",
                         ratio_x(ratio),
                         o.version,
                         r.frames_per_s,
@@ -527,11 +592,12 @@ fn bench_offline(
             format!("{frames} frames, native kernel, 1 thread"),
         )
         .with_rate(mean_s * 1e3, fps, peak);
-        row.note = note;
+        let gflops = flops_per_frame(&b.model.metadata().config) * fps / 1e9;
+        row.note = format!("{gflops:.1} GFLOP/s; {note}");
         let record = json!({
             "model": b.label, "source": b.source, "frames": frames, "threads": 1,
             "kernel": "native", "runs": t.times.len(), "mean_ms": mean_s * 1e3,
-            "frames_per_s": fps, "peak_mb": peak, "onnxruntime": ort_json,
+            "frames_per_s": fps, "gflop_per_s": gflops, "peak_mb": peak, "onnxruntime": ort_json,
             "ratio_onnxruntime": ratio,
             "onnxruntime_note": if ort.is_err() { Value::from(ort_note) } else { Value::Null },
         });
@@ -541,6 +607,55 @@ fn bench_offline(
         }
     }
     Ok(())
+}
+
+/// Floating-point operations of one frame offline (multiply and add counted apart), AAGC-LSTM
+/// network: per cell direction the input and recurrent products (`2 · N · 2H · 4H`) and the
+/// four gates' adjacency mixing (`2 · 4 · N² · H`), plus the input and output AAGCs.
+pub fn flops_per_frame(c: &ModelConfig) -> f64 {
+    let (n, h) = (c.nodes as f64, c.hidden as f64);
+    let (fi, fo) = (c.input_features as f64, c.output_features as f64);
+    let directions = if c.bidirectional { 2.0 } else { 1.0 };
+    let cell = 2.0 * n * (2.0 * h) * (4.0 * h) + 2.0 * 4.0 * n * n * h;
+    let aagc = |a: f64, b: f64| 2.0 * n * a * b + 2.0 * n * n * b;
+    c.layers as f64 * directions * cell + aagc(fi, h) + aagc(h, fo)
+}
+
+/// [`ort_offline`] with the output check's outcome apart: a mismatch with our output
+/// ([`EvalError::Check`], found before anything is timed) is the outer error and stops the
+/// bench; any other failure of onnxruntime is the inner one, which the table notes.
+fn ort_checked(
+    o: &Ort,
+    bytes: &[u8],
+    x: &[f32],
+    ours: &[f32],
+    frames: usize,
+    budget: (f64, usize),
+    level: OrtLevel,
+) -> Result<Result<OrtRow>> {
+    match ort_offline(o, bytes, x, ours, frames, budget, level, OUTPUT_AGREE_TOL) {
+        Err(e @ EvalError::Check(_)) => Err(e),
+        r => Ok(r),
+    }
+}
+
+/// A timed run's output must equal the untimed first run bitwise (the kernels are
+/// deterministic on one machine): else the timings are of a different computation.
+fn check_repeat(timed: &[f32], first: &[f32], what: &str) -> Result<()> {
+    let same = timed.len() == first.len()
+        && timed
+            .iter()
+            .zip(first)
+            .all(|(a, b)| a.to_bits() == b.to_bits());
+    if same {
+        Ok(())
+    } else {
+        Err(EvalError::Check(format!(
+            "{what}: a timed run gave a different output than the untimed first run \
+             (max |Δ| {:.3e})",
+            aagc_testkit::max_abs(timed, first)
+        )))
+    }
 }
 
 /// The finer offline rows of one model: tract running the function bodies in its own ops,
@@ -566,28 +681,41 @@ fn offline_detail(
     let model = Model::from_bytes(&b.bytes, &b.path, function).map_err(|e| {
         EvalError::from(e).in_bench(format!("loading {} (function kernel)", b.label))
     })?;
-    let t = repeat_timed(true, sizes.offline_seconds, sizes.offline_max_runs, || {
+    let first = model.run(x).map_err(|e| {
+        EvalError::from(e).in_bench(format!("offline run of {} (function kernel)", b.label))
+    })?;
+    let diff = aagc_testkit::max_abs(&first, native_out);
+    if diff.is_nan() || diff > OUTPUT_AGREE_TOL {
+        return Err(EvalError::Check(format!(
+            "offline {}: the function kernel and the native kernel give different outputs on \
+             the same input: max |Δ| {diff:.3e} > {OUTPUT_AGREE_TOL:.0e}; nothing was timed",
+            b.label
+        )));
+    }
+    let t = repeat_timed(false, sizes.offline_seconds, sizes.offline_max_runs, || {
         Ok(model.run(x)?)
     })
     .map_err(|e| e.in_bench(format!("offline run of {} (function kernel)", b.label)))?;
+    check_repeat(
+        &t.first,
+        &first,
+        &format!("offline {} (function kernel)", b.label),
+    )?;
     drop(model);
     let peak = rec.end("offline");
     let mean_s = t.mean_s();
     let fps = frames as f64 / mean_s;
-    let diff = aagc_testkit::max_abs(&t.first, native_out);
-    let agree = if diff <= OUTPUT_AGREE_TOL {
-        "outputs agree"
-    } else {
-        "OUTPUTS DIFFER"
-    };
+    let agree = "outputs agree (checked before timing)";
     let mut row = Row::new(
         "offline",
         &b.label,
         format!("{frames} frames, function kernel, 1 thread"),
     )
     .with_rate(mean_s * 1e3, fps, peak);
+    let flops = flops_per_frame(&b.model.metadata().config);
     row.note = format!(
-        "{} native kernel{}; {agree} with native, max |Δ| {diff:.1e}",
+        "{:.1} GFLOP/s; {} native kernel{}; {agree} with native, max |Δ| {diff:.1e}",
+        flops * fps / 1e9,
         ratio_x(fps / native_fps),
         ort_fps.map_or(String::new(), |o| format!(
             ", {} onnxruntime (all)",
@@ -622,7 +750,7 @@ fn offline_detail(
             o.version
         ),
     );
-    let record = match ort_offline(
+    let record = match ort_checked(
         o,
         &b.bytes,
         x,
@@ -630,7 +758,13 @@ fn offline_detail(
         frames,
         budget,
         OrtLevel::Disabled,
-    ) {
+    )
+    .map_err(|e| {
+        e.in_bench(format!(
+            "offline {} (onnxruntime, optimisation disabled)",
+            b.label
+        ))
+    })? {
         Err(e) => {
             row.note = format!("onnxruntime {} failed: {e}", o.version);
             json!({"model": b.label, "kernel": "onnxruntime", "optimisation": "disabled",
@@ -641,7 +775,9 @@ fn offline_detail(
             row.frames_per_s = Some(r.frames_per_s);
             row.peak_mb = r.peak_mb;
             row.note = format!(
-                "{} native kernel{}; max |Δ| {:.1e} (its own process's peak)",
+                "{:.1} GFLOP/s; {} native kernel{}; max |Δ| {:.1e} (checked before timing; \
+                 its own process's peak)",
+                flops * r.frames_per_s / 1e9,
                 ratio_x(r.frames_per_s / native_fps),
                 ort_fps.map_or(String::new(), |a| format!(
                     ", {} onnxruntime (all)",
@@ -672,7 +808,8 @@ fn bench_training(
     for &(preset, b, f, rb, rf) in &sizes.train {
         let r = batch(preset, rb, rf)?;
         rec.begin(&format!("training {preset}: reference {rb}×{rf}"));
-        let rt = repeat_timed(false, 0.0, 1, || {
+        // Warmed up and timed once (a reference run of `paper` takes seconds).
+        let rt = repeat_timed(true, 0.0, 1, || {
             Ok(grad::loss_and_grad(
                 &r.params,
                 &r.x,
@@ -694,20 +831,34 @@ fn bench_training(
                 fast.loss
             )));
         }
-        drop((fast, rt.first, r));
+        drop((fast, rt.first));
+        // The fast path on the reference's own batch, warmed up, 1 thread: the like-for-like
+        // ratio (the full batch below has other GEMM shapes).
+        let same = repeat_timed(true, sizes.train_seconds, sizes.train_max_runs, || {
+            Ok(
+                fast_grad::loss_and_grad(&r.params, &r.x, &r.y, &r.shape, Some(&r.dropout), 1)?
+                    .loss,
+            )
+        })?;
+        drop(r);
         let ref_mean = rt.times[0];
         let ref_fps = (rb * rf) as f64 / ref_mean;
+        let same_fps = (rb * rf) as f64 / same.mean_s();
         let mut row = Row::new(
             "training",
             preset,
             format!("{rb}×{rf} plain reference (f32), 1 thread"),
         )
         .with_rate(ref_mean * 1e3, ref_fps, ref_peak);
-        row.note =
-            format!("fast path on this batch: loss rel. diff {loss_rel:.0e}, ∂L/∂x {dx_rel:.0e}");
+        row.note = format!(
+            "fast path on this batch (both warm, 1 thread): {} faster ({same_fps:.1} frames/s); \
+             loss rel. diff {loss_rel:.0e}, ∂L/∂x {dx_rel:.0e}",
+            ratio_x(same_fps / ref_fps)
+        );
         let record = json!({
             "model": preset, "kind": "reference", "batch": rb, "frames": rf, "threads": 1,
             "runs": 1, "mean_ms": ref_mean * 1e3, "frames_per_s": ref_fps,
+            "fast_same_batch_frames_per_s": same_fps, "fast_same_batch_x": same_fps / ref_fps,
             "loss": ref_loss, "fast_loss_rel_diff": loss_rel, "fast_dx_rel_diff": dx_rel,
             "peak_mb": ref_peak,
         });
@@ -734,7 +885,6 @@ fn bench_training(
             let mean = t.mean_s();
             let fps = (b * f) as f64 / mean;
             let speedup = fps / *one_thread_fps.get_or_insert(fps);
-            let x_ref = fps / ref_fps;
             let plural = if threads == 1 { "" } else { "s" };
             let mut row = Row::new(
                 "training",
@@ -742,20 +892,15 @@ fn bench_training(
                 format!("{b}×{f} fast, {threads} thread{plural}"),
             )
             .with_rate(mean * 1e3, fps, peak);
-            row.note = format!(
-                "{} 1 thread, {} reference ({rb}×{rf})",
-                ratio_x(speedup),
-                ratio_x(x_ref)
-            );
+            row.note = format!("{} 1 thread", ratio_x(speedup));
             let record = json!({
                 "model": preset, "kind": "fast", "batch": b, "frames": f, "threads": threads,
                 "runs": t.times.len(), "mean_ms": mean * 1e3, "frames_per_s": fps,
-                "speedup_vs_1_thread": speedup, "x_reference": x_ref,
-                "reference_batch": rb, "reference_frames": rf, "peak_mb": peak,
+                "speedup_vs_1_thread": speedup, "peak_mb": peak,
             });
             rec.push(row, record);
             if detail {
-                training_detail(rec, preset, &s, threads, (t.first, fps, ref_fps), sizes)?;
+                training_detail(rec, preset, &s, threads, (t.first, fps), sizes)?;
             }
         }
     }
@@ -764,14 +909,13 @@ fn bench_training(
 
 /// The finer training rows of one preset and thread count: the fast path with the loop
 /// mixing kernel (checked against the GEMM kernel's loss), and the inference forward alone
-/// (`aagc_model::fast::forward`). `gemm` is the GEMM row's loss and frames/s and the
-/// reference's frames/s.
+/// (`aagc_model::fast::forward`). `gemm` is the GEMM row's loss and frames/s.
 fn training_detail(
     rec: &mut Recorder,
     preset: &str,
     s: &Batch,
     threads: usize,
-    (gemm_loss, gemm_fps, ref_fps): (f32, f64, f64),
+    (gemm_loss, gemm_fps): (f32, f64),
     sizes: &Sizes,
 ) -> Result<()> {
     let (b, f) = (s.shape.batch, s.shape.frames);
@@ -811,14 +955,13 @@ fn training_detail(
     )
     .with_rate(t.mean_s() * 1e3, fps, peak);
     row.note = format!(
-        "{} GEMM mixing, {} reference; loss rel. diff {rel:.0e}",
-        ratio_x(fps / gemm_fps),
-        ratio_x(fps / ref_fps)
+        "{} GEMM mixing; loss rel. diff {rel:.0e}",
+        ratio_x(fps / gemm_fps)
     );
     let record = json!({
         "model": preset, "kind": "fast-loop", "batch": b, "frames": f, "threads": threads,
         "runs": t.times.len(), "mean_ms": t.mean_s() * 1e3, "frames_per_s": fps,
-        "x_gemm": fps / gemm_fps, "x_reference": fps / ref_fps, "loss_rel_diff_gemm": rel,
+        "x_gemm": fps / gemm_fps, "loss_rel_diff_gemm": rel,
         "peak_mb": peak,
     });
     rec.push(row, record);

@@ -1,0 +1,862 @@
+//! Inference kernels on weights packed once: a GEMM whose right-hand side is stored in
+//! column panels ([`PackedMatrix`], [`gemm_packed`]), and on it one direction of an AAGC-LSTM
+//! cell ([`PackedCell`]) and an adaptive graph convolution ([`PackedAagc`]). The runtime's
+//! `AagcLstm` op and its streaming sessions run these; training keeps [`crate::fast`].
+//!
+//! # Why a kernel of our own
+//! - The recurrent product `h_{t−1} W_h` is a 15-row GEMM (`[15, H] × [H, 4H]`) per step.
+//!   A general GEMM packs `W_h` again at every call; here it is packed once when a model loads.
+//! - faer's GEMM keeps a thread-local scratch of twice the L3 size per calling thread (64 MiB
+//!   measured on this project's machine, ~1 GiB on large servers). A host that pushes frames
+//!   from many threads paid that per thread; these kernels allocate only their outputs and
+//!   one step's buffers, so a session's memory does not depend on the calling thread.
+//!
+//! # Layout
+//! A `[K, C]` matrix is stored as `⌈C / 16⌉` panels of `[K, 16]` (row-major inside a panel,
+//! the last panel padded with zeros). The micro-kernel computes a block of up to 5 rows × 16
+//! columns of the product over the whole `K` with 10 AVX accumulators (5 · 2 × 8 lanes, FMA);
+//! rows are taken in chunks of [`ROW_CHUNK`] so that a chunk of the left-hand side stays in
+//! L2 while every panel passes over it.
+//!
+//! # Instruction sets and rounding
+//! On x86-64 CPUs with AVX2 and FMA (checked at run time, once; `pulp`'s V3 level) the
+//! micro-kernel uses fused multiply-adds and every other loop of a step is compiled for the
+//! same level; elsewhere the same loops run in portable code ([`Isa::Portable`]). Both sum
+//! each dot product in `k` order, so they differ only by the FMA's single rounding. The plain
+//! twin of [`gemm_packed`] is [`gemm_reference`] (f64 loops on the unpacked matrix); the cell
+//! is tested against `crate::reference::cell_sequence` (f64), both at < 1e-5 relative.
+
+use crate::error::{ModelError, Result};
+use crate::fast::CellRun;
+use crate::fast::lstm_update;
+use crate::params::{Aagc, Cell, Params};
+
+/// Columns of a panel (two 8-lane f32 vectors).
+pub const PANEL: usize = 16;
+/// Rows of a micro-kernel block.
+const BLOCK_ROWS: usize = 5;
+/// Rows of the left-hand side taken per pass over the panels (`30 × 512` f32 = 60 KiB).
+pub const ROW_CHUNK: usize = 30;
+
+/// Which code runs a kernel.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Isa {
+    /// The best this CPU has: AVX2 + FMA when present, else [`Isa::Portable`].
+    Best,
+    /// Portable code (baseline instruction set of the build target).
+    Portable,
+}
+
+/// A `[K, C]` f32 matrix in column panels of [`PANEL`] (see the module doc).
+#[derive(Clone, Debug, PartialEq)]
+pub struct PackedMatrix {
+    k: usize,
+    cols: usize,
+    data: Vec<f32>,
+}
+
+impl PackedMatrix {
+    /// Packs the row-major `[k, cols]` matrix `b` whose rows start `stride` values apart.
+    ///
+    /// # Panics
+    /// If `b` is too short for the view or `stride < cols` (an internal bug).
+    pub fn pack(b: &[f32], k: usize, cols: usize, stride: usize) -> Self {
+        assert!(stride >= cols, "stride {stride} < cols {cols}");
+        assert!(
+            k == 0 || cols == 0 || b.len() >= (k - 1) * stride + cols,
+            "[{k}, {cols}] matrix (stride {stride}) from {} values",
+            b.len()
+        );
+        let panels = cols.div_ceil(PANEL);
+        let mut data = vec![0.0; panels * k * PANEL];
+        for (p, panel) in data.chunks_exact_mut(k * PANEL).enumerate() {
+            let c0 = p * PANEL;
+            let width = PANEL.min(cols - c0);
+            for (kk, dst) in panel.chunks_exact_mut(PANEL).enumerate() {
+                let src = &b[kk * stride + c0..kk * stride + c0 + width];
+                dst[..width].copy_from_slice(src);
+            }
+        }
+        Self { k, cols, data }
+    }
+
+    /// Rows (`K`).
+    pub fn rows(&self) -> usize {
+        self.k
+    }
+
+    /// Columns (`C`).
+    pub fn cols(&self) -> usize {
+        self.cols
+    }
+
+    /// Bytes held.
+    pub fn bytes(&self) -> usize {
+        self.data.len() * std::mem::size_of::<f32>()
+    }
+
+    fn panel(&self, p: usize) -> &[f32] {
+        &self.data[p * self.k * PANEL..(p + 1) * self.k * PANEL]
+    }
+}
+
+/// `out = a · b` (`accumulate = false`) or `out += a · b`, with `a` the row-major `[m, K]`
+/// matrix (rows `lda` apart) and `out` `[m, C]` (rows `ldc` apart).
+///
+/// # Panics
+/// If a slice is too short for its view or a stride is below its row length (an internal
+/// bug, never bad user input).
+pub fn gemm_packed(
+    isa: Isa,
+    out: &mut [f32],
+    ldc: usize,
+    accumulate: bool,
+    a: &[f32],
+    lda: usize,
+    m: usize,
+    b: &PackedMatrix,
+) {
+    let (k, cols) = (b.k, b.cols);
+    assert!(
+        lda >= k && ldc >= cols,
+        "strides {lda}, {ldc} for [{m}, {k}] · [{k}, {cols}]"
+    );
+    if m == 0 || cols == 0 {
+        return;
+    }
+    assert!(
+        a.len() >= (m - 1) * lda + k,
+        "lhs [{m}, {k}] from {} values",
+        a.len()
+    );
+    assert!(
+        out.len() >= (m - 1) * ldc + cols,
+        "out [{m}, {cols}] from {} values",
+        out.len()
+    );
+    dispatch(
+        isa,
+        #[inline(always)]
+        |v| gemm_body(v, out, ldc, accumulate, a, lda, m, b),
+    );
+}
+
+/// The plain twin of [`gemm_packed`]: f64 loops on the unpacked row-major `[K, C]` matrix
+/// `b`, returning `a · b` (`[m, C]`).
+pub fn gemm_reference(
+    a: &[f32],
+    lda: usize,
+    m: usize,
+    b: &[f32],
+    k: usize,
+    cols: usize,
+) -> Vec<f64> {
+    let mut out = vec![0.0; m * cols];
+    for r in 0..m {
+        for kk in 0..k {
+            let av = f64::from(a[r * lda + kk]);
+            for c in 0..cols {
+                out[r * cols + c] += av * f64::from(b[kk * cols + c]);
+            }
+        }
+    }
+    out
+}
+
+/// Runs `f` with the instruction set chosen by `isa`: on x86-64 with AVX2 + FMA, inside
+/// `pulp`'s V3 context (so its loops compile for that level) with the V3 token; else with
+/// `None`.
+#[inline(always)]
+fn dispatch<R>(isa: Isa, f: impl FnOnce(Option<Simd>) -> R) -> R {
+    #[cfg(target_arch = "x86_64")]
+    if isa == Isa::Best
+        && let Some(v3) = pulp::x86::V3::try_new()
+    {
+        return v3.vectorize(
+            #[inline(always)]
+            move || f(Some(v3)),
+        );
+    }
+    let _ = isa;
+    f(None)
+}
+
+#[cfg(target_arch = "x86_64")]
+type Simd = pulp::x86::V3;
+/// No SIMD token off x86-64 (the portable loops run).
+#[cfg(not(target_arch = "x86_64"))]
+#[derive(Clone, Copy)]
+enum Simd {}
+
+#[inline(always)]
+fn gemm_body(
+    simd: Option<Simd>,
+    out: &mut [f32],
+    ldc: usize,
+    accumulate: bool,
+    a: &[f32],
+    lda: usize,
+    m: usize,
+    b: &PackedMatrix,
+) {
+    let (k, cols) = (b.k, b.cols);
+    let panels = cols.div_ceil(PANEL);
+    for r0 in (0..m).step_by(ROW_CHUNK) {
+        let r1 = (r0 + ROW_CHUNK).min(m);
+        for p in 0..panels {
+            let panel = b.panel(p);
+            let c0 = p * PANEL;
+            let width = PANEL.min(cols - c0);
+            let mut r = r0;
+            while r < r1 {
+                let rows = BLOCK_ROWS.min(r1 - r);
+                let blk = Block {
+                    a: &a[r * lda..],
+                    lda,
+                    k,
+                    panel,
+                    c0,
+                    width,
+                    ldc,
+                    accumulate,
+                };
+                let o = &mut out[r * ldc..];
+                match rows {
+                    5 => micro::<5>(simd, &blk, o),
+                    4 => micro::<4>(simd, &blk, o),
+                    3 => micro::<3>(simd, &blk, o),
+                    2 => micro::<2>(simd, &blk, o),
+                    _ => micro::<1>(simd, &blk, o),
+                }
+                r += rows;
+            }
+        }
+    }
+}
+
+/// One micro-kernel call: rows of `a` from its start, one panel, output columns
+/// `c0..c0 + width`.
+struct Block<'a> {
+    a: &'a [f32],
+    lda: usize,
+    k: usize,
+    panel: &'a [f32],
+    c0: usize,
+    width: usize,
+    ldc: usize,
+    accumulate: bool,
+}
+
+/// `R` rows × one panel: the 16 products of each row summed over `k` in order, then stored
+/// (or added) into `out` (rows `ldc` apart, from its start).
+#[inline(always)]
+fn micro<const R: usize>(simd: Option<Simd>, blk: &Block<'_>, out: &mut [f32]) {
+    let k = blk.k;
+    let rows: [&[f32]; R] = std::array::from_fn(|r| &blk.a[r * blk.lda..r * blk.lda + k]);
+    let panel = &blk.panel[..k * PANEL];
+    let mut acc = [[0.0f32; PANEL]; R];
+    match simd {
+        #[cfg(target_arch = "x86_64")]
+        Some(v3) => {
+            use pulp::bytemuck::cast;
+            use pulp::f32x8;
+            let zero = v3.splat_f32x8(0.0);
+            let mut va = [[zero; 2]; R];
+            let (lanes, _) = as_panel_rows(panel);
+            for (kk, bp) in lanes.iter().enumerate() {
+                let (lo, hi) = pulp::as_arrays::<8, f32>(bp).0.split_at(1);
+                let b0: f32x8 = cast(lo[0]);
+                let b1: f32x8 = cast(hi[0]);
+                for r in 0..R {
+                    let x = v3.splat_f32x8(rows[r][kk]);
+                    va[r][0] = v3.mul_add_f32x8(x, b0, va[r][0]);
+                    va[r][1] = v3.mul_add_f32x8(x, b1, va[r][1]);
+                }
+            }
+            for r in 0..R {
+                let lo: [f32; 8] = cast(va[r][0]);
+                let hi: [f32; 8] = cast(va[r][1]);
+                acc[r][..8].copy_from_slice(&lo);
+                acc[r][8..].copy_from_slice(&hi);
+            }
+        }
+        _ => {
+            let (lanes, _) = as_panel_rows(panel);
+            for (row, sum) in rows.iter().zip(acc.iter_mut()) {
+                for (x, bp) in row.iter().zip(lanes) {
+                    for j in 0..PANEL {
+                        sum[j] += x * bp[j];
+                    }
+                }
+            }
+        }
+    }
+    for (r, row) in acc.iter().enumerate() {
+        let o = &mut out[r * blk.ldc + blk.c0..r * blk.ldc + blk.c0 + blk.width];
+        if blk.accumulate {
+            for (ov, s) in o.iter_mut().zip(row) {
+                *ov += s;
+            }
+        } else {
+            o.copy_from_slice(&row[..blk.width]);
+        }
+    }
+}
+
+/// The rows of a panel as fixed-size arrays (so loops over them have a known length).
+#[inline(always)]
+fn as_panel_rows(panel: &[f32]) -> (&[[f32; PANEL]], &[f32]) {
+    pulp::as_arrays::<PANEL, f32>(panel)
+}
+
+/// One direction of one AAGC-LSTM cell with its weights packed: `W_x = W[0..H]` and
+/// `W_h = W[H..2H]` as [`PackedMatrix`]es, `A [4, N, N]` and `b [4H]` as given.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PackedCell {
+    n: usize,
+    h: usize,
+    w_x: PackedMatrix,
+    w_h: PackedMatrix,
+    a: Vec<f32>,
+    b: Vec<f32>,
+}
+
+impl PackedCell {
+    /// Packs `cell` for `n` nodes of `h` features.
+    ///
+    /// # Errors
+    /// Shapes of `W`, `A` or `b` that do not fit `N = n`, `H = h`.
+    pub fn new(cell: &Cell<f32>, n: usize, h: usize) -> Result<Self> {
+        if n == 0
+            || h == 0
+            || cell.w.shape != [2 * h, 4 * h]
+            || cell.a.shape != [4, n, n]
+            || cell.b.shape != [4 * h]
+        {
+            return Err(ModelError::input(
+                "cell",
+                format!(
+                    "W {:?}, A {:?}, b {:?} do not fit N = {n}, H = {h}",
+                    cell.w.shape, cell.a.shape, cell.b.shape
+                ),
+            ));
+        }
+        let g4 = 4 * h;
+        Ok(Self {
+            n,
+            h,
+            w_x: PackedMatrix::pack(&cell.w.data, h, g4, g4),
+            w_h: PackedMatrix::pack(&cell.w.data[h * g4..], h, g4, g4),
+            a: cell.a.data.clone(),
+            b: cell.b.data.clone(),
+        })
+    }
+
+    /// Nodes (`N`).
+    pub fn nodes(&self) -> usize {
+        self.n
+    }
+
+    /// Hidden size (`H`).
+    pub fn hidden(&self) -> usize {
+        self.h
+    }
+
+    /// Bytes of the packed weights.
+    pub fn bytes(&self) -> usize {
+        self.w_x.bytes() + self.w_h.bytes() + (self.a.len() + self.b.len()) * 4
+    }
+
+    /// The input projection `X W_x` of `[L, N, H]` frames (`[L, N, 4H]`), which
+    /// [`PackedCell::run_projected`] takes. Linear per frame, so projections of frames
+    /// computed separately can be concatenated.
+    ///
+    /// # Errors
+    /// A length that is not a whole number of `[N, H]` frames.
+    pub fn project(&self, isa: Isa, x: &[f32]) -> Result<Vec<f32>> {
+        let (nh, g4) = (self.n * self.h, 4 * self.h);
+        let len = self.frames("input", x.len(), nh)?;
+        let rows = len * self.n;
+        let mut z = vec![0.0; rows * g4];
+        gemm_packed(isa, &mut z, g4, false, x, self.h, rows, &self.w_x);
+        Ok(z)
+    }
+
+    /// The cell over the `[L, N, H]` frames `x` (visited `L−1 … 0` when `backward`) from
+    /// `init = (h_0, c_0)` (zero when `None`): the semantics of `crate::fast::cell_sequence`.
+    ///
+    /// # Errors
+    /// Lengths that do not fit `[·, N, H]`.
+    pub fn run(
+        &self,
+        isa: Isa,
+        x: &[f32],
+        backward: bool,
+        init: Option<(&[f32], &[f32])>,
+    ) -> Result<CellRun> {
+        let z = self.project(isa, x)?;
+        self.run_projected(isa, z, backward, init)
+    }
+
+    /// As [`PackedCell::run`], from the input projection `z = X W_x` ([`PackedCell::project`],
+    /// `[L, N, 4H]`; consumed as scratch).
+    ///
+    /// # Errors
+    /// Lengths that do not fit `[·, N, 4H]` or `[N, H]`.
+    pub fn run_projected(
+        &self,
+        isa: Isa,
+        mut z: Vec<f32>,
+        backward: bool,
+        init: Option<(&[f32], &[f32])>,
+    ) -> Result<CellRun> {
+        let (n, h) = (self.n, self.h);
+        let (nh, g4) = (n * h, 4 * h);
+        let len = self.frames("input projection", z.len(), n * g4)?;
+        if let Some((h0, c0)) = init {
+            for (what, v) in [("h_0", h0), ("c_0", c0)] {
+                if v.len() != nh {
+                    return Err(ModelError::input(
+                        what,
+                        format!("{} values, expected N·H = {nh}", v.len()),
+                    ));
+                }
+            }
+        }
+        let mut out = vec![0.0; len * nh];
+        let (mut h_st, mut c_st) = match init {
+            Some((h0, c0)) => (h0.to_vec(), c0.to_vec()),
+            None => (vec![0.0; nh], vec![0.0; nh]),
+        };
+        let mut gates = vec![0.0; n * g4];
+        let mut h_next = vec![0.0; nh];
+        let mut c_next = vec![0.0; nh];
+        let mut have_state = init.is_some();
+        for s in 0..len {
+            let t = if backward { len - 1 - s } else { s };
+            let zt = &mut z[t * n * g4..(t + 1) * n * g4];
+            if have_state {
+                gemm_packed(isa, zt, g4, true, &h_st, h, n, &self.w_h);
+            }
+            let out_t = &mut out[t * nh..(t + 1) * nh];
+            let step = Step {
+                n,
+                h,
+                a: &self.a,
+                b: &self.b,
+                z: zt,
+                c_prev: &c_st,
+            };
+            dispatch(
+                isa,
+                #[inline(always)]
+                |_| {
+                    step_body(&step, &mut gates, &mut c_next, &mut h_next, out_t);
+                },
+            );
+            std::mem::swap(&mut h_st, &mut h_next);
+            std::mem::swap(&mut c_st, &mut c_next);
+            have_state = true;
+        }
+        Ok(CellRun {
+            out,
+            h_last: h_st,
+            c_last: c_st,
+        })
+    }
+
+    fn frames(&self, what: &str, values: usize, per_frame: usize) -> Result<usize> {
+        if per_frame == 0 || !values.is_multiple_of(per_frame) {
+            return Err(ModelError::input(
+                what,
+                format!(
+                    "{values} values is not a whole number of frames of {per_frame} \
+                     (N = {}, H = {})",
+                    self.n, self.h
+                ),
+            ));
+        }
+        Ok(values / per_frame)
+    }
+}
+
+/// The inputs of one step after the recurrent product: `z = x W_x + h W_h` (`[N, 4H]`) and
+/// the previous cell state.
+struct Step<'a> {
+    n: usize,
+    h: usize,
+    a: &'a [f32],
+    b: &'a [f32],
+    z: &'a [f32],
+    c_prev: &'a [f32],
+}
+
+/// Per-gate mixing `pre_k = A[k] z_k + b_k`, then the LSTM update of every node
+/// ([`lstm_update`], shared with `crate::fast`): `c = f ⊙ c_prev + i ⊙ g`, `h = tanh(c) ⊙ o`,
+/// `out += tanh(h)`.
+#[inline(always)]
+fn step_body(s: &Step<'_>, gates: &mut [f32], c: &mut [f32], hs: &mut [f32], out: &mut [f32]) {
+    let (n, h) = (s.n, s.h);
+    let g4 = 4 * h;
+    for row in gates.chunks_exact_mut(g4) {
+        row.copy_from_slice(s.b);
+    }
+    for k in 0..4 {
+        let a = &s.a[k * n * n..(k + 1) * n * n];
+        for r in 0..n {
+            let dst = &mut gates[r * g4 + k * h..r * g4 + (k + 1) * h];
+            for m in 0..n {
+                let coef = a[r * n + m];
+                let src = &s.z[m * g4 + k * h..m * g4 + (k + 1) * h];
+                for (d, v) in dst.iter_mut().zip(src) {
+                    *d += coef * v;
+                }
+            }
+        }
+    }
+    for r in 0..n {
+        let q = r * h..(r + 1) * h;
+        lstm_update(
+            &mut gates[r * g4..(r + 1) * g4],
+            &s.c_prev[q.clone()],
+            &mut c[q.clone()],
+            &mut hs[q.clone()],
+            &mut out[q],
+        );
+    }
+}
+
+/// An adaptive graph convolution `z_t = A (X_t W) + b` with `W` packed (the input and
+/// output layers of the network).
+#[derive(Clone, Debug, PartialEq)]
+pub struct PackedAagc {
+    n: usize,
+    w: PackedMatrix,
+    a: Vec<f32>,
+    b: Vec<f32>,
+}
+
+impl PackedAagc {
+    /// Packs `layer` for `n` nodes.
+    ///
+    /// # Errors
+    /// Shapes that do not fit `A [n, n]`, `W [F_in, F_out]`, `b [F_out]`.
+    pub fn new(layer: &Aagc<f32>, n: usize) -> Result<Self> {
+        let fits = matches!(layer.w.shape[..], [f_in, f_out]
+            if f_in > 0 && f_out > 0 && layer.b.shape == [f_out])
+            && layer.a.shape == [n, n]
+            && n > 0;
+        if !fits {
+            return Err(ModelError::input(
+                "aagc",
+                format!(
+                    "W {:?}, A {:?}, b {:?} do not fit N = {n}",
+                    layer.w.shape, layer.a.shape, layer.b.shape
+                ),
+            ));
+        }
+        let (f_in, f_out) = (layer.w.shape[0], layer.w.shape[1]);
+        Ok(Self {
+            n,
+            w: PackedMatrix::pack(&layer.w.data, f_in, f_out, f_out),
+            a: layer.a.data.clone(),
+            b: layer.b.data.clone(),
+        })
+    }
+
+    /// Bytes of the packed weights.
+    pub fn bytes(&self) -> usize {
+        self.w.bytes() + (self.a.len() + self.b.len()) * 4
+    }
+
+    /// Input features per node.
+    pub fn inputs(&self) -> usize {
+        self.w.rows()
+    }
+
+    /// Output features per node.
+    pub fn outputs(&self) -> usize {
+        self.w.cols()
+    }
+
+    /// `z [L, N, F_out]` of the frames `x [L, N, F_in]`.
+    ///
+    /// # Errors
+    /// A length that is not a whole number of `[N, F_in]` frames.
+    pub fn run(&self, isa: Isa, x: &[f32]) -> Result<Vec<f32>> {
+        let (n, f_in, f_out) = (self.n, self.w.rows(), self.w.cols());
+        if !x.len().is_multiple_of(n * f_in) {
+            return Err(ModelError::input(
+                "aagc input",
+                format!(
+                    "{} values is not a whole number of [{n}, {f_in}] frames",
+                    x.len()
+                ),
+            ));
+        }
+        let len = x.len() / (n * f_in);
+        let mut xw = vec![0.0; len * n * f_out];
+        gemm_packed(isa, &mut xw, f_out, false, x, f_in, len * n, &self.w);
+        let mut z = vec![0.0; len * n * f_out];
+        dispatch(
+            isa,
+            #[inline(always)]
+            |_| {
+                for (zt, xt) in z
+                    .chunks_exact_mut(n * f_out)
+                    .zip(xw.chunks_exact(n * f_out))
+                {
+                    for (r, row) in zt.chunks_exact_mut(f_out).enumerate() {
+                        row.copy_from_slice(&self.b);
+                        for m in 0..n {
+                            let coef = self.a[r * n + m];
+                            for (d, v) in row.iter_mut().zip(&xt[m * f_out..(m + 1) * f_out]) {
+                                *d += coef * v;
+                            }
+                        }
+                    }
+                }
+            },
+        );
+        Ok(z)
+    }
+}
+
+/// A whole AAGC-LSTM network packed for inference: input AAGC, per layer the forward cell and
+/// (bidirectional) the backward cell, output AAGC.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PackedNet {
+    /// The input AAGC (`F_in → H`).
+    pub inp: PackedAagc,
+    /// Per layer: the forward cell, then the backward cell of a bidirectional network.
+    pub layers: Vec<(PackedCell, Option<PackedCell>)>,
+    /// The output AAGC (`H → F_out`).
+    pub out: PackedAagc,
+}
+
+impl PackedNet {
+    /// Packs `params` (an AAGC-LSTM network: `aagc-lstm`, `gcn-lstm` or `flat-lstm` cells) for
+    /// `n` nodes.
+    ///
+    /// # Errors
+    /// Parameters whose shapes do not form such a network.
+    pub fn new(params: &Params<f32>, n: usize) -> Result<Self> {
+        let h = params.inp.w.shape.get(1).copied().unwrap_or(0);
+        let layers = params
+            .layers
+            .iter()
+            .map(|l| {
+                let bwd = l
+                    .bwd
+                    .as_ref()
+                    .map(|c| PackedCell::new(c, n, h))
+                    .transpose()?;
+                Ok((PackedCell::new(&l.fwd, n, h)?, bwd))
+            })
+            .collect::<Result<Vec<_>>>()?;
+        Ok(Self {
+            inp: PackedAagc::new(&params.inp, n)?,
+            layers,
+            out: PackedAagc::new(&params.out, n)?,
+        })
+    }
+
+    /// Bytes of the packed weights.
+    pub fn bytes(&self) -> usize {
+        let cells: usize = self
+            .layers
+            .iter()
+            .map(|(f, b)| f.bytes() + b.as_ref().map_or(0, PackedCell::bytes))
+            .sum();
+        cells + self.inp.bytes() + self.out.bytes()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::ModelConfig;
+    use aagc_testkit::max_rel;
+    use proptest::prelude::*;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    /// Packed kernels vs their f64 twins, max abs difference relative to the largest
+    /// reference value.
+    const REL_TOL: f64 = 1e-5;
+
+    fn random(rng: &mut ChaCha8Rng, len: usize) -> Vec<f32> {
+        (0..len).map(|_| rng.random_range(-1.5..1.5)).collect()
+    }
+
+    fn wide(v: &[f32]) -> Vec<f64> {
+        v.iter().map(|&a| f64::from(a)).collect()
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 48, ..ProptestConfig::default() })]
+        #[test]
+        fn gemm_matches_reference(
+            m in 0usize..140,
+            k in 1usize..70,
+            cols in 1usize..70,
+            pad_a in 0usize..3,
+            pad_c in 0usize..3,
+            accumulate in any::<bool>(),
+            portable in any::<bool>(),
+            seed in 0u64..1000,
+        ) {
+            let mut rng = ChaCha8Rng::seed_from_u64(seed);
+            let (lda, ldc) = (k + pad_a, cols + pad_c);
+            let a = random(&mut rng, m * lda);
+            let b = random(&mut rng, k * cols);
+            let before = random(&mut rng, m * ldc);
+            let mut out = before.clone();
+            let isa = if portable { Isa::Portable } else { Isa::Best };
+            gemm_packed(isa, &mut out, ldc, accumulate, &a, lda, m, &PackedMatrix::pack(&b, k, cols, cols));
+            let want = gemm_reference(&a, lda, m, &b, k, cols);
+            let mut got = Vec::new();
+            let mut exp = Vec::new();
+            for r in 0..m {
+                for c in 0..ldc {
+                    let v = out[r * ldc + c];
+                    if c >= cols {
+                        // padding columns of the output are never written
+                        prop_assert_eq!(v.to_bits(), before[r * ldc + c].to_bits());
+                        continue;
+                    }
+                    let base = if accumulate { f64::from(before[r * ldc + c]) } else { 0.0 };
+                    got.push(v);
+                    exp.push(base + want[r * cols + c]);
+                }
+            }
+            prop_assert!(max_rel(&got, &exp) <= REL_TOL, "{}", max_rel(&got, &exp));
+        }
+
+        #[test]
+        fn cell_matches_reference(
+            h in 1usize..40,
+            t in 0usize..7,
+            backward in any::<bool>(),
+            with_init in any::<bool>(),
+            portable in any::<bool>(),
+            seed in 0u64..1000,
+        ) {
+            let config = ModelConfig::with_hidden("k", h);
+            let mut rng = ChaCha8Rng::seed_from_u64(seed);
+            let params = Params::<f32>::init(&config, seed)
+                .unwrap()
+                .map(|v| v + rng.random_range(-0.3..0.3));
+            let cell = &params.layers[0].fwd;
+            let (x, h0, c0) = (random(&mut rng, t * 15 * h), random(&mut rng, 15 * h), random(&mut rng, 15 * h));
+            let init = with_init.then_some((&h0[..], &c0[..]));
+            let isa = if portable { Isa::Portable } else { Isa::Best };
+            let got = PackedCell::new(cell, 15, h).unwrap().run(isa, &x, backward, init).unwrap();
+            let init64 = init.map(|(a, b)| (wide(a), wide(b)));
+            let (out, h_last, c_last) = crate::reference::cell_sequence(
+                &cell.cast::<f64>(),
+                15,
+                h,
+                &wide(&x),
+                backward,
+                init64.as_ref().map(|(a, b)| (&a[..], &b[..])),
+            );
+            prop_assert!(max_rel(&got.out, &out) <= REL_TOL);
+            prop_assert!(max_rel(&got.h_last, &h_last) <= REL_TOL);
+            prop_assert!(max_rel(&got.c_last, &c_last) <= REL_TOL);
+        }
+    }
+
+    #[test]
+    fn paper_size_cell_matches_reference() {
+        let (n, h, t) = (15, 512, 3);
+        let config = ModelConfig::with_hidden("paper", h);
+        let params = Params::<f32>::init(&config, 7).unwrap();
+        let cell = &params.layers[1].bwd.as_ref().unwrap();
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let x = random(&mut rng, t * n * h);
+        let got = PackedCell::new(cell, n, h)
+            .unwrap()
+            .run(Isa::Best, &x, true, None)
+            .unwrap();
+        let (out, h_last, _) =
+            crate::reference::cell_sequence(&cell.cast::<f64>(), n, h, &wide(&x), true, None);
+        assert!(
+            max_rel(&got.out, &out) <= REL_TOL,
+            "{}",
+            max_rel(&got.out, &out)
+        );
+        assert!(max_rel(&got.h_last, &h_last) <= REL_TOL);
+    }
+
+    #[test]
+    fn projections_concatenate() {
+        let config = ModelConfig::with_hidden("k", 8);
+        let params = Params::<f32>::init(&config, 2).unwrap();
+        let cell = PackedCell::new(&params.layers[0].fwd, 15, 8).unwrap();
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let x = random(&mut rng, 4 * 15 * 8);
+        let whole = cell.project(Isa::Best, &x).unwrap();
+        let mut parts = Vec::new();
+        for f in x.chunks_exact(15 * 8) {
+            parts.extend(cell.project(Isa::Best, f).unwrap());
+        }
+        assert_eq!(whole, parts);
+        let a = cell.run(Isa::Best, &x, true, None).unwrap();
+        let b = cell.run_projected(Isa::Best, parts, true, None).unwrap();
+        assert_eq!(a, b);
+    }
+
+    #[test]
+    fn aagc_matches_reference() {
+        let config = ModelConfig::with_hidden("k", 20);
+        let params = Params::<f32>::init(&config, 4).unwrap();
+        let mut rng = ChaCha8Rng::seed_from_u64(9);
+        for (layer, f_in) in [(&params.inp, 12), (&params.out, 20)] {
+            let f_out = layer.w.shape[1];
+            let x = random(&mut rng, 3 * 15 * f_in);
+            for isa in [Isa::Best, Isa::Portable] {
+                let got = PackedAagc::new(layer, 15).unwrap().run(isa, &x).unwrap();
+                let mut want = Vec::new();
+                for xt in x.chunks_exact(15 * f_in) {
+                    let xw = gemm_reference(xt, f_in, 15, &layer.w.data, f_in, f_out);
+                    for r in 0..15 {
+                        for c in 0..f_out {
+                            let mut s = f64::from(layer.b.data[c]);
+                            for m in 0..15 {
+                                s += f64::from(layer.a.data[r * 15 + m]) * xw[m * f_out + c];
+                            }
+                            want.push(s);
+                        }
+                    }
+                }
+                assert!(max_rel(&got, &want) <= REL_TOL, "{isa:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn bad_shapes_are_errors() {
+        let config = ModelConfig::with_hidden("k", 4);
+        let params = Params::<f32>::init(&config, 1).unwrap();
+        let cell = &params.layers[0].fwd;
+        assert!(
+            PackedCell::new(cell, 15, 5)
+                .unwrap_err()
+                .to_string()
+                .contains("do not fit")
+        );
+        let packed = PackedCell::new(cell, 15, 4).unwrap();
+        let e = packed
+            .run(Isa::Best, &[0.0; 61], false, None)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("input") && e.contains("61"), "{e}");
+        let e = packed
+            .run(Isa::Best, &[0.0; 60], false, Some((&[0.0; 60], &[0.0; 3])))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("c_0"), "{e}");
+        assert!(PackedAagc::new(&params.inp, 14).is_err());
+    }
+}

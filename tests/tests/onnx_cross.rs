@@ -106,6 +106,7 @@ fn cross_check(preset: &str) {
             .map(|optimization| LoadOptions {
                 kernel,
                 optimization,
+                ..LoadOptions::default()
             })
         })
         .map(|o| (o, Model::load(&path, o).unwrap()))

@@ -213,6 +213,7 @@ fn load_opts(kernel: KernelArg) -> LoadOptions {
             KernelArg::Function => Kernel::Function,
         },
         optimization: Optimization::Optimized,
+        ..LoadOptions::default()
     }
 }
 

@@ -97,7 +97,10 @@ fn bench_quick_json_has_every_row() {
         }
 
         let row = format!("offline {model}");
-        let r = find(&v["offline"], &[("model", model.into())]);
+        let r = find(
+            &v["offline"],
+            &[("model", model.into()), ("threads", 1.into())],
+        );
         for key in ["mean_ms", "frames_per_s", "gflop_per_s", "peak_mb"] {
             positive(r, key, &row);
         }
@@ -115,6 +118,22 @@ fn bench_quick_json_has_every_row() {
             );
             assert!(stdout.contains(note), "{stdout}");
         }
+
+        let row = format!("offline {model} 2 threads");
+        let r = find(
+            &v["offline"],
+            &[("model", model.into()), ("threads", 2.into())],
+        );
+        for key in [
+            "mean_ms",
+            "frames_per_s",
+            "gflop_per_s",
+            "speedup_vs_1_thread",
+            "peak_mb",
+        ] {
+            positive(r, key, &row);
+        }
+        assert_eq!(r["bitwise_equal_1_thread"], Value::Bool(true), "{row}: {r}");
 
         let row = format!("training {model} reference");
         let r = find(
@@ -155,7 +174,7 @@ fn bench_quick_json_has_every_row() {
     }
 
     // The table: a header with the machine facts, the column titles, then one line per row
-    // (4 streaming, 2 offline, 6 training, 4 memory), in phase order.
+    // (4 streaming, 4 offline: 1 and 2 threads, 6 training, 4 memory), in phase order.
     let lines: Vec<&str> = stdout.lines().collect();
     assert!(
         lines[0].contains("core(s)") && lines[0].contains("thread"),
@@ -167,7 +186,7 @@ fn bench_quick_json_has_every_row() {
         .map(|l| l.split_whitespace().next().unwrap_or(""))
         .collect();
     let mut expected = vec!["streaming"; 4];
-    expected.extend(["offline"; 2]);
+    expected.extend(["offline"; 4]);
     expected.extend(["training"; 6]);
     expected.extend(["memory"; 4]);
     assert_eq!(phases, expected, "{stdout}");

@@ -48,6 +48,7 @@ pub fn runtime_options() -> LoadOptions {
     LoadOptions {
         kernel: Kernel::Native,
         optimization: Optimization::Optimized,
+        ..LoadOptions::default()
     }
 }
 

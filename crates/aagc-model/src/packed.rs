@@ -450,9 +450,7 @@ impl PackedCell {
             dispatch(
                 isa,
                 #[inline(always)]
-                |_| {
-                    step_body(&step, &mut gates, &mut c_next, &mut h_next, out_t);
-                },
+                |v| step_body(v, &step, &mut gates, &mut c_next, &mut h_next, out_t),
             );
             std::mem::swap(&mut h_st, &mut h_next);
             std::mem::swap(&mut c_st, &mut c_next);
@@ -491,28 +489,32 @@ struct Step<'a> {
     c_prev: &'a [f32],
 }
 
-/// Per-gate mixing `pre_k = A[k] z_k + b_k`, then the LSTM update of every node
-/// ([`lstm_update`], shared with `crate::fast`): `c = f ⊙ c_prev + i ⊙ g`, `h = tanh(c) ⊙ o`,
-/// `out += tanh(h)`.
+/// Per-gate mixing `pre_k = A[k] z_k + b_k` ([`mix_rows`]), then the LSTM update of every
+/// node ([`lstm_update`], shared with `crate::fast`): `c = f ⊙ c_prev + i ⊙ g`,
+/// `h = tanh(c) ⊙ o`, `out += tanh(h)`.
 #[inline(always)]
-fn step_body(s: &Step<'_>, gates: &mut [f32], c: &mut [f32], hs: &mut [f32], out: &mut [f32]) {
+fn step_body(
+    simd: Option<Simd>,
+    s: &Step<'_>,
+    gates: &mut [f32],
+    c: &mut [f32],
+    hs: &mut [f32],
+    out: &mut [f32],
+) {
     let (n, h) = (s.n, s.h);
     let g4 = 4 * h;
-    for row in gates.chunks_exact_mut(g4) {
-        row.copy_from_slice(s.b);
-    }
     for k in 0..4 {
-        let a = &s.a[k * n * n..(k + 1) * n * n];
-        for r in 0..n {
-            let dst = &mut gates[r * g4 + k * h..r * g4 + (k + 1) * h];
-            for m in 0..n {
-                let coef = a[r * n + m];
-                let src = &s.z[m * g4 + k * h..m * g4 + (k + 1) * h];
-                for (d, v) in dst.iter_mut().zip(src) {
-                    *d += coef * v;
-                }
-            }
-        }
+        mix_rows(
+            simd,
+            &s.a[k * n * n..(k + 1) * n * n],
+            n,
+            h,
+            &s.b[k * h..(k + 1) * h],
+            &s.z[k * h..],
+            g4,
+            &mut gates[k * h..],
+            g4,
+        );
     }
     for r in 0..n {
         let q = r * h..(r + 1) * h;
@@ -523,6 +525,75 @@ fn step_body(s: &Step<'_>, gates: &mut [f32], c: &mut [f32], hs: &mut [f32], out
             &mut hs[q.clone()],
             &mut out[q],
         );
+    }
+}
+
+/// `dst[r, 0..w] = bias + Σ_m a[r, m] · src[m, 0..w]` for the `n` rows (`a [n, n]` row-major;
+/// rows of `src` and `dst` `src_stride` / `dst_stride` values apart, so a gate block of
+/// `[N, 4H]` rows is addressed in place), summed in `m` order. With AVX2 + FMA, 32 columns at
+/// a time stay in registers over all `m` (one load per 8 products).
+#[inline(always)]
+fn mix_rows(
+    simd: Option<Simd>,
+    a: &[f32],
+    n: usize,
+    w: usize,
+    bias: &[f32],
+    src: &[f32],
+    src_stride: usize,
+    dst: &mut [f32],
+    dst_stride: usize,
+) {
+    let bias = &bias[..w];
+    for r in 0..n {
+        let arow = &a[r * n..(r + 1) * n];
+        let d = &mut dst[r * dst_stride..r * dst_stride + w];
+        let mut c0 = 0;
+        #[cfg(target_arch = "x86_64")]
+        if let Some(v3) = simd {
+            use pulp::bytemuck::cast;
+            use pulp::f32x8;
+            const WIDE: usize = 32;
+            while c0 + WIDE <= w {
+                let (b8, _) = pulp::as_arrays::<8, f32>(&bias[c0..c0 + WIDE]);
+                let mut acc: [f32x8; 4] = std::array::from_fn(|j| cast(b8[j]));
+                for (m, &coef) in arow.iter().enumerate() {
+                    let x = v3.splat_f32x8(coef);
+                    let row = &src[m * src_stride + c0..m * src_stride + c0 + WIDE];
+                    let (s8, _) = pulp::as_arrays::<8, f32>(row);
+                    for j in 0..4 {
+                        acc[j] = v3.mul_add_f32x8(x, cast(s8[j]), acc[j]);
+                    }
+                }
+                let (d8, _) = pulp::as_arrays_mut::<8, f32>(&mut d[c0..c0 + WIDE]);
+                for j in 0..4 {
+                    d8[j] = cast(acc[j]);
+                }
+                c0 += WIDE;
+            }
+            while c0 + 8 <= w {
+                let b8: [f32; 8] = bias[c0..c0 + 8].try_into().expect("8 values");
+                let mut acc: f32x8 = cast(b8);
+                for (m, &coef) in arow.iter().enumerate() {
+                    let row: [f32; 8] = src[m * src_stride + c0..m * src_stride + c0 + 8]
+                        .try_into()
+                        .expect("8 values");
+                    acc = v3.mul_add_f32x8(v3.splat_f32x8(coef), cast(row), acc);
+                }
+                let v: [f32; 8] = cast(acc);
+                d[c0..c0 + 8].copy_from_slice(&v);
+                c0 += 8;
+            }
+        }
+        let _ = simd;
+        let d = &mut d[c0..];
+        d.copy_from_slice(&bias[c0..]);
+        for (m, &coef) in arow.iter().enumerate() {
+            let row = &src[m * src_stride + c0..m * src_stride + w];
+            for (dv, sv) in d.iter_mut().zip(row) {
+                *dv += coef * sv;
+            }
+        }
     }
 }
 
@@ -601,20 +672,10 @@ impl PackedAagc {
         dispatch(
             isa,
             #[inline(always)]
-            |_| {
-                for (zt, xt) in z
-                    .chunks_exact_mut(n * f_out)
-                    .zip(xw.chunks_exact(n * f_out))
-                {
-                    for (r, row) in zt.chunks_exact_mut(f_out).enumerate() {
-                        row.copy_from_slice(&self.b);
-                        for m in 0..n {
-                            let coef = self.a[r * n + m];
-                            for (d, v) in row.iter_mut().zip(&xt[m * f_out..(m + 1) * f_out]) {
-                                *d += coef * v;
-                            }
-                        }
-                    }
+            |v| {
+                let nf = n * f_out;
+                for (zt, xt) in z.chunks_exact_mut(nf).zip(xw.chunks_exact(nf)) {
+                    mix_rows(v, &self.a, n, f_out, &self.b, xt, f_out, zt, f_out);
                 }
             },
         );

@@ -46,6 +46,9 @@ pub struct LoadOptions {
     pub kernel: Kernel,
     /// Graph transformation level.
     pub optimization: Optimization,
+    /// Run the two directions of each bidirectional layer side by side on two threads (native
+    /// kernel only; [`crate::op::pair_directions`]). Outputs are bitwise those of one thread.
+    pub parallel_directions: bool,
 }
 
 /// A loaded model: its metadata, its parameters and a tract plan. Immutable and `Send + Sync`:
@@ -169,6 +172,10 @@ fn build_plan(
         Optimization::Optimized => typed.into_optimized(),
     }
     .map_err(|e| tract_err(path, e))?;
+    let mut typed = typed;
+    if options.parallel_directions && options.kernel == Kernel::Native {
+        crate::op::pair_directions(&mut typed).map_err(|e| tract_err(path, e))?;
+    }
     typed.into_runnable().map_err(|e| tract_err(path, e))
 }
 
@@ -267,6 +274,16 @@ impl Model {
     /// The file it was loaded from.
     pub fn path(&self) -> &Path {
         &self.path
+    }
+
+    /// How many nodes of the plan run the op named `name` (`AagcLstm`, `AagcLstmPair`, …).
+    pub fn plan_ops(&self, name: &str) -> usize {
+        self.plan
+            .model()
+            .nodes()
+            .iter()
+            .filter(|n| n.op().name() == name)
+            .count()
     }
 
     /// Runs the network on one whole sequence.

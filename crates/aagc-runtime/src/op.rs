@@ -271,6 +271,13 @@ impl EvalOp for AagcLstmOp {
     op_out_of_plan!();
 
     fn eval(&self, _ctx: &EvalContext, inputs: TVec<TValue>) -> TractResult<TVec<TValue>> {
+        self.run(&inputs)
+    }
+}
+
+impl AagcLstmOp {
+    /// The op on its run-time inputs (`X`, then `W`, `A`, `B` unless constant, then the state).
+    fn run(&self, inputs: &[TValue]) -> TractResult<TVec<TValue>> {
         let x = &inputs[0];
         let (frames, n, h) = match *x.shape() {
             [t, n, h] if h == self.hidden => (t, n, h),
@@ -298,7 +305,12 @@ impl EvalOp for AagcLstmOp {
         let run = crate::kernel::aagc_lstm(cell, xs, self.backward, init)
             .map_err(|e| anyhow!("{OP_TYPE}: {e}"))?;
         let mut out = tvec![
-            tract_onnx::prelude::Tensor::from_shape(&[frames, n, h], &run.out)?.into_tvalue()
+            // The kernel's buffer becomes the tensor (no copy).
+            tract_onnx::prelude::Tensor::from(tract_ndarray::Array3::from_shape_vec(
+                (frames, n, h),
+                run.out
+            )?)
+            .into_tvalue()
         ];
         for v in [&run.h_last, &run.c_last]
             .into_iter()
@@ -308,6 +320,127 @@ impl EvalOp for AagcLstmOp {
         }
         Ok(out)
     }
+
+    /// Can run as one half of an [`AagcLstmPairOp`]: constant weights.
+    fn pairable(&self) -> bool {
+        self.weights.is_some()
+    }
+
+    /// Run-time inputs: `X`, then the state when given (weights are constant).
+    fn runtime_inputs(&self) -> usize {
+        1 + if self.with_state { 2 } else { 0 }
+    }
+}
+
+/// The two directions of one bidirectional layer on the same input `X`, run side by side on
+/// two threads: what [`pair_directions`] puts in place of two [`AagcLstmOp`]s when a model is
+/// loaded with `parallel_directions`. Inputs: the forward op's run-time inputs, then the
+/// backward op's; outputs: the forward op's, then the backward op's. Each direction runs the
+/// same kernel as alone, so the outputs are bitwise those of the two separate ops.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct AagcLstmPairOp {
+    /// The forward direction.
+    pub fwd: AagcLstmOp,
+    /// The backward direction.
+    pub bwd: AagcLstmOp,
+}
+
+impl Op for AagcLstmPairOp {
+    fn name(&self) -> StaticName {
+        "AagcLstmPair".into()
+    }
+
+    fn info(&self) -> TractResult<Vec<String>> {
+        Ok(vec![format!(
+            "H = {}, forward and backward on two threads",
+            self.fwd.hidden
+        )])
+    }
+
+    op_as_typed_op!();
+}
+
+impl EvalOp for AagcLstmPairOp {
+    op_out_of_plan!();
+
+    fn eval(&self, _ctx: &EvalContext, inputs: TVec<TValue>) -> TractResult<TVec<TValue>> {
+        let (fi, bi) = inputs.split_at(self.fwd.runtime_inputs());
+        let (f, b) = std::thread::scope(|scope| {
+            let b = scope.spawn(|| self.bwd.run(bi));
+            let f = self.fwd.run(fi);
+            let b = b.join().unwrap_or_else(|_| {
+                Err(anyhow!(
+                    "{OP_TYPE}: the backward direction's thread panicked"
+                ))
+            });
+            (f, b)
+        });
+        let mut out = f?;
+        out.extend(b?);
+        Ok(out)
+    }
+}
+
+impl TypedOp for AagcLstmPairOp {
+    as_op!();
+
+    fn output_facts(&self, inputs: &[&TypedFact]) -> TractResult<TVec<TypedFact>> {
+        let (fi, bi) = inputs.split_at(self.fwd.runtime_inputs());
+        let mut facts = self.fwd.output_facts(fi)?;
+        facts.extend(self.bwd.output_facts(bi)?);
+        Ok(facts)
+    }
+}
+
+/// Replaces every pair of [`AagcLstmOp`]s that read the same `X` in opposite directions, both
+/// with constant weights (a bidirectional layer as exported), by one [`AagcLstmPairOp`].
+/// Returns how many pairs it made.
+///
+/// # Errors
+/// tract's patching errors (an internal bug).
+pub fn pair_directions(model: &mut TypedModel) -> TractResult<usize> {
+    let mut pairs = Vec::new();
+    for node in model.nodes() {
+        let Some(f) = node
+            .op_as::<AagcLstmOp>()
+            .filter(|o| !o.backward && o.pairable())
+        else {
+            continue;
+        };
+        let sibling = model
+            .outlet_successors(node.inputs[0])
+            .iter()
+            .find_map(|inlet| {
+                let other = model.node(inlet.node);
+                let b = other.op_as::<AagcLstmOp>()?;
+                (inlet.slot == 0 && b.backward && b.pairable() && b.hidden == f.hidden)
+                    .then_some(other.id)
+            });
+        if let Some(b) = sibling {
+            pairs.push((node.id, b));
+        }
+    }
+    for &(f_id, b_id) in &pairs {
+        let (f_node, b_node) = (model.node(f_id), model.node(b_id));
+        let op = AagcLstmPairOp {
+            fwd: f_node.op_as::<AagcLstmOp>().expect("paired above").clone(),
+            bwd: b_node.op_as::<AagcLstmOp>().expect("paired above").clone(),
+        };
+        let mut patch = TypedModelPatch::default();
+        let mut taps = TVec::new();
+        for &i in f_node.inputs.iter().chain(&b_node.inputs) {
+            taps.push(patch.tap_model(model, i)?);
+        }
+        let (nf, name) = (op.fwd.outputs, format!("{}.pair", f_node.name));
+        let outs = patch.wire_node(name, op, &taps)?;
+        for (k, &o) in outs.iter().enumerate() {
+            let (id, slot) = if k < nf { (f_id, k) } else { (b_id, k - nf) };
+            patch.shunt_outside(model, OutletId::new(id, slot), o)?;
+        }
+        patch.apply(model)?;
+    }
+    model.compact()?;
+    Ok(pairs.len())
 }
 
 impl TypedOp for AagcLstmOp {

@@ -65,6 +65,7 @@ fn every_kernel_and_optimisation_matches_the_reference() {
                 let opts = LoadOptions {
                     kernel,
                     optimization,
+                    ..LoadOptions::default()
                 };
                 let model = Model::from_bytes(&bytes, Path::new("mem.onnx"), opts).unwrap();
                 assert_eq!(model.params().as_ref(), &params);
@@ -77,6 +78,36 @@ fn every_kernel_and_optimisation_matches_the_reference() {
                 let e2 = max_abs(&model.run(&x2).unwrap(), &reference64(&params, &x2));
                 assert!(e2 < TRACT_ABS_TOL, "{preset} {opts:?}, T = 4: {e2:e}");
             }
+        }
+    }
+}
+
+#[test]
+fn parallel_directions_are_bitwise_one_thread() {
+    for (preset, pairs) in [("small", 2), ("causal", 0)] {
+        let config = ModelConfig::preset(preset).unwrap();
+        let (_, bytes) = exported(&config, 3);
+        let x = random_input(19, 8);
+        for optimization in OPTIMIZATIONS {
+            let one = LoadOptions {
+                optimization,
+                ..LoadOptions::default()
+            };
+            let two = LoadOptions {
+                parallel_directions: true,
+                ..one
+            };
+            let a = Model::from_bytes(&bytes, Path::new("mem.onnx"), one).unwrap();
+            let b = Model::from_bytes(&bytes, Path::new("mem.onnx"), two).unwrap();
+            assert_eq!(
+                b.plan_ops("AagcLstmPair"),
+                pairs,
+                "{preset} {optimization:?}"
+            );
+            assert_eq!(a.plan_ops("AagcLstmPair"), 0);
+            let (ya, yb) = (a.run(&x).unwrap(), b.run(&x).unwrap());
+            let bits = |v: &[f32]| v.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&ya), bits(&yb), "{preset} {optimization:?}");
         }
     }
 }

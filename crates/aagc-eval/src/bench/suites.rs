@@ -526,6 +526,7 @@ fn bench_offline(
     ort_note: &str,
     sizes: &Sizes,
     detail: bool,
+    two_threads: bool,
 ) -> Result<()> {
     let frames = sizes.offline_frames;
     let budget = (sizes.offline_seconds, sizes.offline_max_runs);
@@ -602,10 +603,82 @@ fn bench_offline(
             "onnxruntime_note": if ort.is_err() { Value::from(ort_note) } else { Value::Null },
         });
         rec.push(row, record);
+        if two_threads {
+            offline_two_threads(rec, b, &x, (&ours, fps), sizes)?;
+        }
         if detail {
             offline_detail(rec, b, &x, (&t.first, fps, ort_fps), ort, sizes)?;
         }
     }
+    Ok(())
+}
+
+/// The offline row of one model on 2 threads: the two directions of each layer side by side
+/// (`LoadOptions::parallel_directions`), its output checked bitwise against the 1-thread run
+/// before timing. `one` is the 1-thread output and frames/s.
+fn offline_two_threads(
+    rec: &mut Recorder,
+    b: &Bench,
+    x: &[f32],
+    (one_out, one_fps): (&[f32], f64),
+    sizes: &Sizes,
+) -> Result<()> {
+    let frames = sizes.offline_frames;
+    let config = &b.model.metadata().config;
+    if !config.bidirectional {
+        rec.item(&format!(
+            "offline {}, 2 threads: skipped (causal model: one direction per layer)",
+            b.label
+        ));
+        return Ok(());
+    }
+    rec.begin(&format!("offline {} ({frames} frames, 2 threads)", b.label));
+    let options = LoadOptions {
+        parallel_directions: true,
+        ..b.model.options()
+    };
+    let model = Model::from_bytes(&b.bytes, &b.path, options)
+        .map_err(|e| EvalError::from(e).in_bench(format!("loading {} (2 threads)", b.label)))?;
+    let first = model.run(x).map_err(|e| {
+        EvalError::from(e).in_bench(format!("offline run of {} (2 threads)", b.label))
+    })?;
+    check_repeat(
+        &first,
+        one_out,
+        &format!("offline {} on 2 threads vs 1", b.label),
+    )?;
+    let t = repeat_timed(false, sizes.offline_seconds, sizes.offline_max_runs, || {
+        Ok(model.run(x)?)
+    })
+    .map_err(|e| e.in_bench(format!("offline run of {} (2 threads)", b.label)))?;
+    check_repeat(
+        &t.first,
+        one_out,
+        &format!("offline {} on 2 threads", b.label),
+    )?;
+    drop(model);
+    let peak = rec.end("offline");
+    let mean_s = t.mean_s();
+    let fps = frames as f64 / mean_s;
+    let gflops = flops_per_frame(config) * fps / 1e9;
+    let mut row = Row::new(
+        "offline",
+        &b.label,
+        format!("{frames} frames, native kernel, 2 threads"),
+    )
+    .with_rate(mean_s * 1e3, fps, peak);
+    row.note = format!(
+        "{gflops:.1} GFLOP/s; {} 1 thread (directions side by side); bitwise equal to 1 thread \
+         (checked before timing)",
+        ratio_x(fps / one_fps)
+    );
+    let record = json!({
+        "model": b.label, "source": b.source, "frames": frames, "threads": 2,
+        "kernel": "native", "runs": t.times.len(), "mean_ms": mean_s * 1e3,
+        "frames_per_s": fps, "gflop_per_s": gflops, "peak_mb": peak,
+        "speedup_vs_1_thread": fps / one_fps, "bitwise_equal_1_thread": true,
+    });
+    rec.push(row, record);
     Ok(())
 }
 
@@ -677,6 +750,7 @@ fn offline_detail(
     let function = LoadOptions {
         kernel: Kernel::Function,
         optimization: Optimization::Optimized,
+        ..LoadOptions::default()
     };
     let model = Model::from_bytes(&b.bytes, &b.path, function).map_err(|e| {
         EvalError::from(e).in_bench(format!("loading {} (function kernel)", b.label))
@@ -1015,8 +1089,11 @@ pub fn run(options: &BenchOptions, progress: &mut dyn FnMut(&BenchItem)) -> Resu
     };
     // onnxruntime, per model (load, streaming rows, offline), per preset (reference, threads);
     // with detail, per model two more offline items and per training row two more.
-    let mut total =
-        1 + sources.len() * (2 + LOOKAHEADS.len()) + sizes.train.len() * (1 + train_threads.len());
+    // Offline on 2 threads (the directions of each layer side by side) when 2 are allowed.
+    let offline_two = threads >= 2;
+    let mut total = 1
+        + sources.len() * (2 + LOOKAHEADS.len() + usize::from(offline_two))
+        + sizes.train.len() * (1 + train_threads.len());
     if detail {
         total += sources.len() * 2 + sizes.train.len() * train_threads.len() * 2;
     }
@@ -1064,7 +1141,16 @@ pub fn run(options: &BenchOptions, progress: &mut dyn FnMut(&BenchItem)) -> Resu
         .collect();
 
     bench_streaming(&mut rec, &benches, &stream, &sizes)?;
-    bench_offline(&mut rec, &benches, &imu, &ort, &ort_note, &sizes, detail)?;
+    bench_offline(
+        &mut rec,
+        &benches,
+        &imu,
+        &ort,
+        &ort_note,
+        &sizes,
+        detail,
+        offline_two,
+    )?;
     drop(benches);
     bench_training(&mut rec, &train_threads, &sizes, detail)?;
     rec.memory_rows();
@@ -1086,14 +1172,15 @@ pub fn run(options: &BenchOptions, progress: &mut dyn FnMut(&BenchItem)) -> Resu
         options.title.as_str()
     };
     let header = format!(
-        "{title} {}{} ({build}), {wall:.0} s: {cores} core(s){}{}; streaming and offline \
-         1 thread, training {threads_list} thread(s); {ort_note}; peak MB = {}",
+        "{title} {}{} ({build}), {wall:.0} s: {cores} core(s){}{}; streaming 1 thread, offline \
+         1{} thread(s), training {threads_list} thread(s); {ort_note}; peak MB = {}",
         env!("CARGO_PKG_VERSION"),
         if options.quick { " --quick" } else { "" },
         cpu_name().map(|c| format!(" ({c})")).unwrap_or_default(),
         load_average()
             .map(|l| format!(", load average {l:.2}"))
             .unwrap_or_default(),
+        if offline_two { " and 2" } else { "" },
         if rec.peak_reset {
             "VmHWM of this process, reset per row"
         } else {
@@ -1107,7 +1194,8 @@ pub fn run(options: &BenchOptions, progress: &mut dyn FnMut(&BenchItem)) -> Resu
         "quick": options.quick,
         "wall_seconds": wall,
         "machine": {"cores": cores, "cpu": cpu_name(), "load_average": load_average()},
-        "threads": {"streaming": 1, "offline": 1, "training": train_threads},
+        "threads": {"streaming": 1, "offline": if offline_two { vec![1, 2] } else { vec![1] },
+                    "training": train_threads},
         "peak_reset": rec.peak_reset,
         "onnxruntime": match &ort {
             Ok(o) => json!({"found": true, "version": o.version,

@@ -37,7 +37,7 @@
 //! - Structured dtypes (with fields) and sub-classes of `numpy.ndarray` are an error.
 
 use std::cell::RefCell;
-use std::collections::HashMap;
+use std::collections::{HashMap, HashSet};
 use std::path::Path;
 use std::rc::Rc;
 
@@ -542,6 +542,8 @@ pub fn load_with(bytes: &[u8], classes: &[&str]) -> Result<PyValue, PickleError>
         marks: Vec::new(),
         memo: HashMap::new(),
         classes,
+        made: Vec::new(),
+        made_at: HashSet::new(),
     };
     let v = m.run()?;
     let mut budget = bytes
@@ -624,6 +626,7 @@ impl Drop for Machine<'_> {
     fn drop(&mut self) {
         let mut all: Vec<V> = self.stack.drain(..).collect();
         all.extend(self.memo.drain().map(|(_, v)| v));
+        all.append(&mut self.made);
         for v in all {
             dismantle(v);
         }
@@ -725,6 +728,12 @@ struct Machine<'a> {
     marks: Vec<usize>,
     memo: HashMap<u64, V>,
     classes: &'a [&'a str],
+    /// Every container that was ever on the stack (once each, by address; kept alive here so
+    /// an address is never reused): dismantled when the machine drops, so a cycle among
+    /// values the pickle dropped during the run (popped, memo entries overwritten) cannot
+    /// leak.
+    made: Vec<V>,
+    made_at: HashSet<usize>,
 }
 
 const OP_NAMES: &[(u8, &str)] = &[
@@ -811,6 +820,24 @@ fn latin1(b: &[u8]) -> String {
 }
 
 impl<'a> Machine<'a> {
+    /// Pushes onto the stack; a container is also remembered in `made` (see there).
+    fn push(&mut self, v: V) {
+        let at = match &v {
+            V::Tuple(t) => Some(Rc::as_ptr(t) as *const () as usize),
+            V::List(l) | V::Set(l) => Some(Rc::as_ptr(l) as *const () as usize),
+            V::Dict(d) => Some(Rc::as_ptr(d) as *const () as usize),
+            V::Object(o) => Some(Rc::as_ptr(o) as *const () as usize),
+            V::Array(a) => Some(Rc::as_ptr(a) as *const () as usize),
+            _ => None,
+        };
+        if let Some(at) = at
+            && self.made_at.insert(at)
+        {
+            self.made.push(v.clone());
+        }
+        self.stack.push(v);
+    }
+
     fn malformed(&self, at: usize, msg: impl Into<String>) -> PickleError {
         PickleError::Malformed {
             offset: at,
@@ -972,11 +999,11 @@ impl<'a> Machine<'a> {
                 }
                 b'2' => {
                     let v = self.top(at)?.clone();
-                    self.stack.push(v);
+                    self.push(v);
                 }
-                b'N' => self.stack.push(V::None),
-                0x88 => self.stack.push(V::Bool(true)),
-                0x89 => self.stack.push(V::Bool(false)),
+                b'N' => self.push(V::None),
+                0x88 => self.push(V::Bool(true)),
+                0x89 => self.push(V::Bool(false)),
                 b'I' => {
                     let l = latin1(self.line("INT")?);
                     let v = match l.trim() {
@@ -987,7 +1014,7 @@ impl<'a> Machine<'a> {
                                 .map_err(|_| self.malformed(at, format!("INT `{s}`")))?,
                         ),
                     };
-                    self.stack.push(v);
+                    self.push(v);
                 }
                 b'L' => {
                     let l = latin1(self.line("LONG")?);
@@ -995,19 +1022,19 @@ impl<'a> Machine<'a> {
                     let v: i64 = s
                         .parse()
                         .map_err(|_| self.malformed(at, format!("LONG `{s}` (beyond i64?)")))?;
-                    self.stack.push(V::Int(v));
+                    self.push(V::Int(v));
                 }
                 b'J' => {
                     let v = self.i32("BININT")?;
-                    self.stack.push(V::Int(i64::from(v)));
+                    self.push(V::Int(i64::from(v)));
                 }
                 b'K' => {
                     let v = self.u8("BININT1")?;
-                    self.stack.push(V::Int(i64::from(v)));
+                    self.push(V::Int(i64::from(v)));
                 }
                 b'M' => {
                     let v = self.u16("BININT2")?;
-                    self.stack.push(V::Int(i64::from(v)));
+                    self.push(V::Int(i64::from(v)));
                 }
                 0x8a | 0x8b => {
                     let n = if op == 0x8a {
@@ -1017,7 +1044,7 @@ impl<'a> Machine<'a> {
                     };
                     let n = self.len_from(at, n)?;
                     let b = self.take(n, "LONG bytes")?;
-                    self.stack.push(V::Int(
+                    self.push(V::Int(
                         long_bytes(b).ok_or_else(|| self.malformed(at, "integer beyond i64"))?,
                     ));
                 }
@@ -1027,20 +1054,20 @@ impl<'a> Machine<'a> {
                         .trim()
                         .parse()
                         .map_err(|_| self.malformed(at, format!("FLOAT `{l}`")))?;
-                    self.stack.push(V::Float(v));
+                    self.push(V::Float(v));
                 }
                 b'G' => {
                     let b = self.take(8, "BINFLOAT")?;
                     let mut a = [0u8; 8];
                     a.copy_from_slice(b);
-                    self.stack.push(V::Float(f64::from_be_bytes(a)));
+                    self.push(V::Float(f64::from_be_bytes(a)));
                 }
                 b'S' => {
                     let l = self.line("STRING")?;
                     let bytes = unquote_py2(l).ok_or_else(|| {
                         self.malformed(at, "STRING is not a quoted Python string literal")
                     })?;
-                    self.stack.push(V::Str(Rc::from(latin1(&bytes))));
+                    self.push(V::Str(Rc::from(latin1(&bytes))));
                 }
                 b'T' => {
                     let n = self.i32("BINSTRING length")?;
@@ -1048,18 +1075,18 @@ impl<'a> Machine<'a> {
                         return Err(self.malformed(at, "negative BINSTRING length"));
                     }
                     let b = self.take(n as usize, "BINSTRING")?;
-                    self.stack.push(V::Str(Rc::from(latin1(b))));
+                    self.push(V::Str(Rc::from(latin1(b))));
                 }
                 b'U' => {
                     let n = self.u8("SHORT_BINSTRING length")?;
                     let b = self.take(usize::from(n), "SHORT_BINSTRING")?;
-                    self.stack.push(V::Str(Rc::from(latin1(b))));
+                    self.push(V::Str(Rc::from(latin1(b))));
                 }
                 b'V' => {
                     let l = self.line("UNICODE")?;
                     let s = raw_unicode_escape(l)
                         .ok_or_else(|| self.malformed(at, "bad raw-unicode-escape in UNICODE"))?;
-                    self.stack.push(V::Str(Rc::from(s)));
+                    self.push(V::Str(Rc::from(s)));
                 }
                 b'X' | 0x8c | 0x8d => {
                     let n = match op {
@@ -1071,7 +1098,7 @@ impl<'a> Machine<'a> {
                     let b = self.take(n, op_name(op))?;
                     let s = std::str::from_utf8(b)
                         .map_err(|_| self.malformed(at, "string is not UTF-8"))?;
-                    self.stack.push(V::Str(Rc::from(s)));
+                    self.push(V::Str(Rc::from(s)));
                 }
                 b'B' | b'C' | 0x8e | 0x96 => {
                     let n = match op {
@@ -1081,12 +1108,12 @@ impl<'a> Machine<'a> {
                     };
                     let n = self.len_from(at, n)?;
                     let b = self.take(n, op_name(op))?;
-                    self.stack.push(V::Bytes(Rc::from(b)));
+                    self.push(V::Bytes(Rc::from(b)));
                 }
-                b')' => self.stack.push(V::Tuple(Rc::new(vec![]))),
+                b')' => self.push(V::Tuple(Rc::new(vec![]))),
                 b't' => {
                     let items = self.pop_mark(at)?;
-                    self.stack.push(V::Tuple(Rc::new(items)));
+                    self.push(V::Tuple(Rc::new(items)));
                 }
                 0x85..=0x87 => {
                     let n = usize::from(op - 0x84);
@@ -1095,12 +1122,12 @@ impl<'a> Machine<'a> {
                         items.push(self.pop(at)?);
                     }
                     items.reverse();
-                    self.stack.push(V::Tuple(Rc::new(items)));
+                    self.push(V::Tuple(Rc::new(items)));
                 }
-                b']' => self.stack.push(V::List(Rc::new(RefCell::new(vec![])))),
+                b']' => self.push(V::List(Rc::new(RefCell::new(vec![])))),
                 b'l' => {
                     let items = self.pop_mark(at)?;
-                    self.stack.push(V::List(Rc::new(RefCell::new(items))));
+                    self.push(V::List(Rc::new(RefCell::new(items))));
                 }
                 b'a' => {
                     let v = self.pop(at)?;
@@ -1122,11 +1149,11 @@ impl<'a> Machine<'a> {
                         }
                     }
                 }
-                b'}' => self.stack.push(V::Dict(Rc::new(RefCell::new(vec![])))),
+                b'}' => self.push(V::Dict(Rc::new(RefCell::new(vec![])))),
                 b'd' => {
                     let items = self.pop_mark(at)?;
                     let d = pairs(items).ok_or_else(|| self.malformed(at, "odd DICT items"))?;
-                    self.stack.push(V::Dict(Rc::new(RefCell::new(d))));
+                    self.push(V::Dict(Rc::new(RefCell::new(d))));
                 }
                 b's' => {
                     let v = self.pop(at)?;
@@ -1138,7 +1165,7 @@ impl<'a> Machine<'a> {
                     let d = pairs(items).ok_or_else(|| self.malformed(at, "odd SETITEMS"))?;
                     self.dict_insert(at, d)?;
                 }
-                0x8f => self.stack.push(V::Set(Rc::new(RefCell::new(vec![])))),
+                0x8f => self.push(V::Set(Rc::new(RefCell::new(vec![])))),
                 0x90 => {
                     let items = self.pop_mark(at)?;
                     match self.top(at)? {
@@ -1152,7 +1179,7 @@ impl<'a> Machine<'a> {
                 }
                 0x91 => {
                     let items = self.pop_mark(at)?;
-                    self.stack.push(V::Set(Rc::new(RefCell::new(items))));
+                    self.push(V::Set(Rc::new(RefCell::new(items))));
                 }
                 b'p' => {
                     let l = latin1(self.line("PUT")?);
@@ -1193,18 +1220,18 @@ impl<'a> Machine<'a> {
                         self.memo.get(&i).cloned().ok_or_else(|| {
                             self.malformed(at, format!("memo {i} was never stored"))
                         })?;
-                    self.stack.push(v);
+                    self.push(v);
                 }
                 b'c' | b'i' => {
                     let module = latin1(self.line("GLOBAL module")?);
                     let name = latin1(self.line("GLOBAL name")?);
                     let c = self.resolve(&module, &name, at)?;
                     if op == b'c' {
-                        self.stack.push(V::Global(c));
+                        self.push(V::Global(c));
                     } else {
                         let args = self.pop_mark(at)?;
                         let v = self.call(at, c, args)?;
-                        self.stack.push(v);
+                        self.push(v);
                     }
                 }
                 0x93 => {
@@ -1214,7 +1241,7 @@ impl<'a> Machine<'a> {
                         return Err(self.malformed(at, "STACK_GLOBAL needs two strings"));
                     };
                     let c = self.resolve(&module, &name, at)?;
-                    self.stack.push(V::Global(c));
+                    self.push(V::Global(c));
                 }
                 b'o' => {
                     let mut items = self.pop_mark(at)?;
@@ -1226,7 +1253,7 @@ impl<'a> Machine<'a> {
                         return Err(self.malformed(at, "OBJ class is not a global"));
                     };
                     let v = self.call(at, c, items)?;
-                    self.stack.push(v);
+                    self.push(v);
                 }
                 b'R' => {
                     let args = self.pop(at)?;
@@ -1239,7 +1266,7 @@ impl<'a> Machine<'a> {
                             .malformed(at, format!("REDUCE of a {} (not a callable)", f.kind())));
                     };
                     let v = self.call(at, c, args.as_ref().clone())?;
-                    self.stack.push(v);
+                    self.push(v);
                 }
                 0x81 | 0x92 => {
                     let kwargs = if op == 0x92 {
@@ -1255,7 +1282,7 @@ impl<'a> Machine<'a> {
                     let (V::Global(Callable::Class(class)), V::Tuple(args)) = (cls, args) else {
                         return Err(self.malformed(at, "NEWOBJ needs an allowed class and a tuple"));
                     };
-                    self.stack.push(V::Object(Rc::new(RefCell::new(ObjBuild {
+                    self.push(V::Object(Rc::new(RefCell::new(ObjBuild {
                         class,
                         args: args.as_ref().clone(),
                         state: None,
@@ -1876,6 +1903,33 @@ mod tests {
             load(b"\x80\x02]2\x85q\x00a0N."),
             Ok(PyValue::None)
         ));
+    }
+
+    #[test]
+    fn a_cycle_the_pickle_dropped_during_the_run_is_freed() {
+        // Found by the fuzzer: a cycle no longer on the stack or in the memo when the machine
+        // stops (`]2a0`: a list appended to itself, then popped) was dropped without being
+        // dismantled and leaked. Every container the machine made is dismantled at its end.
+        let mut m = Machine {
+            data: b"]2a0N.",
+            pos: 0,
+            stack: Vec::new(),
+            marks: Vec::new(),
+            memo: HashMap::new(),
+            classes: &[],
+            made: Vec::new(),
+            made_at: HashSet::new(),
+        };
+        assert!(matches!(m.run(), Ok(V::None)));
+        let V::List(list) = &m.made[0] else {
+            panic!("the list is remembered: {:?}", m.made)
+        };
+        let weak = Rc::downgrade(list);
+        drop(m);
+        assert!(
+            weak.upgrade().is_none(),
+            "the popped self-appended list leaked"
+        );
     }
 
     /// A tiny pickle assembler for the tests.

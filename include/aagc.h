@@ -694,6 +694,17 @@ enum AagcStatus aagc_session_set_calibration(struct AagcSession *session,
                                              const struct AagcCalibration *calibration);
 
 /**
+ * Lets the session's large matrix products use up to `threads` threads (1, the default: the
+ * calling thread only; at most 16). Products at paper size are split by output columns over
+ * threads started for each product; `small` and `medium` products stay on the calling
+ * thread. Poses are bitwise those of one thread. `AAGC_BAD_VALUE` for 0 or above 16.
+ *
+ * # Safety
+ * None (the handle is checked).
+ */
+enum AagcStatus aagc_session_set_threads(struct AagcSession *session, uint32_t threads);
+
+/**
  * The name of a status value, e.g. `"AAGC_BAD_VALUE"`; `"AAGC_UNKNOWN_STATUS"` for a value
  * that is no status.
  *

@@ -347,6 +347,10 @@ public:
     /// Forgets every frame and state (keeps the calibration).
     void reset() { check(aagc_session_reset(h_.get())); }
 
+    /// Lets the session's large products (paper size) use up to `threads` threads (1 to 16;
+    /// 1 by default); poses are bitwise those of one thread.
+    void set_threads(std::uint32_t threads) { check(aagc_session_set_threads(h_.get(), threads)); }
+
     /// The lookahead in frames and seconds.
     Latency latency() const {
         Latency l{0, 0.0};

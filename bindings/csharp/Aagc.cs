@@ -250,6 +250,8 @@ namespace Aagc
         [DllImport(Lib, CallingConvention = CallingConvention.Cdecl)]
         public static extern Status aagc_session_reset(SessionHandle session);
         [DllImport(Lib, CallingConvention = CallingConvention.Cdecl)]
+        public static extern Status aagc_session_set_threads(SessionHandle session, uint threads);
+        [DllImport(Lib, CallingConvention = CallingConvention.Cdecl)]
         public static extern Status aagc_session_latency(SessionHandle session, out uint frames, out double seconds);
         [DllImport(Lib, CallingConvention = CallingConvention.Cdecl)]
         public static extern Status aagc_session_pending(SessionHandle session, out UIntPtr pending);
@@ -587,6 +589,10 @@ namespace Aagc
 
         /// <summary>Forgets every frame and state (keeps the calibration).</summary>
         public void Reset() { Native.Check(Native.aagc_session_reset(handle)); }
+
+        /// <summary>Lets the session's large products (paper size) use up to `threads` threads
+        /// (1 to 16; 1 by default); poses are bitwise those of one thread.</summary>
+        public void SetThreads(uint threads) { Native.Check(Native.aagc_session_set_threads(handle, threads)); }
 
         /// <summary>Attaches a copy of a finished calibration: Push then takes raw data.</summary>
         public void SetCalibration(Calibration c) { Native.Check(Native.aagc_session_set_calibration(handle, c.Handle)); }

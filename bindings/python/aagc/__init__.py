@@ -444,6 +444,11 @@ class Session(_Handle):
         """Forgets every frame and state (keeps the calibration): the next push is frame 0."""
         _check(_capi.lib().aagc_session_reset(self._handle()))
 
+    def set_threads(self, threads):
+        """Lets this session's large matrix products (paper size) use up to `threads` threads
+        (1 to 16; 1 by default). Poses are bitwise those of one thread."""
+        _check(_capi.lib().aagc_session_set_threads(self._handle(), threads))
+
     def set_calibration(self, calibration):
         """Attaches a copy of a finished [`Calibration`]: `push` then takes raw sensor data.
         Call before the first push or right after `reset`."""

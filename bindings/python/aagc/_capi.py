@@ -147,6 +147,7 @@ def lib():
         "aagc_session_new": (status, [Handle, c_uint32, out_handle]),
         "aagc_session_free": (status, [Handle]),
         "aagc_session_reset": (status, [Handle]),
+        "aagc_session_set_threads": (status, [Handle, c_uint32]),
         "aagc_session_latency": (status, [Handle, POINTER(c_uint32), POINTER(c_double)]),
         "aagc_session_pending": (status, [Handle, POINTER(c_size_t)]),
         "aagc_session_push": (

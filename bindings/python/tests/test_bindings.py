@@ -130,6 +130,14 @@ def test_scenario_matches_rust(model):
         again, _, _ = stream(s, seq)
         assert all(np.array_equal(a.nodes, b.nodes) and np.array_equal(a.positions, b.positions)
                    for a, b in zip(again, poses))
+        # Two threads give the same poses; 0 threads is refused.
+        s.reset()
+        s.set_threads(2)
+        two, _, _ = stream(s, seq)
+        assert all(np.array_equal(a.nodes, b.nodes) for a, b in zip(two, poses))
+        with pytest.raises(AagcError) as e:
+            s.set_threads(0)
+        assert e.value.status == Status.BAD_VALUE
 
 
 def test_matrix_input_matches(model):

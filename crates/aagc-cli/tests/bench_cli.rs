@@ -73,11 +73,15 @@ fn bench_quick_json_has_every_row() {
     assert_eq!(v["threads"]["training"], serde_json::json!([1, 2]));
 
     for model in ["small", "paper"] {
-        for l in [0, 5] {
-            let row = format!("streaming {model} L={l}");
+        for (l, threads) in [(0, 1), (5, 1), (5, 2)] {
+            let row = format!("streaming {model} L={l}, {threads} thread(s)");
             let r = find(
                 &v["streaming"],
-                &[("model", model.into()), ("lookahead", l.into())],
+                &[
+                    ("model", model.into()),
+                    ("lookahead", l.into()),
+                    ("threads", threads.into()),
+                ],
             );
             for key in [
                 "mean_ms",
@@ -174,7 +178,7 @@ fn bench_quick_json_has_every_row() {
     }
 
     // The table: a header with the machine facts, the column titles, then one line per row
-    // (4 streaming, 4 offline: 1 and 2 threads, 6 training, 4 memory), in phase order.
+    // (6 streaming and 4 offline: 1 and 2 threads, 6 training, 4 memory), in phase order.
     let lines: Vec<&str> = stdout.lines().collect();
     assert!(
         lines[0].contains("core(s)") && lines[0].contains("thread"),
@@ -185,7 +189,7 @@ fn bench_quick_json_has_every_row() {
         .iter()
         .map(|l| l.split_whitespace().next().unwrap_or(""))
         .collect();
-    let mut expected = vec!["streaming"; 4];
+    let mut expected = vec!["streaming"; 6];
     expected.extend(["offline"; 4]);
     expected.extend(["training"; 6]);
     expected.extend(["memory"; 4]);

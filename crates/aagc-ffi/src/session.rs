@@ -96,6 +96,27 @@ pub unsafe extern "C" fn aagc_session_reset(session: *mut AagcSession) -> AagcSt
     })
 }
 
+/// Lets the session's large matrix products use up to `threads` threads (1, the default: the
+/// calling thread only; at most 16). A product of at least 4 million floating-point
+/// operations (every one at paper size, a window's projection at `medium`, none at `small`)
+/// is split by output columns over threads started for it. Poses are bitwise those of one
+/// thread. `AAGC_BAD_VALUE` for 0 or above 16.
+///
+/// # Safety
+/// None (the handle is checked).
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn aagc_session_set_threads(
+    session: *mut AagcSession,
+    threads: u32,
+) -> AagcStatus {
+    guard("aagc_session_set_threads", || {
+        let s = session_of(session)?;
+        let threads = usize::try_from(threads).unwrap_or(usize::MAX);
+        lock(&s, "session")?.set_threads(threads)?;
+        Ok(())
+    })
+}
+
 /// Writes the lookahead in frames to `*frames` and the latency in seconds
 /// (`lookahead / 60`) to `*seconds`; both caller-owned, neither may be NULL.
 ///

@@ -816,3 +816,48 @@ fn poses_are_byte_identical_and_lookahead_is_capped() {
         aagc_model_free(model);
     }
 }
+
+#[test]
+fn a_session_takes_a_thread_count() {
+    // The products of `small` stay on the calling thread; the split itself (paper size) is
+    // tested bitwise in aagc_runtime::session. Here: the call, its checks and its effect.
+    let dir = tempfile::tempdir().unwrap();
+    let model = load(&export(dir.path(), "small", 23));
+    let (one, two) = (new_session(model, 3), new_session(model, 3));
+    // SAFETY: live handles; NULL is detected.
+    unsafe {
+        assert_eq!(
+            aagc_session_set_threads(two, 2),
+            AAGC_OK,
+            "{}",
+            last_error()
+        );
+        for bad in [0, 17, u32::MAX] {
+            expect(
+                aagc_session_set_threads(two, bad),
+                AAGC_BAD_VALUE,
+                "aagc_session_set_threads",
+                "1 to 16 threads",
+            );
+        }
+        expect(
+            aagc_session_set_threads(null_mut(), 2),
+            AAGC_NULL_ARGUMENT,
+            "aagc_session_set_threads",
+            "`session` is NULL",
+        );
+    }
+    let frames: Vec<AagcFrame> = stream(10, 8)
+        .iter()
+        .map(|(o, a)| AagcFrame::from_matrices(o, a))
+        .collect();
+    let (a, b) = (run_ffi(one, &frames), run_ffi(two, &frames));
+    assert_eq!(a.len(), b.len());
+    assert!(a.iter().zip(&b).all(|(x, y)| x == y), "poses differ");
+    // SAFETY: live handles.
+    unsafe {
+        aagc_session_free(one);
+        aagc_session_free(two);
+        aagc_model_free(model);
+    }
+}

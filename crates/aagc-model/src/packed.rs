@@ -26,6 +26,8 @@
 //! twin of [`gemm_packed`] is [`gemm_reference`] (f64 loops on the unpacked matrix); the cell
 //! is tested against `crate::reference::cell_sequence` (f64), both at < 1e-5 relative.
 
+use std::ops::Range;
+
 use crate::error::{ModelError, Result};
 use crate::fast::CellRun;
 use crate::fast::lstm_update;
@@ -134,11 +136,100 @@ pub fn gemm_packed(
         "out [{m}, {cols}] from {} values",
         out.len()
     );
+    let panels = 0..cols.div_ceil(PANEL);
     dispatch(
         isa,
         #[inline(always)]
-        |v| gemm_body(v, out, ldc, accumulate, a, lda, m, b),
+        |v| gemm_body(v, out, ldc, accumulate, a, lda, m, b, panels, 0),
     );
+}
+
+/// Smallest GEMM (multiply-adds × 2) that [`gemm_packed_par`] splits over threads: a thread
+/// costs tens of microseconds to start, which ~4 MFLOP (~50 µs) amortises.
+pub const PAR_MIN_FLOPS: usize = 4_000_000;
+
+/// [`gemm_packed`] on up to `threads` threads: the panels (output columns) are split into
+/// contiguous ranges, the first computed on the calling thread into `out`, the others on
+/// scoped threads into their own buffers, then copied (or added) into `out`. Every value is
+/// the same micro-kernel sum as on one thread, so the result is **bitwise** that of
+/// [`gemm_packed`]. Runs on the calling thread alone when `threads ≤ 1` or the product is
+/// below [`PAR_MIN_FLOPS`].
+///
+/// # Panics
+/// As [`gemm_packed`].
+pub fn gemm_packed_par(
+    isa: Isa,
+    threads: usize,
+    out: &mut [f32],
+    ldc: usize,
+    accumulate: bool,
+    a: &[f32],
+    lda: usize,
+    m: usize,
+    b: &PackedMatrix,
+) {
+    let (k, cols) = (b.k, b.cols);
+    let panels = cols.div_ceil(PANEL);
+    let parts = threads.min(panels).max(1);
+    if parts == 1 || 2 * m * k * cols < PAR_MIN_FLOPS {
+        gemm_packed(isa, out, ldc, accumulate, a, lda, m, b);
+        return;
+    }
+    assert!(
+        lda >= k && ldc >= cols,
+        "strides {lda}, {ldc} for [{m}, {k}] · [{k}, {cols}]"
+    );
+    assert!(
+        a.len() >= (m - 1) * lda + k,
+        "lhs [{m}, {k}] from {} values",
+        a.len()
+    );
+    assert!(
+        out.len() >= (m - 1) * ldc + cols,
+        "out [{m}, {cols}] from {} values",
+        out.len()
+    );
+    let ranges: Vec<Range<usize>> = (0..parts)
+        .map(|i| i * panels / parts..(i + 1) * panels / parts)
+        .collect();
+    std::thread::scope(|scope| {
+        let workers: Vec<_> = ranges[1..]
+            .iter()
+            .map(|r| {
+                let r = r.clone();
+                scope.spawn(move || {
+                    let c0 = r.start * PANEL;
+                    let w = (r.end * PANEL).min(cols) - c0;
+                    let mut part = vec![0.0; m * w];
+                    dispatch(
+                        isa,
+                        #[inline(always)]
+                        |v| gemm_body(v, &mut part, w, false, a, lda, m, b, r, c0),
+                    );
+                    (c0, w, part)
+                })
+            })
+            .collect();
+        let first = ranges[0].clone();
+        dispatch(
+            isa,
+            #[inline(always)]
+            |v| gemm_body(v, out, ldc, accumulate, a, lda, m, b, first, 0),
+        );
+        for worker in workers {
+            let (c0, w, part) = worker
+                .join()
+                .unwrap_or_else(|p| std::panic::resume_unwind(p));
+            for (r, src) in part.chunks_exact(w).enumerate() {
+                let dst = &mut out[r * ldc + c0..r * ldc + c0 + w];
+                if accumulate {
+                    dst.iter_mut().zip(src).for_each(|(d, s)| *d += s);
+                } else {
+                    dst.copy_from_slice(src);
+                }
+            }
+        }
+    });
 }
 
 /// The plain twin of [`gemm_packed`]: f64 loops on the unpacked row-major `[K, C]` matrix
@@ -198,12 +289,13 @@ fn gemm_body(
     lda: usize,
     m: usize,
     b: &PackedMatrix,
+    panels: Range<usize>,
+    col_base: usize,
 ) {
     let (k, cols) = (b.k, b.cols);
-    let panels = cols.div_ceil(PANEL);
     for r0 in (0..m).step_by(ROW_CHUNK) {
         let r1 = (r0 + ROW_CHUNK).min(m);
-        for p in 0..panels {
+        for p in panels.clone() {
             let panel = b.panel(p);
             let c0 = p * PANEL;
             let width = PANEL.min(cols - c0);
@@ -215,7 +307,7 @@ fn gemm_body(
                     lda,
                     k,
                     panel,
-                    c0,
+                    c0: c0 - col_base,
                     width,
                     ldc,
                     accumulate,
@@ -235,7 +327,7 @@ fn gemm_body(
 }
 
 /// One micro-kernel call: rows of `a` from its start, one panel, output columns
-/// `c0..c0 + width`.
+/// `c0..c0 + width` (of the panel's columns less the caller's `col_base`).
 struct Block<'a> {
     a: &'a [f32],
     lda: usize,
@@ -374,11 +466,20 @@ impl PackedCell {
     /// # Errors
     /// A length that is not a whole number of `[N, H]` frames.
     pub fn project(&self, isa: Isa, x: &[f32]) -> Result<Vec<f32>> {
+        self.project_par(isa, 1, x)
+    }
+
+    /// [`PackedCell::project`] with its GEMM on up to `threads` threads
+    /// ([`gemm_packed_par`]; bitwise the same result).
+    ///
+    /// # Errors
+    /// As [`PackedCell::project`].
+    pub fn project_par(&self, isa: Isa, threads: usize, x: &[f32]) -> Result<Vec<f32>> {
         let (nh, g4) = (self.n * self.h, 4 * self.h);
         let len = self.frames("input", x.len(), nh)?;
         let rows = len * self.n;
         let mut z = vec![0.0; rows * g4];
-        gemm_packed(isa, &mut z, g4, false, x, self.h, rows, &self.w_x);
+        gemm_packed_par(isa, threads, &mut z, g4, false, x, self.h, rows, &self.w_x);
         Ok(z)
     }
 
@@ -406,6 +507,22 @@ impl PackedCell {
     pub fn run_projected(
         &self,
         isa: Isa,
+        z: Vec<f32>,
+        backward: bool,
+        init: Option<(&[f32], &[f32])>,
+    ) -> Result<CellRun> {
+        self.run_projected_par(isa, 1, z, backward, init)
+    }
+
+    /// [`PackedCell::run_projected`] with each step's recurrent GEMM on up to `threads`
+    /// threads ([`gemm_packed_par`]; bitwise the same result).
+    ///
+    /// # Errors
+    /// As [`PackedCell::run_projected`].
+    pub fn run_projected_par(
+        &self,
+        isa: Isa,
+        threads: usize,
         mut z: Vec<f32>,
         backward: bool,
         init: Option<(&[f32], &[f32])>,
@@ -436,7 +553,7 @@ impl PackedCell {
             let t = if backward { len - 1 - s } else { s };
             let zt = &mut z[t * n * g4..(t + 1) * n * g4];
             if have_state {
-                gemm_packed(isa, zt, g4, true, &h_st, h, n, &self.w_h);
+                gemm_packed_par(isa, threads, zt, g4, true, &h_st, h, n, &self.w_h);
             }
             let out_t = &mut out[t * nh..(t + 1) * nh];
             let step = Step {
@@ -826,6 +943,53 @@ mod tests {
             prop_assert!(max_rel(&got.h_last, &h_last) <= REL_TOL);
             prop_assert!(max_rel(&got.c_last, &c_last) <= REL_TOL);
         }
+    }
+
+    #[test]
+    fn threads_are_bitwise_one_thread() {
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        // Above PAR_MIN_FLOPS (2 · 40 · 300 · 500 = 12 M), odd panel counts, both modes.
+        let (m, k, cols) = (40, 300, 500);
+        let a = random(&mut rng, m * k);
+        let b = PackedMatrix::pack(&random(&mut rng, k * cols), k, cols, cols);
+        let start = random(&mut rng, m * (cols + 3));
+        for accumulate in [false, true] {
+            let mut one = start.clone();
+            gemm_packed(Isa::Best, &mut one, cols + 3, accumulate, &a, k, m, &b);
+            for threads in [2, 3, 64] {
+                let mut par = start.clone();
+                gemm_packed_par(
+                    Isa::Best,
+                    threads,
+                    &mut par,
+                    cols + 3,
+                    accumulate,
+                    &a,
+                    k,
+                    m,
+                    &b,
+                );
+                let bits = |v: &[f32]| v.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
+                assert_eq!(
+                    bits(&one),
+                    bits(&par),
+                    "{threads} threads, accumulate {accumulate}"
+                );
+            }
+        }
+        // A paper-size cell step by step.
+        let config = ModelConfig::with_hidden("paper", 512);
+        let params = Params::<f32>::init(&config, 5).unwrap();
+        let cell = PackedCell::new(&params.layers[0].fwd, 15, 512).unwrap();
+        let x = random(&mut rng, 3 * 15 * 512);
+        let z1 = cell.project(Isa::Best, &x).unwrap();
+        let z2 = cell.project_par(Isa::Best, 2, &x).unwrap();
+        assert_eq!(z1, z2);
+        let r1 = cell.run_projected(Isa::Best, z1, false, None).unwrap();
+        let r2 = cell
+            .run_projected_par(Isa::Best, 2, z2, false, None)
+            .unwrap();
+        assert_eq!(r1, r2);
     }
 
     #[test]

@@ -16,7 +16,7 @@
 //! result equals the offline model (tested to 1e-5). The causal variant has no backward
 //! direction and streams with `L = 0` exactly.
 //!
-//! Every recurrent step is the kernel of the `AagcLstm` op ([`crate::kernel::aagc_lstm`]) with
+//! Every recurrent step is the kernel of the `AagcLstm` op (`aagc_model::packed::PackedCell`) with
 //! an explicit initial state, on the model's parameters packed once ([`Model::packed`], shared
 //! by its sessions); the session holds no tract plan. Layer 1's backward input projection
 //! `u_0 W_x` of a frame is computed once, when the frame is pushed, and reused by every window
@@ -43,11 +43,11 @@ use aagc_body::rotation::is_rotation;
 use aagc_body::sensors::{NUM_SENSORS, PELVIS_SENSOR};
 use aagc_body::skeleton::{NUM_JOINTS, PARENTS};
 use aagc_body::{Body, Mat3, Skeleton, Vec3};
-use aagc_model::packed::{Isa, PackedNet};
+use aagc_model::fast::CellRun;
+use aagc_model::packed::{Isa, PackedCell, PackedNet};
 
 use crate::calibration::{Calibration, RawFrame};
 use crate::error::{Result, RuntimeError};
-use crate::kernel::aagc_lstm;
 use crate::model::Model;
 
 /// Input features per node (9 rotation entries, 3 accelerations).
@@ -111,12 +111,17 @@ pub struct Session {
     calibration: Option<Calibration>,
     /// [`Session::flush`] was called: the stream has ended until [`Session::reset`].
     ended: bool,
+    /// Threads each large GEMM of this session may use ([`Session::set_threads`]).
+    threads: usize,
 }
 
 /// Largest lookahead a session takes, frames (10 s at 60 Hz). A session buffers `L` frames and
 /// runs each window of `L + 1`, so memory and time per frame grow with `L`; past a few
 /// seconds offline inference ([`Model::run`]) is the better tool.
 pub const MAX_LOOKAHEAD: usize = 600;
+
+/// Most threads one session takes ([`Session::set_threads`]).
+pub const MAX_SESSION_THREADS: usize = 16;
 
 /// Largest free acceleration a session takes, m/s² (about 1000 g, beyond any IMU's range:
 /// consumer sensors saturate at 16 g, impact sensors at 200–400 g). A larger value is a unit
@@ -163,7 +168,44 @@ impl Session {
             fwd_state: vec![None; c.layers],
             calibration: None,
             ended: false,
+            threads: 1,
         })
+    }
+
+    /// Lets this session's large products use up to `threads` threads (1, the default: the
+    /// calling thread only). Each recurrent and projection GEMM of at least
+    /// `aagc_model::packed::PAR_MIN_FLOPS` (every one at paper size, a window's projection at
+    /// `medium`, none at `small`) is split by output columns over scoped threads started for
+    /// it; poses are bitwise those of one thread.
+    ///
+    /// # Errors
+    /// `threads` of 0 or above [`MAX_SESSION_THREADS`].
+    pub fn set_threads(&mut self, threads: usize) -> Result<()> {
+        if threads == 0 || threads > MAX_SESSION_THREADS {
+            return Err(RuntimeError::input(
+                "threads",
+                format!("{threads}: a session takes 1 to {MAX_SESSION_THREADS} threads"),
+            ));
+        }
+        self.threads = threads;
+        Ok(())
+    }
+
+    /// The threads set by [`Session::set_threads`].
+    pub fn threads(&self) -> usize {
+        self.threads
+    }
+
+    /// One cell over `x` with this session's threads.
+    fn cell(
+        &self,
+        cell: &PackedCell,
+        x: &[f32],
+        backward: bool,
+        init: Option<(&[f32], &[f32])>,
+    ) -> Result<CellRun> {
+        let z = cell.project_par(Isa::Best, self.threads, x)?;
+        Ok(cell.run_projected_par(Isa::Best, self.threads, z, backward, init)?)
     }
 
     /// The lookahead L in frames.
@@ -283,9 +325,9 @@ impl Session {
         let u0 = net.inp.run(Isa::Best, &x)?;
         let (fwd, bwd) = &net.layers[0];
         let init = self.fwd_state[0].as_ref().map(|(h, c)| (&h[..], &c[..]));
-        let run = aagc_lstm(fwd, &u0, false, init)?;
+        let run = self.cell(fwd, &u0, false, init)?;
         let zb1 = match bwd {
-            Some(b) => b.project(Isa::Best, &u0)?,
+            Some(b) => b.project_par(Isa::Best, self.threads, &u0)?,
             None => Vec::new(),
         };
         self.fwd_state[0] = Some((run.h_last, run.c_last));
@@ -347,7 +389,7 @@ impl Session {
         let mut y = window(&|q| &q.f1);
         if let Some(bwd) = &p.layers[0].1 {
             let z = window(&|q| &q.zb1);
-            let b = bwd.run_projected(Isa::Best, z, true, None)?;
+            let b = bwd.run_projected_par(Isa::Best, self.threads, z, true, None)?;
             y.iter_mut().zip(&b.out).for_each(|(a, b)| *a += b);
         }
         // Later layers: forward from the carried state over the window (keeping the state
@@ -360,16 +402,16 @@ impl Session {
             let span = if last { 1 } else { win };
             let input = &y[..span * nh];
             let init = self.fwd_state[l].as_ref().map(|(a, b)| (&a[..], &b[..]));
-            let first = aagc_lstm(fwd, &input[..nh], false, init)?;
+            let first = self.cell(fwd, &input[..nh], false, init)?;
             let mut next = first.out.clone();
             if span > 1 {
                 let init = Some((&first.h_last[..], &first.c_last[..]));
-                let rest = aagc_lstm(fwd, &input[nh..], false, init)?;
+                let rest = self.cell(fwd, &input[nh..], false, init)?;
                 next.extend_from_slice(&rest.out);
             }
             self.fwd_state[l] = Some((first.h_last, first.c_last));
             if let Some(bwd) = bwd {
-                let b = aagc_lstm(bwd, &y, true, None)?;
+                let b = self.cell(bwd, &y, true, None)?;
                 next.iter_mut().zip(&b.out).for_each(|(a, b)| *a += b);
             }
             y = next;
@@ -508,6 +550,28 @@ mod tests {
         // last frames: layer 2's carried forward state saw earlier, shorter windows).
         assert_eq!(out.len(), 40);
         assert!(max_diff(&out, &offline) > 100.0 * STREAM_ABS_TOL);
+    }
+
+    #[test]
+    fn threads_give_bitwise_the_same_poses() {
+        // Paper size: its products are above PAR_MIN_FLOPS, so they are split.
+        let model = model("paper", 4);
+        let imu = stream(9, 2);
+        let mut one = Session::new(&model, 3).unwrap();
+        let mut two = Session::new(&model, 3).unwrap();
+        two.set_threads(2).unwrap();
+        assert_eq!(two.threads(), 2);
+        for t in 0..imu.ori.len() {
+            let a = one.push(&imu.ori[t], &imu.acc[t]).unwrap();
+            let b = two.push(&imu.ori[t], &imu.acc[t]).unwrap();
+            assert_eq!(a, b, "frame {t}");
+        }
+        assert_eq!(one.flush().unwrap(), two.flush().unwrap());
+        for bad in [0, MAX_SESSION_THREADS + 1] {
+            let e = two.set_threads(bad).unwrap_err().to_string();
+            assert!(e.contains("threads") && e.contains(&bad.to_string()), "{e}");
+        }
+        assert_eq!(two.threads(), 2);
     }
 
     #[test]

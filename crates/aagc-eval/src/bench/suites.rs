@@ -319,10 +319,12 @@ struct StreamRow {
 fn stream_latency(
     model: &Model,
     lookahead: usize,
+    threads: usize,
     stream: &[SensorFrame],
     sizes: &Sizes,
 ) -> Result<StreamRow> {
     let mut session = Session::new(model, lookahead)?;
+    session.set_threads(threads)?;
     let mut t = 0usize;
     let mut next = || {
         let f = &stream[t % stream.len()];
@@ -469,9 +471,21 @@ fn bench_streaming(
     benches: &[Bench],
     stream: &[SensorFrame],
     sizes: &Sizes,
+    two_threads: bool,
 ) -> Result<()> {
     for b in benches {
-        for &l in &LOOKAHEADS {
+        // Each lookahead on 1 thread; the longest also on 2 when allowed (a session's large
+        // products split over both cores, `Session::set_threads`).
+        let mut runs: Vec<(usize, usize)> = LOOKAHEADS.iter().map(|&l| (l, 1)).collect();
+        if two_threads {
+            let longest = if b.model.metadata().config.bidirectional {
+                LOOKAHEADS[LOOKAHEADS.len() - 1]
+            } else {
+                0
+            };
+            runs.push((longest, 2));
+        }
+        for (l, threads) in runs {
             if l > 0 && !b.model.metadata().config.bidirectional {
                 rec.item(&format!(
                     "streaming {} L={l}: skipped (causal model)",
@@ -484,8 +498,8 @@ fn bench_streaming(
                 rec.push(row, record);
                 continue;
             }
-            rec.begin(&format!("streaming {} L={l}", b.label));
-            let r = stream_latency(&b.model, l, stream, sizes)
+            rec.begin(&format!("streaming {} L={l}, {threads} thread(s)", b.label));
+            let r = stream_latency(&b.model, l, threads, stream, sizes)
                 .map_err(|e| e.in_bench(format!("streaming {} with lookahead {l}", b.label)))?;
             let peak = rec.end("streaming");
             let fps = 1e3 / r.mean_ms;
@@ -493,7 +507,11 @@ fn bench_streaming(
             let mut row = Row::new(
                 "streaming",
                 &b.label,
-                format!("L={l} ({} pushes, 1 thread)", r.frames),
+                format!(
+                    "L={l} ({} pushes, {threads} thread{})",
+                    r.frames,
+                    if threads == 1 { "" } else { "s" }
+                ),
             )
             .with_rate(r.mean_ms, fps, peak);
             row.p50_ms = Some(r.p50_ms);
@@ -505,7 +523,7 @@ fn bench_streaming(
             );
             let record = json!({
                 "model": b.label, "source": b.source, "lookahead": l, "frames": r.frames,
-                "threads": 1, "mean_ms": r.mean_ms, "p50_ms": r.p50_ms, "p99_ms": r.p99_ms,
+                "threads": threads, "mean_ms": r.mean_ms, "p50_ms": r.p50_ms, "p99_ms": r.p99_ms,
                 "frames_per_s": fps, "budget_ms": FRAME_BUDGET_MS, "budget_ratio": ratio,
                 "peak_mb": peak,
             });
@@ -1089,10 +1107,11 @@ pub fn run(options: &BenchOptions, progress: &mut dyn FnMut(&BenchItem)) -> Resu
     };
     // onnxruntime, per model (load, streaming rows, offline), per preset (reference, threads);
     // with detail, per model two more offline items and per training row two more.
-    // Offline on 2 threads (the directions of each layer side by side) when 2 are allowed.
+    // Offline (the directions of each layer side by side) and the longest lookahead's
+    // streaming also on 2 threads when 2 are allowed.
     let offline_two = threads >= 2;
     let mut total = 1
-        + sources.len() * (2 + LOOKAHEADS.len() + usize::from(offline_two))
+        + sources.len() * (2 + LOOKAHEADS.len() + 2 * usize::from(offline_two))
         + sizes.train.len() * (1 + train_threads.len());
     if detail {
         total += sources.len() * 2 + sizes.train.len() * train_threads.len() * 2;
@@ -1140,7 +1159,7 @@ pub fn run(options: &BenchOptions, progress: &mut dyn FnMut(&BenchItem)) -> Resu
         .zip(imu.acc.iter().copied())
         .collect();
 
-    bench_streaming(&mut rec, &benches, &stream, &sizes)?;
+    bench_streaming(&mut rec, &benches, &stream, &sizes, offline_two)?;
     bench_offline(
         &mut rec,
         &benches,
@@ -1172,7 +1191,7 @@ pub fn run(options: &BenchOptions, progress: &mut dyn FnMut(&BenchItem)) -> Resu
         options.title.as_str()
     };
     let header = format!(
-        "{title} {}{} ({build}), {wall:.0} s: {cores} core(s){}{}; streaming 1 thread, offline \
+        "{title} {}{} ({build}), {wall:.0} s: {cores} core(s){}{}; streaming and offline \
          1{} thread(s), training {threads_list} thread(s); {ort_note}; peak MB = {}",
         env!("CARGO_PKG_VERSION"),
         if options.quick { " --quick" } else { "" },
@@ -1194,7 +1213,8 @@ pub fn run(options: &BenchOptions, progress: &mut dyn FnMut(&BenchItem)) -> Resu
         "quick": options.quick,
         "wall_seconds": wall,
         "machine": {"cores": cores, "cpu": cpu_name(), "load_average": load_average()},
-        "threads": {"streaming": 1, "offline": if offline_two { vec![1, 2] } else { vec![1] },
+        "threads": {"streaming": if offline_two { vec![1, 2] } else { vec![1] },
+                    "offline": if offline_two { vec![1, 2] } else { vec![1] },
                     "training": train_threads},
         "peak_reset": rec.peak_reset,
         "onnxruntime": match &ort {

@@ -1,0 +1,196 @@
+//! `cargo bench -p aagc-eval --bench kernels`: the packed inference GEMM
+//! (`aagc_model::packed`) beside faer's on the network's shapes, in GFLOP/s, with the
+//! kernel's portable path and its 2-thread split; then one paper-size cell direction over
+//! 100 frames, packed vs the faer forward it replaced. Outputs are compared before anything is
+//! timed (against the f64 reference on the first rows, and between the kernels on all rows); a
+//! mismatch stops the bench. The same harness as `aagc bench` (`aagc_eval::bench::harness`).
+//!
+//! Run: `cargo bench -p aagc-eval --bench kernels` (without cargo's `--bench` flag, e.g. by
+//! `cargo test --benches`, it runs each case once: a smoke run).
+
+use aagc_eval::bench::harness::{cpu_name, load_average, repeat_timed};
+use aagc_model::fast::cell_sequence;
+use aagc_model::kernels::{Mixing, gemm, view, view_mut};
+use aagc_model::packed::{
+    Isa, PackedCell, PackedMatrix, gemm_packed, gemm_packed_par, gemm_reference,
+};
+use aagc_model::{Cell, Tensor};
+
+/// Relative difference allowed between two f32 kernels, or a kernel and the f64 reference.
+const AGREE_REL: f64 = 1e-5;
+/// Rows of a large product checked against the f64 reference (all rows between kernels).
+const REFERENCE_ROWS: usize = 30;
+
+fn values(len: usize, seed: u64) -> Vec<f32> {
+    // A small LCG: deterministic inputs in ±1 without a dependency.
+    let mut s = seed
+        .wrapping_mul(6364136223846793005)
+        .wrapping_add(1442695040888963407);
+    (0..len)
+        .map(|_| {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((s >> 40) as f32 / (1u64 << 24) as f32) * 2.0 - 1.0
+        })
+        .collect()
+}
+
+fn max_rel(a: &[f32], b: &[f64]) -> f64 {
+    let scale = b
+        .iter()
+        .fold(0.0f64, |m, v| m.max(v.abs()))
+        .max(f64::MIN_POSITIVE);
+    let err = a
+        .iter()
+        .zip(b)
+        .fold(0.0f64, |m, (x, y)| m.max((f64::from(*x) - y).abs()));
+    if err.is_nan() {
+        f64::INFINITY
+    } else {
+        err / scale
+    }
+}
+
+fn check(what: &str, rel: f64) {
+    if rel.is_nan() || rel > AGREE_REL {
+        eprintln!(
+            "error: {what}: relative difference {rel:.2e} > {AGREE_REL:.0e}; nothing was timed"
+        );
+        std::process::exit(1);
+    }
+}
+
+fn main() {
+    let timed = std::env::args().any(|a| a == "--bench");
+    let (seconds, max_runs) = if timed { (1.5, 10_000) } else { (0.0, 1) };
+    println!(
+        "kernels bench ({}): {}{}; GFLOP/s = 2·m·k·n / mean time; {}",
+        if cfg!(debug_assertions) {
+            "debug build: figures not representative"
+        } else {
+            "release build"
+        },
+        cpu_name().unwrap_or_else(|| "unknown CPU".into()),
+        load_average()
+            .map(|l| format!(", load average {l:.2}"))
+            .unwrap_or_default(),
+        if timed {
+            "timed"
+        } else {
+            "smoke run (one call each)"
+        },
+    );
+    println!(
+        "{:<52} {:>9} {:>9} {:>9} {:>9} {:>9}",
+        "product [m×k]·[k×n]", "packed", "portable", "2 threads", "faer", "× faer"
+    );
+    let shapes = [
+        ("paper recurrent step", 15, 512, 2048),
+        ("paper projection, 600 frames", 9000, 512, 2048),
+        ("medium recurrent step", 15, 128, 512),
+        ("small recurrent step", 15, 64, 256),
+        ("small projection, 600 frames", 9000, 64, 256),
+    ];
+    for (name, m, k, n) in shapes {
+        let a = values(m * k, 1);
+        let b = values(k * n, 2);
+        let packed = PackedMatrix::pack(&b, k, n, n);
+        let mut out = vec![0.0f32; m * n];
+        let mut alt = vec![0.0f32; m * n];
+        // Checks first: the reference on the first rows, then the kernels against each other.
+        gemm_packed(Isa::Best, &mut out, n, false, &a, k, m, &packed);
+        let rows = m.min(REFERENCE_ROWS);
+        let want = gemm_reference(&a, k, rows, &b, k, n);
+        check(
+            &format!("{name}: packed vs reference"),
+            max_rel(&out[..rows * n], &want),
+        );
+        let wide = |v: &[f32]| v.iter().map(|&x| f64::from(x)).collect::<Vec<f64>>();
+        let ours = wide(&out);
+        gemm_packed(Isa::Portable, &mut alt, n, false, &a, k, m, &packed);
+        check(&format!("{name}: portable vs packed"), max_rel(&alt, &ours));
+        gemm_packed_par(Isa::Best, 2, &mut alt, n, false, &a, k, m, &packed);
+        if alt
+            .iter()
+            .zip(&out)
+            .any(|(x, y)| x.to_bits() != y.to_bits())
+        {
+            eprintln!("error: {name}: 2 threads differ from 1 bitwise; nothing was timed");
+            std::process::exit(1);
+        }
+        gemm(
+            view_mut(&mut alt, m, n, n),
+            false,
+            view(&a, m, k, k),
+            view(&b, k, n, n),
+        );
+        check(&format!("{name}: faer vs packed"), max_rel(&alt, &ours));
+        let flops = 2.0 * (m * k * n) as f64;
+        let mut gflops = |f: &mut dyn FnMut(&mut [f32])| -> f64 {
+            let t = repeat_timed(true, seconds, max_runs, || {
+                f(&mut out);
+                Ok(())
+            })
+            .expect("timing");
+            flops / t.mean_s() / 1e9
+        };
+        let p = gflops(&mut |o| gemm_packed(Isa::Best, o, n, false, &a, k, m, &packed));
+        let q = gflops(&mut |o| gemm_packed(Isa::Portable, o, n, false, &a, k, m, &packed));
+        let two = gflops(&mut |o| gemm_packed_par(Isa::Best, 2, o, n, false, &a, k, m, &packed));
+        let f = gflops(&mut |o| {
+            gemm(
+                view_mut(o, m, n, n),
+                false,
+                view(&a, m, k, k),
+                view(&b, k, n, n),
+            )
+        });
+        println!(
+            "{:<52} {p:>9.1} {q:>9.1} {two:>9.1} {f:>9.1} {:>8.2}×",
+            format!("{name} [{m}×{k}]·[{k}×{n}]"),
+            p / f
+        );
+    }
+
+    // One paper-size cell direction over 100 frames: projection, 100 recurrent steps, mixing
+    // and the LSTM update, packed vs the faer forward (`fast::cell_sequence`).
+    let (nodes, h, frames) = (15, 512, if timed { 100 } else { 4 });
+    let tensor = |shape: Vec<usize>, seed: u64, scale: f32| {
+        let len = shape.iter().product();
+        Tensor {
+            shape,
+            data: values(len, seed).into_iter().map(|v| v * scale).collect(),
+        }
+    };
+    let cell = Cell {
+        w: tensor(vec![2 * h, 4 * h], 3, 0.05),
+        a: tensor(vec![4, nodes, nodes], 4, 0.2),
+        b: tensor(vec![4 * h], 5, 0.1),
+    };
+    let x = values(frames * nodes * h, 6);
+    let pc = PackedCell::new(&cell, nodes, h).expect("cell shapes");
+    let a = pc.run(Isa::Best, &x, false, None).expect("packed run");
+    let b = cell_sequence(&cell, nodes, h, &x, false, None, Mixing::Gemm).expect("faer run");
+    let wide: Vec<f64> = b.out.iter().map(|&v| f64::from(v)).collect();
+    check("paper cell: packed vs faer", max_rel(&a.out, &wide));
+    let flops = 2.0 * 2.0 * (frames * nodes * h * 4 * h) as f64;
+    let packed = repeat_timed(true, seconds, max_runs, || {
+        Ok(pc.run(Isa::Best, &x, false, None).map(|r| r.out.len()))
+    })
+    .expect("timing");
+    let faer = repeat_timed(true, seconds, max_runs, || {
+        Ok(cell_sequence(&cell, nodes, h, &x, false, None, Mixing::Gemm).map(|r| r.out.len()))
+    })
+    .expect("timing");
+    let (tp, tf) = (packed.mean_s(), faer.mean_s());
+    println!(
+        "paper cell direction, {frames} frames: packed {:.3} ms/frame ({:.1} GFLOP/s), faer {:.3} \
+         ms/frame ({:.1} GFLOP/s): {:.2}× faer",
+        tp / frames as f64 * 1e3,
+        flops / tp / 1e9,
+        tf / frames as f64 * 1e3,
+        flops / tf / 1e9,
+        tf / tp
+    );
+}

@@ -695,9 +695,10 @@ enum AagcStatus aagc_session_set_calibration(struct AagcSession *session,
 
 /**
  * Lets the session's large matrix products use up to `threads` threads (1, the default: the
- * calling thread only; at most 16). Products at paper size are split by output columns over
- * threads started for each product; `small` and `medium` products stay on the calling
- * thread. Poses are bitwise those of one thread. `AAGC_BAD_VALUE` for 0 or above 16.
+ * calling thread only; at most 16). A product of at least 4 million floating-point
+ * operations (every one at paper size, a window's projection at `medium`, none at `small`)
+ * is split by output columns over threads started for it. Poses are bitwise those of one
+ * thread. `AAGC_BAD_VALUE` for 0 or above 16.
  *
  * # Safety
  * None (the handle is checked).

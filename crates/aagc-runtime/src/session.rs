@@ -379,11 +379,14 @@ impl Session {
         let nh = n * h;
         let p = Arc::clone(&self.net);
         let win = self.pending.len();
+        // The window's frames of one per-frame buffer, concatenated (slice copies: a
+        // `flat_map` collect was an eighth of a `small` push).
         let window = |f: &dyn Fn(&Pending) -> &[f32]| -> Vec<f32> {
-            self.pending
-                .iter()
-                .flat_map(|q| f(q).iter().copied())
-                .collect()
+            let mut v = Vec::with_capacity(self.pending.iter().map(|q| f(q).len()).sum());
+            for q in &self.pending {
+                v.extend_from_slice(f(q));
+            }
+            v
         };
         // Layer 1 on the window.
         let mut y = window(&|q| &q.f1);

@@ -15,8 +15,8 @@
 //! A `[K, C]` matrix is stored as `⌈C / 16⌉` panels of `[K, 16]` (row-major inside a panel,
 //! the last panel padded with zeros). The micro-kernel computes a block of up to 5 rows × 16
 //! columns of the product over the whole `K` with 10 AVX accumulators (5 · 2 × 8 lanes, FMA);
-//! rows are taken in chunks of [`ROW_CHUNK`] so that a chunk of the left-hand side stays in
-//! L2 while every panel passes over it.
+//! rows are taken in chunks ([`ROW_CHUNK`], more for short rows) so that a chunk of the
+//! left-hand side stays in cache while every panel passes over it.
 //!
 //! # Instruction sets and rounding
 //! On x86-64 CPUs with AVX2 and FMA (checked at run time, once; `pulp`'s V3 level) the
@@ -37,8 +37,18 @@ use crate::params::{Aagc, Cell, Params};
 pub const PANEL: usize = 16;
 /// Rows of a micro-kernel block.
 const BLOCK_ROWS: usize = 5;
-/// Rows of the left-hand side taken per pass over the panels (`30 × 512` f32 = 60 KiB).
+/// Rows of the left-hand side taken per pass over the panels at `K ≥ 273` (`30 × 512` f32 =
+/// 60 KiB); for shorter rows, as many as fill [`ROW_CHUNK_BYTES`] ([`row_chunk`]).
 pub const ROW_CHUNK: usize = 30;
+/// Bytes of left-hand side rows a pass aims at (L1-sized) when rows are short.
+pub const ROW_CHUNK_BYTES: usize = 32 * 1024;
+
+/// Rows per pass for rows of `k` values: [`ROW_CHUNK`], or more (up to 240, a multiple of the
+/// micro-kernel's 5) while they fit [`ROW_CHUNK_BYTES`].
+fn row_chunk(k: usize) -> usize {
+    let fit = ROW_CHUNK_BYTES / (4 * k.max(1));
+    (fit / BLOCK_ROWS * BLOCK_ROWS).clamp(ROW_CHUNK, 240)
+}
 
 /// Which code runs a kernel.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -293,8 +303,9 @@ fn gemm_body(
     col_base: usize,
 ) {
     let (k, cols) = (b.k, b.cols);
-    for r0 in (0..m).step_by(ROW_CHUNK) {
-        let r1 = (r0 + ROW_CHUNK).min(m);
+    let chunk = row_chunk(k);
+    for r0 in (0..m).step_by(chunk) {
+        let r1 = (r0 + chunk).min(m);
         for p in panels.clone() {
             let panel = b.panel(p);
             let c0 = p * PANEL;

@@ -64,6 +64,7 @@ fn pushing_from_new_threads_reserves_no_scratch() {
                 .join()
                 .unwrap()
         });
+        eprintln!("round {round}: a new thread's pushes added {growth} KiB of address space");
         assert!(
             growth <= MAX_GROWTH_KIB,
             "round {round}: a new thread's pushes added {growth} KiB of address space \

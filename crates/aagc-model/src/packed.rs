@@ -38,7 +38,7 @@ pub const PANEL: usize = 16;
 /// Rows of a micro-kernel block.
 const BLOCK_ROWS: usize = 5;
 /// Rows of the left-hand side taken per pass over the panels at `K ≥ 273` (`30 × 512` f32 =
-/// 60 KiB); for shorter rows, as many as fill [`ROW_CHUNK_BYTES`] ([`row_chunk`]).
+/// 60 KiB); for shorter rows, as many as fill [`ROW_CHUNK_BYTES`] (up to 240).
 pub const ROW_CHUNK: usize = 30;
 /// Bytes of left-hand side rows a pass aims at (L1-sized) when rows are short.
 pub const ROW_CHUNK_BYTES: usize = 32 * 1024;

@@ -128,30 +128,47 @@ pub fn gemm_packed(
     m: usize,
     b: &PackedMatrix,
 ) {
+    if !check_views(out.len(), ldc, a.len(), lda, m, b) {
+        return;
+    }
+    let panels = 0..b.cols.div_ceil(PANEL);
+    dispatch(
+        isa,
+        #[inline(always)]
+        |v| gemm_body(v, out, ldc, accumulate, a, lda, m, b, panels, 0),
+    );
+}
+
+/// The view checks of [`gemm_packed`] and [`gemm_packed_par`]: strides at least the row
+/// lengths, then (unless the product is empty, when it returns `false`) slices long enough.
+///
+/// # Panics
+/// On a failed check (an internal bug, never bad user input).
+fn check_views(
+    out_len: usize,
+    ldc: usize,
+    a_len: usize,
+    lda: usize,
+    m: usize,
+    b: &PackedMatrix,
+) -> bool {
     let (k, cols) = (b.k, b.cols);
     assert!(
         lda >= k && ldc >= cols,
         "strides {lda}, {ldc} for [{m}, {k}] · [{k}, {cols}]"
     );
     if m == 0 || cols == 0 {
-        return;
+        return false;
     }
     assert!(
-        a.len() >= (m - 1) * lda + k,
-        "lhs [{m}, {k}] from {} values",
-        a.len()
+        a_len >= (m - 1) * lda + k,
+        "lhs [{m}, {k}] from {a_len} values"
     );
     assert!(
-        out.len() >= (m - 1) * ldc + cols,
-        "out [{m}, {cols}] from {} values",
-        out.len()
+        out_len >= (m - 1) * ldc + cols,
+        "out [{m}, {cols}] from {out_len} values"
     );
-    let panels = 0..cols.div_ceil(PANEL);
-    dispatch(
-        isa,
-        #[inline(always)]
-        |v| gemm_body(v, out, ldc, accumulate, a, lda, m, b, panels, 0),
-    );
+    true
 }
 
 /// Smallest GEMM (multiply-adds × 2) that [`gemm_packed_par`] splits over threads: a thread
@@ -185,20 +202,8 @@ pub fn gemm_packed_par(
         gemm_packed(isa, out, ldc, accumulate, a, lda, m, b);
         return;
     }
-    assert!(
-        lda >= k && ldc >= cols,
-        "strides {lda}, {ldc} for [{m}, {k}] · [{k}, {cols}]"
-    );
-    assert!(
-        a.len() >= (m - 1) * lda + k,
-        "lhs [{m}, {k}] from {} values",
-        a.len()
-    );
-    assert!(
-        out.len() >= (m - 1) * ldc + cols,
-        "out [{m}, {cols}] from {} values",
-        out.len()
-    );
+    // Not empty here (the product is at least PAR_MIN_FLOPS).
+    check_views(out.len(), ldc, a.len(), lda, m, b);
     let ranges: Vec<Range<usize>> = (0..parts)
         .map(|i| i * panels / parts..(i + 1) * panels / parts)
         .collect();

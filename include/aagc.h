@@ -706,6 +706,38 @@ enum AagcStatus aagc_session_set_calibration(struct AagcSession *session,
 enum AagcStatus aagc_session_set_threads(struct AagcSession *session, uint32_t threads);
 
 /**
+ * Pushes one frame into each of `count` sessions of one model in one call: `frames[k]` into
+ * `sessions[k]`, as `count` calls of `aagc_session_push` would, but with the matrix products
+ * of all sessions run together (a game with 16 avatars runs one product of 16 × 15 rows
+ * instead of 16 small ones). Poses are bitwise those of separate pushes.
+ *
+ * - `sessions`: caller-owned array of `count` live session handles, all created on the same
+ *   model handle, none repeated; read during the call. The sessions may differ in lookahead,
+ *   calibration and history. Their products use the most threads set on any of them
+ *   (`aagc_session_set_threads`).
+ * - `frames`: caller-owned array of `count` frames, read during the call (as
+ *   `aagc_session_push` takes them).
+ * - `out`: caller-owned array of `count` poses; `out[k]` is written when `has_pose[k]` is 1,
+ *   untouched otherwise.
+ * - `has_pose`: caller-owned array of `count` bytes, each set to 1 or 0.
+ *
+ * With `count` 0 nothing happens and the pointers may be NULL; otherwise none may be NULL.
+ * More than 4096 sessions, a repeated handle or sessions of different models give
+ * `AAGC_BAD_VALUE`. Any error (its message names the session's index) leaves every session
+ * unchanged and writes no pose. Sessions are locked in a fixed order, so batches from
+ * several threads that share sessions wait for each other without deadlock.
+ *
+ * # Safety
+ * `sessions` and `frames` are NULL or point to `count` readable elements; `out` and
+ * `has_pose` are NULL or point to `count` writable elements.
+ */
+enum AagcStatus aagc_sessions_push(struct AagcSession *const *sessions,
+                                   size_t count,
+                                   const struct AagcFrame *frames,
+                                   struct AagcPose *out,
+                                   uint8_t *has_pose);
+
+/**
  * The name of a status value, e.g. `"AAGC_BAD_VALUE"`; `"AAGC_UNKNOWN_STATUS"` for a value
  * that is no status.
  *

@@ -369,6 +369,33 @@ private:
     Handle h_;
 };
 
+/// Pushes `frames[k]` into `*sessions[k]` for every k in one call (`aagc_sessions_push`):
+/// sessions of one model, each once; their products run together and the poses are bitwise
+/// those of separate pushes. On any error (an exception naming the session's index) no
+/// session changes.
+inline std::vector<std::optional<Pose>> push_sessions(const std::vector<Session *> &sessions,
+                                                      const std::vector<AagcFrame> &frames) {
+    if (frames.size() != sessions.size()) {
+        throw Error(Status::BadLength, "push_sessions: " + std::to_string(frames.size()) + " frames for " +
+                                           std::to_string(sessions.size()) + " sessions");
+    }
+    std::vector<AagcSession *> handles;
+    handles.reserve(sessions.size());
+    for (Session *s : sessions) {
+        handles.push_back(s == nullptr ? nullptr : s->get());
+    }
+    std::vector<Pose> poses(sessions.size());
+    std::vector<uint8_t> has(sessions.size(), 0);
+    check(aagc_sessions_push(handles.data(), handles.size(), frames.data(), poses.data(), has.data()));
+    std::vector<std::optional<Pose>> out(sessions.size());
+    for (std::size_t k = 0; k < sessions.size(); ++k) {
+        if (has[k] == 1) {
+            out[k] = poses[k];
+        }
+    }
+    return out;
+}
+
 } // namespace aagc
 
 #endif // AAGC_HPP

@@ -259,6 +259,50 @@ int main(int argc, char **argv) {
             taken.reset();
         }
 
+        // A batched push of three sessions (lookaheads 5, 0, 2; streams shifted) equals
+        // separate pushes byte for byte; a bad frame names its index and changes nothing.
+        {
+            const uint32_t looks[3] = {kLookahead, 0, 2};
+            const std::size_t shift[3] = {0, 3, 5};
+            std::vector<aagc::Session> alone, together;
+            for (uint32_t l : looks) {
+                alone.emplace_back(model, l);
+                together.emplace_back(model, l);
+            }
+            std::vector<aagc::Session *> ptrs;
+            for (aagc::Session &t : together) {
+                ptrs.push_back(&t);
+            }
+            bool same = true;
+            std::size_t poses = 0;
+            for (std::size_t t = 0; t < seq.frames; ++t) {
+                std::vector<AagcFrame> frames;
+                for (std::size_t k = 0; k < 3; ++k) {
+                    frames.push_back(seq.frame((t + shift[k]) % seq.frames));
+                }
+                const std::vector<std::optional<aagc::Pose>> got = aagc::push_sessions(ptrs, frames);
+                for (std::size_t k = 0; k < 3; ++k) {
+                    const std::optional<aagc::Pose> want = alone[k].push(frames[k]);
+                    same = same && want.has_value() == got[k].has_value() &&
+                           (!want || std::memcmp(&*want, &*got[k], sizeof(aagc::Pose)) == 0);
+                    poses += want.has_value() ? 1 : 0;
+                }
+            }
+            expect(same && poses > 0, "batched push of 3 sessions equals separate pushes byte for byte");
+            std::vector<AagcFrame> frames(3, seq.frame(0));
+            frames[1].acceleration[2][0] = std::nanf("");
+            expect_status([&] { aagc::push_sessions(ptrs, frames); }, aagc::Status::BadValue,
+                          "batched push with a bad frame", "frames[1]");
+            bool ends = true;
+            for (std::size_t k = 0; k < 3; ++k) {
+                const std::vector<aagc::Pose> a = alone[k].flush(), b = together[k].flush();
+                ends = ends && a.size() == looks[k] && a.size() == b.size() &&
+                       (a.empty() || std::memcmp(a.data(), b.data(), a.size() * sizeof(aagc::Pose)) == 0);
+            }
+            expect(ends, "a refused batch changed no session (flushed ends equal)");
+            expect(aagc::push_sessions({}, {}).empty(), "an empty batch");
+        }
+
         // Many sessions on many threads, one model.
         {
             std::vector<double> errs(4, -1.0);

@@ -258,6 +258,8 @@ namespace Aagc
         [DllImport(Lib, CallingConvention = CallingConvention.Cdecl)]
         public static extern Status aagc_session_push(SessionHandle session, ref AagcFrame frame, out AagcPose pose, out byte hasPose);
         [DllImport(Lib, CallingConvention = CallingConvention.Cdecl)]
+        public static extern Status aagc_sessions_push(IntPtr[] sessions, UIntPtr count, [In] AagcFrame[] frames, [Out] AagcPose[] poses, [Out] byte[] hasPose);
+        [DllImport(Lib, CallingConvention = CallingConvention.Cdecl)]
         public static extern Status aagc_session_flush(SessionHandle session, [Out] AagcPose[] poses, UIntPtr capacity, out UIntPtr written);
         [DllImport(Lib, CallingConvention = CallingConvention.Cdecl)]
         public static extern Status aagc_session_set_calibration(SessionHandle session, CalibrationHandle calibration);
@@ -596,6 +598,57 @@ namespace Aagc
 
         /// <summary>Attaches a copy of a finished calibration: Push then takes raw data.</summary>
         public void SetCalibration(Calibration c) { Native.Check(Native.aagc_session_set_calibration(handle, c.Handle)); }
+
+        /// <summary>Pushes `frames[k]` into `sessions[k]` for every k in one call
+        /// (aagc_sessions_push): sessions of one model, each once; their products run together
+        /// and the poses are bitwise those of separate pushes. Fills `poses[k]` where the
+        /// returned flag is true. On any error (an AagcException naming the session's index)
+        /// no session changes.</summary>
+        public static bool[] PushMany(Session[] sessions, AagcFrame[] frames, AagcPose[] poses)
+        {
+            if (sessions == null || frames == null || poses == null)
+            {
+                throw new AagcException(Status.NullArgument, "PushMany: sessions, frames and poses must not be null");
+            }
+            int n = sessions.Length;
+            if (frames.Length != n || poses.Length < n)
+            {
+                throw new AagcException(Status.BadLength, string.Format(
+                    "PushMany: {0} frames and {1} poses for {2} sessions", frames.Length, poses.Length, n));
+            }
+            IntPtr[] handles = new IntPtr[n];
+            bool[] held = new bool[n];
+            try
+            {
+                for (int k = 0; k < n; ++k)
+                {
+                    if (sessions[k] == null)
+                    {
+                        throw new AagcException(Status.NullArgument, "PushMany: sessions[" + k + "] is null");
+                    }
+                    sessions[k].handle.DangerousAddRef(ref held[k]);
+                    handles[k] = sessions[k].handle.DangerousGetHandle();
+                }
+                byte[] has = new byte[n];
+                Native.Check(Native.aagc_sessions_push(handles, (UIntPtr)n, frames, poses, has));
+                bool[] filled = new bool[n];
+                for (int k = 0; k < n; ++k)
+                {
+                    filled[k] = has[k] != 0;
+                }
+                return filled;
+            }
+            finally
+            {
+                for (int k = 0; k < n; ++k)
+                {
+                    if (held[k])
+                    {
+                        sessions[k].handle.DangerousRelease();
+                    }
+                }
+            }
+        }
 
         public void Dispose() { handle.Dispose(); }
     }

@@ -57,6 +57,20 @@ public static class TestAagc
         return StatusOf(() => { AagcPose p; s.Push(ref f, out p); }, out message);
     }
 
+    static unsafe bool SameBytes(AagcPose a, AagcPose b)
+    {
+        byte* pa = (byte*)&a;
+        byte* pb = (byte*)&b;
+        for (int i = 0; i < sizeof(AagcPose); ++i)
+        {
+            if (pa[i] != pb[i])
+            {
+                return false;
+            }
+        }
+        return true;
+    }
+
     static Status StatusOf(Action f)
     {
         string m;
@@ -289,6 +303,59 @@ public static class TestAagc
                             Expect(e2 >= 0.0 && e2 < ScenarioAbsTol, "calibration restored from its parts: same poses");
                         }
                     }
+                }
+
+                // A batched push of three sessions (lookaheads 5, 0, 2; streams shifted)
+                // equals separate pushes byte for byte; a bad frame names its index.
+                {
+                    uint[] looks = { Lookahead, 0, 2 };
+                    int[] shift = { 0, 3, 5 };
+                    var alone = new Session[3];
+                    var together = new Session[3];
+                    for (int k = 0; k < 3; ++k)
+                    {
+                        alone[k] = new Session(model, looks[k]);
+                        together[k] = new Session(model, looks[k]);
+                    }
+                    bool same = true;
+                    int count = 0;
+                    var batchPoses = new AagcPose[3];
+                    for (int t = 0; t < seq.Frames; ++t)
+                    {
+                        var frames = new AagcFrame[3];
+                        for (int k = 0; k < 3; ++k)
+                        {
+                            frames[k] = seq.Frame((t + shift[k]) % seq.Frames);
+                        }
+                        bool[] filled = Session.PushMany(together, frames, batchPoses);
+                        for (int k = 0; k < 3; ++k)
+                        {
+                            AagcPose want;
+                            bool has = alone[k].Push(ref frames[k], out want);
+                            same &= has == filled[k] && (!has || SameBytes(want, batchPoses[k]));
+                            count += has ? 1 : 0;
+                        }
+                    }
+                    Expect(same && count > 0, "batched push of 3 sessions equals separate pushes byte for byte");
+                    AagcFrame nan = seq.Frame(0);
+                    nan.Acceleration[6] = float.NaN;
+                    var bad = new AagcFrame[] { seq.Frame(0), nan, seq.Frame(0) };
+                    string msg;
+                    Expect(StatusOf(() => Session.PushMany(together, bad, batchPoses), out msg) == Status.BadValue && msg.Contains("frames[1]"),
+                           "batched push with a bad frame: BAD_VALUE (" + msg + ")");
+                    bool ends = true;
+                    for (int k = 0; k < 3; ++k)
+                    {
+                        AagcPose[] a = alone[k].Flush(), b = together[k].Flush();
+                        ends &= a.Length == looks[k] && a.Length == b.Length;
+                        for (int i = 0; ends && i < a.Length; ++i)
+                        {
+                            ends &= SameBytes(a[i], b[i]);
+                        }
+                        alone[k].Dispose();
+                        together[k].Dispose();
+                    }
+                    Expect(ends, "a refused batch changed no session (flushed ends equal)");
                 }
 
                 // Bad input: a status and a message, and the frame is not consumed.

@@ -57,6 +57,7 @@ __all__ = [
     "Session",
     "Status",
     "find_library",
+    "push_sessions",
     "version",
 ]
 
@@ -469,3 +470,26 @@ class Session(_Handle):
         written = c_size_t()
         _check(_capi.lib().aagc_session_flush(self._handle(), buf, n, byref(written)))
         return [Pose._from_c(buf[i]) for i in range(written.value)]
+def push_sessions(sessions, orientations, accelerations):
+    """Pushes one frame into each of several sessions of one model in one call
+    (`aagc_sessions_push`): frame `k` (`orientations[k]`, `accelerations[k]`, as
+    `Session.push` takes them) into `sessions[k]`. The matrix products of all sessions run
+    together; poses are bitwise those of separate pushes. Returns a list with a `Pose` or None
+    per session. On any error (it names the session's index) no session changes."""
+    sessions = list(sessions)
+    n = len(sessions)
+    if len(orientations) != n or len(accelerations) != n:
+        raise ValueError(
+            f"{len(orientations)} orientations and {len(accelerations)} accelerations "
+            f"for {n} sessions (one frame each)"
+        )
+    if n == 0:
+        return []
+    handles = (_capi.Handle * n)(*[s._handle() for s in sessions])
+    frames = (_capi.AagcFrame * n)(*[_frame(o, a) for o, a in zip(orientations, accelerations)])
+    poses = (_capi.AagcPose * n)()
+    has = (c_uint8 * n)()
+    _check(_capi.lib().aagc_sessions_push(handles, n, frames, poses, has))
+    return [Pose._from_c(poses[k]) if has[k] else None for k in range(n)]
+
+

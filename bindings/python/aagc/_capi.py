@@ -155,6 +155,10 @@ def lib():
             [Handle, POINTER(AagcFrame), POINTER(AagcPose), POINTER(c_uint8)],
         ),
         "aagc_session_flush": (status, [Handle, POINTER(AagcPose), c_size_t, POINTER(c_size_t)]),
+        "aagc_sessions_push": (
+            status,
+            [POINTER(Handle), c_size_t, POINTER(AagcFrame), POINTER(AagcPose), POINTER(c_uint8)],
+        ),
         "aagc_session_set_calibration": (status, [Handle, Handle]),
         "aagc_calibration_default_options": (status, [POINTER(AagcCalibrationOptions)]),
         "aagc_calibration_new": (status, [POINTER(AagcCalibrationOptions), out_handle]),

@@ -361,3 +361,44 @@ def test_calibration_options_and_order():
         with pytest.raises(AagcError) as e:
             cal.parts
         assert e.value.status == Status.WRONG_STATE
+
+
+def test_batched_push_equals_separate_sessions(model):
+    seq = read_sequence(scenario_file("frames.bin"))
+    lookaheads = [LOOKAHEAD, 0, 2]
+    shift = [0, 3, 5]
+    alone = [model.session(la) for la in lookaheads]
+    together = [model.session(la) for la in lookaheads]
+    want = [[] for _ in lookaheads]
+    got = [[] for _ in lookaheads]
+    for t in range(seq.frames):
+        idx = [(t + d) % seq.frames for d in shift]
+        ori = [seq.orientation[i] for i in idx]
+        acc = [seq.acceleration[i] for i in idx]
+        for k, s in enumerate(alone):
+            want[k].append(s.push(ori[k], acc[k]))
+        for k, p in enumerate(aagc.push_sessions(together, ori, acc)):
+            got[k].append(p)
+    fields = ["frame", "nodes", "global_", "local", "local_quat_wxyz", "positions"]
+    for k in range(len(lookaheads)):
+        assert [p is None for p in got[k]] == [p is None for p in want[k]]
+        for a, b in zip(got[k], want[k]):
+            if a is not None:
+                assert all(np.array_equal(getattr(a, f), getattr(b, f)) for f in fields)
+    # A bad frame names its index and changes no session; a repeated session is refused.
+    acc = [seq.acceleration[0].copy() for _ in lookaheads]
+    acc[1][2, 0] = np.nan
+    ori = [seq.orientation[0]] * len(lookaheads)
+    before = [s.pending for s in together]
+    with pytest.raises(AagcError) as e:
+        aagc.push_sessions(together, ori, acc)
+    assert e.value.status == Status.BAD_VALUE and "frames[1]" in e.value.message, e.value.message
+    assert [s.pending for s in together] == before
+    with pytest.raises(AagcError) as e:
+        aagc.push_sessions([together[0], together[0]], ori[:2], [seq.acceleration[0]] * 2)
+    assert e.value.status == Status.BAD_VALUE and "same session" in e.value.message, e.value.message
+    with pytest.raises(ValueError):
+        aagc.push_sessions(together, ori[:1], acc[:1])
+    assert aagc.push_sessions([], [], []) == []
+    for s in alone + together:
+        s.close()

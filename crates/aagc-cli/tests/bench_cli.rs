@@ -100,6 +100,23 @@ fn bench_quick_json_has_every_row() {
             positive(r, "peak_mb", &row);
         }
 
+        let row = format!("streaming {model} batched");
+        let r = find(
+            &v["streaming"],
+            &[("model", model.into()), ("batched", true.into())],
+        );
+        assert_eq!(r["sessions"], serde_json::json!(3), "{r}");
+        for key in [
+            "batched_round_ms",
+            "separate_round_ms",
+            "batched_frames_per_s",
+            "separate_frames_per_s",
+            "batched_vs_separate",
+            "peak_mb",
+        ] {
+            positive(r, key, &row);
+        }
+
         let row = format!("offline {model}");
         let r = find(
             &v["offline"],
@@ -171,6 +188,25 @@ fn bench_quick_json_has_every_row() {
                 assert!((s - 1.0).abs() <= SPEEDUP_TOL, "{row}: {s}");
             }
         }
+        // The PyTorch row: measured when a Python with torch was found (compared before
+        // timing), else reported as skipped (CI has no torch: docs/decisions.md).
+        let row = format!("training {model} vs PyTorch");
+        let r = find(
+            &v["training"],
+            &[("model", model.into()), ("kind", "pytorch".into())],
+        );
+        if v["pytorch"]["found"] == Value::Bool(true) {
+            for key in ["mean_ms", "frames_per_s", "torch_frames_per_s", "x_torch"] {
+                positive(r, key, &row);
+            }
+            assert!(
+                r["worst_rel_diff"].as_f64().is_some_and(|d| d <= 1e-3),
+                "{row}: {r}"
+            );
+        } else {
+            assert_eq!(r["skipped"], "PyTorch not found", "{row}: {r}");
+            assert!(v["pytorch"]["searched"].is_array(), "{v}");
+        }
     }
     for phase in ["load", "streaming", "offline", "training"] {
         let r = find(&v["memory"], &[("phase", phase.into())]);
@@ -178,7 +214,8 @@ fn bench_quick_json_has_every_row() {
     }
 
     // The table: a header with the machine facts, the column titles, then one line per row
-    // (6 streaming and 4 offline: 1 and 2 threads, 6 training, 4 memory), in phase order.
+    // (8 streaming: 3 per model and a batched one; 4 offline: 1 and 2 threads; 8 training:
+    // per model reference, 1 and 2 threads, PyTorch; 4 memory), in phase order.
     let lines: Vec<&str> = stdout.lines().collect();
     assert!(
         lines[0].contains("core(s)") && lines[0].contains("thread"),
@@ -189,9 +226,9 @@ fn bench_quick_json_has_every_row() {
         .iter()
         .map(|l| l.split_whitespace().next().unwrap_or(""))
         .collect();
-    let mut expected = vec!["streaming"; 6];
+    let mut expected = vec!["streaming"; 8];
     expected.extend(["offline"; 4]);
-    expected.extend(["training"; 6]);
+    expected.extend(["training"; 8]);
     expected.extend(["memory"; 4]);
     assert_eq!(phases, expected, "{stdout}");
     // One progress line per item on stderr.

@@ -152,9 +152,12 @@ pub enum EvalError {
     /// compare different computations), or a session emitted no pose.
     #[error("{0}")]
     Check(String),
-    /// onnxruntime (the child Python process) failed or printed no usable result.
-    #[error("onnxruntime ({}) {msg}", python.display())]
-    Onnxruntime {
+    /// A peer the bench runs in a child Python process (onnxruntime, PyTorch) failed or
+    /// printed no usable result.
+    #[error("{peer} ({}) {msg}", python.display())]
+    Peer {
+        /// `onnxruntime` or `PyTorch`.
+        peer: &'static str,
         /// The Python program.
         python: PathBuf,
         /// What went wrong.

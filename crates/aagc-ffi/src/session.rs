@@ -1,6 +1,6 @@
 //! `aagc_session_*`: streaming frames through a model.
 
-use std::sync::{Arc, Mutex};
+use std::sync::{Arc, Mutex, MutexGuard};
 
 use aagc_runtime::Session;
 
@@ -212,6 +212,100 @@ pub unsafe extern "C" fn aagc_session_push(
                     has_pose.write(1);
                 }
                 None => has_pose.write(0),
+            }
+        }
+        Ok(())
+    })
+}
+
+/// Pushes one frame into each of `count` sessions of one model in one call: `frames[k]` into
+/// `sessions[k]`, as `count` calls of `aagc_session_push` would, but with the matrix products
+/// of all sessions run together (a game with 16 avatars runs one product of 16 × 15 rows
+/// instead of 16 small ones). Poses are bitwise those of separate pushes.
+///
+/// - `sessions`: caller-owned array of `count` live session handles, all created on the same
+///   model handle, none repeated; read during the call. The sessions may differ in lookahead,
+///   calibration and history. Their products use the most threads set on any of them
+///   (`aagc_session_set_threads`).
+/// - `frames`: caller-owned array of `count` frames, read during the call (as
+///   `aagc_session_push` takes them).
+/// - `out`: caller-owned array of `count` poses; `out[k]` is written when `has_pose[k]` is 1,
+///   untouched otherwise.
+/// - `has_pose`: caller-owned array of `count` bytes, each set to 1 or 0.
+///
+/// With `count` 0 nothing happens and the pointers may be NULL; otherwise none may be NULL.
+/// More than 4096 sessions, a repeated handle or sessions of different models give
+/// `AAGC_BAD_VALUE`. Any error (its message names the session's index) leaves every session
+/// unchanged and writes no pose. Sessions are locked in a fixed order, so batches from
+/// several threads that share sessions wait for each other without deadlock.
+///
+/// # Safety
+/// `sessions` and `frames` are NULL or point to `count` readable elements; `out` and
+/// `has_pose` are NULL or point to `count` writable elements.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn aagc_sessions_push(
+    sessions: *const *mut AagcSession,
+    count: usize,
+    frames: *const AagcFrame,
+    out: *mut AagcPose,
+    has_pose: *mut u8,
+) -> AagcStatus {
+    guard("aagc_sessions_push", || {
+        if count == 0 {
+            return Ok(());
+        }
+        if count > aagc_runtime::session::MAX_BATCH_SESSIONS {
+            return Err(FfiError::value(format!(
+                "count {count}: a batched push takes at most {} sessions",
+                aagc_runtime::session::MAX_BATCH_SESSIONS
+            )));
+        }
+        let out = Out::new(out, "out")?;
+        let has_pose = Out::new(has_pose, "has_pose")?;
+        if sessions.is_null() {
+            return Err(FfiError::null("sessions"));
+        }
+        let mut inputs = Vec::with_capacity(count);
+        let mut handles = Vec::with_capacity(count);
+        for k in 0..count {
+            // SAFETY: `k < count` elements are readable by the caller's contract.
+            let h = unsafe { read_in(sessions.add(k), "sessions")? };
+            handles.push(SESSIONS.get(token(h), &format!("sessions[{k}]"))?);
+            // SAFETY: NULL or `count` readable frames (the caller's contract).
+            let f = unsafe { read_in(frames.wrapping_add(k), "frames")? };
+            inputs.push(frame_inputs(&f, &format!("frames[{k}]"))?);
+        }
+        // Lock in address order (a fixed order for every caller), refusing repeats.
+        let mut order: Vec<usize> = (0..count).collect();
+        order.sort_by_key(|&k| Arc::as_ptr(&handles[k]).addr());
+        for pair in order.windows(2) {
+            if Arc::ptr_eq(&handles[pair[0]], &handles[pair[1]]) {
+                let (a, b) = (pair[0].min(pair[1]), pair[0].max(pair[1]));
+                return Err(FfiError::value(format!(
+                    "sessions[{b}] is the same session as sessions[{a}]: each session once"
+                )));
+            }
+        }
+        let mut guards: Vec<Option<MutexGuard<'_, Session>>> = (0..count).map(|_| None).collect();
+        for &k in &order {
+            guards[k] = Some(lock(&handles[k], "session")?);
+        }
+        let mut refs: Vec<&mut Session> = guards
+            .iter_mut()
+            .map(|g| &mut **g.as_mut().expect("every session locked"))
+            .collect();
+        let poses = aagc_runtime::push_sessions(&mut refs, &inputs)
+            .map_err(|e| FfiError::from(e).hint_state("aagc_session_reset"))?;
+        for (k, pose) in poses.iter().enumerate() {
+            // SAFETY: `k < count` elements are writable by the caller's contract.
+            unsafe {
+                match pose {
+                    Some(p) => {
+                        out.write_at(k, pose_out(p));
+                        has_pose.write_at(k, 1);
+                    }
+                    None => has_pose.write_at(k, 0),
+                }
             }
         }
         Ok(())

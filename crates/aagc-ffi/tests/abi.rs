@@ -861,3 +861,161 @@ fn a_session_takes_a_thread_count() {
         aagc_model_free(model);
     }
 }
+
+#[test]
+fn batched_pushes_equal_separate_sessions_and_refuse_misuse() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = export(dir.path(), "small", 24);
+    let model = load(&path);
+    let lookaheads = [0u32, 2, 5, 5];
+    let alone: Vec<_> = lookaheads.iter().map(|&l| new_session(model, l)).collect();
+    let batch: Vec<_> = lookaheads.iter().map(|&l| new_session(model, l)).collect();
+    let streams: Vec<Vec<AagcFrame>> = (0..4)
+        .map(|k| {
+            stream(9, 30 + k)
+                .iter()
+                .map(|(o, a)| AagcFrame::from_quaternions(o, a))
+                .collect()
+        })
+        .collect();
+    let mut want: Vec<Vec<AagcPose>> = vec![Vec::new(); 4];
+    let mut got: Vec<Vec<AagcPose>> = vec![Vec::new(); 4];
+    for t in 0..9 {
+        let frames: Vec<AagcFrame> = streams.iter().map(|s| s[t]).collect();
+        for k in 0..4 {
+            let (mut pose, mut has) = (AagcPose::ZERO, 0u8);
+            // SAFETY: live handle, valid pointers.
+            let st = unsafe { aagc_session_push(alone[k], &frames[k], &mut pose, &mut has) };
+            assert_eq!(st, AAGC_OK, "{}", last_error());
+            if has == 1 {
+                want[k].push(pose);
+            }
+        }
+        let mut poses = vec![AagcPose::ZERO; 4];
+        let mut has = [7u8; 4];
+        // SAFETY: 4 live handles, 4 frames, 4 writable poses and flags.
+        let st = unsafe {
+            aagc_sessions_push(
+                batch.as_ptr(),
+                4,
+                frames.as_ptr(),
+                poses.as_mut_ptr(),
+                has.as_mut_ptr(),
+            )
+        };
+        assert_eq!(st, AAGC_OK, "{}", last_error());
+        for k in 0..4 {
+            assert!(has[k] <= 1);
+            if has[k] == 1 {
+                got[k].push(poses[k]);
+            }
+        }
+    }
+    for k in 0..4 {
+        assert_eq!(got[k].len(), 9 - lookaheads[k] as usize);
+        assert!(got[k] == want[k], "session {k}: batched poses differ");
+    }
+    let frames: Vec<AagcFrame> = streams.iter().map(|s| s[0]).collect();
+    let mut poses = vec![AagcPose::ZERO; 4];
+    let mut has = [7u8; 4];
+    let mut bad = frames.clone();
+    bad[2].acceleration[1][0] = f32::NAN;
+    let other = load(&path);
+    let stranger = new_session(other, 0);
+    // SAFETY: the pointers are valid for the counts given; handles live (or detected).
+    unsafe {
+        expect(
+            aagc_sessions_push(
+                batch.as_ptr(),
+                4,
+                bad.as_ptr(),
+                poses.as_mut_ptr(),
+                has.as_mut_ptr(),
+            ),
+            AAGC_BAD_VALUE,
+            "aagc_sessions_push",
+            "frames[2]: sensor 1",
+        );
+        let twice = [batch[0], batch[1], batch[0]];
+        expect(
+            aagc_sessions_push(
+                twice.as_ptr(),
+                3,
+                frames.as_ptr(),
+                poses.as_mut_ptr(),
+                has.as_mut_ptr(),
+            ),
+            AAGC_BAD_VALUE,
+            "aagc_sessions_push",
+            "sessions[2] is the same session as sessions[0]",
+        );
+        let mixed = [batch[0], stranger];
+        expect(
+            aagc_sessions_push(
+                mixed.as_ptr(),
+                2,
+                frames.as_ptr(),
+                poses.as_mut_ptr(),
+                has.as_mut_ptr(),
+            ),
+            AAGC_BAD_VALUE,
+            "aagc_sessions_push",
+            "session 1 is of another model",
+        );
+        let freed = new_session(model, 0);
+        aagc_session_free(freed);
+        let gone = [batch[0], freed];
+        expect(
+            aagc_sessions_push(
+                gone.as_ptr(),
+                2,
+                frames.as_ptr(),
+                poses.as_mut_ptr(),
+                has.as_mut_ptr(),
+            ),
+            AAGC_INVALID_HANDLE,
+            "aagc_sessions_push",
+            "sessions[1]",
+        );
+        expect(
+            aagc_sessions_push(
+                batch.as_ptr(),
+                4,
+                frames.as_ptr(),
+                null_mut(),
+                has.as_mut_ptr(),
+            ),
+            AAGC_NULL_ARGUMENT,
+            "aagc_sessions_push",
+            "`out` is NULL",
+        );
+        expect(
+            aagc_sessions_push(
+                batch.as_ptr(),
+                5000,
+                frames.as_ptr(),
+                poses.as_mut_ptr(),
+                has.as_mut_ptr(),
+            ),
+            AAGC_BAD_VALUE,
+            "aagc_sessions_push",
+            "at most 4096",
+        );
+        assert_eq!(
+            aagc_sessions_push(null(), 0, null(), null_mut(), null_mut()),
+            AAGC_OK
+        );
+        // Nothing above changed a session: the flushed ends equal the separate sessions'.
+        assert!(has.iter().all(|&h| h == 7), "a refused batch wrote flags");
+        for k in 0..4 {
+            let (a, b) = (run_ffi(alone[k], &[]), run_ffi(batch[k], &[]));
+            assert_eq!(a.len(), lookaheads[k] as usize);
+            assert!(a == b, "session {k}: flushed ends differ");
+        }
+        for s in alone.into_iter().chain(batch).chain([stranger]) {
+            aagc_session_free(s);
+        }
+        aagc_model_free(model);
+        aagc_model_free(other);
+    }
+}

@@ -422,7 +422,9 @@ struct CellOut {
     c_last: Vec<f32>,
 }
 
-/// The result of [`cell_sequence`].
+/// The result of [`cell_sequence`] (and of the packed cells; with `B` streams,
+/// `crate::packed::PackedCell::run_projected_batch`, `out` is `[L, B, N, H]` and the states
+/// `[B, N, H]`).
 #[derive(Clone, Debug, PartialEq)]
 pub struct CellRun {
     /// `[L, N, H]`: the cell output `tanh(h_t)` at each frame (stored at its own frame index

@@ -539,55 +539,120 @@ impl PackedCell {
         &self,
         isa: Isa,
         threads: usize,
-        mut z: Vec<f32>,
+        z: Vec<f32>,
         backward: bool,
         init: Option<(&[f32], &[f32])>,
     ) -> Result<CellRun> {
+        self.run_projected_batch(isa, threads, z, 1, backward, &[init])
+    }
+
+    /// `streams` independent sequences of equal length through the cell at once, each from
+    /// its own initial state (`init[b]`, zero when `None`): `z [L, B, N, 4H]` time-major (the
+    /// projection of `[L, B, N, H]` inputs, consumed as scratch); the result's `out` is
+    /// `[L, B, N, H]` and `h_last`, `c_last` are `[B, N, H]`. Each step runs one recurrent
+    /// GEMM of `B · N` rows (one per run of consecutive streams that have a state) and mixes
+    /// each stream's nodes on their own. A row's GEMM sum does not depend on the other rows,
+    /// so every stream's values are **bitwise** those of [`PackedCell::run_projected_par`]
+    /// on that stream alone.
+    ///
+    /// # Errors
+    /// `streams` of 0, `init` not of `streams` entries, lengths that do not fit
+    /// `[·, B, N, 4H]` or `[N, H]`.
+    pub fn run_projected_batch(
+        &self,
+        isa: Isa,
+        threads: usize,
+        mut z: Vec<f32>,
+        streams: usize,
+        backward: bool,
+        init: &[Option<(&[f32], &[f32])>],
+    ) -> Result<CellRun> {
         let (n, h) = (self.n, self.h);
         let (nh, g4) = (n * h, 4 * h);
-        let len = self.frames("input projection", z.len(), n * g4)?;
-        if let Some((h0, c0)) = init {
-            for (what, v) in [("h_0", h0), ("c_0", c0)] {
+        if streams == 0 || init.len() != streams {
+            return Err(ModelError::input(
+                "init",
+                format!(
+                    "{} initial states for {streams} streams (at least one stream, one state \
+                     or None each)",
+                    init.len()
+                ),
+            ));
+        }
+        let len = self.frames("input projection", z.len(), streams * n * g4)?;
+        let bnh = streams * nh;
+        let (mut h_st, mut c_st) = (vec![0.0; bnh], vec![0.0; bnh]);
+        for (b, state) in init.iter().enumerate() {
+            let Some((h0, c0)) = state else { continue };
+            for (what, v, dst) in [("h_0", h0, &mut h_st), ("c_0", c0, &mut c_st)] {
                 if v.len() != nh {
                     return Err(ModelError::input(
                         what,
                         format!("{} values, expected N·H = {nh}", v.len()),
                     ));
                 }
+                dst[b * nh..(b + 1) * nh].copy_from_slice(v);
             }
         }
-        let mut out = vec![0.0; len * nh];
-        let (mut h_st, mut c_st) = match init {
-            Some((h0, c0)) => (h0.to_vec(), c0.to_vec()),
-            None => (vec![0.0; nh], vec![0.0; nh]),
-        };
+        let mut have: Vec<bool> = init.iter().map(Option::is_some).collect();
+        let mut out = vec![0.0; len * bnh];
         let mut gates = vec![0.0; n * g4];
-        let mut h_next = vec![0.0; nh];
-        let mut c_next = vec![0.0; nh];
-        let mut have_state = init.is_some();
+        let mut h_next = vec![0.0; bnh];
+        let mut c_next = vec![0.0; bnh];
+        let bz = n * g4;
         for s in 0..len {
             let t = if backward { len - 1 - s } else { s };
-            let zt = &mut z[t * n * g4..(t + 1) * n * g4];
-            if have_state {
-                gemm_packed_par(isa, threads, zt, g4, true, &h_st, h, n, &self.w_h);
+            let zt = &mut z[t * streams * bz..(t + 1) * streams * bz];
+            // The recurrent product of every run of consecutive streams with a state.
+            let mut b0 = 0;
+            while b0 < streams {
+                if !have[b0] {
+                    b0 += 1;
+                    continue;
+                }
+                let b1 = (b0..streams).find(|&b| !have[b]).unwrap_or(streams);
+                gemm_packed_par(
+                    isa,
+                    threads,
+                    &mut zt[b0 * bz..b1 * bz],
+                    g4,
+                    true,
+                    &h_st[b0 * nh..b1 * nh],
+                    h,
+                    (b1 - b0) * n,
+                    &self.w_h,
+                );
+                b0 = b1;
             }
-            let out_t = &mut out[t * nh..(t + 1) * nh];
-            let step = Step {
-                n,
-                h,
-                a: &self.a,
-                b: &self.b,
-                z: zt,
-                c_prev: &c_st,
-            };
+            let out_t = &mut out[t * bnh..(t + 1) * bnh];
             dispatch(
                 isa,
                 #[inline(always)]
-                |v| step_body(v, &step, &mut gates, &mut c_next, &mut h_next, out_t),
+                |v| {
+                    for b in 0..streams {
+                        let q = b * nh..(b + 1) * nh;
+                        let step = Step {
+                            n,
+                            h,
+                            a: &self.a,
+                            b: &self.b,
+                            z: &zt[b * bz..(b + 1) * bz],
+                            c_prev: &c_st[q.clone()],
+                        };
+                        step_body(
+                            v,
+                            &step,
+                            &mut gates,
+                            &mut c_next[q.clone()],
+                            &mut h_next[q.clone()],
+                            &mut out_t[q],
+                        );
+                    }
+                },
             );
             std::mem::swap(&mut h_st, &mut h_next);
             std::mem::swap(&mut c_st, &mut c_next);
-            have_state = true;
+            have.iter_mut().for_each(|v| *v = true);
         }
         Ok(CellRun {
             out,
@@ -961,6 +1026,57 @@ mod tests {
         }
     }
 
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 32, ..ProptestConfig::default() })]
+        /// Streams run together are bitwise each stream run alone, whichever streams start
+        /// from a state.
+        #[test]
+        fn batched_streams_are_bitwise_each_alone(
+            h in 1usize..24,
+            t in 0usize..5,
+            states in proptest::collection::vec(any::<bool>(), 1..6),
+            backward in any::<bool>(),
+            portable in any::<bool>(),
+            seed in 0u64..1000,
+        ) {
+            let (n, streams) = (15, states.len());
+            let config = ModelConfig::with_hidden("k", h);
+            let mut rng = ChaCha8Rng::seed_from_u64(seed);
+            let params = Params::<f32>::init(&config, seed).unwrap();
+            let cell = PackedCell::new(&params.layers[0].fwd, n, h).unwrap();
+            let isa = if portable { Isa::Portable } else { Isa::Best };
+            let x: Vec<Vec<f32>> = (0..streams).map(|_| random(&mut rng, t * n * h)).collect();
+            let hc: Vec<(Vec<f32>, Vec<f32>)> = (0..streams)
+                .map(|_| (random(&mut rng, n * h), random(&mut rng, n * h)))
+                .collect();
+            let init: Vec<_> = states
+                .iter()
+                .zip(&hc)
+                .map(|(&s, (a, b))| s.then_some((&a[..], &b[..])))
+                .collect();
+            // Time-major [T, B, N, H].
+            let mut xb = Vec::new();
+            for f in 0..t {
+                for xs in &x {
+                    xb.extend_from_slice(&xs[f * n * h..(f + 1) * n * h]);
+                }
+            }
+            let z = cell.project(isa, &xb).unwrap();
+            let all = cell.run_projected_batch(isa, 1, z, streams, backward, &init).unwrap();
+            let bits = |v: &[f32]| v.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
+            let nh = n * h;
+            for b in 0..streams {
+                let one = cell.run(isa, &x[b], backward, init[b]).unwrap();
+                let out_b: Vec<f32> = (0..t)
+                    .flat_map(|f| all.out[(f * streams + b) * nh..(f * streams + b + 1) * nh].to_vec())
+                    .collect();
+                prop_assert_eq!(bits(&one.out), bits(&out_b), "stream {}", b);
+                prop_assert_eq!(bits(&one.h_last), bits(&all.h_last[b * nh..(b + 1) * nh]));
+                prop_assert_eq!(bits(&one.c_last), bits(&all.c_last[b * nh..(b + 1) * nh]));
+            }
+        }
+    }
+
     #[test]
     fn threads_are_bitwise_one_thread() {
         let mut rng = ChaCha8Rng::seed_from_u64(11);
@@ -1098,6 +1214,11 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("c_0"), "{e}");
+        let e = packed
+            .run_projected_batch(Isa::Best, 1, vec![0.0; 2 * 15 * 16], 2, false, &[None])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("1 initial states for 2 streams"), "{e}");
         assert!(PackedAagc::new(&params.inp, 14).is_err());
     }
 }

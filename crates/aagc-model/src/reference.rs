@@ -701,6 +701,79 @@ pub fn forward_trace<T: Float>(
     })
 }
 
+/// What a streaming session with lookahead `lookahead` emits for each frame of
+/// `x [T, N, F_in]`: the network outputs `[T, N, F_out]` in frame order, by the scheme of
+/// DESIGN.md ("Streaming a bidirectional network"), with the cells above and plain loops. The
+/// window of frame `t` is `W = [t, min(t + L, T − 1)]` (the frames still pending at the end
+/// of a stream come from the shorter windows a flush uses):
+/// - layer 1's forward direction runs over the whole stream from zero;
+/// - every backward direction runs over `W` from zero;
+/// - each later layer's forward direction runs over `W` from its carried state; the state it
+///   carries to frame `t + 1` is the one after `W`'s first frame;
+/// - the output AAGC gives frame `t` from the last layer's output at `t`.
+///
+/// With `L ≥ T − 1` every window reaches the end and this is [`forward`]. f64 only (compiled
+/// optimised where the tests call it). The independent reference for `aagc_runtime::Session`.
+///
+/// # Errors
+/// Parameters that are not an AAGC-LSTM network, or `x` not `[T, N, F_in]`.
+pub fn windowed_stream(params: &Params<f64>, x: &[f64], lookahead: usize) -> Result<Vec<f64>> {
+    let dims = params.dims()?;
+    if params.cell == CellKind::GGru {
+        return Err(ModelError::input(
+            "params",
+            "windowed_stream takes LSTM cells (aagc-lstm, gcn-lstm, flat-lstm), not g-gru",
+        ));
+    }
+    let (n, fin, h) = (dims.nodes, dims.input, dims.hidden);
+    if !x.len().is_multiple_of(n * fin) {
+        return Err(ModelError::input(
+            "x",
+            format!("{} values is not [T, {n}, {fin}]", x.len()),
+        ));
+    }
+    let frames = x.len() / (n * fin);
+    let nh = n * h;
+    let per_frame = |layer: &crate::params::Aagc<f64>, x: &[f64]| -> Vec<f64> {
+        let (f_in, f_out) = (layer.w.shape[0], layer.w.shape[1]);
+        let mut out = Vec::with_capacity(x.len() / f_in * f_out);
+        let (mut xw, mut z) = (vec![0.0; n * f_out], vec![0.0; n * f_out]);
+        for frame in x.chunks_exact(n * f_in) {
+            let (a, w, b) = (&layer.a.data, &layer.w.data, &layer.b.data);
+            aagc(a, frame, w, b, n, f_in, f_out, &mut xw, &mut z);
+            out.extend_from_slice(&z);
+        }
+        out
+    };
+    let add = |a: &mut Vec<f64>, b: &[f64]| a.iter_mut().zip(b).for_each(|(x, y)| *x += y);
+    let u0 = per_frame(&params.inp, x);
+    let (f1, _, _) = cell_sequence(&params.layers[0].fwd, n, h, &u0, false, None);
+    let mut carried: Vec<Option<(Vec<f64>, Vec<f64>)>> = vec![None; params.layers.len()];
+    let mut out = Vec::with_capacity(frames * n * dims.output);
+    for t in 0..frames {
+        let end = (t + lookahead + 1).min(frames);
+        let mut y = f1[t * nh..end * nh].to_vec();
+        if let Some(b) = &params.layers[0].bwd {
+            add(
+                &mut y,
+                &cell_sequence(b, n, h, &u0[t * nh..end * nh], true, None).0,
+            );
+        }
+        for (l, layer) in params.layers.iter().enumerate().skip(1) {
+            let init = carried[l].as_ref().map(|(a, b)| (&a[..], &b[..]));
+            let (mut next, _, _) = cell_sequence(&layer.fwd, n, h, &y, false, init);
+            let (_, h1, c1) = cell_sequence(&layer.fwd, n, h, &y[..nh], false, init);
+            carried[l] = Some((h1, c1));
+            if let Some(b) = &layer.bwd {
+                add(&mut next, &cell_sequence(b, n, h, &y, true, None).0);
+            }
+            y = next;
+        }
+        out.extend(per_frame(&params.out, &y[..nh]));
+    }
+    Ok(out)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -723,6 +796,41 @@ mod tests {
             .map(|_| rng.random_range(-1.0..1.0))
             .collect();
         (p, x, shape)
+    }
+
+    /// A window that reaches the end of the stream is the offline forward, for 2 and 3 layers
+    /// and a causal network; a short window is not.
+    #[test]
+    fn a_window_to_the_end_is_the_offline_forward() {
+        for (layers, bidirectional) in [(2, true), (3, true), (2, false)] {
+            let config = ModelConfig {
+                layers,
+                bidirectional,
+                ..ModelConfig::with_hidden("k", 4)
+            };
+            let (p, x, shape) = random_setup(&config, 7, vec![7], 11);
+            let offline = forward(&p, &x, &shape, None).unwrap();
+            let full = windowed_stream(&p, &x, 6).unwrap();
+            assert!(max_rel(&full, &offline) <= 1e-12, "{layers} layers");
+            let short = windowed_stream(&p, &x, 1).unwrap();
+            let apart = max_rel(&short, &offline);
+            if bidirectional {
+                assert!(
+                    apart > 1e-3,
+                    "{layers} layers: L = 1 equals offline ({apart:.1e})"
+                );
+            } else {
+                assert!(apart <= 1e-12, "causal: {apart:.1e}");
+            }
+        }
+        assert!(
+            windowed_stream(
+                &random_setup(&ModelConfig::with_hidden("k", 4), 1, vec![1], 1).0,
+                &[0.0; 7],
+                0
+            )
+            .is_err()
+        );
     }
 
     /// Padding is the same as running the sequence alone, truncated: the forward direction

@@ -71,4 +71,19 @@ impl RuntimeError {
     pub fn state(msg: impl Into<String>) -> Self {
         RuntimeError::State { msg: msg.into() }
     }
+
+    /// The error of session `k` of a batched push (`crate::session::push_sessions`): input
+    /// and state errors name the session first; others are unchanged.
+    pub fn in_session(self, k: usize) -> Self {
+        match self {
+            RuntimeError::Input { what, msg } => RuntimeError::Input {
+                what: format!("session {k}: {what}"),
+                msg,
+            },
+            RuntimeError::State { msg } => RuntimeError::State {
+                msg: format!("session {k}: {msg}"),
+            },
+            other => other,
+        }
+    }
 }

@@ -43,7 +43,6 @@ use aagc_body::rotation::is_rotation;
 use aagc_body::sensors::{NUM_SENSORS, PELVIS_SENSOR};
 use aagc_body::skeleton::{NUM_JOINTS, PARENTS};
 use aagc_body::{Body, Mat3, Skeleton, Vec3};
-use aagc_model::fast::CellRun;
 use aagc_model::packed::{Isa, PackedCell, PackedNet};
 
 use crate::calibration::{Calibration, RawFrame};
@@ -76,6 +75,9 @@ pub struct PoseFrame {
     pub positions: [Vec3; NUM_JOINTS],
 }
 
+/// A carried recurrent state `(h, c)`, each `[N, H]`; `None` = zero.
+type State = Option<(Vec<f32>, Vec<f32>)>;
+
 /// A frame waiting for its window to fill.
 #[derive(Clone, Debug)]
 struct Pending {
@@ -106,7 +108,7 @@ pub struct Session {
     pending: VecDeque<Pending>,
     /// Carried forward state `(h, c)` per layer (layer 1: after the last pushed frame; later
     /// layers: after the last emitted frame); `None` = zero.
-    fwd_state: Vec<Option<(Vec<f32>, Vec<f32>)>>,
+    fwd_state: Vec<State>,
     /// The calibration raw frames go through, if one is attached.
     calibration: Option<Calibration>,
     /// [`Session::flush`] was called: the stream has ended until [`Session::reset`].
@@ -196,18 +198,6 @@ impl Session {
         self.threads
     }
 
-    /// One cell over `x` with this session's threads.
-    fn cell(
-        &self,
-        cell: &PackedCell,
-        x: &[f32],
-        backward: bool,
-        init: Option<(&[f32], &[f32])>,
-    ) -> Result<CellRun> {
-        let z = cell.project_par(Isa::Best, self.threads, x)?;
-        Ok(cell.run_projected_par(Isa::Best, self.threads, z, backward, init)?)
-    }
-
     /// The lookahead L in frames.
     pub fn lookahead(&self) -> usize {
         self.lookahead
@@ -282,6 +272,32 @@ impl Session {
         ori: &[Mat3; NUM_SENSORS],
         acc: &[Vec3; NUM_SENSORS],
     ) -> Result<Option<PoseFrame>> {
+        Ok(push_sessions(&mut [self], &[(*ori, *acc)])?.pop().flatten())
+    }
+
+    /// Ends the stream: emits every frame still waiting, with the windows that remain (frame
+    /// order). Afterwards [`Session::push`] is refused until [`Session::reset`]; flushing again
+    /// returns nothing.
+    pub fn flush(&mut self) -> Result<Vec<PoseFrame>> {
+        let mut out = Vec::with_capacity(self.pending.len());
+        while !self.pending.is_empty() {
+            let window: Vec<&Pending> = self.pending.iter().collect();
+            let states = [&self.fwd_state[..]];
+            let emitted = emit_windows(&self.net, self.threads, &[window], &states)?;
+            let e = emitted
+                .into_iter()
+                .next()
+                .expect("one window, one emission");
+            self.pending.pop_front();
+            out.push(self.commit_emission(e));
+        }
+        self.ended = true;
+        Ok(out)
+    }
+
+    /// Checks one frame (and calibrates it when a calibration is attached) without changing
+    /// the session: the network input and the pelvis rotation.
+    fn prepare(&self, ori: &[Mat3; NUM_SENSORS], acc: &[Vec3; NUM_SENSORS]) -> Result<Prepared> {
         if self.ended {
             return Err(RuntimeError::state(
                 "the stream has ended (flush was called): reset the session to start a new one",
@@ -320,40 +336,10 @@ impl Session {
                 ));
             }
         }
-        let x = self.features(ori, acc);
-        let net = &self.net;
-        let u0 = net.inp.run(Isa::Best, &x)?;
-        let (fwd, bwd) = &net.layers[0];
-        let init = self.fwd_state[0].as_ref().map(|(h, c)| (&h[..], &c[..]));
-        let run = self.cell(fwd, &u0, false, init)?;
-        let zb1 = match bwd {
-            Some(b) => b.project_par(Isa::Best, self.threads, &u0)?,
-            None => Vec::new(),
-        };
-        self.fwd_state[0] = Some((run.h_last, run.c_last));
-        self.pending.push_back(Pending {
-            zb1,
-            f1: run.out,
+        Ok(Prepared {
+            x: self.features(ori, acc),
             pelvis: ori[PELVIS_SENSOR],
-        });
-        self.pushed += 1;
-        if self.pending.len() > self.lookahead {
-            Ok(Some(self.emit()?))
-        } else {
-            Ok(None)
-        }
-    }
-
-    /// Ends the stream: emits every frame still waiting, with the windows that remain (frame
-    /// order). Afterwards [`Session::push`] is refused until [`Session::reset`]; flushing again
-    /// returns nothing.
-    pub fn flush(&mut self) -> Result<Vec<PoseFrame>> {
-        let mut out = Vec::with_capacity(self.pending.len());
-        while !self.pending.is_empty() {
-            out.push(self.emit()?);
-        }
-        self.ended = true;
-        Ok(out)
+        })
     }
 
     /// The network input of one frame, `[N, 12]` (the layout of
@@ -373,58 +359,15 @@ impl Session {
         x
     }
 
-    /// Emits the oldest pending frame from the window of every pending frame.
-    fn emit(&mut self) -> Result<PoseFrame> {
-        let (n, h) = (self.n, self.h);
-        let nh = n * h;
-        let p = Arc::clone(&self.net);
-        let win = self.pending.len();
-        // The window's frames of one per-frame buffer, concatenated (slice copies: a
-        // `flat_map` collect was an eighth of a `small` push).
-        let window = |f: &dyn Fn(&Pending) -> &[f32]| -> Vec<f32> {
-            let mut v = Vec::with_capacity(self.pending.iter().map(|q| f(q).len()).sum());
-            for q in &self.pending {
-                v.extend_from_slice(f(q));
-            }
-            v
-        };
-        // Layer 1 on the window.
-        let mut y = window(&|q| &q.f1);
-        if let Some(bwd) = &p.layers[0].1 {
-            let z = window(&|q| &q.zb1);
-            let b = bwd.run_projected_par(Isa::Best, self.threads, z, true, None)?;
-            y.iter_mut().zip(&b.out).for_each(|(a, b)| *a += b);
+    /// Applies an emission of the oldest pending frame (already popped by the caller): the
+    /// later layers' carried states, the frame count, the pose.
+    fn commit_emission(&mut self, e: Emission) -> PoseFrame {
+        for (l, state) in e.states.into_iter().enumerate() {
+            self.fwd_state[l + 1] = Some(state);
         }
-        // Later layers: forward from the carried state over the window (keeping the state
-        // after frame t), backward from zero.
-        let layers = p.layers.len();
-        for l in 1..layers {
-            let (fwd, bwd) = &p.layers[l];
-            let last = l + 1 == layers;
-            // The last layer's forward output is needed at frame t only.
-            let span = if last { 1 } else { win };
-            let input = &y[..span * nh];
-            let init = self.fwd_state[l].as_ref().map(|(a, b)| (&a[..], &b[..]));
-            let first = self.cell(fwd, &input[..nh], false, init)?;
-            let mut next = first.out.clone();
-            if span > 1 {
-                let init = Some((&first.h_last[..], &first.c_last[..]));
-                let rest = self.cell(fwd, &input[nh..], false, init)?;
-                next.extend_from_slice(&rest.out);
-            }
-            self.fwd_state[l] = Some((first.h_last, first.c_last));
-            if let Some(bwd) = bwd {
-                let b = self.cell(bwd, &y, true, None)?;
-                next.iter_mut().zip(&b.out).for_each(|(a, b)| *a += b);
-            }
-            y = next;
-        }
-        let out = p.out.run(Isa::Best, &y[..nh])?;
-        crate::model::check_output(&out, out.len(), std::path::Path::new("<session>"))?;
-        let done = self.pending.pop_front().expect("emit with a pending frame");
         let frame = self.emitted;
         self.emitted += 1;
-        Ok(self.pose(frame, &out, done.pelvis))
+        self.pose(frame, &e.out, e.pelvis)
     }
 
     fn pose(&self, frame: u64, out: &[f32], pelvis: Mat3) -> PoseFrame {
@@ -447,6 +390,242 @@ impl Session {
             positions,
         }
     }
+}
+
+/// One frame of six sensors as [`Session::push`] takes it: rotations, then accelerations.
+pub type SensorFrame = ([Mat3; NUM_SENSORS], [Vec3; NUM_SENSORS]);
+
+/// Largest number of sessions one [`push_sessions`] call takes.
+pub const MAX_BATCH_SESSIONS: usize = 4096;
+
+/// Pushes one frame into each of several sessions of one model at once (`frames[k]` into
+/// `sessions[k]`) and returns what each [`Session::push`] would return, in the same order.
+///
+/// The products of all sessions run together: the input AAGC and layer 1's forward step as
+/// one GEMM of `B · 15` rows, and the windows of the sessions that emit (grouped by window
+/// length) step their cells side by side
+/// (`aagc_model::packed::PackedCell::run_projected_batch`). Every pose is **bitwise** the one
+/// the session would give on its own. The sessions may have different lookaheads,
+/// calibrations and histories; their products use the most threads set on any of them
+/// ([`Session::set_threads`]).
+///
+/// # Errors
+/// A frame count that is not the session count, more than [`MAX_BATCH_SESSIONS`] sessions,
+/// sessions of different models (the same [`Model`] value or its clones: each load packs its
+/// own weights), or any error [`Session::push`] gives, prefixed with the session's index. On
+/// any error no session changes.
+pub fn push_sessions(
+    sessions: &mut [&mut Session],
+    frames: &[SensorFrame],
+) -> Result<Vec<Option<PoseFrame>>> {
+    let count = sessions.len();
+    if frames.len() != count {
+        return Err(RuntimeError::input(
+            "frames",
+            format!("{} frames for {count} sessions (one each)", frames.len()),
+        ));
+    }
+    if count > MAX_BATCH_SESSIONS {
+        return Err(RuntimeError::input(
+            "sessions",
+            format!("{count}: a batched push takes at most {MAX_BATCH_SESSIONS} sessions"),
+        ));
+    }
+    let Some(first) = sessions.first() else {
+        return Ok(Vec::new());
+    };
+    let net = Arc::clone(&first.net);
+    let (n, h) = (first.n, first.h);
+    let nh = n * h;
+    if let Some(k) = sessions.iter().position(|s| !Arc::ptr_eq(&s.net, &net)) {
+        return Err(RuntimeError::input(
+            "sessions",
+            format!(
+                "session {k} is of another model than session 0: a batched push takes \
+                 sessions of one loaded model"
+            ),
+        ));
+    }
+    let in_session = |k: usize, e: RuntimeError| if count == 1 { e } else { e.in_session(k) };
+    let prepared = sessions
+        .iter()
+        .zip(frames)
+        .enumerate()
+        .map(|(k, (s, (o, a)))| s.prepare(o, a).map_err(|e| in_session(k, e)))
+        .collect::<Result<Vec<_>>>()?;
+    let threads = sessions.iter().map(|s| s.threads).max().unwrap_or(1);
+
+    // The input AAGC, layer 1's forward step and backward projection of every frame at once.
+    let mut x = Vec::with_capacity(count * n * FEATURES);
+    for p in &prepared {
+        x.extend_from_slice(&p.x);
+    }
+    let u0 = net.inp.run(Isa::Best, &x)?;
+    let (fwd, bwd) = &net.layers[0];
+    let init: Vec<_> = sessions
+        .iter()
+        .map(|s| s.fwd_state[0].as_ref().map(|(a, b)| (&a[..], &b[..])))
+        .collect();
+    let z = fwd.project_par(Isa::Best, threads, &u0)?;
+    let run = fwd.run_projected_batch(Isa::Best, threads, z, count, false, &init)?;
+    let zb1 = match bwd {
+        Some(b) => b.project_par(Isa::Best, threads, &u0)?,
+        None => Vec::new(),
+    };
+    let g4n = 4 * nh;
+    let fresh: Vec<Pending> = prepared
+        .iter()
+        .enumerate()
+        .map(|(k, p)| Pending {
+            zb1: zb1.get(k * g4n..(k + 1) * g4n).unwrap_or(&[]).to_vec(),
+            f1: run.out[k * nh..(k + 1) * nh].to_vec(),
+            pelvis: p.pelvis,
+        })
+        .collect();
+
+    // The sessions that emit, grouped by window length; each group's windows run together.
+    let mut emissions: Vec<Option<Emission>> = (0..count).map(|_| None).collect();
+    let mut lengths: Vec<usize> = sessions
+        .iter()
+        .filter(|s| s.pending.len() >= s.lookahead)
+        .map(|s| s.pending.len() + 1)
+        .collect();
+    lengths.sort_unstable();
+    lengths.dedup();
+    for w in lengths {
+        let members: Vec<usize> = (0..count)
+            .filter(|&k| {
+                let s = &sessions[k];
+                s.pending.len() >= s.lookahead && s.pending.len() + 1 == w
+            })
+            .collect();
+        let windows: Vec<Vec<&Pending>> = members
+            .iter()
+            .map(|&k| sessions[k].pending.iter().chain([&fresh[k]]).collect())
+            .collect();
+        let states: Vec<&[State]> = members
+            .iter()
+            .map(|&k| &sessions[k].fwd_state[..])
+            .collect();
+        let emitted = emit_windows(&net, threads, &windows, &states)
+            .map_err(|e| in_session(members[0], e))?;
+        for (k, e) in members.into_iter().zip(emitted) {
+            emissions[k] = Some(e);
+        }
+    }
+
+    // Nothing has failed: commit.
+    let layer1 = run.h_last.chunks_exact(nh).zip(run.c_last.chunks_exact(nh));
+    let mut out = Vec::with_capacity(count);
+    for (((s, p), (h1, c1)), e) in sessions.iter_mut().zip(fresh).zip(layer1).zip(emissions) {
+        s.fwd_state[0] = Some((h1.to_vec(), c1.to_vec()));
+        s.pending.push_back(p);
+        s.pushed += 1;
+        out.push(e.map(|e| {
+            s.pending.pop_front();
+            s.commit_emission(e)
+        }));
+    }
+    Ok(out)
+}
+
+/// A frame checked and turned into the network input ([`Session::prepare`]).
+struct Prepared {
+    /// `[N, 12]` network input.
+    x: Vec<f32>,
+    pelvis: Mat3,
+}
+
+/// What emitting the oldest frame of a window computes, before any session changes.
+struct Emission {
+    /// `[N, F_out]` network output of the window's first frame.
+    out: Vec<f32>,
+    /// Carried forward state `(h, c)` of layers `1..` after that frame.
+    states: Vec<(Vec<f32>, Vec<f32>)>,
+    /// The frame's pelvis rotation.
+    pelvis: Mat3,
+}
+
+/// The emission of each window's first frame, the windows (of equal length, one per
+/// session, each with its sessions' carried states `states[b]`) stepped together: layer 1
+/// from the per-frame buffers (backward over the window from zero), each later layer forward
+/// from the carried state (keeping the state after the first frame) and backward from zero,
+/// then the output AAGC. Buffers are time-major `[w, B, N, ·]`.
+fn emit_windows(
+    net: &PackedNet,
+    threads: usize,
+    windows: &[Vec<&Pending>],
+    states: &[&[State]],
+) -> Result<Vec<Emission>> {
+    let g = windows.len();
+    let w = windows.first().map_or(0, Vec::len);
+    let (fwd1, bwd1) = &net.layers[0];
+    let (n, h) = (fwd1.nodes(), fwd1.hidden());
+    let gnh = g * n * h;
+    // The window's frames of one per-frame buffer, time-major (slice copies: a `flat_map`
+    // collect was an eighth of a `small` push).
+    let gather = |f: &dyn Fn(&Pending) -> &[f32]| -> Vec<f32> {
+        let mut v = Vec::with_capacity(w * g * f(windows[0][0]).len());
+        for t in 0..w {
+            for win in windows {
+                v.extend_from_slice(f(win[t]));
+            }
+        }
+        v
+    };
+    let cell = |c: &PackedCell, x: &[f32], backward, init: &[Option<(&[f32], &[f32])>]| {
+        let z = c.project_par(Isa::Best, threads, x)?;
+        c.run_projected_batch(Isa::Best, threads, z, g, backward, init)
+    };
+    let zeros = vec![None; g];
+    let mut y = gather(&|q| &q.f1);
+    if let Some(bwd) = bwd1 {
+        let b =
+            bwd.run_projected_batch(Isa::Best, threads, gather(&|q| &q.zb1), g, true, &zeros)?;
+        y.iter_mut().zip(&b.out).for_each(|(a, b)| *a += b);
+    }
+    let layers = net.layers.len();
+    let mut carried: Vec<Vec<(Vec<f32>, Vec<f32>)>> = vec![Vec::new(); g];
+    for l in 1..layers {
+        let (fwd, bwd) = &net.layers[l];
+        // The last layer's forward output is needed at the first frame only.
+        let span = if l + 1 == layers { 1 } else { w };
+        let init: Vec<_> = states
+            .iter()
+            .map(|st| st[l].as_ref().map(|(a, b)| (&a[..], &b[..])))
+            .collect();
+        let first = cell(fwd, &y[..gnh], false, &init)?;
+        let mut next = first.out.clone();
+        let per = first
+            .h_last
+            .chunks_exact(n * h)
+            .zip(first.c_last.chunks_exact(n * h));
+        if span > 1 {
+            let init: Vec<_> = per.clone().map(|(a, b)| Some((a, b))).collect();
+            let rest = cell(fwd, &y[gnh..span * gnh], false, &init)?;
+            next.extend_from_slice(&rest.out);
+        }
+        for (c, (a, b)) in carried.iter_mut().zip(per) {
+            c.push((a.to_vec(), b.to_vec()));
+        }
+        if let Some(bwd) = bwd {
+            let b = cell(bwd, &y, true, &zeros)?;
+            next.iter_mut().zip(&b.out).for_each(|(a, b)| *a += b);
+        }
+        y = next;
+    }
+    let out = net.out.run(Isa::Best, &y[..gnh])?;
+    let per_out = out.len() / g.max(1);
+    let mut emitted = Vec::with_capacity(g);
+    for ((o, states), win) in out.chunks_exact(per_out).zip(carried).zip(windows) {
+        crate::model::check_output(o, o.len(), std::path::Path::new("<session>"))?;
+        emitted.push(Emission {
+            out: o.to_vec(),
+            states,
+            pelvis: win[0].pelvis,
+        });
+    }
+    Ok(emitted)
 }
 
 #[cfg(test)]
@@ -575,6 +754,94 @@ mod tests {
             assert!(e.contains("threads") && e.contains(&bad.to_string()), "{e}");
         }
         assert_eq!(two.threads(), 2);
+    }
+
+    /// Sessions pushed together, with different lookaheads, histories and streams, give
+    /// bitwise the poses each gives alone (the ends flushed on their own).
+    #[test]
+    fn batched_pushes_are_bitwise_separate_sessions() {
+        for (preset, lookaheads) in [("small", &[0, 1, 3, 5, 5, 2][..]), ("causal", &[0, 0, 0])] {
+            let m = model(preset, 12);
+            let streams: Vec<Imu> = (0..lookaheads.len() as u64)
+                .map(|k| stream(14, 20 + k))
+                .collect();
+            // Session k starts k frames late (the others are mid-stream by then), and
+            // session 1 is reset at frame 6, so windows of several lengths and sessions with
+            // and without carried state meet in one push.
+            let start = |k: usize| k.min(4);
+            let mut alone: Vec<Session> = lookaheads
+                .iter()
+                .map(|&l| Session::new(&m, l).unwrap())
+                .collect();
+            let mut together = alone.clone();
+            let (mut want, mut got) =
+                (vec![Vec::new(); alone.len()], vec![Vec::new(); alone.len()]);
+            for t in 0..14 {
+                let active: Vec<usize> = (0..alone.len()).filter(|&k| t >= start(k)).collect();
+                if t == 6 {
+                    alone[1].reset();
+                    together[1].reset();
+                }
+                let frames: Vec<SensorFrame> = active
+                    .iter()
+                    .map(|&k| (streams[k].ori[t - start(k)], streams[k].acc[t - start(k)]))
+                    .collect();
+                for (&k, (o, a)) in active.iter().zip(&frames) {
+                    want[k].extend(alone[k].push(o, a).unwrap());
+                }
+                let mut refs: Vec<&mut Session> = together
+                    .iter_mut()
+                    .enumerate()
+                    .filter(|(k, _)| active.contains(k))
+                    .map(|(_, s)| s)
+                    .collect();
+                for (&k, pose) in active
+                    .iter()
+                    .zip(push_sessions(&mut refs, &frames).unwrap())
+                {
+                    got[k].extend(pose);
+                }
+            }
+            for k in 0..alone.len() {
+                want[k].extend(alone[k].flush().unwrap());
+                got[k].extend(together[k].flush().unwrap());
+                assert!(!want[k].is_empty());
+                assert_eq!(got[k], want[k], "{preset}: session {k}");
+            }
+        }
+    }
+
+    #[test]
+    fn a_bad_batch_is_refused_whole_and_names_the_session() {
+        let m = model("small", 13);
+        let imu = stream(4, 9);
+        let mut a = Session::new(&m, 1).unwrap();
+        let mut b = Session::new(&m, 1).unwrap();
+        let good = (imu.ori[0], imu.acc[0]);
+        let mut bad = good;
+        bad.1[3].y = f64::NAN;
+        let e = push_sessions(&mut [&mut a, &mut b], &[good, bad])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("session 1: acceleration of sensor 3"), "{e}");
+        assert_eq!((a.frames_pushed(), b.frames_pushed()), (0, 0));
+        let e = push_sessions(&mut [&mut a, &mut b], &[good])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("1 frames for 2 sessions"), "{e}");
+        let other = model("small", 13);
+        let mut c = Session::new(&other, 1).unwrap();
+        let e = push_sessions(&mut [&mut a, &mut c], &[good, good])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("session 1 is of another model"), "{e}");
+        b.flush().unwrap();
+        let e = push_sessions(&mut [&mut a, &mut b], &[good, good])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("session 1: the stream has ended"), "{e}");
+        assert_eq!(a.frames_pushed(), 0);
+        assert!(push_sessions(&mut [], &[]).unwrap().is_empty());
     }
 
     #[test]

@@ -56,6 +56,7 @@ pub mod ort;
 pub mod soak;
 pub mod suites;
 pub mod table;
+pub mod torch;
 
 pub use suites::{
     BenchItem, BenchOptions, BenchReport, FRAME_BUDGET_MS, GRAD_REL_TOL, LOOKAHEADS, LOSS_REL_TOL,

@@ -134,6 +134,16 @@ fn last_line(s: &str) -> &str {
 pub fn find_onnxruntime(
     candidates: &[(String, Option<PathBuf>)],
 ) -> std::result::Result<Ort, Vec<String>> {
+    find_python(candidates, ORT_SCRIPT).map(|(python, version)| Ort { python, version })
+}
+
+/// The first candidate on which `script`, run without arguments, succeeds and prints
+/// `{"version": …}`: the program and that version; else what each candidate said (the
+/// script's `{"error": …}`, or the last line of its stderr).
+pub(crate) fn find_python(
+    candidates: &[(String, Option<PathBuf>)],
+    script: &str,
+) -> std::result::Result<(PathBuf, String), Vec<String>> {
     let mut searched = Vec::new();
     for (name, program) in candidates {
         let Some(program) = program else {
@@ -145,7 +155,7 @@ pub fn find_onnxruntime(
             continue;
         }
         match Command::new(program)
-            .args(["-c", ORT_SCRIPT])
+            .args(["-c", script])
             .stdin(Stdio::null())
             .output()
         {
@@ -155,10 +165,7 @@ pub fn find_onnxruntime(
                 let v: Option<Value> = serde_json::from_str(last_line(&stdout)).ok();
                 match v.as_ref().and_then(|v| v["version"].as_str()) {
                     Some(version) if out.status.success() => {
-                        return Ok(Ort {
-                            python: program.clone(),
-                            version: version.to_string(),
-                        });
+                        return Ok((program.clone(), version.to_string()));
                     }
                     _ => {
                         let why = v
@@ -176,6 +183,66 @@ pub fn find_onnxruntime(
         }
     }
     Err(searched)
+}
+
+/// What a peer's child process printed: its JSON line on success, or the reason it failed.
+pub(crate) enum ChildResult {
+    /// Exit status 0 and a JSON last line.
+    Done(Value),
+    /// Exit status 4 with a JSON last line holding `mismatch`: the peer disagrees with us.
+    Mismatch(Value),
+}
+
+/// Runs `script` on `python` with `args`, `payload` on stdin; `fail` makes the error of a
+/// child that could not run, failed otherwise or printed no JSON.
+pub(crate) fn run_child(
+    python: &std::path::Path,
+    script: &str,
+    args: &[String],
+    payload: Vec<u8>,
+    fail: &dyn Fn(String) -> EvalError,
+) -> Result<ChildResult> {
+    let mut child = Command::new(python)
+        .args(["-c", script])
+        .args(args)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .map_err(|e| fail(format!("could not be started: {e}")))?;
+    let mut stdin = child.stdin.take().expect("piped stdin");
+    // Written from a thread: the child may fail and write to stderr before reading it all.
+    let writer = std::thread::spawn(move || stdin.write_all(&payload));
+    let out = child
+        .wait_with_output()
+        .map_err(|e| fail(format!("could not be waited for: {e}")))?;
+    let written = writer.join().expect("stdin writer");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    if out.status.code() == Some(4)
+        && let Ok(v) = serde_json::from_str::<Value>(last_line(&stdout))
+        && !v["mismatch"].is_null()
+    {
+        return Ok(ChildResult::Mismatch(v));
+    }
+    if !out.status.success() {
+        return Err(fail(format!(
+            "failed, {}: {}",
+            out.status,
+            last_line(&String::from_utf8_lossy(&out.stderr))
+        )));
+    }
+    written.map_err(|e| fail(format!("did not read its input from stdin: {e}")))?;
+    serde_json::from_str(last_line(&stdout))
+        .map(ChildResult::Done)
+        .map_err(|_| fail(format!("printed no JSON: {stdout}")))
+}
+
+/// A mismatch value for a message: a number as `1.234e-5`, anything else (`"nan"`) as JSON.
+pub(crate) fn mismatch_text(v: &Value) -> String {
+    match v {
+        Value::Number(d) => format!("{:.3e}", d.as_f64().unwrap_or(f64::NAN)),
+        d => d.to_string(),
+    }
 }
 
 /// Figures of onnxruntime on one model.
@@ -205,7 +272,8 @@ pub fn ort_offline(
     level: OrtLevel,
     tol: f64,
 ) -> Result<OrtRow> {
-    let fail = |msg: String| EvalError::Onnxruntime {
+    let fail = |msg: String| EvalError::Peer {
+        peer: "onnxruntime",
         python: ort.python.clone(),
         msg,
     };
@@ -217,52 +285,23 @@ pub fn ort_offline(
         level.name().to_string(),
         tol.to_string(),
     ];
-    let mut child = Command::new(&ort.python)
-        .args(["-c", ORT_SCRIPT])
-        .args(args)
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .map_err(|e| fail(format!("could not be started: {e}")))?;
     let mut payload = Vec::with_capacity(4 * (x.len() + ours.len()) + bytes.len());
     for v in x.iter().chain(ours) {
         payload.extend_from_slice(&v.to_le_bytes());
     }
     payload.extend_from_slice(bytes);
-    let mut stdin = child.stdin.take().expect("piped stdin");
-    // Written from a thread: the child may fail and write to stderr before reading it all.
-    let writer = std::thread::spawn(move || stdin.write_all(&payload));
-    let out = child
-        .wait_with_output()
-        .map_err(|e| fail(format!("could not be waited for: {e}")))?;
-    let written = writer.join().expect("stdin writer");
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    if out.status.code() == Some(4)
-        && let Ok(v) = serde_json::from_str::<Value>(last_line(&stdout))
-        && !v["mismatch"].is_null()
-    {
-        let diff = match &v["mismatch"] {
-            Value::Number(d) => format!("{:.3e}", d.as_f64().unwrap_or(f64::NAN)),
-            d => d.to_string(),
-        };
-        return Err(EvalError::Check(format!(
-            "onnxruntime {} (optimisation {}) and our runtime give different outputs on the \
-             same model and input: max |Δ| {diff} > {tol:.0e}; nothing was timed",
-            ort.version,
-            level.name()
-        )));
-    }
-    if !out.status.success() {
-        return Err(fail(format!(
-            "failed, {}: {}",
-            out.status,
-            last_line(&String::from_utf8_lossy(&out.stderr))
-        )));
-    }
-    written.map_err(|e| fail(format!("did not read the model from stdin: {e}")))?;
-    let v: Value = serde_json::from_str(last_line(&stdout))
-        .map_err(|_| fail(format!("printed no JSON: {stdout}")))?;
+    let v = match run_child(&ort.python, ORT_SCRIPT, &args, payload, &fail)? {
+        ChildResult::Done(v) => v,
+        ChildResult::Mismatch(v) => {
+            return Err(EvalError::Check(format!(
+                "onnxruntime {} (optimisation {}) and our runtime give different outputs on \
+                 the same model and input: max |Δ| {} > {tol:.0e}; nothing was timed",
+                ort.version,
+                level.name(),
+                mismatch_text(&v["mismatch"])
+            )));
+        }
+    };
     let (Some(runs), Some(seconds), Some(diff)) = (
         v["runs"].as_u64(),
         v["seconds"].as_f64(),
@@ -278,6 +317,18 @@ pub fn ort_offline(
         max_abs_diff: diff,
         peak_mb: v["peak_mb"].as_f64(),
     })
+}
+
+/// A stand-in "python" for the peers' tests: a shell script that reads stdin, prints `line`
+/// and exits with `status`.
+#[cfg(all(test, unix))]
+pub(crate) fn fake_program(dir: &std::path::Path, status: i32, line: &str) -> PathBuf {
+    use std::os::unix::fs::PermissionsExt;
+    let path = dir.join(format!("python-{status}"));
+    let script = format!("#!/bin/sh\ncat > /dev/null\necho '{line}'\nexit {status}\n");
+    std::fs::write(&path, script).unwrap();
+    std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o755)).unwrap();
+    path
 }
 
 #[cfg(test)]
@@ -311,13 +362,8 @@ mod tests {
     /// mismatch (status 4 and `{"mismatch": …}`), or with a normal timing line.
     #[cfg(unix)]
     fn fake_python(dir: &std::path::Path, status: i32, line: &str) -> Ort {
-        use std::os::unix::fs::PermissionsExt;
-        let path = dir.join(format!("python-{status}"));
-        let script = format!("#!/bin/sh\ncat > /dev/null\necho '{line}'\nexit {status}\n");
-        std::fs::write(&path, script).unwrap();
-        std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o755)).unwrap();
         Ort {
-            python: path,
+            python: fake_program(dir, status, line),
             version: "fake".into(),
         }
     }

@@ -20,6 +20,7 @@ use serde_json::{Value, json};
 use super::harness::{cpu_name, load_average, peak_mb, percentile, repeat_timed, reset_peak};
 use super::ort::{Ort, OrtLevel, OrtRow, find_onnxruntime, ort_offline, python_candidates};
 use super::table::{Row, format_table, ratio_x};
+use super::torch::{Torch, find_torch, torch_candidates, torch_training};
 use crate::error::{EvalError, Result};
 use crate::predict::SensorFrame;
 
@@ -119,6 +120,10 @@ struct Sizes {
     train_seconds: f64,
     /// Timed training steps, at most.
     train_max_runs: usize,
+    /// Sessions of the batched streaming row.
+    batch_sessions: usize,
+    /// Timed rounds (one frame into every session) of the batched row, at least.
+    batch_min_rounds: usize,
 }
 
 impl Sizes {
@@ -134,6 +139,8 @@ impl Sizes {
                 train: vec![("small", 2, 8, 1, 2), ("paper", 1, 2, 1, 1)],
                 train_seconds: 0.0,
                 train_max_runs: 1,
+                batch_sessions: 3,
+                batch_min_rounds: 1,
             }
         } else {
             Sizes {
@@ -147,6 +154,8 @@ impl Sizes {
                 train: vec![("small", 8, 128, 2, 32), ("paper", 2, 64, 1, 4)],
                 train_seconds: 2.0,
                 train_max_runs: 20,
+                batch_sessions: 16,
+                batch_min_rounds: 5,
             }
         }
     }
@@ -529,7 +538,111 @@ fn bench_streaming(
             });
             rec.push(row, record);
         }
+        if b.model.metadata().config.bidirectional {
+            bench_batched(rec, b, stream, sizes)?;
+        } else {
+            rec.item(&format!(
+                "streaming {} batched: skipped (causal model)",
+                b.label
+            ));
+        }
     }
+    Ok(())
+}
+
+/// One frame into each of `sessions` sessions (session `k` reads `stream` `k · 7` frames
+/// ahead, so their inputs differ), separately or as one batched push; the poses.
+fn push_round(
+    sessions: &mut [Session],
+    batched: bool,
+    stream: &[SensorFrame],
+    t: usize,
+) -> Result<Vec<Option<aagc_runtime::PoseFrame>>> {
+    let frames: Vec<SensorFrame> = (0..sessions.len())
+        .map(|k| stream[(t + 7 * k) % stream.len()])
+        .collect();
+    if batched {
+        let mut refs: Vec<&mut Session> = sessions.iter_mut().collect();
+        Ok(aagc_runtime::push_sessions(&mut refs, &frames)?)
+    } else {
+        sessions
+            .iter_mut()
+            .zip(&frames)
+            .map(|(s, (o, a))| Ok(s.push(o, a)?))
+            .collect()
+    }
+}
+
+/// The batched streaming row: `sizes.batch_sessions` sessions at the longest lookahead, one
+/// push each per round, timed as separate pushes and as one `push_sessions` call, rounds
+/// alternating; every round's poses of the two sets are compared (bitwise) before its time
+/// counts.
+fn bench_batched(
+    rec: &mut Recorder,
+    b: &Bench,
+    stream: &[SensorFrame],
+    sizes: &Sizes,
+) -> Result<()> {
+    let l = LOOKAHEADS[LOOKAHEADS.len() - 1];
+    let count = sizes.batch_sessions;
+    rec.begin(&format!(
+        "streaming {} L={l}: {count} sessions, separate and batched",
+        b.label
+    ));
+    let fresh =
+        || -> Result<Vec<Session>> { (0..count).map(|_| Ok(Session::new(&b.model, l)?)).collect() };
+    let (mut separate, mut batched) = (fresh()?, fresh()?);
+    let mut t = 0;
+    let (mut sep_s, mut bat_s, mut rounds) = (0.0, 0.0, 0usize);
+    let start = Instant::now();
+    while t <= l
+        || rounds < sizes.batch_min_rounds
+        || start.elapsed().as_secs_f64() < sizes.stream_seconds
+    {
+        let t0 = Instant::now();
+        let a = push_round(&mut separate, false, stream, t)?;
+        let t1 = Instant::now();
+        let z = push_round(&mut batched, true, stream, t)?;
+        let t2 = Instant::now();
+        if a != z {
+            return Err(EvalError::Check(format!(
+                "streaming {} L={l}: a batched push of {count} sessions gave other poses \
+                 than separate pushes at frame {t}; nothing was timed",
+                b.label
+            )));
+        }
+        // Timed once every session emits.
+        if t > l {
+            sep_s += (t1 - t0).as_secs_f64();
+            bat_s += (t2 - t1).as_secs_f64();
+            rounds += 1;
+        }
+        t += 1;
+    }
+    let peak = rec.end("streaming");
+    let pushes = (rounds * count) as f64;
+    let (sep_fps, bat_fps) = (pushes / sep_s, pushes / bat_s);
+    let ratio = bat_fps / sep_fps;
+    let mean_ms = bat_s * 1e3 / rounds as f64;
+    let row = Row::new(
+        "streaming",
+        &b.label,
+        format!("L={l} {count} sessions batched ({rounds} rounds; ms a round)"),
+    )
+    .with_rate(mean_ms, bat_fps, peak);
+    let mut row = row;
+    row.note = format!(
+        "{} separate pushes ({sep_fps:.0} frames/s); poses bitwise equal",
+        ratio_x(ratio)
+    );
+    let record = json!({
+        "model": b.label, "source": b.source, "lookahead": l, "batched": true, "sessions": count,
+        "rounds": rounds, "batched_round_ms": mean_ms,
+        "separate_round_ms": sep_s * 1e3 / rounds as f64,
+        "batched_frames_per_s": bat_fps, "separate_frames_per_s": sep_fps,
+        "batched_vs_separate": ratio, "peak_mb": peak,
+    });
+    rec.push(row, record);
     Ok(())
 }
 
@@ -896,6 +1009,7 @@ fn bench_training(
     train_threads: &[usize],
     sizes: &Sizes,
     detail: bool,
+    torch: &std::result::Result<Torch, Vec<String>>,
 ) -> Result<()> {
     for &(preset, b, f, rb, rf) in &sizes.train {
         let r = batch(preset, rb, rf)?;
@@ -995,7 +1109,79 @@ fn bench_training(
                 training_detail(rec, preset, &s, threads, (t.first, fps), sizes)?;
             }
         }
+        training_vs_torch(rec, preset, &s, (b, f), sizes, torch)?;
     }
+    Ok(())
+}
+
+/// Largest relative difference (per tensor, of its largest value) of PyTorch's f32 loss and
+/// gradients from ours on the same batch: both are f32 sums in different orders over
+/// recurrences of up to 128 steps.
+pub const TORCH_AGREE_TOL: f64 = 1e-3;
+
+/// The PyTorch row of a preset: one training step without dropout on batch `s`, ours and
+/// PyTorch's (`tools/torch_reference.py`), both 1 thread and warm, checked against each other
+/// first.
+fn training_vs_torch(
+    rec: &mut Recorder,
+    preset: &str,
+    s: &Batch,
+    (b, f): (usize, usize),
+    sizes: &Sizes,
+    torch: &std::result::Result<Torch, Vec<String>>,
+) -> Result<()> {
+    rec.begin(&format!(
+        "training {preset}: {b}×{f} ours and PyTorch, 1 thread, no dropout"
+    ));
+    let setting = format!("{b}×{f} fast vs PyTorch, 1 thread, no dropout");
+    let Ok(t) = torch else {
+        let mut row = Row::new("training", preset, setting);
+        row.note = "skipped: PyTorch not found (header)".into();
+        let record = json!({"model": preset, "kind": "pytorch", "batch": b, "frames": f,
+                            "skipped": "PyTorch not found"});
+        rec.push(row, record);
+        return Ok(());
+    };
+    let n = s.params.dims()?.nodes;
+    let (fin, fout) = (s.x.len() / (b * f * n), s.y.len() / (b * f * n));
+    let ours = fast_grad::loss_and_grad(&s.params, &s.x, &s.y, &s.shape, None, 1)?;
+    let theirs = torch_training(
+        t,
+        &s.params,
+        (&s.x, [b, f, n, fin]),
+        (&s.y, [b, f, n, fout]),
+        &ours,
+        (sizes.train_seconds, sizes.train_max_runs),
+        TORCH_AGREE_TOL,
+        1,
+    )?;
+    drop(ours);
+    let mine = repeat_timed(true, sizes.train_seconds, sizes.train_max_runs, || {
+        Ok(fast_grad::loss_and_grad(&s.params, &s.x, &s.y, &s.shape, None, 1)?.loss)
+    })?;
+    let peak = rec.end("training");
+    let fps = (b * f) as f64 / mine.mean_s();
+    let torch_fps = (b * f) as f64 / theirs.mean_s;
+    let mut row = Row::new("training", preset, setting).with_rate(mine.mean_s() * 1e3, fps, peak);
+    row.note = format!(
+        "{} PyTorch {} ({torch_fps:.1} frames/s, {} thread); loss and gradients agree (max \
+         rel. {:.0e} at {}, checked before timing)",
+        ratio_x(fps / torch_fps),
+        t.version,
+        theirs.threads,
+        theirs.worst_rel,
+        theirs.worst
+    );
+    let record = json!({
+        "model": preset, "kind": "pytorch", "batch": b, "frames": f, "threads": 1,
+        "runs": mine.times.len(), "mean_ms": mine.mean_s() * 1e3, "frames_per_s": fps,
+        "torch_version": t.version, "torch_threads": theirs.threads,
+        "torch_runs": theirs.runs, "torch_mean_ms": theirs.mean_s * 1e3,
+        "torch_frames_per_s": torch_fps, "x_torch": fps / torch_fps,
+        "worst_rel_diff": theirs.worst_rel, "worst_tensor": theirs.worst,
+        "torch_peak_mb": theirs.peak_mb, "peak_mb": peak,
+    });
+    rec.push(row, record);
     Ok(())
 }
 
@@ -1110,9 +1296,9 @@ pub fn run(options: &BenchOptions, progress: &mut dyn FnMut(&BenchItem)) -> Resu
     // Offline (the directions of each layer side by side) and the longest lookahead's
     // streaming also on 2 threads when 2 are allowed.
     let offline_two = threads >= 2;
-    let mut total = 1
-        + sources.len() * (2 + LOOKAHEADS.len() + 2 * usize::from(offline_two))
-        + sizes.train.len() * (1 + train_threads.len());
+    let mut total = 2
+        + sources.len() * (3 + LOOKAHEADS.len() + 2 * usize::from(offline_two))
+        + sizes.train.len() * (2 + train_threads.len());
     if detail {
         total += sources.len() * 2 + sizes.train.len() * train_threads.len() * 2;
     }
@@ -1120,6 +1306,12 @@ pub fn run(options: &BenchOptions, progress: &mut dyn FnMut(&BenchItem)) -> Resu
 
     rec.item("looking for onnxruntime");
     let ort = find_onnxruntime(&python_candidates());
+    rec.item("looking for PyTorch");
+    let torch = find_torch(&torch_candidates());
+    let torch_note = match &torch {
+        Ok(t) => format!("PyTorch {} ({})", t.version, t.python.display()),
+        Err(searched) => format!("PyTorch: not installed (searched {})", searched.join("; ")),
+    };
     let ort_note = match &ort {
         Ok(o) => format!("onnxruntime {} ({})", o.version, o.python.display()),
         Err(searched) => format!(
@@ -1171,7 +1363,7 @@ pub fn run(options: &BenchOptions, progress: &mut dyn FnMut(&BenchItem)) -> Resu
         offline_two,
     )?;
     drop(benches);
-    bench_training(&mut rec, &train_threads, &sizes, detail)?;
+    bench_training(&mut rec, &train_threads, &sizes, detail, &torch)?;
     rec.memory_rows();
 
     let wall = started.elapsed().as_secs_f64();
@@ -1192,7 +1384,8 @@ pub fn run(options: &BenchOptions, progress: &mut dyn FnMut(&BenchItem)) -> Resu
     };
     let header = format!(
         "{title} {}{} ({build}), {wall:.0} s: {cores} core(s){}{}; streaming and offline \
-         1{} thread(s), training {threads_list} thread(s); {ort_note}; peak MB = {}",
+         1{} thread(s), training {threads_list} thread(s); {ort_note}; {torch_note}; peak MB = \
+         {}",
         env!("CARGO_PKG_VERSION"),
         if options.quick { " --quick" } else { "" },
         cpu_name().map(|c| format!(" ({c})")).unwrap_or_default(),
@@ -1221,6 +1414,11 @@ pub fn run(options: &BenchOptions, progress: &mut dyn FnMut(&BenchItem)) -> Resu
             Ok(o) => json!({"found": true, "version": o.version,
                             "python": o.python.display().to_string()}),
             Err(searched) => json!({"found": false, "searched": searched, "note": ort_note}),
+        },
+        "pytorch": match &torch {
+            Ok(t) => json!({"found": true, "version": t.version,
+                            "python": t.python.display().to_string()}),
+            Err(searched) => json!({"found": false, "searched": searched, "note": torch_note}),
         },
         "streaming": rec.records("streaming"),
         "offline": rec.records("offline"),

@@ -574,6 +574,29 @@ enum AagcStatus aagc_model_info(const struct AagcModel *model, struct AagcModelI
 enum AagcStatus aagc_model_load(const char *path, struct AagcModel **out);
 
 /**
+ * Loads a model from the bytes of an `aagc export` file held in memory: for a model shipped
+ * where the C API cannot open it by path (inside an Android APK, a Unity `TextAsset`, an
+ * embedded resource, a download).
+ *
+ * - `bytes`: caller-owned, read during the call only (the library keeps no pointer to it: it
+ *   may be freed as soon as the call returns). May be NULL only when `len` is 0.
+ * - `len`: the number of bytes.
+ * - `out`: receives the new handle, owned by the caller, to be released with
+ *   `aagc_model_free`; set to NULL on failure. Must not be NULL.
+ *
+ * Returns `AAGC_BAD_MODEL` for bytes that are not a model (truncated, not ONNX, wrong domain,
+ * version or metadata; messages name the model `<memory>`), `AAGC_NULL_ARGUMENT`. The model
+ * behaves exactly as one loaded from a file with the same bytes.
+ *
+ * Thread-safe.
+ *
+ * # Safety
+ * `bytes` is NULL or points to `len` readable bytes; `out` is NULL or points to a writable
+ * `AagcModel *`.
+ */
+enum AagcStatus aagc_model_load_bytes(const uint8_t *bytes, size_t len, struct AagcModel **out);
+
+/**
  * Ends the stream: writes the poses of every frame still pending, in frame order, to
  * `out[0 .. *written]`.
  *

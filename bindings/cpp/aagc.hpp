@@ -177,6 +177,14 @@ public:
         h_ = Handle(m);
     }
 
+    /// A model from the bytes of an `aagc export` file held in memory (an asset inside a
+    /// package, a download); the bytes are read during the call only. Errors name `<memory>`.
+    static Model from_bytes(const void *data, std::size_t len) {
+        AagcModel *m = nullptr;
+        check(aagc_model_load_bytes(static_cast<const uint8_t *>(data), len, &m));
+        return Model(Handle(m));
+    }
+
     /// Hidden size, layers, nodes, bidirectional, fps.
     ModelInfo info() const {
         ModelInfo i{};
@@ -189,6 +197,7 @@ public:
 
 private:
     using Handle = detail::Handle<AagcModel, aagc_model_free>;
+    explicit Model(Handle h) : h_(std::move(h)) {}
     Handle h_;
 };
 

@@ -14,6 +14,7 @@
 #include <cstring>
 #include <fstream>
 #include <functional>
+#include <iterator>
 #include <optional>
 #include <string>
 #include <thread>
@@ -257,6 +258,22 @@ int main(int argc, char **argv) {
             // The moved-from object holds no handle: the library reports the NULL.
             expect_status([&] { moved.reset(); }, aagc::Status::NullArgument, "moved-from session");
             taken.reset();
+        }
+
+        // A model from memory streams as the model from its file, byte for byte.
+        {
+            std::ifstream file(dir + "/model.onnx", std::ios::binary);
+            std::vector<unsigned char> bytes((std::istreambuf_iterator<char>(file)), std::istreambuf_iterator<char>());
+            expect(!bytes.empty(), "model.onnx read into memory");
+            const aagc::Model mem = aagc::Model::from_bytes(bytes.data(), bytes.size());
+            bytes.assign(bytes.size(), 0xAA);
+            aagc::Session fs(model, kLookahead), ms(mem, kLookahead);
+            const Streamed x = stream(fs, seq, kLookahead), y = stream(ms, seq, kLookahead);
+            expect(max_diff(y.poses, aagc::files::Poses{0, 0, 0, x.poses}) == 0.0 && !y.poses.empty(),
+                   "model from memory: the same poses as from its file");
+            const unsigned char junk[16] = {7};
+            expect_status([&] { aagc::Model::from_bytes(junk, sizeof junk); }, aagc::Status::BadModel,
+                          "junk bytes", "<memory>");
         }
 
         // A batched push of three sessions (lookaheads 5, 0, 2; streams shifted) equals

@@ -241,6 +241,8 @@ namespace Aagc
         [DllImport(Lib, CallingConvention = CallingConvention.Cdecl)]
         public static extern Status aagc_model_free(IntPtr model);
         [DllImport(Lib, CallingConvention = CallingConvention.Cdecl)]
+        public static extern Status aagc_model_load_bytes(byte[] bytes, UIntPtr len, out ModelHandle model);
+        [DllImport(Lib, CallingConvention = CallingConvention.Cdecl)]
         public static extern Status aagc_model_info(ModelHandle model, out ModelInfo info);
 
         [DllImport(Lib, CallingConvention = CallingConvention.Cdecl)]
@@ -404,6 +406,28 @@ namespace Aagc
                 Native.Check(s);
             }
             handle = h;
+        }
+
+        private Model(ModelHandle h) { handle = h; }
+
+        /// <summary>A model from the bytes of an `aagc export` file held in memory: a Unity
+        /// TextAsset's `bytes` (name the file `model.bytes`), a file read from an Android APK,
+        /// a download. The bytes are read during the call only. Throws AagcException
+        /// (BadModel naming `&lt;memory&gt;`, ...).</summary>
+        public static Model FromBytes(byte[] bytes)
+        {
+            if (bytes == null)
+            {
+                throw new AagcException(Status.NullArgument, "bytes is null");
+            }
+            ModelHandle h;
+            Status s = Native.aagc_model_load_bytes(bytes, (UIntPtr)bytes.Length, out h);
+            if (s != Status.Ok)
+            {
+                h.Dispose();
+                Native.Check(s);
+            }
+            return new Model(h);
         }
 
         public ModelHandle Handle { get { return handle; } }

@@ -1,9 +1,12 @@
 // AagcAvatar.cs: a Unity component that drives a humanoid's bones from a libaagc session.
-// Compiled only inside Unity (UNITY_5_3_OR_NEWER); mono builds of the rest skip it.
+// Compiled only inside Unity (UNITY_5_3_OR_NEWER); mono builds of the rest skip it, and
+// tools/check compiles it against Tests/UnityStandIns.cs (a compile check, no Unity behaviour).
 //
 // Use: put Aagc.cs, AagcAvatar.cs and Aagc.asmdef in Assets/Plugins/Aagc/, the native library
-// in the platform folders of bindings/csharp/README.md and the model file under
-// Assets/StreamingAssets/ (default path "aagc/model.onnx"). Add this component to a
+// in the platform folders of bindings/csharp/README.md and the model either as a TextAsset
+// (the .onnx file renamed to .bytes, assigned to modelAsset: loaded from memory, works in an
+// Android APK) or under Assets/StreamingAssets/ (modelPath, default "aagc/model.onnx";
+// desktop builds only, where StreamingAssets are plain files). Add this component to a
 // character with a Humanoid Animator (no controller, or one that does not animate the
 // driven bones), in its T-pose at start-up. Feed it 60 Hz sensor frames with PushFrame (from
 // any thread); LateUpdate applies the newest pose.
@@ -48,7 +51,12 @@ namespace Aagc
         [Tooltip("The humanoid Animator whose bones are driven (default: the one on this object).")]
         public Animator animator;
 
-        [Tooltip("Model file: absolute, or relative to Application.streamingAssetsPath.")]
+        [Tooltip("The model as a TextAsset (the .onnx file renamed to .bytes, anywhere under Assets/), " +
+                 "loaded from memory: works in every build, an Android APK included. When set, modelPath is not used.")]
+        public TextAsset modelAsset;
+
+        [Tooltip("Model file: absolute, or relative to Application.streamingAssetsPath (desktop builds; " +
+                 "inside an Android APK it cannot be opened by path: use modelAsset).")]
         public string modelPath = "aagc/model.onnx";
 
         [Tooltip("Lookahead in frames (latency lookahead / 60 s); 0 for causal models.")]
@@ -102,9 +110,16 @@ namespace Aagc
                 return;
             }
             string path = Path.IsPathRooted(modelPath) ? modelPath : Path.Combine(Application.streamingAssetsPath, modelPath);
+            if (modelAsset == null && path.Contains("://"))
+            {
+                Debug.LogError("AagcAvatar: the model path " + path + " is inside the build archive, which the " +
+                               "library cannot open by path; rename the .onnx file to .bytes and assign it to modelAsset");
+                enabled = false;
+                return;
+            }
             try
             {
-                model = new Model(path);
+                model = modelAsset != null ? Model.FromBytes(modelAsset.bytes) : new Model(path);
                 session = new Session(model, (uint)Math.Max(0, lookahead));
             }
             catch (AagcException e)

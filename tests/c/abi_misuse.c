@@ -300,6 +300,16 @@ int main(int argc, char **argv) {
     }
     EXPECT("model_load: not a model", aagc_model_load(path, &m_out), AAGC_BAD_MODEL);
     remove(path);
+    m_out = (AagcModel *)&local_variable;
+    EXPECT("model_load_bytes: NULL bytes", aagc_model_load_bytes(NULL, 10, &m_out),
+           AAGC_NULL_ARGUMENT);
+    check_true("model_load_bytes: *out is NULL after a failure", m_out == NULL);
+    EXPECT("model_load_bytes: no bytes", aagc_model_load_bytes(NULL, 0, &m_out), AAGC_BAD_MODEL);
+    EXPECT("model_load_bytes: not a model",
+           aagc_model_load_bytes((const uint8_t *)"not ONNX", 8, &m_out), AAGC_BAD_MODEL);
+    EXPECT("model_load_bytes: NULL out",
+           aagc_model_load_bytes((const uint8_t *)"not ONNX", 8, NULL), AAGC_NULL_ARGUMENT);
+    EXPECT("sessions_push: no sessions", aagc_sessions_push(NULL, 0, NULL, NULL, NULL), AAGC_OK);
     EXPECT("model_load: the model", aagc_model_load(argv[1], &model), AAGC_OK);
     if (model == NULL) {
         printf("%d passed, %d failed\n", passed, failed + 1);

@@ -305,6 +305,30 @@ public static class TestAagc
                     }
                 }
 
+                // A model from memory streams as the model from its file, byte for byte.
+                {
+                    byte[] bytes = File.ReadAllBytes(Path.Combine(dir, "model.onnx"));
+                    using (var mem = Model.FromBytes(bytes))
+                    using (var fs = new Session(model, Lookahead))
+                    using (var ms = new Session(mem, Lookahead))
+                    {
+                        for (int i = 0; i < bytes.Length; ++i)
+                        {
+                            bytes[i] = 0xAA;
+                        }
+                        AagcPose[] x = Stream(fs, seq).Poses, y = Stream(ms, seq).Poses;
+                        bool same = x.Length == y.Length && x.Length > 0;
+                        for (int i = 0; same && i < x.Length; ++i)
+                        {
+                            same = SameBytes(x[i], y[i]);
+                        }
+                        Expect(same, "model from memory: the same poses as from its file");
+                    }
+                    string msg;
+                    Expect(StatusOf(() => Model.FromBytes(new byte[] { 7, 7, 7 }), out msg) == Status.BadModel && msg.Contains("<memory>"),
+                           "junk bytes: BAD_MODEL (" + msg + ")");
+                }
+
                 // A batched push of three sessions (lookaheads 5, 0, 2; streams shifted)
                 // equals separate pushes byte for byte; a bad frame names its index.
                 {

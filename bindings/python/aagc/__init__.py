@@ -240,6 +240,19 @@ class Model(_Handle):
         _check(_capi.lib().aagc_model_load(os.fsencode(path), byref(h)))
         self._h = h
 
+    @classmethod
+    def from_bytes(cls, data):
+        """A model from the bytes of an `aagc export` file (`bytes`, `bytearray` or
+        `memoryview`), e.g. read from a package or a download; errors name it `<memory>`. The
+        bytes are copied by the call and may be dropped afterwards."""
+        data = bytes(data)
+        m = cls.__new__(cls)
+        _Handle.__init__(m)
+        h = _capi.Handle()
+        _check(_capi.lib().aagc_model_load_bytes(data, len(data), byref(h)))
+        m._h = h
+        return m
+
     @property
     def info(self):
         """The model's [`ModelInfo`]."""

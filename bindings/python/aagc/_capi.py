@@ -142,6 +142,7 @@ def lib():
         "aagc_status_name": (c_char_p, [c_int32]),
         "aagc_version": (c_char_p, []),
         "aagc_model_load": (status, [c_char_p, out_handle]),
+        "aagc_model_load_bytes": (status, [c_char_p, c_size_t, out_handle]),
         "aagc_model_free": (status, [Handle]),
         "aagc_model_info": (status, [Handle, POINTER(AagcModelInfo)]),
         "aagc_session_new": (status, [Handle, c_uint32, out_handle]),

@@ -402,3 +402,17 @@ def test_batched_push_equals_separate_sessions(model):
     assert aagc.push_sessions([], [], []) == []
     for s in alone + together:
         s.close()
+
+
+def test_model_from_bytes_equals_model_from_file(model):
+    seq = read_sequence(scenario_file("frames.bin"))
+    data = scenario_file("model.onnx").read_bytes()
+    with aagc.Model.from_bytes(bytearray(data)) as m, m.session(LOOKAHEAD) as s:
+        poses, _, _ = stream(s, seq)
+    with model.session(LOOKAHEAD) as s:
+        want, _, _ = stream(s, seq)
+    assert all(np.array_equal(a.nodes, b.nodes) for a, b in zip(poses, want))
+    assert len(poses) == len(want) == seq.frames
+    with pytest.raises(AagcError) as e:
+        aagc.Model.from_bytes(b"not a model")
+    assert e.value.status == Status.BAD_MODEL and "<memory>" in e.value.message

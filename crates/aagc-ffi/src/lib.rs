@@ -57,7 +57,9 @@ pub use calibration::*;
 pub use error::{
     AagcStatus, aagc_clear_last_error, aagc_last_error, aagc_status_name, last_error_message,
 };
-pub use model::{AagcModel, aagc_model_free, aagc_model_info, aagc_model_load};
+pub use model::{
+    AagcModel, aagc_model_free, aagc_model_info, aagc_model_load, aagc_model_load_bytes,
+};
 pub use session::*;
 pub use types::*;
 

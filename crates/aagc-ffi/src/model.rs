@@ -1,7 +1,7 @@
 //! `aagc_model_*`: loading an exported model.
 
 use std::ffi::{CStr, c_char};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use aagc_runtime::{LoadOptions, Model};
@@ -70,6 +70,52 @@ pub unsafe extern "C" fn aagc_model_load(
         // SAFETY: non-NULL and NUL-terminated by the caller's contract.
         let path = c_path(unsafe { CStr::from_ptr(path) })?;
         let model = Model::load(&path, LoadOptions::default())?;
+        let t = MODELS.insert(model);
+        // SAFETY: checked non-NULL, writable by the caller's contract.
+        unsafe { out.write(handle(t)) };
+        Ok(())
+    })
+}
+
+/// Loads a model from the bytes of an `aagc export` file held in memory: for a model shipped
+/// where the C API cannot open it by path (inside an Android APK, a Unity `TextAsset`, an
+/// embedded resource, a download).
+///
+/// - `bytes`: caller-owned, read during the call only (the library keeps no pointer to it: it
+///   may be freed as soon as the call returns). May be NULL only when `len` is 0.
+/// - `len`: the number of bytes.
+/// - `out`: receives the new handle, owned by the caller, to be released with
+///   `aagc_model_free`; set to NULL on failure. Must not be NULL.
+///
+/// Returns `AAGC_BAD_MODEL` for bytes that are not a model (truncated, not ONNX, wrong domain,
+/// version or metadata; messages name the model `<memory>`), `AAGC_NULL_ARGUMENT`. The model
+/// behaves exactly as one loaded from a file with the same bytes.
+///
+/// Thread-safe.
+///
+/// # Safety
+/// `bytes` is NULL or points to `len` readable bytes; `out` is NULL or points to a writable
+/// `AagcModel *`.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn aagc_model_load_bytes(
+    bytes: *const u8,
+    len: usize,
+    out: *mut *mut AagcModel,
+) -> AagcStatus {
+    guard("aagc_model_load_bytes", || {
+        // SAFETY: `out` is NULL or writable (the caller's contract).
+        unsafe { clear_handle_out(out) };
+        let out = Out::new(out, "out")?;
+        let data: &[u8] = if len == 0 {
+            &[]
+        } else if bytes.is_null() {
+            return Err(FfiError::null("bytes"));
+        } else {
+            // SAFETY: non-NULL and `len` readable bytes by the caller's contract; `u8` has no
+            // alignment or validity requirement; the slice does not outlive the call.
+            unsafe { std::slice::from_raw_parts(bytes, len) }
+        };
+        let model = Model::from_bytes(data, Path::new("<memory>"), LoadOptions::default())?;
         let t = MODELS.insert(model);
         // SAFETY: checked non-NULL, writable by the caller's contract.
         unsafe { out.write(handle(t)) };

@@ -1019,3 +1019,63 @@ fn batched_pushes_equal_separate_sessions_and_refuse_misuse() {
         aagc_model_free(other);
     }
 }
+
+#[test]
+fn a_model_loads_from_memory_as_from_its_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = export(dir.path(), "small", 25);
+    let mut bytes = std::fs::read(&path).unwrap();
+    let from_file = load(&path);
+    let mut from_memory = null_mut();
+    // SAFETY: `bytes.len()` readable bytes and a valid out-pointer.
+    let st = unsafe { aagc_model_load_bytes(bytes.as_ptr(), bytes.len(), &mut from_memory) };
+    assert_eq!(st, AAGC_OK, "{}", last_error());
+    // The library kept no pointer into the buffer: overwrite it before using the model.
+    bytes.iter_mut().for_each(|b| *b = 0xAA);
+    drop(bytes);
+    let frames: Vec<AagcFrame> = stream(12, 26)
+        .iter()
+        .map(|(o, a)| AagcFrame::from_quaternions(o, a))
+        .collect();
+    let (a, b) = (new_session(from_file, 3), new_session(from_memory, 3));
+    let (pa, pb) = (run_ffi(a, &frames), run_ffi(b, &frames));
+    assert_eq!(pa.len(), 12);
+    assert!(
+        pa == pb,
+        "poses of the model from memory differ from its file's"
+    );
+    let garbage = [7u8; 100];
+    // SAFETY: the pointers are valid for the lengths given, or NULL as documented.
+    unsafe {
+        let mut m = std::ptr::dangling_mut::<AagcModel>();
+        expect(
+            aagc_model_load_bytes(garbage.as_ptr(), garbage.len(), &mut m),
+            AAGC_BAD_MODEL,
+            "aagc_model_load_bytes",
+            "<memory>",
+        );
+        assert!(m.is_null(), "*out is NULL after a failure");
+        expect(
+            aagc_model_load_bytes(null(), 10, &mut m),
+            AAGC_NULL_ARGUMENT,
+            "aagc_model_load_bytes",
+            "`bytes` is NULL",
+        );
+        expect(
+            aagc_model_load_bytes(null(), 0, &mut m),
+            AAGC_BAD_MODEL,
+            "aagc_model_load_bytes",
+            "<memory>",
+        );
+        expect(
+            aagc_model_load_bytes(garbage.as_ptr(), garbage.len(), null_mut()),
+            AAGC_NULL_ARGUMENT,
+            "aagc_model_load_bytes",
+            "`out` is NULL",
+        );
+        aagc_session_free(a);
+        aagc_session_free(b);
+        aagc_model_free(from_file);
+        aagc_model_free(from_memory);
+    }
+}

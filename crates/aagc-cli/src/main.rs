@@ -245,6 +245,20 @@ enum Command {
         /// Dataset folders (each holds a manifest.json).
         datasets: Vec<PathBuf>,
     },
+    /// Check a recording of your own sensors before streaming it: a folder with ori.npy
+    /// [T, 6, 3, 3] and acc.npy [T, 6, 3]. Reports values a session refuses (NaN, matrices
+    /// that are not rotations), gravity left in, g instead of m/s², a rate other than 60 Hz,
+    /// repeated readings, sensors that never move and orientation jumps.
+    ///
+    /// Exit status: 0 when nothing looks wrong, 2 with warnings only, 1 with a problem (or an
+    /// unreadable folder).
+    CheckRecording {
+        /// The recording folder.
+        dir: PathBuf,
+        /// The rate the recording was captured at, Hz (the files do not store one).
+        #[arg(long, default_value_t = 60.0)]
+        fps: f64,
+    },
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -587,6 +601,39 @@ fn run_synth(
     Ok(ExitCode::SUCCESS)
 }
 
+fn run_check_recording(dir: &Path, fps: f64) -> Result<ExitCode> {
+    use aagc_data::check::{Level, check_dir};
+    if !(fps.is_finite() && fps > 0.0) {
+        bail!("--fps {fps}: give the capture rate in Hz (a positive number)");
+    }
+    let report = check_dir(dir, fps)?;
+    println!(
+        "{}: {} frames at {} Hz",
+        dir.display(),
+        report.frames,
+        report.fps
+    );
+    for f in &report.findings {
+        println!("{:8} {:10} {}", f.level.word(), f.check, f.msg);
+    }
+    let count = |l: Level| report.findings.iter().filter(|f| f.level == l).count();
+    let (problems, warnings) = (count(Level::Problem), count(Level::Warning));
+    println!(
+        "{problems} problem(s), {warnings} warning(s){}",
+        if problems + warnings > 0 {
+            " (frames and units a session expects: aagc_runtime::session, \
+             bindings/README.md)"
+        } else {
+            ""
+        }
+    );
+    Ok(match report.worst() {
+        Level::Ok => ExitCode::SUCCESS,
+        Level::Warning => ExitCode::from(2),
+        Level::Problem => ExitCode::FAILURE,
+    })
+}
+
 fn run_stats(datasets: Vec<PathBuf>) -> Result<ExitCode> {
     if datasets.is_empty() {
         bail!("give at least one dataset folder (written by `aagc prepare` or `aagc synth`)");
@@ -838,6 +885,7 @@ fn main() -> ExitCode {
             overwrite,
         } => run_synth(minutes, seed, out, body.into(), overwrite),
         Command::Stats { datasets } => run_stats(datasets),
+        Command::CheckRecording { dir, fps } => run_check_recording(&dir, fps),
         Command::Info { config, hidden } => run_info(&config, hidden),
         Command::Train {
             config,
@@ -891,8 +939,22 @@ fn main() -> ExitCode {
     match result {
         Ok(code) => code,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            eprintln!("error: {}", report(&e));
             ExitCode::FAILURE
         }
     }
+}
+
+/// An error and its causes on one line, each cause once: a cause whose text the message holds
+/// already (the crates' errors print their source inline) is not appended again.
+fn report(e: &anyhow::Error) -> String {
+    let mut msg = e.to_string();
+    for cause in e.chain().skip(1) {
+        let c = cause.to_string();
+        if !msg.contains(&c) {
+            msg.push_str(": ");
+            msg.push_str(&c);
+        }
+    }
+    msg
 }

@@ -163,6 +163,12 @@ pub fn run_export(args: ExportArgs) -> Result<()> {
             (config, params, summary)
         }
         (Some(run), None) => {
+            if !run.exists() {
+                anyhow::bail!(
+                    "{}: not found (give a run folder of `aagc train` or its model.safetensors)",
+                    run.display()
+                );
+            }
             let file = if run.is_dir() {
                 run.join("model.safetensors")
             } else {

@@ -509,3 +509,81 @@ fn train_init_fine_tunes_from_a_run() {
     assert_eq!(o.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&o.stderr).contains("hidden 4"));
 }
+
+/// A missing model file or run folder is named once, with the reason once.
+#[test]
+fn a_missing_model_is_named_once() {
+    let Some(data) = aagc_testkit::shared_path("imu/transpose_example") else {
+        return;
+    };
+    let rec = data.to_str().unwrap();
+    let tmp = tempfile::tempdir().unwrap();
+    let missing = tmp.path().join("nonexistent.onnx");
+    let m = missing.to_str().unwrap();
+    let cases: [Vec<&str>; 3] = [
+        vec!["eval", "--model", m, "--data", rec],
+        vec!["render", "--model", m, "--data", rec, "--out", "r"],
+        vec!["export", "--out", "x.onnx", m],
+    ];
+    for args in cases {
+        let o = aagc().args(&args).current_dir(tmp.path()).output().unwrap();
+        assert!(!o.status.success(), "{args:?}");
+        let err = String::from_utf8_lossy(&o.stderr);
+        let line = err.lines().find(|l| l.starts_with("error:")).unwrap_or("");
+        assert_eq!(line.matches(m).count(), 1, "{args:?}: {err}");
+        assert!(
+            line.contains("No such file") || line.contains("not found"),
+            "{args:?}: {err}"
+        );
+        assert!(line.matches("No such file").count() <= 1, "{args:?}: {err}");
+    }
+}
+
+/// `aagc check-recording`: one line per check, the exit status by the worst finding.
+#[test]
+fn check_recording_reports_each_check_and_exits_by_the_worst() {
+    let Some(data) = aagc_testkit::shared_path("imu/transpose_example") else {
+        return;
+    };
+    let o = aagc()
+        .args(["check-recording", data.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let out = String::from_utf8_lossy(&o.stdout);
+    let checks: Vec<&str> = out
+        .lines()
+        .skip(1)
+        .filter_map(|l| l.split_whitespace().nth(1))
+        .take(8)
+        .collect();
+    assert_eq!(
+        checks,
+        [
+            "values",
+            "rotations",
+            "gravity",
+            "units",
+            "rate",
+            "repeats",
+            "still",
+            "jumps"
+        ],
+        "{out}"
+    );
+    // The example repeats about a fifth of its readings: a warning, exit status 2.
+    assert!(out.contains("warning  repeats"), "{out}");
+    assert_eq!(o.status.code(), Some(2), "{out}");
+    let o = aagc()
+        .args(["check-recording", data.to_str().unwrap(), "--fps", "100"])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("PROBLEM  rate"));
+    let tmp = tempfile::tempdir().unwrap();
+    let o = aagc()
+        .args(["check-recording", tmp.path().to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("ori.npy"));
+}

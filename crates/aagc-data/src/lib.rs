@@ -24,6 +24,7 @@
 //! uses them. Doc links may
 //! point upwards (a reader saying where its output is resampled); code does not.
 
+pub mod check;
 pub mod datasets;
 mod error;
 pub mod formats;

@@ -136,16 +136,8 @@ impl From<RuntimeError> for FfiError {
             RuntimeError::Capacity { .. } => AAGC_BAD_LENGTH,
             _ => AAGC_INTERNAL,
         };
-        let msg = match &e {
-            // The load error's source usually names the file already.
-            RuntimeError::Load { path, source }
-                if source.to_string().starts_with(&path.display().to_string()) =>
-            {
-                source.to_string()
-            }
-            _ => e.to_string(),
-        };
-        FfiError::new(status, msg)
+        // A load error names its file once already (`RuntimeError::Load`'s display).
+        FfiError::new(status, e.to_string())
     }
 }
 

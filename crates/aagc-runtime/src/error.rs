@@ -12,7 +12,7 @@ pub type Result<T, E = RuntimeError> = std::result::Result<T, E>;
 pub enum RuntimeError {
     /// The file is not a model this runtime reads (unreadable, truncated, wrong domain or
     /// version, missing or bad metadata).
-    #[error("{}: {source}", path.display())]
+    #[error("{}", named(path, source))]
     Load {
         /// The model file (`<memory>` for bytes).
         path: PathBuf,
@@ -56,6 +56,17 @@ pub enum RuntimeError {
     /// An error of the model crate (kernel argument checks).
     #[error(transparent)]
     Model(#[from] aagc_model::ModelError),
+}
+
+/// `path: source`, or `source` alone when it names the path already (an I/O or decoding
+/// error of the file does), so that the file is named once.
+fn named(path: &std::path::Path, source: &aagc_onnx::OnnxError) -> String {
+    let (p, s) = (path.display().to_string(), source.to_string());
+    if s.starts_with(&p) {
+        s
+    } else {
+        format!("{p}: {s}")
+    }
 }
 
 impl RuntimeError {

@@ -91,15 +91,15 @@ fn read_npy(file: &Path, tail: &[usize], layout: &str) -> Result<(usize, Vec<f64
     Ok((a.shape[0], v))
 }
 
-/// Reads the recording in `dir` (`ori.npy`, `acc.npy`; see the module doc).
+/// The arrays of a recording folder as stored, values unchecked: frames `T`, `ori [T, 6, 9]`
+/// (row-major matrices) and `acc [T, 6, 3]`, flat.
 ///
-/// Errors name the file: missing, not an npy, wrong shape, a non-finite value (frame and
-/// sensor), an orientation that is not a rotation, the two files with different frame counts,
-/// or no frames.
-pub fn read_dir(dir: &Path) -> Result<Recording> {
-    let (ori_path, acc_path) = (dir.join(ORI_FILE), dir.join(ACC_FILE));
-    let (t_ori, ori) = read_npy(&ori_path, &[NUM_SENSORS, 3, 3], "[T, 6, 3, 3]")?;
-    let (t_acc, acc) = read_npy(&acc_path, &[NUM_SENSORS, 3], "[T, 6, 3]")?;
+/// # Errors
+/// Either file missing, not an npy, of the wrong shape or Fortran-ordered; the two files with
+/// different frame counts; no frames.
+pub fn read_raw(dir: &Path) -> Result<(usize, Vec<f64>, Vec<f64>)> {
+    let (t_ori, ori) = read_npy(&dir.join(ORI_FILE), &[NUM_SENSORS, 3, 3], "[T, 6, 3, 3]")?;
+    let (t_acc, acc) = read_npy(&dir.join(ACC_FILE), &[NUM_SENSORS, 3], "[T, 6, 3]")?;
     if t_ori != t_acc {
         return Err(DataError::invalid(
             dir,
@@ -109,6 +109,17 @@ pub fn read_dir(dir: &Path) -> Result<Recording> {
     if t_ori == 0 {
         return Err(DataError::invalid(dir, "the recording has no frames"));
     }
+    Ok((t_ori, ori, acc))
+}
+
+/// Reads the recording in `dir` (`ori.npy`, `acc.npy`; see the module doc).
+///
+/// Errors name the file: missing, not an npy, wrong shape, a non-finite value (frame and
+/// sensor), an orientation that is not a rotation, the two files with different frame counts,
+/// or no frames.
+pub fn read_dir(dir: &Path) -> Result<Recording> {
+    let (ori_path, acc_path) = (dir.join(ORI_FILE), dir.join(ACC_FILE));
+    let (t_ori, ori, acc) = read_raw(dir)?;
     let non_finite = |path: &Path, t: usize, k: usize, what: &str| DataError::Frame {
         path: path.to_path_buf(),
         frame: t,

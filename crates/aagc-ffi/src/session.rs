@@ -265,14 +265,18 @@ pub unsafe extern "C" fn aagc_sessions_push(
         if sessions.is_null() {
             return Err(FfiError::null("sessions"));
         }
+        if frames.is_null() {
+            return Err(FfiError::null("frames"));
+        }
         let mut inputs = Vec::with_capacity(count);
         let mut handles = Vec::with_capacity(count);
         for k in 0..count {
             // SAFETY: `k < count` elements are readable by the caller's contract.
             let h = unsafe { read_in(sessions.add(k), "sessions")? };
             handles.push(SESSIONS.get(token(h), &format!("sessions[{k}]"))?);
-            // SAFETY: NULL or `count` readable frames (the caller's contract).
-            let f = unsafe { read_in(frames.wrapping_add(k), "frames")? };
+            // SAFETY: non-NULL (checked above), `k < count` readable frames by the caller's
+            // contract.
+            let f = unsafe { read_in(frames.add(k), "frames")? };
             inputs.push(frame_inputs(&f, &format!("frames[{k}]"))?);
         }
         // Lock in address order (a fixed order for every caller), refusing repeats.

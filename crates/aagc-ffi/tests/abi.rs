@@ -992,6 +992,18 @@ fn batched_pushes_equal_separate_sessions_and_refuse_misuse() {
         expect(
             aagc_sessions_push(
                 batch.as_ptr(),
+                4,
+                null(),
+                poses.as_mut_ptr(),
+                has.as_mut_ptr(),
+            ),
+            AAGC_NULL_ARGUMENT,
+            "aagc_sessions_push",
+            "`frames` is NULL",
+        );
+        expect(
+            aagc_sessions_push(
+                batch.as_ptr(),
                 5000,
                 frames.as_ptr(),
                 poses.as_mut_ptr(),

@@ -5,7 +5,8 @@
  *   AAGC_UPDATE_HEADER=1 cargo test -p aagc-ffi --test header
  * Link: -laagc (libaagc.so or libaagc.a from `cargo build -p aagc-ffi --release`; the
  * static library also needs -lgcc_s -lutil -lrt -lpthread -lm -ldl -Wl,-z,noexecstack),
- * or pkg-config aagc (examples/cmake/aagc.pc.in).
+ * or, after `tools/install PREFIX`, pkg-config aagc or CMake's find_package(aagc) (target
+ * aagc::aagc, or aagc::aagc_static).
  *
  * Conventions: every fallible function returns an AagcStatus; on failure the calling
  * thread's message is available from aagc_last_error(). Handles are opaque; constructors
@@ -694,6 +695,56 @@ enum AagcStatus aagc_session_push(struct AagcSession *session,
                                   uint8_t *has_pose);
 
 /**
+ * Pushes one sample taken at time `timestamp` (seconds, any origin, increasing), for sensors
+ * at any rate (100, 120, 400 Hz, jittery Bluetooth streams): the session resamples onto the
+ * model's 60 Hz grid and writes the poses that became ready to `out[0 .. *written]`, in frame
+ * order (zero, one or several per sample).
+ *
+ * Policy (the runtime's `aagc_runtime::resample`):
+ * - the first sample is frame 0 at its timestamp; frame `k` is at `timestamp_0 + k / 60`;
+ * - a grid frame between two samples is interpolated (slerp per orientation, linear per
+ *   acceleration); a grid frame on a sample's time (within 1 µs) is that sample, so exact
+ *   60 Hz timestamps give what `aagc_session_push` gives;
+ * - a sample at the previous sample's time (within 1 µs) is ignored (a repeated packet); one
+ *   before it gives `AAGC_BAD_VALUE` and changes nothing (drop it and go on);
+ * - a gap up to the session's max gap (`aagc_session_set_max_gap`, default 0.25 s) is
+ *   bridged by interpolation (dropped packets); after a longer gap the stream restarts: the
+ *   poses still pending are written first (as a flush would), the network starts afresh at the
+ *   sample, and frame numbers go on counting 60 Hz frames from the first sample (the gap's
+ *   frames are skipped, so `AagcPose::frame / 60` stays the time since the first sample).
+ *
+ * - `frame`: as for `aagc_session_push` (raw data when a calibration is attached; raw readings
+ *   are interpolated, then calibrated), caller-owned, not NULL.
+ * - `out`: caller-owned array of `capacity` poses, not NULL. `capacity` must be at least
+ *   `aagc_session_push_at_capacity` (`lookahead + 1 + floor(max_gap × 60)`, 21 for
+ *   lookahead 5 at the default max gap), else `AAGC_BAD_LENGTH` and nothing changes.
+ * - `written`: caller-owned, not NULL; the number of poses written.
+ *
+ * A session takes timestamped samples or untimed frames (`aagc_session_push`,
+ * `aagc_sessions_push`), not both, until `aagc_session_reset` (`AAGC_WRONG_STATE`). On any
+ * error nothing changes and nothing is written.
+ *
+ * # Safety
+ * `frame` is NULL or readable; `out` is NULL or points to `capacity` writable poses;
+ * `written` is NULL or writable.
+ */
+enum AagcStatus aagc_session_push_at(struct AagcSession *session,
+                                     double timestamp,
+                                     const struct AagcFrame *frame,
+                                     struct AagcPose *out,
+                                     size_t capacity,
+                                     size_t *written);
+
+/**
+ * Writes to `*capacity` (caller-owned, not NULL) the most poses one `aagc_session_push_at`
+ * can write with the session's lookahead and max gap: the `capacity` it needs.
+ *
+ * # Safety
+ * `capacity` is NULL or writable.
+ */
+enum AagcStatus aagc_session_push_at_capacity(const struct AagcSession *session, size_t *capacity);
+
+/**
  * Forgets every frame and recurrent state: the next push is frame 0 of a new stream. Keeps
  * the lookahead and the attached calibration. Also clears the state left by a panic in an
  * earlier call. `session` must be a live handle.
@@ -715,6 +766,17 @@ enum AagcStatus aagc_session_reset(struct AagcSession *session);
  */
 enum AagcStatus aagc_session_set_calibration(struct AagcSession *session,
                                              const struct AagcCalibration *calibration);
+
+/**
+ * Sets the longest gap between two timestamped samples (`aagc_session_push_at`) that is
+ * bridged by interpolation, in seconds: default 0.25, from 2 / 60 to 2 (`AAGC_BAD_VALUE`
+ * otherwise, and for NaN). A longer gap restarts the stream. Raising it raises
+ * `aagc_session_push_at_capacity`.
+ *
+ * # Safety
+ * None (the handle is checked).
+ */
+enum AagcStatus aagc_session_set_max_gap(struct AagcSession *session, double seconds);
 
 /**
  * Lets the session's large matrix products use up to `threads` threads (1, the default: the

@@ -337,6 +337,25 @@ public:
         return p;
     }
 
+    /// Pushes one sample taken at `timestamp` seconds (increasing, any rate): resampled onto
+    /// the model's 60 Hz grid (aagc_session_push_at: interpolation, repeated timestamps
+    /// ignored, gaps up to set_max_gap bridged, a longer gap restarts the stream after
+    /// returning its pending poses). The poses that became ready, in frame order. A session
+    /// takes push_at or push, not both, until reset().
+    std::vector<Pose> push_at(double timestamp, const AagcFrame &frame) {
+        std::size_t cap = 0;
+        check(aagc_session_push_at_capacity(h_.get(), &cap));
+        std::vector<Pose> out(cap);
+        std::size_t written = 0;
+        check(aagc_session_push_at(h_.get(), timestamp, &frame, out.data(), out.size(), &written));
+        out.resize(written);
+        return out;
+    }
+
+    /// The longest gap between timestamped samples bridged by interpolation, seconds (default
+    /// 0.25; 2/60 to 2).
+    void set_max_gap(double seconds) { check(aagc_session_set_max_gap(h_.get(), seconds)); }
+
     /// Ends the stream: the poses still pending, in frame order. Push needs reset() after.
     std::vector<Pose> flush() {
         std::vector<Pose> out(pending());

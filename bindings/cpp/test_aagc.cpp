@@ -276,6 +276,38 @@ int main(int argc, char **argv) {
                           "junk bytes", "<memory>");
         }
 
+        // Timestamped samples at 120 Hz (each frame on the 60 Hz grid and again between):
+        // the grid frames are the samples themselves, so the poses equal untimed pushes byte
+        // for byte; a sample from the past is refused.
+        {
+            aagc::Session us(model, kLookahead), ts(model, kLookahead);
+            const Streamed want = stream(us, seq, kLookahead);
+            std::vector<aagc::Pose> got;
+            for (std::size_t i = 0; i < seq.frames; ++i) {
+                const double t = 10.0 + static_cast<double>(i) / 60.0;
+                for (const aagc::Pose &p : ts.push_at(t, seq.frame(i))) {
+                    got.push_back(p);
+                }
+                if (i + 1 < seq.frames) {
+                    for (const aagc::Pose &p : ts.push_at(t + 1.0 / 120.0, seq.frame(i))) {
+                        got.push_back(p);
+                    }
+                }
+            }
+            for (const aagc::Pose &p : ts.flush()) {
+                got.push_back(p);
+            }
+            expect(got.size() == want.poses.size() && !got.empty() &&
+                       std::memcmp(got.data(), want.poses.data(), got.size() * sizeof(aagc::Pose)) == 0,
+                   "120 Hz timestamped samples: the poses of untimed pushes byte for byte");
+            aagc::Session bs(model, kLookahead);
+            bs.push_at(1.0, seq.frame(0));
+            expect_status([&] { bs.push_at(0.5, seq.frame(1)); }, aagc::Status::BadValue, "a sample from the past",
+                          "before the previous sample");
+            expect_status([&] { bs.push(seq.frame(1)); }, aagc::Status::WrongState, "untimed push on a timed session");
+            expect_status([&] { bs.set_max_gap(0.0); }, aagc::Status::BadValue, "max gap 0", "max_gap");
+        }
+
         // A batched push of three sessions (lookaheads 5, 0, 2; streams shifted) equals
         // separate pushes byte for byte; a bad frame names its index and changes nothing.
         {

@@ -264,6 +264,12 @@ namespace Aagc
         [DllImport(Lib, CallingConvention = CallingConvention.Cdecl)]
         public static extern Status aagc_session_flush(SessionHandle session, [Out] AagcPose[] poses, UIntPtr capacity, out UIntPtr written);
         [DllImport(Lib, CallingConvention = CallingConvention.Cdecl)]
+        public static extern Status aagc_session_push_at(SessionHandle session, double timestamp, ref AagcFrame frame, [Out] AagcPose[] poses, UIntPtr capacity, out UIntPtr written);
+        [DllImport(Lib, CallingConvention = CallingConvention.Cdecl)]
+        public static extern Status aagc_session_push_at_capacity(SessionHandle session, out UIntPtr capacity);
+        [DllImport(Lib, CallingConvention = CallingConvention.Cdecl)]
+        public static extern Status aagc_session_set_max_gap(SessionHandle session, double seconds);
+        [DllImport(Lib, CallingConvention = CallingConvention.Cdecl)]
         public static extern Status aagc_session_set_calibration(SessionHandle session, CalibrationHandle calibration);
 
         [DllImport(Lib, CallingConvention = CallingConvention.Cdecl)]
@@ -561,6 +567,29 @@ namespace Aagc
             byte has;
             Native.Check(Native.aagc_session_push(handle, ref frame, out pose, out has));
             return has != 0;
+        }
+
+        /// <summary>Pushes one sample taken at `timestamp` seconds (increasing, any rate),
+        /// resampled onto the model's 60 Hz grid (aagc_session_push_at: interpolation,
+        /// repeated timestamps ignored, gaps up to SetMaxGap bridged, a longer gap restarts
+        /// the stream after returning its pending poses). Returns the poses that became ready,
+        /// in frame order. A session takes PushAt or Push, not both, until Reset().</summary>
+        public AagcPose[] PushAt(double timestamp, ref AagcFrame frame)
+        {
+            UIntPtr cap;
+            Native.Check(Native.aagc_session_push_at_capacity(handle, out cap));
+            AagcPose[] buf = new AagcPose[(int)cap];
+            UIntPtr written;
+            Native.Check(Native.aagc_session_push_at(handle, timestamp, ref frame, buf, cap, out written));
+            Array.Resize(ref buf, (int)written);
+            return buf;
+        }
+
+        /// <summary>The longest gap between timestamped samples bridged by interpolation,
+        /// seconds (default 0.25; 2/60 to 2).</summary>
+        public void SetMaxGap(double seconds)
+        {
+            Native.Check(Native.aagc_session_set_max_gap(handle, seconds));
         }
 
         /// <summary>Ends the stream: the poses still pending, in frame order. Push needs

@@ -412,8 +412,9 @@ pub mod ffi {
                 aagc_session_push(s, f, &mut pose, &mut has)
             });
         };
+        let mut time = 0.0f64;
         while !b.done() {
-            match b.u8() % 12 {
+            match b.u8() % 14 {
                 0..=2 => {
                     last = valid_frame(&mut b, false);
                     push(session, &last, &mut pushes);
@@ -502,6 +503,52 @@ pub mod ffi {
                     // SAFETY: valid out-pointers; the handle is checked.
                     check("aagc_session_latency", unsafe {
                         aagc_session_latency(session, &mut frames, &mut seconds)
+                    });
+                }
+                12 => {
+                    // A timestamped sample: time steps forward, repeats, goes back, jumps a gap
+                    // or is not finite; the capacity is the one asked for, one less, or a byte.
+                    let sel = b.u8();
+                    let dt = [1.0 / 120.0, 1.0 / 60.0, 0.0, -0.01, 0.2, 0.3, 3.0, f64::NAN]
+                        [usize::from(sel % 8)];
+                    time += dt;
+                    if !time.is_finite() {
+                        time = f64::from(b.u8());
+                    }
+                    if pushes < MAX_PUSHES {
+                        pushes += 1;
+                        let mut cap = 0usize;
+                        // SAFETY: a valid out-pointer; the handle is checked.
+                        check("aagc_session_push_at_capacity", unsafe {
+                            aagc_session_push_at_capacity(session, &mut cap)
+                        });
+                        let capacity = match (sel >> 3) % 3 {
+                            0 => cap,
+                            1 => cap.saturating_sub(1),
+                            _ => usize::from(b.u8()),
+                        };
+                        let mut out = vec![AagcPose::ZERO; capacity.max(1)];
+                        let mut written = 0usize;
+                        let t = if dt.is_nan() { dt } else { time };
+                        // SAFETY: `out` has at least `capacity` writable poses.
+                        check("aagc_session_push_at", unsafe {
+                            aagc_session_push_at(
+                                session,
+                                t,
+                                &last,
+                                out.as_mut_ptr(),
+                                capacity,
+                                &mut written,
+                            )
+                        });
+                    }
+                }
+                13 => {
+                    let gap =
+                        [0.0, 0.05, 0.25, 1.0, 2.0, 2.5, f64::NAN, -1.0][usize::from(b.u8() % 8)];
+                    // SAFETY: the handle is checked.
+                    check("aagc_session_set_max_gap", unsafe {
+                        aagc_session_set_max_gap(session, gap)
                     });
                 }
                 _ => {

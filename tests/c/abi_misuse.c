@@ -426,6 +426,46 @@ int main(int argc, char **argv) {
     EXPECT("session_reset", aagc_session_reset(s), AAGC_OK);
     EXPECT("push after reset", aagc_session_push(s, &good, &pose, &has), AAGC_OK);
 
+    /* ---- timestamped pushes: capacity, order of samples, mixing with untimed pushes ---- */
+    {
+        AagcPose timed[32];
+        size_t cap = 0, got = 99;
+        EXPECT("push_at_capacity: NULL out", aagc_session_push_at_capacity(s, NULL),
+               AAGC_NULL_ARGUMENT);
+        EXPECT("push_at_capacity", aagc_session_push_at_capacity(s, &cap), AAGC_OK);
+        check_true("push_at_capacity: lookahead 2 + 1 + 15", cap == 18);
+        EXPECT("push_at after an untimed push", aagc_session_push_at(s, 0.0, &good, timed, cap, &got),
+               AAGC_WRONG_STATE);
+        EXPECT("session_reset", aagc_session_reset(s), AAGC_OK);
+        EXPECT("push_at: capacity 3", aagc_session_push_at(s, 0.0, &good, timed, 3, &got),
+               AAGC_BAD_LENGTH);
+        check_true("push_at: *written untouched on failure", got == 99);
+        EXPECT("push_at: NULL out", aagc_session_push_at(s, 0.0, &good, NULL, cap, &got),
+               AAGC_NULL_ARGUMENT);
+        EXPECT("push_at: NULL written", aagc_session_push_at(s, 0.0, &good, timed, cap, NULL),
+               AAGC_NULL_ARGUMENT);
+        EXPECT("push_at: infinite timestamp",
+               aagc_session_push_at(s, INFINITY, &good, timed, cap, &got), AAGC_BAD_VALUE);
+        for (i = 0; i < 12; i++) {
+            /* 120 Hz: every second sample completes a 60 Hz frame. */
+            AagcFrame f = make_frame(i, AAGC_ORIENTATION_QUAT_WXYZ);
+            EXPECT("push_at: a 120 Hz sample",
+                   aagc_session_push_at(s, 3.0 + i / 120.0, &f, timed, cap, &got), AAGC_OK);
+        }
+        EXPECT("push_at: a sample from the past",
+               aagc_session_push_at(s, 1.0, &good, timed, cap, &got), AAGC_BAD_VALUE);
+        EXPECT("set_max_gap: NaN", aagc_session_set_max_gap(s, NAN), AAGC_BAD_VALUE);
+        EXPECT("set_max_gap: 1 s", aagc_session_set_max_gap(s, 1.0), AAGC_OK);
+        EXPECT("push_at: capacity now short",
+               aagc_session_push_at(s, 4.0, &good, timed, cap, &got), AAGC_BAD_LENGTH);
+        EXPECT("push_at_capacity", aagc_session_push_at_capacity(s, &cap), AAGC_OK);
+        check_true("push_at_capacity: 2 + 1 + 60 with a 1 s gap", cap == 63);
+        EXPECT("push: a timestamped session", aagc_session_push(s, &good, &pose, &has),
+               AAGC_WRONG_STATE);
+        EXPECT("session_reset", aagc_session_reset(s), AAGC_OK);
+        EXPECT("push after reset", aagc_session_push(s, &good, &pose, &has), AAGC_OK);
+    }
+
     /* ---- calibration: options, order of calls ---- */
     EXPECT("calibration_default_options: NULL", aagc_calibration_default_options(NULL),
            AAGC_NULL_ARGUMENT);

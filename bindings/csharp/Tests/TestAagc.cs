@@ -329,6 +329,45 @@ public static class TestAagc
                            "junk bytes: BAD_MODEL (" + msg + ")");
                 }
 
+                // Timestamped samples at 120 Hz (each frame on the 60 Hz grid and again
+                // between): the poses of untimed pushes byte for byte; a sample from the past
+                // is refused.
+                {
+                    using (var us = new Session(model, Lookahead))
+                    using (var ts = new Session(model, Lookahead))
+                    {
+                        AagcPose[] want = Stream(us, seq).Poses;
+                        var got = new System.Collections.Generic.List<AagcPose>();
+                        for (int i = 0; i < seq.Frames; ++i)
+                        {
+                            AagcFrame f = seq.Frame(i);
+                            double t = 10.0 + i / 60.0;
+                            got.AddRange(ts.PushAt(t, ref f));
+                            if (i + 1 < seq.Frames)
+                            {
+                                got.AddRange(ts.PushAt(t + 1.0 / 120.0, ref f));
+                            }
+                        }
+                        got.AddRange(ts.Flush());
+                        bool same = got.Count == want.Length && want.Length > 0;
+                        for (int i = 0; same && i < want.Length; ++i)
+                        {
+                            same = SameBytes(got[i], want[i]);
+                        }
+                        Expect(same, "120 Hz timestamped samples: the poses of untimed pushes byte for byte");
+                        AagcFrame f0 = seq.Frame(0), f1 = seq.Frame(1);
+                        string msg;
+                        Expect(StatusOf(() => ts.PushAt(0.0, ref f0), out msg) == Status.WrongState,
+                               "push_at after flush: WRONG_STATE (" + msg + ")");
+                        ts.Reset();
+                        ts.PushAt(1.0, ref f0);
+                        Expect(StatusOf(() => ts.PushAt(0.5, ref f1), out msg) == Status.BadValue && msg.Contains("before the previous sample"),
+                               "a sample from the past: BAD_VALUE (" + msg + ")");
+                        Expect(StatusOf(() => ts.SetMaxGap(0.0), out msg) == Status.BadValue,
+                               "max gap 0: BAD_VALUE (" + msg + ")");
+                    }
+                }
+
                 // A batched push of three sessions (lookaheads 5, 0, 2; streams shifted)
                 // equals separate pushes byte for byte; a bad frame names its index.
                 {

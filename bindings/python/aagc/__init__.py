@@ -15,27 +15,31 @@ subject's left, right-handed), metres, m/s². Orientations map sensor to world; 
 **wxyz**; matrices are row-major as numpy stores them (`ori[k] @ v` maps sensor coordinates to
 world). Sensor order: left forearm, right forearm, left shank, right shank, head, pelvis.
 Without a calibration the input is calibrated data (each sensor's bone global rotation and
-free acceleration); with a [`Calibration`] attached, raw sensor data.
+free acceleration); with a `Calibration` attached, raw sensor data.
 
 The library is found through `$AAGC_LIB` (a path), else the newer of `target/release` and
 `target/debug` of this checkout (`cargo build -p aagc-ffi`), else the system loader.
 
-Every failure raises [`AagcError`] with the C status ([`Status`]) and the library's
+Every failure raises `AagcError` with the C status (`Status`) and the library's
 thread-local message. Shapes are checked here (`Status.BAD_LENGTH`); values (NaN, non-unit
 quaternions, ...) by the library (`Status.BAD_VALUE`).
 
-Thread safety (the C API's): a [`Model`] is shared by any number of sessions on any threads;
-each [`Session`] is one stream (calls on one session are serialised by the library). ctypes
+Thread safety (the C API's): a `Model` is shared by any number of sessions on any threads;
+each `Session` is one stream (calls on one session are serialised by the library). ctypes
 releases the GIL during calls, so sessions on several Python threads run in parallel.
 """
+
+from __future__ import annotations
 
 import ctypes
 import enum
 import os
 from ctypes import byref, c_double, c_size_t, c_uint8, c_uint32
 from dataclasses import dataclass
+from typing import List, Optional, Sequence, Tuple, TypeVar, Union
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from . import _capi
 from ._capi import NUM_JOINTS, NUM_NODES, NUM_SENSORS, find_library
@@ -91,10 +95,10 @@ class HeldPose(enum.IntEnum):
 
 
 class AagcError(Exception):
-    """A libaagc call failed: `status` (a [`Status`], or the raw int for an unknown value) and
+    """A libaagc call failed: `status` (a `Status`, or the raw int for an unknown value) and
     `message` (the library's last-error text for this thread, or the binding's own)."""
 
-    def __init__(self, status, message):
+    def __init__(self, status: Union[Status, int], message: str) -> None:
         try:
             status = Status(status)
         except ValueError:
@@ -105,7 +109,7 @@ class AagcError(Exception):
         super().__init__(f"{name}: {message}")
 
 
-def _last_error():
+def _last_error() -> str:
     lib = _capi.lib()
     n = lib.aagc_last_error(None, 0)
     buf = ctypes.create_string_buffer(n + 1)
@@ -113,12 +117,12 @@ def _last_error():
     return buf.value.decode("utf-8", "replace")
 
 
-def _check(status):
+def _check(status: int) -> None:
     if status != Status.OK:
         raise AagcError(status, _last_error())
 
 
-def version():
+def version() -> str:
     """The library's version string (`aagc_version`, e.g. "0.1.0")."""
     return _capi.lib().aagc_version().decode()
 
@@ -157,7 +161,7 @@ class Pose:
     positions: np.ndarray
 
     @staticmethod
-    def _from_c(p):
+    def _from_c(p: _capi.AagcPose) -> Pose:
         def arr(field, shape):
             return np.ctypeslib.as_array(field).reshape(shape).copy()
 
@@ -171,7 +175,7 @@ class Pose:
         )
 
 
-def _frame(orientation, acceleration):
+def _frame(orientation: ArrayLike, acceleration: ArrayLike) -> _capi.AagcFrame:
     """An `AagcFrame` from `orientation` `[6, 4]` (wxyz) or `[6, 3, 3]` / `[6, 9]` (row-major)
     and `acceleration` `[6, 3]` (m/s²)."""
     ori = np.asarray(orientation, dtype=np.float32)
@@ -194,6 +198,9 @@ def _frame(orientation, acceleration):
     return f
 
 
+_H = TypeVar("_H", bound="_Handle")
+
+
 class _Handle:
     """Owns one C handle; freed by `close()`, the context manager or garbage collection."""
 
@@ -208,16 +215,16 @@ class _Handle:
             raise AagcError(Status.INVALID_HANDLE, f"the {self._kind} is closed")
         return self._h
 
-    def close(self):
+    def close(self) -> None:
         """Frees the C object (idempotent)."""
         h, self._h = self._h, None
         if h is not None:
             _check(getattr(_capi.lib(), self._free)(h))
 
-    def __enter__(self):
+    def __enter__(self: _H) -> _H:
         return self
 
-    def __exit__(self, *exc):
+    def __exit__(self, *exc: object) -> None:
         self.close()
 
     def __del__(self):
@@ -234,14 +241,14 @@ class Model(_Handle):
     _free = "aagc_model_free"
     _kind = "model"
 
-    def __init__(self, path):
+    def __init__(self, path: Union[str, os.PathLike]) -> None:
         super().__init__()
         h = _capi.Handle()
         _check(_capi.lib().aagc_model_load(os.fsencode(path), byref(h)))
         self._h = h
 
     @classmethod
-    def from_bytes(cls, data):
+    def from_bytes(cls, data: Union[bytes, bytearray, memoryview]) -> Model:
         """A model from the bytes of an `aagc export` file (`bytes`, `bytearray` or
         `memoryview`), e.g. read from a package or a download; errors name it `<memory>`. The
         bytes are copied by the call and may be dropped afterwards."""
@@ -254,14 +261,14 @@ class Model(_Handle):
         return m
 
     @property
-    def info(self):
-        """The model's [`ModelInfo`]."""
+    def info(self) -> ModelInfo:
+        """The model's `ModelInfo`."""
         i = _capi.AagcModelInfo()
         _check(_capi.lib().aagc_model_info(self._handle(), byref(i)))
         return ModelInfo(int(i.hidden), int(i.layers), int(i.nodes), bool(i.bidirectional), float(i.fps))
 
-    def session(self, lookahead=0):
-        """A new [`Session`] on this model."""
+    def session(self, lookahead: int = 0) -> Session:
+        """A new `Session` on this model."""
         return Session(self, lookahead)
 
 
@@ -346,7 +353,7 @@ class Calibration(_Handle):
     _free = "aagc_calibration_free"
     _kind = "calibration"
 
-    def __init__(self, **options):
+    def __init__(self, **options: object) -> None:
         super().__init__()
         h = _capi.Handle()
         opts = _options(options) if options else None
@@ -354,8 +361,8 @@ class Calibration(_Handle):
         self._h = h
 
     @classmethod
-    def from_parts(cls, parts, **options):
-        """A finished calibration from stored [`CalibrationParts`] and the options it was
+    def from_parts(cls, parts: CalibrationParts, **options: object) -> Calibration:
+        """A finished calibration from stored `CalibrationParts` and the options it was
         made with."""
         p = _capi.AagcCalibrationParts()
         for name, shape in (("r_mi", (9,)), ("r_sb", (NUM_SENSORS, 9)), ("acc_offset", (NUM_SENSORS, 3))):
@@ -375,18 +382,27 @@ class Calibration(_Handle):
         self._h = h
         return self
 
-    def add_alignment_frame(self, orientation, acceleration):
+    def add_alignment_frame(self, orientation: ArrayLike, acceleration: ArrayLike) -> None:
         """Adds one raw frame of the aligned-sensor recording (`Heading.ALIGNED_SENSOR`: one
         sensor held still with its axes on the SMPL axes, x left, y up, z forward)."""
         f = _frame(orientation, acceleration)
         _check(_capi.lib().aagc_calibration_add_alignment_frame(self._handle(), byref(f)))
 
-    def add_held_frame(self, orientation, acceleration, pose=HeldPose.TPOSE):
+    def add_held_frame(
+        self, orientation: ArrayLike, acceleration: ArrayLike, pose: HeldPose = HeldPose.TPOSE
+    ) -> None:
         """Adds one raw frame of the subject holding `pose` (T-pose or N-pose)."""
         f = _frame(orientation, acceleration)
         _check(_capi.lib().aagc_calibration_add_held_frame(self._handle(), int(pose), byref(f)))
 
-    def finish(self, heading=Heading.ALIGNED_SENSOR, *, sensor=0, facing=None, r_mi=None):
+    def finish(
+        self,
+        heading: Heading = Heading.ALIGNED_SENSOR,
+        *,
+        sensor: int = 0,
+        facing: Optional[ArrayLike] = None,
+        r_mi: Optional[ArrayLike] = None,
+    ) -> None:
         """Computes the calibration. `heading`: `ALIGNED_SENSOR` (with `sensor`, default 0,
         the left forearm), `FACING` (with `facing [3]`, inertial coordinates), `KNOWN` (with
         `r_mi [3, 3]`, inertial -> SMPL world) or `TPOSE_NPOSE` (held frames of both poses)."""
@@ -400,15 +416,15 @@ class Calibration(_Handle):
         _check(_capi.lib().aagc_calibration_finish(self._handle(), byref(h)))
 
     @property
-    def finished(self):
+    def finished(self) -> bool:
         """Whether `finish` succeeded."""
         v = c_uint8()
         _check(_capi.lib().aagc_calibration_is_finished(self._handle(), byref(v)))
         return bool(v.value)
 
     @property
-    def parts(self):
-        """The finished calibration's [`CalibrationParts`] (to store it)."""
+    def parts(self) -> CalibrationParts:
+        """The finished calibration's `CalibrationParts` (to store it)."""
         p = _capi.AagcCalibrationParts()
         _check(_capi.lib().aagc_calibration_parts(self._handle(), byref(p)))
         return CalibrationParts(
@@ -417,7 +433,7 @@ class Calibration(_Handle):
             np.ctypeslib.as_array(p.acc_offset).copy(),
         )
 
-    def apply(self, orientation, acceleration):
+    def apply(self, orientation: ArrayLike, acceleration: ArrayLike) -> Tuple[np.ndarray, np.ndarray]:
         """One raw frame -> calibrated (bone rotations `[6, 3, 3]` and free accelerations
         `[6, 3]` in the SMPL world frame, float32): what a session takes without calibration."""
         f = _frame(orientation, acceleration)
@@ -433,7 +449,7 @@ class Session(_Handle):
     _free = "aagc_session_free"
     _kind = "session"
 
-    def __init__(self, model, lookahead=0):
+    def __init__(self, model: Model, lookahead: int = 0) -> None:
         super().__init__()
         h = _capi.Handle()
         _check(_capi.lib().aagc_session_new(model._handle(), int(lookahead), byref(h)))
@@ -441,49 +457,101 @@ class Session(_Handle):
         self._pose = _capi.AagcPose()
 
     @property
-    def latency(self):
+    def latency(self) -> Tuple[int, float]:
         """`(frames, seconds)`: the lookahead L and L / fps."""
         frames, seconds = c_uint32(), c_double()
         _check(_capi.lib().aagc_session_latency(self._handle(), byref(frames), byref(seconds)))
         return int(frames.value), float(seconds.value)
 
     @property
-    def pending(self):
+    def pending(self) -> int:
         """Frames pushed but not yet emitted (what `flush` returns)."""
         n = c_size_t()
         _check(_capi.lib().aagc_session_pending(self._handle(), byref(n)))
         return int(n.value)
 
-    def reset(self):
+    def reset(self) -> None:
         """Forgets every frame and state (keeps the calibration): the next push is frame 0."""
         _check(_capi.lib().aagc_session_reset(self._handle()))
 
-    def set_threads(self, threads):
+    def set_threads(self, threads: int) -> None:
         """Lets this session's large matrix products (paper size) use up to `threads` threads
         (1 to 16; 1 by default). Poses are bitwise those of one thread."""
         _check(_capi.lib().aagc_session_set_threads(self._handle(), threads))
 
-    def set_calibration(self, calibration):
-        """Attaches a copy of a finished [`Calibration`]: `push` then takes raw sensor data.
+    def set_calibration(self, calibration: Calibration) -> None:
+        """Attaches a copy of a finished `Calibration`: `push` then takes raw sensor data.
         Call before the first push or right after `reset`."""
         _check(_capi.lib().aagc_session_set_calibration(self._handle(), calibration._handle()))
 
-    def push(self, orientation, acceleration):
+    def push(self, orientation: ArrayLike, acceleration: ArrayLike) -> Optional[Pose]:
         """Pushes one frame: `orientation` `[6, 4]` wxyz quaternions or `[6, 3, 3]` rotation
-        matrices (sensor → world), `acceleration` `[6, 3]` m/s². Returns a [`Pose`] or None."""
+        matrices (sensor → world), `acceleration` `[6, 3]` m/s². Returns a `Pose` or None."""
         f = _frame(orientation, acceleration)
         has = c_uint8()
         _check(_capi.lib().aagc_session_push(self._handle(), byref(f), byref(self._pose), byref(has)))
         return Pose._from_c(self._pose) if has.value else None
 
-    def flush(self):
+    def push_many(self, orientations: ArrayLike, accelerations: ArrayLike) -> List[Pose]:
+        """Pushes `T` frames in order, as `T` calls of `push`: `orientations` `[T, 6, 4]` (wxyz)
+        or `[T, 6, 3, 3]`, `accelerations` `[T, 6, 3]`. Returns the poses that came out, in
+        frame order (`T - L` of them on a fresh session; `flush` gives the rest). A bad frame
+        raises `AagcError` naming its index; the frames before it stay pushed."""
+        ori = np.asarray(orientations, dtype=np.float32)
+        acc = np.asarray(accelerations, dtype=np.float32)
+        if ori.ndim not in (3, 4) or acc.ndim != 3 or len(ori) != len(acc):
+            raise AagcError(
+                Status.BAD_LENGTH,
+                f"orientations {ori.shape} and accelerations {acc.shape}: expected [T, 6, 4] or "
+                "[T, 6, 3, 3] and [T, 6, 3] with the same T",
+            )
+        out = []
+        for t in range(len(ori)):
+            try:
+                pose = self.push(ori[t], acc[t])
+            except AagcError as e:
+                raise AagcError(e.status, f"frame {t}: {e.message}") from None
+            if pose is not None:
+                out.append(pose)
+        return out
+
+    def push_at(
+        self, timestamp: float, orientation: ArrayLike, acceleration: ArrayLike
+    ) -> List[Pose]:
+        """Pushes one sample taken at `timestamp` seconds (any origin, increasing), from
+        sensors at any rate: the session resamples onto the model's 60 Hz grid
+        (`aagc_session_push_at`: slerp and linear interpolation, repeated timestamps ignored,
+        gaps up to `set_max_gap` bridged, a longer gap restarts the stream after returning its
+        pending poses). Returns the list of poses that became ready (often one, sometimes
+        none or several); `Pose.frame / 60` is the time since the first sample. A session takes
+        `push_at` or `push`, not both, until `reset`."""
+        f = _frame(orientation, acceleration)
+        cap = c_size_t()
+        _check(_capi.lib().aagc_session_push_at_capacity(self._handle(), byref(cap)))
+        buf = (_capi.AagcPose * cap.value)()
+        written = c_size_t()
+        _check(
+            _capi.lib().aagc_session_push_at(
+                self._handle(), float(timestamp), byref(f), buf, cap.value, byref(written)
+            )
+        )
+        return [Pose._from_c(buf[i]) for i in range(written.value)]
+
+    def set_max_gap(self, seconds: float) -> None:
+        """The longest gap between timestamped samples (`push_at`) bridged by interpolation,
+        seconds (default 0.25; 2/60 to 2). A longer gap restarts the stream."""
+        _check(_capi.lib().aagc_session_set_max_gap(self._handle(), float(seconds)))
+
+    def flush(self) -> List[Pose]:
         """Ends the stream: the poses still pending, in frame order. Push needs `reset` after."""
         n = self.pending
         buf = (_capi.AagcPose * max(n, 1))()
         written = c_size_t()
         _check(_capi.lib().aagc_session_flush(self._handle(), buf, n, byref(written)))
         return [Pose._from_c(buf[i]) for i in range(written.value)]
-def push_sessions(sessions, orientations, accelerations):
+def push_sessions(
+    sessions: Sequence[Session], orientations: Sequence[ArrayLike], accelerations: Sequence[ArrayLike]
+) -> List[Optional[Pose]]:
     """Pushes one frame into each of several sessions of one model in one call
     (`aagc_sessions_push`): frame `k` (`orientations[k]`, `accelerations[k]`, as
     `Session.push` takes them) into `sessions[k]`. The matrix products of all sessions run

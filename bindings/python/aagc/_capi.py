@@ -100,21 +100,27 @@ def _library_name():
     return "libaagc.so"
 
 
-REPO = Path(__file__).resolve().parents[3]
+HERE = Path(__file__).resolve().parent
+# The checkout this file is in, if it is in one (bindings/python/aagc/_capi.py).
+REPO = next((p for p in HERE.parents[2:3] if (p / "Cargo.toml").is_file()), None)
 
 
 def find_library():
-    """The path of libaagc: `$AAGC_LIB` if set, else the newer of
-    `target/release/libaagc.so` and `target/debug/libaagc.so` in this checkout (platform
-    suffix), else the name for the system loader (`LD_LIBRARY_PATH`, installed copies)."""
+    """The path of libaagc: `$AAGC_LIB` if set; else the copy inside this package (an
+    installed wheel); else, in a checkout, the newer of `target/release` and `target/debug`;
+    else the bare name for the system loader (`LD_LIBRARY_PATH`, installed copies)."""
     env = os.environ.get("AAGC_LIB")
     if env:
         return env
     name = _library_name()
-    found = [REPO / "target" / d / name for d in ("release", "debug")]
-    found = [p for p in found if p.is_file()]
-    if found:
-        return str(max(found, key=lambda p: p.stat().st_mtime))
+    bundled = HERE / name
+    if bundled.is_file():
+        return str(bundled)
+    if REPO is not None:
+        found = [REPO / "target" / d / name for d in ("release", "debug")]
+        found = [p for p in found if p.is_file()]
+        if found:
+            return str(max(found, key=lambda p: p.stat().st_mtime))
     return name
 
 
@@ -131,8 +137,9 @@ def lib():
         L = ctypes.CDLL(path)
     except OSError as e:
         raise OSError(
-            f"cannot load libaagc from {path!r} ({e}); build it with "
-            "`cargo build --release -p aagc-ffi` or set AAGC_LIB to its path"
+            f"cannot load libaagc from {path!r} ({e}); install the wheel (it bundles the "
+            "library: bindings/python/README.md), or build it with "
+            "`cargo build --release -p aagc-ffi` and set AAGC_LIB to its path"
         ) from e
     status = c_int
     out_handle = POINTER(Handle)
@@ -156,6 +163,12 @@ def lib():
             [Handle, POINTER(AagcFrame), POINTER(AagcPose), POINTER(c_uint8)],
         ),
         "aagc_session_flush": (status, [Handle, POINTER(AagcPose), c_size_t, POINTER(c_size_t)]),
+        "aagc_session_push_at": (
+            status,
+            [Handle, c_double, POINTER(AagcFrame), POINTER(AagcPose), c_size_t, POINTER(c_size_t)],
+        ),
+        "aagc_session_push_at_capacity": (status, [Handle, POINTER(c_size_t)]),
+        "aagc_session_set_max_gap": (status, [Handle, c_double]),
         "aagc_sessions_push": (
             status,
             [POINTER(Handle), c_size_t, POINTER(AagcFrame), POINTER(AagcPose), POINTER(c_uint8)],

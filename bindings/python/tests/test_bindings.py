@@ -416,3 +416,60 @@ def test_model_from_bytes_equals_model_from_file(model):
     with pytest.raises(AagcError) as e:
         aagc.Model.from_bytes(b"not a model")
     assert e.value.status == Status.BAD_MODEL and "<memory>" in e.value.message
+
+
+def test_timestamped_pushes_resample_onto_the_grid(model):
+    seq = read_sequence(scenario_file("frames.bin"))
+    with model.session(LOOKAHEAD) as s:
+        want, _, _ = stream(s, seq)
+    # 120 Hz: each frame on the 60 Hz grid, and a sample between (the frame again) that the
+    # grid never lands on; the grid frames are the samples themselves, bit for bit.
+    with model.session(LOOKAHEAD) as s:
+        got = []
+        for i in range(seq.frames):
+            o, a = seq.orientation[i], seq.acceleration[i]
+            got += s.push_at(10.0 + i / 60.0, o, a)
+            if i + 1 < seq.frames:
+                got += s.push_at(10.0 + i / 60.0 + 1 / 120.0, o, a)
+        got += s.flush()
+    assert [p.frame for p in got] == list(range(seq.frames))
+    assert all(np.array_equal(a.nodes, b.nodes) for a, b in zip(got, want))
+    with model.session(LOOKAHEAD) as s:
+        s.push_at(0.0, seq.orientation[0], seq.acceleration[0])
+        with pytest.raises(AagcError) as e:
+            s.push_at(-1.0, seq.orientation[1], seq.acceleration[1])
+        assert e.value.status == Status.BAD_VALUE and "before the previous sample" in e.value.message
+        with pytest.raises(AagcError) as e:
+            s.push(seq.orientation[1], seq.acceleration[1])
+        assert e.value.status == Status.WRONG_STATE
+        with pytest.raises(AagcError) as e:
+            s.set_max_gap(5.0)
+        assert e.value.status == Status.BAD_VALUE
+        s.set_max_gap(1.0)
+        # A 3 s gap: the pending poses come out, then a new stream at frame 180.
+        poses = s.push_at(3.0, seq.orientation[1], seq.acceleration[1])
+        assert [p.frame for p in poses] == [0]
+        for j in range(LOOKAHEAD):
+            poses = s.push_at(3.0 + (j + 1) / 60.0, seq.orientation[2], seq.acceleration[2])
+        assert [p.frame for p in poses] == [180]
+
+
+def test_push_many_equals_pushes_and_names_a_bad_frame(model):
+    seq = read_sequence(scenario_file("frames.bin"))
+    with model.session(LOOKAHEAD) as s:
+        want, _, _ = stream(s, seq)
+    with model.session(LOOKAHEAD) as s:
+        got = s.push_many(seq.orientation, seq.acceleration)
+        assert len(got) == seq.frames - LOOKAHEAD
+        got += s.flush()
+    assert all(np.array_equal(a.nodes, b.nodes) for a, b in zip(got, want))
+    acc = np.array(seq.acceleration, copy=True)
+    acc[7, 2, 0] = np.nan
+    with model.session(LOOKAHEAD) as s:
+        with pytest.raises(AagcError) as e:
+            s.push_many(seq.orientation, acc)
+        assert e.value.status == Status.BAD_VALUE and e.value.message.startswith("frame 7: ")
+        assert s.pending == LOOKAHEAD  # frames 0..6 were pushed, 2 poses out
+        with pytest.raises(AagcError) as e:
+            s.push_many(seq.orientation[:3], seq.acceleration[:2])
+        assert e.value.status == Status.BAD_LENGTH

@@ -218,6 +218,118 @@ pub unsafe extern "C" fn aagc_session_push(
     })
 }
 
+/// Pushes one sample taken at time `timestamp` (seconds, any origin, increasing), for sensors
+/// at any rate (100, 120, 400 Hz, jittery Bluetooth streams): the session resamples onto the
+/// model's 60 Hz grid and writes the poses that became ready to `out[0 .. *written]`, in frame
+/// order (zero, one or several per sample).
+///
+/// Policy (the runtime's `aagc_runtime::resample`):
+/// - the first sample is frame 0 at its timestamp; frame `k` is at `timestamp_0 + k / 60`;
+/// - a grid frame between two samples is interpolated (slerp per orientation, linear per
+///   acceleration); a grid frame on a sample's time (within 1 µs) is that sample, so exact
+///   60 Hz timestamps give what `aagc_session_push` gives;
+/// - a sample at the previous sample's time (within 1 µs) is ignored (a repeated packet); one
+///   before it gives `AAGC_BAD_VALUE` and changes nothing (drop it and go on);
+/// - a gap up to the session's max gap (`aagc_session_set_max_gap`, default 0.25 s) is
+///   bridged by interpolation (dropped packets); after a longer gap the stream restarts: the
+///   poses still pending are written first (as a flush would), the network starts afresh at the
+///   sample, and frame numbers go on counting 60 Hz frames from the first sample (the gap's
+///   frames are skipped, so `AagcPose::frame / 60` stays the time since the first sample).
+///
+/// - `frame`: as for `aagc_session_push` (raw data when a calibration is attached; raw readings
+///   are interpolated, then calibrated), caller-owned, not NULL.
+/// - `out`: caller-owned array of `capacity` poses, not NULL. `capacity` must be at least
+///   `aagc_session_push_at_capacity` (`lookahead + 1 + floor(max_gap × 60)`, 21 for
+///   lookahead 5 at the default max gap), else `AAGC_BAD_LENGTH` and nothing changes.
+/// - `written`: caller-owned, not NULL; the number of poses written.
+///
+/// A session takes timestamped samples or untimed frames (`aagc_session_push`,
+/// `aagc_sessions_push`), not both, until `aagc_session_reset` (`AAGC_WRONG_STATE`). On any
+/// error nothing changes and nothing is written.
+///
+/// # Safety
+/// `frame` is NULL or readable; `out` is NULL or points to `capacity` writable poses;
+/// `written` is NULL or writable.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn aagc_session_push_at(
+    session: *mut AagcSession,
+    timestamp: f64,
+    frame: *const AagcFrame,
+    out: *mut AagcPose,
+    capacity: usize,
+    written: *mut usize,
+) -> AagcStatus {
+    guard("aagc_session_push_at", || {
+        let written = Out::new(written, "written")?;
+        let out = Out::new(out, "out")?;
+        // SAFETY: NULL or readable (the caller's contract).
+        let frame = unsafe { read_in(frame, "frame")? };
+        let (ori, acc) = frame_inputs(&frame, "frame")?;
+        let s = session_of(session)?;
+        let mut st = lock(&s, "session")?;
+        let need = st.max_poses_per_push_at();
+        if capacity < need {
+            return Err(FfiError::new(
+                AagcStatus::AAGC_BAD_LENGTH,
+                format!(
+                    "capacity {capacity} is less than the {need} poses one timestamped push can \
+                     write (aagc_session_push_at_capacity)"
+                ),
+            ));
+        }
+        let poses = st
+            .push_at(timestamp, &ori, &acc)
+            .map_err(|e| FfiError::from(e).hint_state("aagc_session_reset"))?;
+        for (i, p) in poses.iter().enumerate() {
+            // SAFETY: `i < poses.len() <= need <= capacity` elements are writable by the
+            // caller's contract.
+            unsafe { out.write_at(i, pose_out(p)) };
+        }
+        // SAFETY: checked non-NULL, writable by the caller's contract.
+        unsafe { written.write(poses.len()) };
+        Ok(())
+    })
+}
+
+/// Writes to `*capacity` (caller-owned, not NULL) the most poses one `aagc_session_push_at`
+/// can write with the session's lookahead and max gap: the `capacity` it needs.
+///
+/// # Safety
+/// `capacity` is NULL or writable.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn aagc_session_push_at_capacity(
+    session: *const AagcSession,
+    capacity: *mut usize,
+) -> AagcStatus {
+    guard("aagc_session_push_at_capacity", || {
+        let capacity = Out::new(capacity, "capacity")?;
+        let s = session_of(session)?;
+        let need = lock(&s, "session")?.max_poses_per_push_at();
+        // SAFETY: checked non-NULL, writable by the caller's contract.
+        unsafe { capacity.write(need) };
+        Ok(())
+    })
+}
+
+/// Sets the longest gap between two timestamped samples (`aagc_session_push_at`) that is
+/// bridged by interpolation, in seconds: default 0.25, from 2 / 60 to 2 (`AAGC_BAD_VALUE`
+/// otherwise, and for NaN). A longer gap restarts the stream. Raising it raises
+/// `aagc_session_push_at_capacity`.
+///
+/// # Safety
+/// None (the handle is checked).
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn aagc_session_set_max_gap(
+    session: *mut AagcSession,
+    seconds: f64,
+) -> AagcStatus {
+    guard("aagc_session_set_max_gap", || {
+        let s = session_of(session)?;
+        lock(&s, "session")?.set_max_gap(seconds)?;
+        Ok(())
+    })
+}
+
 /// Pushes one frame into each of `count` sessions of one model in one call: `frames[k]` into
 /// `sessions[k]`, as `count` calls of `aagc_session_push` would, but with the matrix products
 /// of all sessions run together (a game with 16 avatars runs one product of 16 × 15 rows

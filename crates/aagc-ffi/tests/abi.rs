@@ -1091,3 +1091,111 @@ fn a_model_loads_from_memory_as_from_its_file() {
         aagc_model_free(from_memory);
     }
 }
+
+#[test]
+fn timestamped_pushes_resample_and_refuse_misuse() {
+    let dir = tempfile::tempdir().unwrap();
+    let model = load(&export(dir.path(), "small", 27));
+    let frames: Vec<AagcFrame> = stream(20, 28)
+        .iter()
+        .map(|(o, a)| AagcFrame::from_quaternions(o, a))
+        .collect();
+    // Exact 60 Hz timestamps: the poses of untimed pushes, byte for byte.
+    let untimed = run_ffi(new_session(model, 3), &frames);
+    let timed = new_session(model, 3);
+    let mut cap = 0usize;
+    // SAFETY: valid pointers throughout; `out` holds `cap` poses.
+    unsafe {
+        assert_eq!(aagc_session_push_at_capacity(timed, &mut cap), AAGC_OK);
+        assert_eq!(cap, 3 + 1 + 15);
+        let mut out = vec![AagcPose::ZERO; cap];
+        let mut got = Vec::new();
+        for (i, f) in frames.iter().enumerate() {
+            let mut n = usize::MAX;
+            let st = aagc_session_push_at(
+                timed,
+                5.0 + i as f64 / 60.0,
+                f,
+                out.as_mut_ptr(),
+                cap,
+                &mut n,
+            );
+            assert_eq!(st, AAGC_OK, "{}", last_error());
+            got.extend_from_slice(&out[..n]);
+        }
+        let mut rest = vec![AagcPose::ZERO; 3];
+        let mut n = 0;
+        assert_eq!(
+            aagc_session_flush(timed, rest.as_mut_ptr(), 3, &mut n),
+            AAGC_OK
+        );
+        got.extend_from_slice(&rest[..n]);
+        assert!(got == untimed, "timed poses differ from untimed ones");
+
+        // Misuse: each gets a status and a message, and changes nothing.
+        let s = new_session(model, 0);
+        let mut n = 7usize;
+        expect(
+            aagc_session_push_at(s, 0.0, &frames[0], out.as_mut_ptr(), 5, &mut n),
+            AAGC_BAD_LENGTH,
+            "aagc_session_push_at",
+            "capacity 5 is less than the 16",
+        );
+        assert_eq!(n, 7, "*written untouched on failure");
+        expect(
+            aagc_session_push_at(s, 0.0, null(), out.as_mut_ptr(), cap, &mut n),
+            AAGC_NULL_ARGUMENT,
+            "aagc_session_push_at",
+            "`frame` is NULL",
+        );
+        expect(
+            aagc_session_push_at(s, f64::NAN, &frames[0], out.as_mut_ptr(), cap, &mut n),
+            AAGC_BAD_VALUE,
+            "aagc_session_push_at",
+            "timestamp",
+        );
+        assert_eq!(
+            aagc_session_push_at(s, 1.0, &frames[0], out.as_mut_ptr(), cap, &mut n),
+            AAGC_OK
+        );
+        assert_eq!(n, 1);
+        expect(
+            aagc_session_push_at(s, 0.5, &frames[1], out.as_mut_ptr(), cap, &mut n),
+            AAGC_BAD_VALUE,
+            "aagc_session_push_at",
+            "before the previous sample",
+        );
+        let mut pose = AagcPose::ZERO;
+        let mut has = 0u8;
+        expect(
+            aagc_session_push(s, &frames[1], &mut pose, &mut has),
+            AAGC_WRONG_STATE,
+            "aagc_session_push",
+            "timestamped",
+        );
+        expect(
+            aagc_session_set_max_gap(s, 10.0),
+            AAGC_BAD_VALUE,
+            "aagc_session_set_max_gap",
+            "max_gap",
+        );
+        // A 1 s gap restarts the stream; frame numbers go on counting 60 Hz frames.
+        assert_eq!(aagc_session_set_max_gap(s, 0.5), AAGC_OK);
+        assert_eq!(aagc_session_push_at_capacity(s, &mut cap), AAGC_OK);
+        assert_eq!(cap, 1 + 30, "a longer max gap needs room for more poses");
+        out.resize(cap, AagcPose::ZERO);
+        assert_eq!(
+            aagc_session_push_at(s, 2.0, &frames[1], out.as_mut_ptr(), cap, &mut n),
+            AAGC_OK
+        );
+        assert_eq!((n, out[0].frame), (1, 60));
+        assert_eq!(aagc_session_reset(s), AAGC_OK);
+        assert_eq!(
+            aagc_session_push(s, &frames[1], &mut pose, &mut has),
+            AAGC_OK
+        );
+        aagc_session_free(s);
+        aagc_session_free(timed);
+        aagc_model_free(model);
+    }
+}

@@ -15,6 +15,7 @@ pub mod inline;
 pub mod kernel;
 pub mod model;
 pub mod op;
+pub mod resample;
 pub mod session;
 
 pub use error::{Result, RuntimeError};

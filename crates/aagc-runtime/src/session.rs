@@ -48,6 +48,7 @@ use aagc_model::packed::{Isa, PackedCell, PackedNet};
 use crate::calibration::{Calibration, RawFrame};
 use crate::error::{Result, RuntimeError};
 use crate::model::Model;
+use crate::resample::{DEFAULT_MAX_GAP, Resampler};
 
 /// Input features per node (9 rotation entries, 3 accelerations).
 const FEATURES: usize = 12;
@@ -58,7 +59,8 @@ pub const ROTATION_TOL: f64 = 1e-3;
 #[derive(Clone, Debug, PartialEq)]
 pub struct PoseFrame {
     /// Index of the frame this pose belongs to (0 = the first frame pushed since creation or
-    /// [`Session::reset`]).
+    /// [`Session::reset`]; with [`Session::push_at`], the grid frame counted from the first
+    /// sample, across restarts).
     pub frame: u64,
     /// The 15 graph nodes' global rotations relative to the pelvis sensor (`R_pᵀ R_j`), the
     /// network output projected to SO(3); node order of `aagc_body::graph::NODE_JOINTS`.
@@ -115,6 +117,12 @@ pub struct Session {
     ended: bool,
     /// Threads each large GEMM of this session may use ([`Session::set_threads`]).
     threads: usize,
+    /// The model's frame rate (the grid of [`Session::push_at`]).
+    fps: f64,
+    /// Longest gap [`Session::push_at`] bridges, seconds.
+    max_gap: f64,
+    /// The timestamped stream's grid, once [`Session::push_at`] was called (until reset).
+    resampler: Option<Resampler>,
 }
 
 /// Largest lookahead a session takes, frames (10 s at 60 Hz). A session buffers `L` frames and
@@ -171,6 +179,9 @@ impl Session {
             calibration: None,
             ended: false,
             threads: 1,
+            fps: meta.fps,
+            max_gap: DEFAULT_MAX_GAP,
+            resampler: None,
         })
     }
 
@@ -255,6 +266,84 @@ impl Session {
         self.pending.clear();
         self.fwd_state.iter_mut().for_each(|s| *s = None);
         self.ended = false;
+        self.resampler = None;
+    }
+
+    /// Sets the longest gap between two timestamped samples that [`Session::push_at`]
+    /// bridges by interpolation, seconds (default [`DEFAULT_MAX_GAP`], 0.25 s); a longer gap
+    /// restarts the stream (`crate::resample`).
+    ///
+    /// # Errors
+    /// A value that is not finite, below two frame intervals or above
+    /// [`crate::resample::MAX_MAX_GAP`].
+    pub fn set_max_gap(&mut self, seconds: f64) -> Result<()> {
+        Resampler::check_max_gap(self.fps, seconds)?;
+        self.max_gap = seconds;
+        Ok(())
+    }
+
+    /// The longest gap [`Session::push_at`] bridges, seconds.
+    pub fn max_gap(&self) -> f64 {
+        self.max_gap
+    }
+
+    /// The most poses one [`Session::push_at`] returns: `L + 1 + floor(max_gap · fps)` (a
+    /// gap's interpolated frames, or a restart's pending poses and the new frame).
+    pub fn max_poses_per_push_at(&self) -> usize {
+        self.lookahead + Resampler::max_frames_per_sample(self.fps, self.max_gap)
+    }
+
+    /// Pushes one sample taken at time `timestamp` (seconds, any origin, increasing) at any
+    /// rate, resampled onto the model's 60 Hz grid (`crate::resample`: slerp and linear
+    /// interpolation, duplicates ignored, gaps up to [`Session::max_gap`] bridged, a longer gap
+    /// restarts the stream after emitting its pending poses). Returns the poses that became
+    /// ready, in frame order (zero, one, or several); [`PoseFrame::frame`] counts grid
+    /// frames from the first sample, so `frame / 60` s after it.
+    ///
+    /// A session takes either timestamped samples or untimed frames ([`Session::push`]) until
+    /// [`Session::reset`]. The sample is raw when a calibration is attached, as for
+    /// [`Session::push`] (raw readings are interpolated, then calibrated).
+    ///
+    /// # Errors
+    /// A timestamp that is not finite or goes back, anything [`Session::push`] refuses in the
+    /// sample, untimed frames pushed before; the session is unchanged then.
+    pub fn push_at(
+        &mut self,
+        timestamp: f64,
+        ori: &[Mat3; NUM_SENSORS],
+        acc: &[Vec3; NUM_SENSORS],
+    ) -> Result<Vec<PoseFrame>> {
+        if self.resampler.is_none() && self.pushed > 0 {
+            return Err(RuntimeError::state(format!(
+                "{} untimed frames were pushed (push): reset the session before pushing \
+                 timestamped samples (push_at)",
+                self.pushed
+            )));
+        }
+        // Check the sample as a frame (and its calibration) before anything changes.
+        self.prepare(ori, acc)?;
+        let mut resampler = self
+            .resampler
+            .clone()
+            .unwrap_or_else(|| Resampler::new(self.fps));
+        let step = resampler.push(timestamp, &(*ori, *acc), self.max_gap)?;
+        let mut out = Vec::new();
+        if step.restart {
+            out = self.flush()?;
+            self.reset();
+            self.pushed = step.first;
+            self.emitted = step.first;
+        }
+        self.resampler = Some(resampler);
+        for f in &step.frames {
+            if let Some(p) = push_batch(&mut [self], std::slice::from_ref(f))?
+                .pop()
+                .flatten()
+            {
+                out.push(p);
+            }
+        }
+        Ok(out)
     }
 
     /// Pushes one frame and returns the pose of frame `pushed − L` once `L + 1` frames are in,
@@ -393,7 +482,7 @@ impl Session {
 }
 
 /// One frame of six sensors as [`Session::push`] takes it: rotations, then accelerations.
-pub type SensorFrame = ([Mat3; NUM_SENSORS], [Vec3; NUM_SENSORS]);
+pub use crate::resample::SensorFrame;
 
 /// Largest number of sessions one [`push_sessions`] call takes.
 pub const MAX_BATCH_SESSIONS: usize = 4096;
@@ -412,9 +501,30 @@ pub const MAX_BATCH_SESSIONS: usize = 4096;
 /// # Errors
 /// A frame count that is not the session count, more than [`MAX_BATCH_SESSIONS`] sessions,
 /// sessions of different models (the same [`Model`] value or its clones: each load packs its
-/// own weights), or any error [`Session::push`] gives, prefixed with the session's index. On
-/// any error no session changes.
+/// own weights), a session that takes timestamped samples ([`Session::push_at`]), or any
+/// error [`Session::push`] gives, prefixed with the session's index. On any error no session
+/// changes.
 pub fn push_sessions(
+    sessions: &mut [&mut Session],
+    frames: &[SensorFrame],
+) -> Result<Vec<Option<PoseFrame>>> {
+    if let Some(k) = sessions.iter().position(|s| s.resampler.is_some()) {
+        let e = RuntimeError::state(
+            "this session takes timestamped samples (push_at was called): reset it before \
+             pushing untimed frames",
+        );
+        return Err(if sessions.len() == 1 {
+            e
+        } else {
+            e.in_session(k)
+        });
+    }
+    push_batch(sessions, frames)
+}
+
+/// [`push_sessions`] without the check that no session is timestamped (the frames are on
+/// the grid already: [`Session::push_at`] pushes through here).
+fn push_batch(
     sessions: &mut [&mut Session],
     frames: &[SensorFrame],
 ) -> Result<Vec<Option<PoseFrame>>> {
@@ -1004,5 +1114,93 @@ mod tests {
         calibrated.reset();
         calibrated.set_calibration(None).unwrap();
         assert!(calibrated.calibration().is_none());
+    }
+
+    /// `imu`'s frames pushed with timestamps `t0 + i / 60` (exactly on the grid), flushed.
+    fn streamed_at(s: &mut Session, imu: &Imu, t0: f64) -> Vec<PoseFrame> {
+        let mut out = Vec::new();
+        for (i, (o, a)) in imu.ori.iter().zip(&imu.acc).enumerate() {
+            out.extend(s.push_at(t0 + i as f64 / 60.0, o, a).unwrap());
+        }
+        out.extend(s.flush().unwrap());
+        out
+    }
+
+    #[test]
+    fn timestamps_on_the_grid_give_the_untimed_poses_bitwise() {
+        let m = model("small", 21);
+        let imu = stream(40, 4);
+        for lookahead in [0, 3] {
+            let want = streamed(&m, &imu, lookahead);
+            let mut s = Session::new(&m, lookahead).unwrap();
+            assert_eq!(streamed_at(&mut s, &imu, 1234.5), want, "L = {lookahead}");
+        }
+    }
+
+    #[test]
+    fn a_long_gap_flushes_restarts_and_keeps_counting_frames() {
+        let m = model("small", 22);
+        let imu = stream(30, 5);
+        let mut s = Session::new(&m, 2).unwrap();
+        let mut got = Vec::new();
+        for i in 0..10 {
+            got.extend(
+                s.push_at(i as f64 / 60.0, &imu.ori[i], &imu.acc[i])
+                    .unwrap(),
+            );
+        }
+        assert_eq!(got.len(), 8);
+        // 1 s without data: frames 0..10 are emitted (flush), frame 69 starts a new stream.
+        let t = 9.0 / 60.0 + 1.0;
+        got.extend(s.push_at(t, &imu.ori[10], &imu.acc[10]).unwrap());
+        assert_eq!(got.len(), 10);
+        assert_eq!(got.last().unwrap().frame, 9);
+        assert!(got.iter().enumerate().all(|(i, p)| p.frame == i as u64));
+        for j in 1..5 {
+            got.extend(
+                s.push_at(t + j as f64 / 60.0, &imu.ori[10 + j], &imu.acc[10 + j])
+                    .unwrap(),
+            );
+        }
+        got.extend(s.flush().unwrap());
+        let restarted: Vec<u64> = got[10..].iter().map(|p| p.frame).collect();
+        assert_eq!(restarted, vec![69, 70, 71, 72, 73]);
+        // The new stream is a fresh one: its poses are those of a new session fed frames 10...
+        let mut fresh = Session::new(&m, 2).unwrap();
+        let mut want = Vec::new();
+        for i in 10..15 {
+            want.extend(fresh.push(&imu.ori[i], &imu.acc[i]).unwrap());
+        }
+        want.extend(fresh.flush().unwrap());
+        for (a, b) in got[10..].iter().zip(&want) {
+            assert_eq!(a.nodes, b.nodes);
+        }
+    }
+
+    #[test]
+    fn timed_and_untimed_pushes_do_not_mix_and_bad_samples_change_nothing() {
+        let m = model("small", 23);
+        let imu = stream(5, 6);
+        let mut s = Session::new(&m, 0).unwrap();
+        s.push(&imu.ori[0], &imu.acc[0]).unwrap();
+        let e = s.push_at(0.0, &imu.ori[1], &imu.acc[1]).unwrap_err();
+        assert!(e.to_string().contains("reset the session"), "{e}");
+        s.reset();
+        s.push_at(0.0, &imu.ori[0], &imu.acc[0]).unwrap();
+        let e = s.push(&imu.ori[1], &imu.acc[1]).unwrap_err();
+        assert!(e.to_string().contains("timestamped"), "{e}");
+        let mut other = Session::new(&m, 0).unwrap();
+        let e =
+            push_sessions(&mut [&mut other, &mut s], &[(imu.ori[1], imu.acc[1]); 2]).unwrap_err();
+        assert!(e.to_string().contains("session 1"), "{e}");
+        let mut bad = imu.acc[1];
+        bad[2].x = f64::NAN;
+        assert!(s.push_at(1.0 / 60.0, &imu.ori[1], &bad).is_err());
+        assert!(s.push_at(-1.0, &imu.ori[1], &imu.acc[1]).is_err());
+        let p = s.push_at(1.0 / 60.0, &imu.ori[1], &imu.acc[1]).unwrap();
+        assert_eq!(p.iter().map(|p| p.frame).collect::<Vec<_>>(), vec![1]);
+        assert!(s.set_max_gap(0.0).is_err());
+        s.set_max_gap(0.5).unwrap();
+        assert_eq!(s.max_poses_per_push_at(), 31);
     }
 }

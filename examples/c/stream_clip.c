@@ -5,14 +5,16 @@
  * definitions, as examples/cpp, examples/python and examples/csharp compute them).
  *
  * Build and run from the repository root:
- *   cargo test -p aagc-tests --test bindings_scenario   # writes target/tmp/bindings-scenario/
- *   cargo build --release -p aagc-ffi                    # target/release/libaagc.so
+ *   cargo build --release -p aagc-cli -p aagc-ffi   # target/release/aagc, libaagc.so
+ *   target/release/aagc prepare ../shared/data/mocap/cmu/131_01.bvh --out target/examples/prepared
+ *   target/release/aagc infer --model models/aagc-medium.onnx --input target/examples/prepared \
+ *       --stream-file target/examples/clip.bin     # CMU 131_01: virtual IMUs and ground truth
  *   gcc -std=c99 -O2 -Wall -Wextra -Werror -pedantic -I include examples/c/stream_clip.c -o target/release/stream_clip_c -L target/release -laagc -Wl,-rpath,"$PWD/target/release" -lm
  *   target/release/stream_clip_c [MODEL] [CLIP] [LOOKAHEAD]
- * Defaults: target/tmp/bindings-scenario/model.onnx (untrained: expect about 130 degrees; pass
- * a trained `aagc export` file for real numbers), target/tmp/bindings-scenario/clip.bin (CMU
- * 131_01, virtual IMUs, with ground truth), lookahead 5. The same with CMake and pkg-config:
- * examples/cmake/CMakeLists.txt.
+ * Defaults: models/aagc-medium.onnx (the shipped model: about 11 degrees Ang Err, 5 cm Pos Err
+ * on this clip of a subject it was not trained on), target/examples/clip.bin (any stream file
+ * that `aagc infer --stream-file` writes from a prepared sequence, which holds the ground truth),
+ * lookahead 5. The same with CMake: examples/cmake/CMakeLists.txt (find_package(aagc)).
  *
  * The clip is a "sequence file" (bindings/README.md): a 24-byte little-endian header (magic
  * AAGCSEQ1, u32 frames T, u32 orientation kind 0 = quaternion wxyz / 1 = matrix, u32 has-truth,
@@ -67,7 +69,7 @@ static int read_clip(const char *path, Clip *c) {
     FILE *f = fopen(path, "rb");
     memset(c, 0, sizeof *c);
     if (!f) {
-        fprintf(stderr, "error: cannot open %s (run: cargo test -p aagc-tests --test bindings_scenario)\n", path);
+        fprintf(stderr, "error: cannot open %s (write one with `aagc infer --stream-file`: see the top of examples/c/stream_clip.c)\n", path);
         return 1;
     }
     if (fread(h, 1, 24, f) != 24 || memcmp(h, "AAGCSEQ1", 8) != 0) {
@@ -161,8 +163,8 @@ static int fail(const char *what, AagcStatus s) {
 }
 
 int main(int argc, char **argv) {
-    const char *model_path = argc > 1 ? argv[1] : "target/tmp/bindings-scenario/model.onnx";
-    const char *clip_path = argc > 2 ? argv[2] : "target/tmp/bindings-scenario/clip.bin";
+    const char *model_path = argc > 1 ? argv[1] : "models/aagc-medium.onnx";
+    const char *clip_path = argc > 2 ? argv[2] : "target/examples/clip.bin";
     uint32_t lookahead = argc > 3 ? (uint32_t)strtoul(argv[3], NULL, 10) : 5;
     AagcModel *model = NULL;
     AagcSession *session = NULL;

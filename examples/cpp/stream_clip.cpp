@@ -3,13 +3,16 @@
 // Pos Err: mean position error over the 15 node joints, cm; the paper's definitions).
 //
 // Build and run from the repository root:
-//   cargo test -p aagc-tests --test bindings_scenario   # writes target/tmp/bindings-scenario/
-//   cargo build --release -p aagc-ffi                    # target/release/libaagc.so
+//   cargo build --release -p aagc-cli -p aagc-ffi   # target/release/aagc, libaagc.so
+//   target/release/aagc prepare ../shared/data/mocap/cmu/131_01.bvh --out target/examples/prepared
+//   target/release/aagc infer --model models/aagc-medium.onnx --input target/examples/prepared --stream-file target/examples/clip.bin
+//                                                    # CMU 131_01: virtual IMUs and ground truth
 //   g++ -std=c++17 -O2 -Wall -Wextra -Werror -pedantic -I include -I bindings/cpp examples/cpp/stream_clip.cpp -o target/release/stream_clip_cpp -L target/release -laagc -Wl,-rpath,"$PWD/target/release"
 //   target/release/stream_clip_cpp [MODEL] [CLIP] [LOOKAHEAD]
-// Defaults: target/tmp/bindings-scenario/model.onnx (untrained: expect about 130 degrees; pass
-// a trained `aagc export` file for real numbers), target/tmp/bindings-scenario/clip.bin (CMU
-// 131_01, virtual IMUs, with ground truth), lookahead 5.
+// Defaults: models/aagc-medium.onnx (the shipped model: about 11 degrees Ang Err, 5 cm Pos Err
+// on this clip of a subject it was not trained on), target/examples/clip.bin (any stream file
+// that `aagc infer --stream-file` writes from a prepared sequence, which holds the ground truth),
+// lookahead 5. The same with CMake: examples/cmake/CMakeLists.txt (find_package(aagc)).
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -70,9 +73,8 @@ double mean(const std::vector<double> &v) {
 } // namespace
 
 int main(int argc, char **argv) {
-    const std::string dir = "target/tmp/bindings-scenario/";
-    const std::string model_path = argc > 1 ? argv[1] : dir + "model.onnx";
-    const std::string clip_path = argc > 2 ? argv[2] : dir + "clip.bin";
+    const std::string model_path = argc > 1 ? argv[1] : "models/aagc-medium.onnx";
+    const std::string clip_path = argc > 2 ? argv[2] : "target/examples/clip.bin";
     const uint32_t lookahead = argc > 3 ? static_cast<uint32_t>(std::atoi(argv[3])) : 5;
     try {
         const aagc::files::Sequence clip = aagc::files::read_sequence(clip_path);

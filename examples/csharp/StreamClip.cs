@@ -3,14 +3,17 @@
 // degrees; Pos Err: mean position error over the 15 node joints, cm; the paper's definitions).
 //
 // Build and run from the repository root with mono:
-//   cargo test -p aagc-tests --test bindings_scenario   # writes target/tmp/bindings-scenario/
-//   cargo build --release -p aagc-ffi                    # target/release/libaagc.so
+//   cargo build --release -p aagc-cli -p aagc-ffi   # target/release/aagc, libaagc.so
+//   target/release/aagc prepare ../shared/data/mocap/cmu/131_01.bvh --out target/examples/prepared
+//   target/release/aagc infer --model models/aagc-medium.onnx --input target/examples/prepared --stream-file target/examples/clip.bin
+//                                                    # CMU 131_01: virtual IMUs and ground truth
 //   mcs -unsafe -out:target/release/StreamClip.exe bindings/csharp/Aagc.cs \
 //       bindings/csharp/Tests/AagcFiles.cs examples/csharp/StreamClip.cs
 //   LD_LIBRARY_PATH=target/release mono target/release/StreamClip.exe [MODEL] [CLIP] [LOOKAHEAD]
-// Defaults: target/tmp/bindings-scenario/model.onnx (untrained: expect about 130 degrees; pass
-// a trained `aagc export` file for real numbers), target/tmp/bindings-scenario/clip.bin (CMU
-// 131_01, virtual IMUs, with ground truth), lookahead 5.
+// Defaults: models/aagc-medium.onnx (the shipped model: about 11 degrees Ang Err, 5 cm Pos Err
+// on this clip of a subject it was not trained on), target/examples/clip.bin (any stream file
+// that `aagc infer --stream-file` writes from a prepared sequence, which holds the ground truth),
+// lookahead 5. The same with CMake: examples/cmake/CMakeLists.txt (find_package(aagc)).
 using System;
 using System.Collections.Generic;
 using Aagc;
@@ -63,9 +66,29 @@ public static class StreamClip
 
     static int Main(string[] args)
     {
-        string dir = "target/tmp/bindings-scenario/";
-        string modelPath = args.Length > 0 ? args[0] : dir + "model.onnx";
-        string clipPath = args.Length > 1 ? args[1] : dir + "clip.bin";
+        try
+        {
+            return Run(args);
+        }
+        catch (System.IO.IOException e)
+        {
+            Console.Error.WriteLine("error: " + e.Message + " (write a clip with `aagc infer --stream-file`: see the top of examples/csharp/StreamClip.cs)");
+        }
+        catch (AagcException e)
+        {
+            Console.Error.WriteLine("error: " + e.Message);
+        }
+        catch (FormatException e)
+        {
+            Console.Error.WriteLine("error: LOOKAHEAD: " + e.Message);
+        }
+        return 1;
+    }
+
+    static int Run(string[] args)
+    {
+        string modelPath = args.Length > 0 ? args[0] : "models/aagc-medium.onnx";
+        string clipPath = args.Length > 1 ? args[1] : "target/examples/clip.bin";
         uint lookahead = args.Length > 2 ? uint.Parse(args[2]) : 5;
         Sequence clip = Reader.ReadSequence(clipPath);
         if (!clip.HasTruth)

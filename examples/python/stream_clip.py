@@ -5,13 +5,15 @@ error (Ang Err: mean angle over the 15 nodes, degrees; Pos Err: mean position er
 
 Run from the repository root:
 
-    cargo test -p aagc-tests --test bindings_scenario   # writes target/tmp/bindings-scenario/
-    cargo build --release -p aagc-ffi                    # target/release/libaagc.so
+    cargo build --release -p aagc-cli -p aagc-ffi   # target/release/aagc, libaagc.so
+    target/release/aagc prepare ../shared/data/mocap/cmu/131_01.bvh --out target/examples/prepared
+    target/release/aagc infer --model models/aagc-medium.onnx --input target/examples/prepared \
+        --stream-file target/examples/clip.bin     # CMU 131_01: virtual IMUs and ground truth
     .venv/bin/python examples/python/stream_clip.py [MODEL] [CLIP] [LOOKAHEAD]
 
-Defaults: target/tmp/bindings-scenario/model.onnx (an untrained model: expect errors of
-about 130 degrees; pass a trained `aagc export` file for real numbers),
-target/tmp/bindings-scenario/clip.bin (CMU 131_01, virtual IMUs, with ground truth) and
+Defaults: models/aagc-medium.onnx (the shipped model: about 11 degrees Ang Err, 5 cm Pos Err on
+this clip of a subject it was not trained on), target/examples/clip.bin (any stream file that
+`aagc infer --stream-file` writes from a prepared sequence, which holds the ground truth) and
 lookahead 5. Needs numpy; the library is found via $AAGC_LIB or target/{release,debug}.
 """
 
@@ -26,7 +28,8 @@ sys.path.insert(0, str(ROOT / "bindings" / "python"))
 import aagc  # noqa: E402
 from aagc.files import read_sequence  # noqa: E402
 
-SCENARIO = ROOT / "target" / "tmp" / "bindings-scenario"
+MODEL = ROOT / "models" / "aagc-medium.onnx"
+CLIP = ROOT / "target" / "examples" / "clip.bin"
 
 
 def angle_deg(a, b):
@@ -37,9 +40,14 @@ def angle_deg(a, b):
 
 
 def main():
-    model_path = sys.argv[1] if len(sys.argv) > 1 else SCENARIO / "model.onnx"
-    clip_path = sys.argv[2] if len(sys.argv) > 2 else SCENARIO / "clip.bin"
+    model_path = Path(sys.argv[1]) if len(sys.argv) > 1 else MODEL
+    clip_path = Path(sys.argv[2]) if len(sys.argv) > 2 else CLIP
     lookahead = int(sys.argv[3]) if len(sys.argv) > 3 else 5
+    if not model_path.is_file():
+        sys.exit(f"error: model {model_path} not found")
+    if not clip_path.is_file():
+        sys.exit(f"error: {clip_path} not found (write a clip with `aagc infer --stream-file`: see "
+                 "the top of examples/python/stream_clip.py)")
     clip = read_sequence(clip_path)
     if clip.nodes is None:
         sys.exit(f"{clip_path} has no ground truth")

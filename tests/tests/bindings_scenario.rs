@@ -46,14 +46,14 @@
 
 use std::path::{Path, PathBuf};
 
-use aagc_body::fk;
 use aagc_body::graph::{NODE_JOINTS, NUM_NODES};
-use aagc_body::metrics::{paper_errors, pose_from_nodes};
+use aagc_body::metrics::paper_errors;
 use aagc_body::rotation::{Axis, axis_angle_to_matrix, axis_rotation};
 use aagc_body::rotation::{geodesic_angle, matrix_to_quat_wxyz, quat_wxyz_to_matrix};
 use aagc_body::sensors::{NUM_SENSORS, PELVIS_SENSOR};
 use aagc_body::skeleton::NUM_JOINTS;
 use aagc_body::{Body, Mat3, Skeleton, Vec3};
+use aagc_data::formats::stream_file::{StreamFile, truth_positions};
 use aagc_data::prepare::{self, PrepareOptions};
 use aagc_model::{ModelConfig, Params};
 use aagc_onnx::ModelMetadata;
@@ -145,19 +145,16 @@ impl Sequence {
         (ori, acc)
     }
 
+    /// Writes the sequence as a stream file (`aagc_data::formats::stream_file`).
     fn write(&self, path: &Path, truth: Option<(&[f32], &[f32])>) {
-        let mut b = b"AAGCSEQ1".to_vec();
-        put_u32(&mut b, self.frames() as u32);
-        put_u32(&mut b, self.kind);
-        put_u32(&mut b, u32::from(truth.is_some()));
-        put_u32(&mut b, 0);
-        put_f32s(&mut b, self.ori.iter().copied());
-        put_f32s(&mut b, self.acc.iter().copied());
-        if let Some((nodes, positions)) = truth {
-            put_f32s(&mut b, nodes.iter().copied());
-            put_f32s(&mut b, positions.iter().copied());
+        StreamFile {
+            kind: self.kind,
+            ori: self.ori.clone(),
+            acc: self.acc.clone(),
+            truth: truth.map(|(n, p)| (n.to_vec(), p.to_vec())),
         }
-        std::fs::write(path, b).unwrap();
+        .write(path)
+        .unwrap();
     }
 }
 
@@ -292,18 +289,6 @@ fn scenario_model(path: Option<&Path>) -> Model {
             Model::from_proto(&proto, Path::new("scenario.onnx"), LoadOptions::default()).unwrap()
         }
     }
-}
-
-/// The true world-frame positions `[24]` the session's positions are compared with: FK of
-/// `R_p · pose_from_nodes(nodes)`, pelvis at the origin.
-fn truth_positions(
-    pelvis: &Mat3,
-    nodes: &[Mat3; NUM_NODES],
-    skeleton: &Skeleton,
-) -> [Vec3; NUM_JOINTS] {
-    let rel = pose_from_nodes(nodes);
-    let world: fk::Pose = std::array::from_fn(|j| pelvis * rel[j]);
-    fk::joint_positions(&world, Vec3::zeros(), skeleton)
 }
 
 #[test]

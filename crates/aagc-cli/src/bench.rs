@@ -3,15 +3,15 @@
 //! same with finer-grained rows). This module parses the arguments, prints the progress lines
 //! on stderr and the table on stdout, and writes the optional JSON.
 
-use std::path::PathBuf;
-
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use aagc_eval::bench::soak::{SoakOptions, soak};
 use aagc_eval::bench::{BenchOptions, run};
 use aagc_runtime::{LoadOptions, Model};
-use anyhow::{Context, Result};
+use anyhow::Result;
 use clap::Args;
+
+use crate::cli::write_json;
 
 /// Arguments of `aagc bench`.
 #[derive(Args)]
@@ -20,10 +20,11 @@ pub struct BenchArgs {
     /// the figures are not meaningful.
     #[arg(long)]
     quick: bool,
-    /// Also write every figure as JSON to FILE (nothing else is written).
+    /// Also write every figure as JSON to FILE (nothing else is written); `-` prints it to
+    /// stdout instead of the table.
     #[arg(long, value_name = "FILE")]
     json: Option<PathBuf>,
-    /// Worker threads of the second training row (default: the cores available).
+    /// Worker threads of the second training row (default: every core).
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..=256))]
     threads: Option<u64>,
     /// Bench this exported model (streaming and offline rows) instead of untrained `small`
@@ -84,10 +85,7 @@ fn run_soak(args: &BenchArgs, minutes: f64) -> Result<()> {
         report.rounds, report.mismatched_rounds
     );
     if let Some(path) = &args.json {
-        let text = serde_json::to_string_pretty(&report.json)?;
-        aagc_body::atomic::write_atomic(path, text.as_bytes())
-            .with_context(|| format!("writing {}", path.display()))?;
-        eprintln!("soak: wrote {}", path.display());
+        write_json(path, &report.json, "soak")?;
     }
     if report.mismatched_rounds > 0 {
         anyhow::bail!(
@@ -111,12 +109,12 @@ pub fn run_bench(args: BenchArgs) -> Result<()> {
         title: "aagc bench".to_string(),
     };
     let report = run(&options, &mut |item| eprintln!("{item}"))?;
-    print!("{}", report.table);
+    let to_stdout = args.json.as_deref() == Some(Path::new("-"));
+    if !to_stdout {
+        print!("{}", report.table);
+    }
     if let Some(path) = &args.json {
-        let text = serde_json::to_string_pretty(&report.json)?;
-        aagc_body::atomic::write_atomic(path, text.as_bytes())
-            .with_context(|| format!("writing {}", path.display()))?;
-        eprintln!("bench: wrote {}", path.display());
+        write_json(path, &report.json, "bench")?;
     }
     Ok(())
 }

@@ -8,6 +8,7 @@ use std::time::Instant;
 use aagc_viz::{Clip, RenderOptions};
 use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
+use serde_json::Value;
 
 /// A progress bar of `len` items with the prefix `what`.
 pub fn progress(len: u64, what: &str) -> ProgressBar {
@@ -75,4 +76,28 @@ pub fn write_pictures(
         sheet.bytes as f64 / 1e3
     );
     Ok(())
+}
+
+/// `--threads`: the value given, else every core this process may use (one default for every
+/// command; results do not depend on it).
+pub fn threads_or_all(threads: Option<usize>) -> usize {
+    threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+}
+
+/// `--json FILE`: `-` prints `value` to stdout (the command then prints nothing else there);
+/// any other path is written atomically and named on stderr. Returns whether it went to
+/// stdout.
+pub fn write_json(target: &Path, value: &Value, command: &str) -> Result<bool> {
+    let text = serde_json::to_string_pretty(value)?;
+    if target.as_os_str() == "-" {
+        println!("{text}");
+        return Ok(true);
+    }
+    if let Some(dir) = target.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    aagc_body::atomic::write_atomic(target, text.as_bytes())
+        .with_context(|| format!("writing {}", target.display()))?;
+    eprintln!("{command}: wrote {}", target.display());
+    Ok(false)
 }

@@ -44,7 +44,7 @@ pub struct DemoArgs {
     #[arg(long)]
     model: Option<PathBuf>,
     /// Folder for demo.gif and demo.png.
-    #[arg(long, default_value = ".")]
+    #[arg(short, long, default_value = ".")]
     out: PathBuf,
     /// Lookahead of the streaming session, frames (5 = 83 ms latency).
     #[arg(long, default_value_t = 5)]
@@ -59,9 +59,9 @@ pub struct DemoArgs {
     /// Frames of the GIF (at most).
     #[arg(long, default_value_t = 300)]
     gif_frames: usize,
-    /// Worker threads.
-    #[arg(long, default_value_t = 2)]
-    threads: usize,
+    /// Worker threads (default: every core).
+    #[arg(long)]
+    threads: Option<usize>,
 }
 
 /// Finds the shared data folder: `--data`, `../shared/data`, or the one beside this source tree.
@@ -92,6 +92,7 @@ fn real_test(data: &Path) -> Result<Vec<EvalSeq>> {
 
 /// `aagc demo`.
 pub fn run_demo(args: DemoArgs) -> Result<()> {
+    let threads = crate::cli::threads_or_all(args.threads);
     let started = Instant::now();
     let (predictor, model_name) = match &args.model {
         Some(p) => (Predictor::load(p)?, p.display().to_string()),
@@ -149,14 +150,14 @@ pub fn run_demo(args: DemoArgs) -> Result<()> {
                 s.sensors.clone(),
             )
         });
-        let (offline, _) = evaluate(&predictor, seqs.clone(), None, args.threads, &skeleton)?;
+        let (offline, _) = evaluate(&predictor, seqs.clone(), None, threads, &skeleton)?;
         let t0 = Instant::now();
-        let (streamed, _) = evaluate(&predictor, seqs, Some(l), args.threads, &skeleton)?;
+        let (streamed, _) = evaluate(&predictor, seqs, Some(l), threads, &skeleton)?;
         let secs = t0.elapsed().as_secs_f64();
         eprintln!(
             "  {label}: {frames} frames streamed in {secs:.2} s ({:.0} frames/s over {} thread(s))",
             frames as f64 / secs.max(1e-9),
-            args.threads
+            threads
         );
         rows.push((format!("{label}, streamed L={l}"), streamed));
         rows.push((format!("{label}, offline"), offline));

@@ -2,7 +2,7 @@
 //! beside them. Parses the arguments, runs [`aagc_eval::evaluate`] per dataset, prints the
 //! tables ([`aagc_eval::score::format_tables`]) or one JSON object.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use aagc_body::{Body, Skeleton};
 use aagc_data::perturb::SensorNoise;
@@ -12,7 +12,7 @@ use anyhow::{Context, Result, bail};
 use clap::Args;
 use serde_json::json;
 
-use crate::cli::streaming_mode;
+use crate::cli::{streaming_mode, threads_or_all, write_json};
 
 /// Arguments of `aagc eval`.
 #[derive(Args)]
@@ -28,15 +28,16 @@ pub struct EvalArgs {
     /// offline.
     #[arg(long)]
     pub lookahead: Option<usize>,
-    /// Print one JSON object (per dataset and per sequence) instead of the tables.
-    #[arg(long)]
-    pub json: bool,
+    /// Also write every figure (per dataset and per sequence) as one JSON object to FILE; `-`
+    /// prints it to stdout instead of the tables.
+    #[arg(long, value_name = "FILE")]
+    pub json: Option<PathBuf>,
     /// Also print one row per sequence.
     #[arg(long)]
     pub per_sequence: bool,
-    /// Worker threads (sequences are evaluated in parallel).
-    #[arg(long, default_value_t = 1)]
-    pub threads: usize,
+    /// Worker threads (sequences are evaluated in parallel; default: every core).
+    #[arg(long)]
+    pub threads: Option<usize>,
     /// Evaluate on sensor data with real-sensor errors (`aagc_data::perturb`, the same model as
     /// `aagc train --perturb`): the default standard deviations times SCALE, one fixed draw per
     /// sequence (seed `--perturb-seed` + sequence index). 0: clean.
@@ -72,6 +73,8 @@ pub fn run_eval(args: EvalArgs) -> Result<()> {
         None => mode,
     };
     let skeleton = Skeleton::smpl(Body::Neutral);
+    let threads = threads_or_all(args.threads);
+    let json_to_stdout = args.json.as_deref() == Some(Path::new("-"));
     let mut rows = Vec::new();
     let mut json_sets = Vec::new();
     for dir in &args.data {
@@ -79,10 +82,9 @@ pub fn run_eval(args: EvalArgs) -> Result<()> {
         if let Some(noise) = &noise {
             seqs = perturb_all(seqs, noise, args.perturb_seed);
         }
-        let (scores, no_truth) =
-            evaluate(&predictor, seqs, args.lookahead, args.threads, &skeleton)
-                .with_context(|| format!("dataset {}", dir.display()))?;
-        if !no_truth.is_empty() && !args.json {
+        let (scores, no_truth) = evaluate(&predictor, seqs, args.lookahead, threads, &skeleton)
+            .with_context(|| format!("dataset {}", dir.display()))?;
+        if !no_truth.is_empty() && !json_to_stdout {
             eprintln!(
                 "{}: {} sequence(s) without ground truth not scored: {}",
                 dir.display(),
@@ -142,18 +144,18 @@ pub fn run_eval(args: EvalArgs) -> Result<()> {
         }));
         rows.push((label, scores));
     }
-    if args.json {
-        let out = json!({
-            "model": args.model.display().to_string(),
-            "config": config.name,
-            "cell": config.cell.to_string(),
-            "mode": mode,
-            "lookahead": args.lookahead,
-            "perturb": args.perturb,
-            "perturb_seed": args.perturb_seed,
-            "datasets": json_sets,
-        });
-        println!("{}", serde_json::to_string_pretty(&out)?);
+    let out = json!({
+        "model": args.model.display().to_string(),
+        "config": config.name,
+        "cell": config.cell.to_string(),
+        "mode": mode,
+        "lookahead": args.lookahead,
+        "perturb": args.perturb,
+        "perturb_seed": args.perturb_seed,
+        "datasets": json_sets,
+    });
+    if json_to_stdout {
+        write_json(Path::new("-"), &out, "eval")?;
         return Ok(());
     }
     println!(
@@ -181,5 +183,8 @@ pub fn run_eval(args: EvalArgs) -> Result<()> {
         println!();
     }
     print!("{}", aagc_eval::score::format_tables(&rows));
+    if let Some(path) = &args.json {
+        write_json(path, &out, "eval")?;
+    }
     Ok(())
 }

@@ -27,7 +27,7 @@ pub struct ExperimentArgs {
     #[arg(long, required = true, num_args = 1..)]
     test: Vec<PathBuf>,
     /// Experiment folder (run folders, results.md, results.json).
-    #[arg(long, default_value = "runs/experiment")]
+    #[arg(short, long, default_value = "runs/experiment")]
     out: PathBuf,
     /// Updates per run.
     #[arg(long, default_value_t = 1000)]
@@ -48,9 +48,9 @@ pub struct ExperimentArgs {
     /// Runs trained at the same time.
     #[arg(long, default_value_t = 1)]
     jobs: usize,
-    /// Worker threads per run.
-    #[arg(long, default_value_t = 1)]
-    threads: usize,
+    /// Worker threads per run (default: every core, shared by the --jobs runs).
+    #[arg(long)]
+    threads: Option<usize>,
 }
 
 impl From<ExperimentArgs> for ExperimentOptions {
@@ -66,7 +66,9 @@ impl From<ExperimentArgs> for ExperimentOptions {
             batch: a.batch,
             window: a.window,
             jobs: a.jobs,
-            threads: a.threads,
+            threads: a
+                .threads
+                .unwrap_or_else(|| (crate::cli::threads_or_all(None) / a.jobs.max(1)).max(1)),
         }
     }
 }

@@ -40,8 +40,10 @@ use std::time::Instant;
 #[command(
     name = "aagc",
     version,
-    about = "Full-body pose from six IMUs (AAGC-LSTM): prepare data, train, export to ONNX, \
-             infer, evaluate, compare variants, render, benchmark"
+    about = "Full-body pose from six IMUs (AAGC-LSTM): prepare data, check a recording, train, \
+             export to ONNX, infer, evaluate, compare variants, render, benchmark",
+    after_help = "Commands are listed in workflow order. Your own sensors: docs/hardware.md; the \
+                  C, C++, Python and C# library: bindings/README.md."
 )]
 struct Cli {
     #[command(subcommand)]
@@ -53,27 +55,36 @@ enum Command {
     /// Time streaming, offline inference (against onnxruntime when found) and training
     /// steps, and print one table of the figures with peak memory (nothing is written but an
     /// optional --json FILE). About a minute in a release build.
+    #[command(display_order = 13)]
     Bench(bench::BenchArgs),
     /// Write a trained network (a run folder of `aagc train`) as one ONNX file that
     /// onnxruntime and libaagc's runtime both load.
+    #[command(display_order = 6)]
     Export(onnx_cmds::ExportArgs),
     /// The paper's Table 1 columns (DIP, Ang, Pos, Jerk Err; mean ± std over sequences) per
     /// prepared dataset, and the TransPose/PIP form beside them, for an ONNX model or a run.
+    #[command(display_order = 9)]
     Eval(eval::EvalArgs),
     /// Run the shipped model through a streaming session on built-in procedural test motion
     /// (and the held-out real clips of ../shared/data when present); print the metrics and
     /// write demo.gif and demo.png.
+    #[command(display_order = 12)]
     Demo(demo::DemoArgs),
     /// Train every variant (AAGC-LSTM, flat BiLSTM, GCN-LSTM, G-GRU-style, without LLW,
     /// without CDA) at the same budget with several seeds, evaluate on held-out data and print
     /// the comparison in the shape of the paper's Tables 1 and 2 (resumable).
+    #[command(display_order = 10)]
     Experiment(experiment::ExperimentArgs),
-    /// Run an exported model on prepared sequences or an npz of network inputs; write the
-    /// predicted node rotations (projected to SO(3)) as npz.
+    /// Run an exported model on prepared sequences, a recording folder (ori.npy + acc.npy) or
+    /// an npz of network inputs, offline or streamed; print the errors where the truth is known,
+    /// write the predicted node rotations (projected to SO(3)) as npz and the sensor frames as
+    /// a stream file for the examples and bindings.
+    #[command(display_order = 8)]
     Infer(onnx_cmds::InferArgs),
     /// Draw one sequence as an animated GIF and a PNG contact sheet: ground truth beside the
     /// prediction of an exported model (front and side views, per-frame Ang/Pos Err), or the
     /// prediction alone for a recording folder (ori.npy + acc.npy).
+    #[command(display_order = 11)]
     Render(render::RenderArgs),
     /// Turn motion files (BVH, CMU ASF/AMC, AMASS/AIST++ npz) into training shards with virtual
     /// IMUs, and real IMU datasets (DIP-IMU, TotalCapture as DIP distributes it, DIP's network
@@ -83,11 +94,12 @@ enum Command {
     /// built-in procedural motion (seed 1) is prepared. Pickles are read by a safe reader that
     /// never executes them. Exit status: 0 when every file was prepared, 2 when some failed
     /// (the others are written), 1 when nothing could be written.
+    #[command(display_order = 0)]
     Prepare {
         /// Motion files or folders.
         inputs: Vec<PathBuf>,
         /// Output folder for `manifest.json` and the shards.
-        #[arg(long, default_value = "prepared")]
+        #[arg(short, long, default_value = "prepared")]
         out: PathBuf,
         /// A JSON joint map for BVH namings that are not built in (tried before the built-in ones).
         #[arg(long = "joint-map", value_name = "FILE")]
@@ -138,6 +150,7 @@ enum Command {
     },
     /// Write procedural whole-body motion (walking, running, turning, gestures, squats, jumps,
     /// random motion) with virtual IMUs as training shards.
+    #[command(display_order = 1)]
     Synth {
         /// Total minutes of motion.
         #[arg(long, default_value_t = 10.0)]
@@ -146,7 +159,7 @@ enum Command {
         #[arg(long, default_value_t = 1)]
         seed: u64,
         /// Output folder.
-        #[arg(long)]
+        #[arg(short, long)]
         out: PathBuf,
         /// SMPL mean shape.
         #[arg(long, default_value = "neutral")]
@@ -156,6 +169,7 @@ enum Command {
         overwrite: bool,
     },
     /// Train an AAGC-LSTM on prepared datasets (resumable; metrics in RUN/metrics.jsonl).
+    #[command(display_order = 5)]
     Train {
         /// Network configuration: paper (H = 512), medium (H = 128, Kipf init: the shipped
         /// model's), small (H = 64), causal (H = 64, forward only),
@@ -178,7 +192,7 @@ enum Command {
         #[arg(long, num_args = 1..)]
         val: Vec<PathBuf>,
         /// Run folder: checkpoints, metrics.jsonl, model.safetensors.
-        #[arg(long)]
+        #[arg(short, long)]
         out: PathBuf,
         /// Total updates.
         #[arg(long, default_value_t = 2000)]
@@ -192,9 +206,9 @@ enum Command {
         /// Seed of initialisation, batches and dropout.
         #[arg(long, default_value_t = 1)]
         seed: u64,
-        /// Worker threads.
-        #[arg(long, default_value_t = 1)]
-        threads: usize,
+        /// Worker threads (default: every core; the result does not depend on it).
+        #[arg(long)]
+        threads: Option<usize>,
         /// Validate every N updates.
         #[arg(long, default_value_t = 100)]
         val_every: u64,
@@ -232,6 +246,7 @@ enum Command {
         val_perturb: f64,
     },
     /// The layer table and parameter count of a network configuration.
+    #[command(display_order = 4)]
     Info {
         /// paper, medium, small, causal, gcn-lstm, flat-lstm or g-gru.
         #[arg(long, default_value = "paper")]
@@ -241,6 +256,7 @@ enum Command {
         hidden: Option<usize>,
     },
     /// Per-joint local rotation ranges of prepared datasets, side by side.
+    #[command(display_order = 2)]
     Stats {
         /// Dataset folders (each holds a manifest.json).
         datasets: Vec<PathBuf>,
@@ -252,12 +268,27 @@ enum Command {
     ///
     /// Exit status: 0 when nothing looks wrong, 2 with warnings only, 1 with a problem (or an
     /// unreadable folder).
+    #[command(display_order = 3)]
     CheckRecording {
         /// The recording folder.
         dir: PathBuf,
         /// The rate the recording was captured at, Hz (the files do not store one).
         #[arg(long, default_value_t = 60.0)]
         fps: f64,
+    },
+    /// What a model file holds: its configuration and layer table, input and output layout,
+    /// sensors, and its training summary (data, licences, validation figures, model card).
+    #[command(display_order = 7)]
+    Model {
+        /// An `aagc export` file.
+        file: PathBuf,
+    },
+    /// Print a shell completion script: `aagc completions bash > ~/.local/share/bash-completion/completions/aagc`
+    /// (zsh: into a folder of `$fpath` as `_aagc`; fish: `~/.config/fish/completions/aagc.fish`).
+    #[command(display_order = 14)]
+    Completions {
+        /// bash, zsh, fish, elvish or powershell.
+        shell: clap_complete::Shell,
     },
 }
 
@@ -670,6 +701,55 @@ fn model_config(name: &str, hidden: Option<usize>) -> Result<aagc_model::ModelCo
     Ok(c)
 }
 
+/// `aagc model FILE`.
+fn run_model(file: &Path) -> Result<ExitCode> {
+    let model = aagc_runtime::Model::load(file, aagc_runtime::LoadOptions::default())?;
+    let m = model.metadata();
+    let c = &m.config;
+    let bytes = std::fs::metadata(file).map(|f| f.len()).unwrap_or(0);
+    println!(
+        "{}: {:.2} MB, written by `aagc export`",
+        file.display(),
+        bytes as f64 / 1e6
+    );
+    print!(
+        "{}",
+        aagc_model::config::format_layer_table(&c.layer_table())
+    );
+    println!(
+        "configuration `{}`: cell {}, hidden {} per node, {} layers, {}, {} parameters",
+        c.name,
+        c.cell,
+        c.hidden,
+        c.layers,
+        if c.bidirectional {
+            "bidirectional (streams with a lookahead)"
+        } else {
+            "causal (forward only; streams with lookahead 0)"
+        },
+        aagc_model::config::group_thousands(c.param_count())
+    );
+    println!(
+        "{} Hz, acceleration scale {}\ninput:  {}\noutput: {}",
+        m.fps,
+        m.acc_scale,
+        aagc_onnx::metadata::INPUT_LAYOUT,
+        aagc_onnx::metadata::OUTPUT_LAYOUT
+    );
+    let sensors: Vec<String> = m
+        .sensor_names
+        .iter()
+        .zip(&m.sensor_joints)
+        .map(|(n, j)| format!("{n} (SMPL joint {j})"))
+        .collect();
+    println!("sensors, in input order: {}", sensors.join(", "));
+    println!(
+        "training summary (aagc.training):\n{}",
+        serde_json::to_string_pretty(&m.training)?
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
 fn run_info(name: &str, hidden: Option<usize>) -> Result<ExitCode> {
     let c = model_config(name, hidden)?;
     print!(
@@ -886,6 +966,12 @@ fn main() -> ExitCode {
         } => run_synth(minutes, seed, out, body.into(), overwrite),
         Command::Stats { datasets } => run_stats(datasets),
         Command::CheckRecording { dir, fps } => run_check_recording(&dir, fps),
+        Command::Model { file } => run_model(&file),
+        Command::Completions { shell } => {
+            let mut cmd = <Cli as clap::CommandFactory>::command();
+            clap_complete::generate(shell, &mut cmd, "aagc", &mut std::io::stdout());
+            Ok(ExitCode::SUCCESS)
+        }
         Command::Info { config, hidden } => run_info(&config, hidden),
         Command::Train {
             config,
@@ -920,7 +1006,7 @@ fn main() -> ExitCode {
                 batch,
                 window,
                 seed,
-                threads,
+                threads: cli::threads_or_all(threads),
                 val_every,
                 checkpoint_every,
                 cda: !no_cda,

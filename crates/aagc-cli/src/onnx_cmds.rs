@@ -9,6 +9,7 @@ use aagc_body::graph::NUM_NODES;
 use aagc_body::metrics::{MeanStd, paper_errors};
 use aagc_body::normalize::output_rotations;
 use aagc_body::{Body, Skeleton};
+use aagc_data::formats::stream_file::StreamFile;
 use aagc_data::pipeline::shard::Dataset;
 use aagc_eval::Predictor;
 use aagc_eval::predict::{SensorFrame, sensor_frames};
@@ -26,9 +27,15 @@ use crate::cli::streaming_mode;
 /// Arguments of `aagc export`.
 #[derive(Args)]
 pub struct ExportArgs {
-    /// A training run folder (`config.json` + `model.safetensors`, as `aagc train --out`
-    /// writes), or a parameter file `*.safetensors` with its `config.json` beside it.
-    #[arg(required_unless_present = "preset", conflicts_with = "preset")]
+    /// The trained network: a training run folder (`config.json` + `model.safetensors`, as
+    /// `aagc train --out` writes), or a parameter file `*.safetensors` with its `config.json`
+    /// beside it.
+    #[arg(
+        long = "model",
+        value_name = "RUN",
+        required_unless_present = "preset",
+        conflicts_with = "preset"
+    )]
     run: Option<PathBuf>,
     /// Export an untrained network of this preset (paper, medium, small, causal, …) instead of
     /// a run: for benchmarks and for testing an integration before a model is trained.
@@ -61,23 +68,29 @@ pub struct InferArgs {
     /// The model (`aagc export` output).
     #[arg(long)]
     model: PathBuf,
-    /// A prepared dataset folder (`manifest.json`, every sequence is run) or an `.npz` with
-    /// `imu [T, 15, 12]` (the network input, float32 or float64).
+    /// A prepared dataset folder (`manifest.json`, every sequence is run), a recording folder
+    /// (`ori.npy` + `acc.npy`, as `aagc check-recording` and `aagc render` take it) or an
+    /// `.npz` with `imu [T, 15, 12]` (the network input, float32 or float64).
     #[arg(long)]
     input: PathBuf,
     /// Only this sequence of a dataset.
     #[arg(long)]
     sequence: Option<String>,
     /// The `.npz` to write: per sequence `[T, 15, 3, 3]` float32 node rotations relative to the
-    /// pelvis sensor, projected to SO(3); key `pose` for an npz input, the sequence name (with
-    /// `/` as `__`) for a dataset.
-    #[arg(long)]
-    out: PathBuf,
+    /// pelvis sensor, projected to SO(3); key `pose` for an npz input or a recording, the
+    /// sequence name (with `/` as `__`) for a dataset. Without it, only the table is printed.
+    #[arg(short, long)]
+    out: Option<PathBuf>,
+    /// Also write the sequence's sensor frames (and its ground truth, for a prepared sequence
+    /// that has one) as a stream file, the format the examples and bindings read
+    /// (`bindings/README.md`): one sequence only (`--sequence` for a dataset of several).
+    #[arg(long, value_name = "FILE")]
+    stream_file: Option<PathBuf>,
     /// Implementation of the recurrent layers.
     #[arg(long, value_enum, default_value = "native")]
     kernel: KernelArg,
     /// Stream each sequence frame by frame through a session with this lookahead (frames)
-    /// instead of running it offline; needs a dataset folder (its sensor data).
+    /// instead of running it offline; needs sensor data (a dataset or a recording folder).
     #[arg(long)]
     lookahead: Option<usize>,
 }
@@ -183,7 +196,7 @@ pub fn run_export(args: ExportArgs) -> Result<()> {
             };
             (config, params, training_summary(&dir))
         }
-        (None, None) => bail!("give a RUN folder or --preset"),
+        (None, None) => bail!("give --model RUN (a run folder) or --preset"),
     };
     let mut training = training;
     if let Some(card) = &args.card {
@@ -255,7 +268,7 @@ fn read_npz_input(path: &Path) -> Result<Vec<f32>> {
 
 /// `aagc infer`.
 pub fn run_infer(args: InferArgs) -> Result<()> {
-    let (input, out) = (&args.input, &args.out);
+    let (input, out) = (&args.input, args.out.as_ref());
     let predictor = Predictor::Onnx(Box::new(Model::load(&args.model, load_opts(args.kernel))?));
     let meta = predictor.config();
     println!(
@@ -269,9 +282,24 @@ pub fn run_infer(args: InferArgs) -> Result<()> {
             "causal"
         }
     );
-    // (key, name, input, ground truth, sensors)
     let mut seqs: Vec<Seq> = Vec::new();
-    if input.is_dir() {
+    let recording = input
+        .join(aagc_data::formats::recording::ORI_FILE)
+        .is_file()
+        && !input.join("manifest.json").exists();
+    if recording {
+        if args.sequence.is_some() {
+            bail!("--sequence applies to a dataset folder, not to a recording folder");
+        }
+        let rec = aagc_data::formats::recording::read_dir(input)?;
+        seqs.push(Seq {
+            key: "pose".into(),
+            name: input.display().to_string(),
+            x: rec.x,
+            truth: None,
+            sensors: rec.imu.ori.into_iter().zip(rec.imu.acc).collect(),
+        });
+    } else if input.is_dir() {
         let ds = Dataset::open(input)?;
         let indices: Vec<usize> = match &args.sequence {
             Some(name) => vec![
@@ -285,26 +313,35 @@ pub fn run_infer(args: InferArgs) -> Result<()> {
             let d = ds.load(i)?;
             let truth = d.y.iter().any(|&v| v != 0.0).then_some(d.y.clone());
             let sensors = sensor_frames(&d.imu_ori, &d.imu_acc);
-            seqs.push((name.replace('/', "__"), name, d.x, truth, sensors));
+            seqs.push(Seq {
+                key: name.replace('/', "__"),
+                name,
+                x: d.x,
+                truth,
+                sensors,
+            });
         }
     } else {
         if args.sequence.is_some() {
             bail!("--sequence applies to a dataset folder, not to an npz");
         }
-        if args.lookahead.is_some() {
+        if args.lookahead.is_some() || args.stream_file.is_some() {
             bail!(
-                "--lookahead streams sensor data: give a prepared dataset folder, not an npz of \
-                 network inputs"
+                "--lookahead and --stream-file need sensor data: give a prepared dataset or a \
+                 recording folder, not an npz of network inputs"
             );
         }
         let x = read_npz_input(input)?;
-        seqs.push((
-            "pose".into(),
-            input.display().to_string(),
+        seqs.push(Seq {
+            key: "pose".into(),
+            name: input.display().to_string(),
             x,
-            None,
-            Vec::new(),
-        ));
+            truth: None,
+            sensors: Vec::new(),
+        });
+    }
+    if let Some(path) = &args.stream_file {
+        write_stream_file(path, &seqs)?;
     }
     let mode = match args.lookahead {
         Some(l) => streaming_mode(l),
@@ -318,7 +355,14 @@ pub fn run_infer(args: InferArgs) -> Result<()> {
         "{:<40} {:>7} {:>9} {:>9} {:>9}",
         "sequence", "frames", "frames/s", "Ang Err°", "Pos Err cm"
     );
-    for (key, name, x, truth, sensors) in seqs {
+    for Seq {
+        key,
+        name,
+        x,
+        truth,
+        sensors,
+    } in seqs
+    {
         let t0 = Instant::now();
         let pose = predictor
             .predict(&x, &sensors, args.lookahead)
@@ -351,14 +395,58 @@ pub fn run_infer(args: InferArgs) -> Result<()> {
             a.mean, a.std, p.mean, p.std
         );
     }
-    write_npz(out, &npz)?;
-    println!("wrote {} ({} sequences)", out.display(), npz.len());
+    if let Some(out) = out {
+        write_npz(out, &npz)?;
+        println!("wrote {} ({} sequences)", out.display(), npz.len());
+    }
     Ok(())
 }
 
-/// One sequence to infer: (npz key, name, network input, ground truth, sensor frames; none
-/// for an npz of network inputs).
-type Seq = (String, String, Vec<f32>, Option<Vec<f32>>, Vec<SensorFrame>);
+/// One sequence to infer.
+struct Seq {
+    /// Its key in the output npz.
+    key: String,
+    name: String,
+    /// Network input `[T, 15, 12]`.
+    x: Vec<f32>,
+    /// Target node rotations `[T, 15, 9]`, when known.
+    truth: Option<Vec<f32>>,
+    /// Sensor frames (none for an npz of network inputs).
+    sensors: Vec<SensorFrame>,
+}
+
+/// `aagc infer --stream-file`: the one sequence's frames (and truth) as a stream file.
+fn write_stream_file(path: &Path, seqs: &[Seq]) -> Result<()> {
+    let [seq] = seqs else {
+        bail!(
+            "--stream-file writes one sequence, the input holds {}: choose one with --sequence",
+            seqs.len()
+        );
+    };
+    let imu = aagc_body::imu::Imu {
+        fps: 60.0,
+        ori: seq.sensors.iter().map(|f| f.0).collect(),
+        acc: seq.sensors.iter().map(|f| f.1).collect(),
+    };
+    let file = StreamFile::from_imu(&imu, seq.truth.as_deref())
+        .map_err(|e| anyhow::anyhow!("sequence {}: {e}", seq.name))?;
+    if let Some(dir) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    file.write(path)?;
+    println!(
+        "wrote {} ({} frames of {}, {})",
+        path.display(),
+        file.frames(),
+        seq.name,
+        if file.truth.is_some() {
+            "with ground truth"
+        } else {
+            "no ground truth"
+        }
+    );
+    Ok(())
+}
 /// Writes the arrays into `path` atomically (temporary file in the same folder, then rename).
 fn write_npz(path: &Path, arrays: &[(String, Array4<f32>)]) -> Result<()> {
     let result = (|| -> Result<()> {

@@ -44,7 +44,7 @@ pub struct RenderArgs {
     #[arg(long)]
     sequence: Option<String>,
     /// The GIF to write.
-    #[arg(long)]
+    #[arg(short, long)]
     out: PathBuf,
     /// The PNG contact sheet to write (default: OUT with the extension .png).
     #[arg(long)]

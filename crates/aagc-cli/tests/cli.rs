@@ -523,7 +523,7 @@ fn a_missing_model_is_named_once() {
     let cases: [Vec<&str>; 3] = [
         vec!["eval", "--model", m, "--data", rec],
         vec!["render", "--model", m, "--data", rec, "--out", "r"],
-        vec!["export", "--out", "x.onnx", m],
+        vec!["export", "--out", "x.onnx", "--model", m],
     ];
     for args in cases {
         let o = aagc().args(&args).current_dir(tmp.path()).output().unwrap();

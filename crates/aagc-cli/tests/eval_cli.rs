@@ -74,7 +74,7 @@ fn eval_agrees_across_runtimes_and_streaming() {
         "--window",
         "32",
     ]));
-    ok(&aagc(&["export", s(&run), "-o", s(&onnx)]));
+    ok(&aagc(&["export", "--model", s(&run), "-o", s(&onnx)]));
 
     let from_run = ok(&aagc(&[
         "eval",
@@ -83,6 +83,7 @@ fn eval_agrees_across_runtimes_and_streaming() {
         "--data",
         s(&data),
         "--json",
+        "-",
     ]));
     let from_onnx = ok(&aagc(&[
         "eval",
@@ -91,6 +92,7 @@ fn eval_agrees_across_runtimes_and_streaming() {
         "--data",
         s(&data),
         "--json",
+        "-",
     ]));
     let (a, b) = (sequences(&from_run), sequences(&from_onnx));
     let manifest: Value =
@@ -117,6 +119,7 @@ fn eval_agrees_across_runtimes_and_streaming() {
         "--data",
         s(&data),
         "--json",
+        "-",
         // The largest lookahead a session takes (MAX_LOOKAHEAD), more than the 180 frames of
         // the 3-second sequences: every window reaches the end, so streaming equals offline.
         "--lookahead",
@@ -136,6 +139,7 @@ fn eval_agrees_across_runtimes_and_streaming() {
         "--data",
         s(&data),
         "--json",
+        "-",
         "--lookahead",
         "0",
     ])));
@@ -148,7 +152,19 @@ fn eval_agrees_across_runtimes_and_streaming() {
         "L = 0 should differ from the bidirectional offline network"
     );
 
-    let table = ok(&aagc(&["eval", "--model", s(&onnx), "--data", s(&data)]));
+    // `--json FILE`: the tables on stdout and the same figures as `--json -` in FILE.
+    let json_file = tmp.path().join("eval.json");
+    let table = ok(&aagc(&[
+        "eval",
+        "--model",
+        s(&onnx),
+        "--data",
+        s(&data),
+        "--json",
+        s(&json_file),
+    ]));
+    let from_file = std::fs::read_to_string(&json_file).unwrap();
+    assert_close(&b, &sequences(&from_file), 0.0, "--json FILE vs --json -");
     for col in [
         "DIP Err (°)",
         "Ang Err (°)",

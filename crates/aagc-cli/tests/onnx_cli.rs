@@ -55,7 +55,7 @@ fn export_a_run_and_infer_on_its_data() {
         s(&run),
     ]));
     let model = tmp.path().join("m.onnx");
-    let out = ok(&aagc(&["export", s(&run), "-o", s(&model)]));
+    let out = ok(&aagc(&["export", "--model", s(&run), "-o", s(&model)]));
     assert!(out.contains("H = 6"), "{out}");
     let pred = tmp.path().join("pred.npz");
     let out = ok(&aagc(&[
@@ -111,6 +111,7 @@ fn export_a_run_and_infer_on_its_data() {
     let best = tmp.path().join("best.onnx");
     ok(&aagc(&[
         "export",
+        "--model",
         s(&run.join("best")),
         "--card",
         s(&card),
@@ -124,6 +125,7 @@ fn export_a_run_and_infer_on_its_data() {
     std::fs::write(&card, "[1, 2]").unwrap();
     let e = fails(&aagc(&[
         "export",
+        "--model",
         s(&run),
         "--card",
         s(&card),
@@ -211,7 +213,13 @@ fn bad_models_and_inputs_are_named() {
             "{e}"
         );
     }
-    let e = fails(&aagc(&["export", "/nonexistent/run", "-o", s(&out)]));
+    let e = fails(&aagc(&[
+        "export",
+        "--model",
+        "/nonexistent/run",
+        "-o",
+        s(&out),
+    ]));
     assert!(e.contains("/nonexistent/run"), "{e}");
     assert!(!out.exists(), "nothing written on failure");
 }

@@ -32,7 +32,7 @@ pub struct SeqScores {
 }
 
 impl SeqScores {
-    /// As JSON (`aagc eval --json`'s per-sequence object; units in the keys).
+    /// As JSON (`aagc eval --json FILE`'s per-sequence object; units in the keys).
     pub fn to_json(&self) -> Value {
         json!({
             "name": self.name,

@@ -12,3 +12,4 @@ pub mod pickle;
 pub mod recording;
 pub mod smpl_model;
 pub mod smpl_npz;
+pub mod stream_file;

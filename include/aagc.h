@@ -91,6 +91,11 @@
 #define AAGC_MAX_CALIBRATION_FRAMES 36000
 
 /**
+ * Most frames one `aagc_model_run` takes (4.6 hours at 60 Hz).
+ */
+#define AAGC_MAX_RUN_FRAMES 1000000
+
+/**
  * `AagcFrame::orientation_kind`: each sensor's row holds a unit quaternion **wxyz** in its
  * first 4 floats (the other 5 are ignored).
  */
@@ -596,6 +601,33 @@ enum AagcStatus aagc_model_load(const char *path, struct AagcModel **out);
  * `AagcModel *`.
  */
 enum AagcStatus aagc_model_load_bytes(const uint8_t *bytes, size_t len, struct AagcModel **out);
+
+/**
+ * Runs a whole recording offline: `frames[0 .. count]` through the model at once (every
+ * recurrent direction over all frames, as onnxruntime runs the file), writing one pose per
+ * frame to `out[0 .. count]`, each as a session gives it. The same poses as a session whose
+ * lookahead covers the recording (within 1e-5), computed once instead of frame by frame.
+ *
+ * - `model`: a live model handle.
+ * - `frames`: caller-owned array of `count` frames (as `aagc_session_push` takes them), read
+ *   during the call.
+ * - `count`: 0 to 1,000,000 (`AAGC_MAX_RUN_FRAMES`); with 0 nothing happens and `frames` and
+ *   `out` may be NULL.
+ * - `calibration`: NULL for calibrated frames, or a finished calibration that converts raw
+ *   frames (as after `aagc_session_set_calibration`); borrowed for the call.
+ * - `out`: caller-owned array of `count` poses; `out[t].frame` is `t`.
+ *
+ * A bad frame gives `AAGC_BAD_VALUE` naming its index, and nothing is written. Thread-safe.
+ *
+ * # Safety
+ * `frames` is NULL or points to `count` readable frames; `out` is NULL or points to `count`
+ * writable poses.
+ */
+enum AagcStatus aagc_model_run(const struct AagcModel *model,
+                               const struct AagcFrame *frames,
+                               size_t count,
+                               const struct AagcCalibration *calibration,
+                               struct AagcPose *out);
 
 /**
  * Ends the stream: writes the poses of every frame still pending, in frame order, to

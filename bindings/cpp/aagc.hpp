@@ -168,6 +168,8 @@ private:
 } // namespace detail
 
 /// A loaded model file. Thread-safe.
+class Calibration;
+
 class Model {
 public:
     /// Loads `path` (an `aagc export` ONNX file). Throws Error (Io, BadModel, ...).
@@ -191,6 +193,11 @@ public:
         check(aagc_model_info(h_.get(), &i));
         return i;
     }
+
+    /// Runs a whole recording offline (aagc_model_run): one pose per frame, what a session
+    /// whose lookahead covers the recording gives (within 1e-5); with a finished `calibration`
+    /// the frames are raw readings. Defined after Calibration.
+    std::vector<Pose> run(const std::vector<AagcFrame> &frames, const Calibration *calibration = nullptr) const;
 
     /// The C handle (still owned by this object).
     AagcModel *get() const noexcept { return h_.get(); }
@@ -317,6 +324,13 @@ struct Latency {
 };
 
 /// One stream through a model with a fixed lookahead.
+inline std::vector<Pose> Model::run(const std::vector<AagcFrame> &frames, const Calibration *calibration) const {
+    std::vector<Pose> out(frames.size());
+    check(aagc_model_run(h_.get(), frames.empty() ? nullptr : frames.data(), frames.size(),
+                         calibration == nullptr ? nullptr : calibration->get(), out.empty() ? nullptr : out.data()));
+    return out;
+}
+
 class Session {
 public:
     /// A session on `model` with `lookahead` frames (0 for causal models).

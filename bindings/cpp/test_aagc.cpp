@@ -276,6 +276,22 @@ int main(int argc, char **argv) {
                           "junk bytes", "<memory>");
         }
 
+        // An offline run equals a session whose lookahead covers the stream.
+        {
+            std::vector<AagcFrame> frames;
+            for (std::size_t i = 0; i < seq.frames; ++i) {
+                frames.push_back(seq.frame(i));
+            }
+            const std::vector<aagc::Pose> offline = model.run(frames);
+            aagc::Session full(model, static_cast<uint32_t>(seq.frames));
+            const Streamed st = stream(full, seq, static_cast<uint32_t>(seq.frames));
+            const double d = max_diff(offline, aagc::files::Poses{0, 0, 0, st.poses});
+            expect(offline.size() == seq.frames && d >= 0.0 && d < kScenarioAbsTol,
+                   "model.run equals a session covering the stream within 1e-5");
+            frames[4].orientation[1][0] = std::nanf("");
+            expect_status([&] { model.run(frames); }, aagc::Status::BadValue, "model.run with a bad frame", "frames[4]");
+        }
+
         // Timestamped samples at 120 Hz (each frame on the 60 Hz grid and again between):
         // the grid frames are the samples themselves, so the poses equal untimed pushes byte
         // for byte; a sample from the past is refused.

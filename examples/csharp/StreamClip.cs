@@ -7,8 +7,8 @@
 //   target/release/aagc prepare ../shared/data/mocap/cmu/131_01.bvh --out target/examples/prepared
 //   target/release/aagc infer --model models/aagc-medium.onnx --input target/examples/prepared --stream-file target/examples/clip.bin
 //                                                    # CMU 131_01: virtual IMUs and ground truth
-//   mcs -unsafe -out:target/release/StreamClip.exe bindings/csharp/Aagc.cs \
-//       bindings/csharp/Tests/AagcFiles.cs examples/csharp/StreamClip.cs
+//   mcs -unsafe -out:target/release/StreamClip.exe bindings/csharp/Runtime/Aagc.cs \
+//       bindings/csharp/Runtime/AagcFiles.cs examples/csharp/StreamClip.cs
 //   LD_LIBRARY_PATH=target/release mono target/release/StreamClip.exe [MODEL] [CLIP] [LOOKAHEAD]
 // Defaults: models/aagc-medium.onnx (the shipped model: about 11 degrees Ang Err, 5 cm Pos Err
 // on this clip of a subject it was not trained on), target/examples/clip.bin (any stream file

@@ -466,6 +466,27 @@ int main(int argc, char **argv) {
         EXPECT("push after reset", aagc_session_push(s, &good, &pose, &has), AAGC_OK);
     }
 
+    /* ---- an offline run: poses per frame, NULLs, a bad frame ---- */
+    {
+        AagcFrame run_frames[6];
+        AagcPose run_poses[6];
+        for (i = 0; i < 6; i++) {
+            run_frames[i] = make_frame(i, AAGC_ORIENTATION_QUAT_WXYZ);
+        }
+        EXPECT("model_run: 6 frames", aagc_model_run(model, run_frames, 6, NULL, run_poses), AAGC_OK);
+        check_true("model_run: pose t is frame t", run_poses[0].frame == 0 && run_poses[5].frame == 5);
+        EXPECT("model_run: no frames", aagc_model_run(model, NULL, 0, NULL, NULL), AAGC_OK);
+        EXPECT("model_run: NULL frames", aagc_model_run(model, NULL, 6, NULL, run_poses), AAGC_NULL_ARGUMENT);
+        EXPECT("model_run: NULL out", aagc_model_run(model, run_frames, 6, NULL, NULL), AAGC_NULL_ARGUMENT);
+        EXPECT("model_run: NULL model", aagc_model_run(NULL, run_frames, 6, NULL, run_poses),
+               AAGC_NULL_ARGUMENT);
+        run_frames[3].acceleration[2][1] = NAN;
+        EXPECT("model_run: a NaN in frame 3", aagc_model_run(model, run_frames, 6, NULL, run_poses),
+               AAGC_BAD_VALUE);
+        EXPECT("model_run: too many frames",
+               aagc_model_run(model, run_frames, AAGC_MAX_RUN_FRAMES + 1, NULL, run_poses), AAGC_BAD_VALUE);
+    }
+
     /* ---- calibration: options, order of calls ---- */
     EXPECT("calibration_default_options: NULL", aagc_calibration_default_options(NULL),
            AAGC_NULL_ARGUMENT);

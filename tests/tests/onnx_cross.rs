@@ -3,6 +3,7 @@
 //! - here: tract, native op and inlined function bodies, plain / decluttered / optimised;
 //! - `bindings/python/tests/test_onnx_crosscheck.py`: onnxruntime and `onnx.checker`, on the
 //!   files this test leaves in `$CARGO_TARGET_TMPDIR/onnx-cases/<preset>/`: `model.onnx`,
+//!   `model-inline.onnx` (the same with the function calls inlined, `aagc export --inline`),
 //!   `cases.npz` (per case `<c>_x [T, 15, 12]` float32 and `<c>_ref [T, 15, 9]` float64, the
 //!   reference output) and `cases.json` (the case names). `tools/check` runs pytest after
 //!   `cargo test`.
@@ -72,6 +73,26 @@ fn cross_check(preset: &str) {
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("model.onnx");
     aagc_onnx::export::write(&path, &model).unwrap();
+    let inlined = aagc_onnx::inline::inline_functions(&model).unwrap();
+    assert!(inlined.functions.is_empty());
+    let graph = inlined.graph.as_ref().unwrap();
+    assert!(graph.node.iter().all(|n| n.domain.is_empty()));
+    let mut outputs: Vec<&str> = graph
+        .node
+        .iter()
+        .flat_map(|n| n.output.iter().map(String::as_str))
+        .collect();
+    let count = outputs.len();
+    outputs.sort_unstable();
+    outputs.dedup();
+    assert_eq!(outputs.len(), count, "every value is defined once");
+    let inline_path = dir.join("model-inline.onnx");
+    aagc_onnx::export::write(&inline_path, &inlined).unwrap();
+    // libaagc's runtime reads the regular file and says what the inlined one is for.
+    let e = Model::load(&inline_path, LoadOptions::default())
+        .map(|_| ())
+        .unwrap_err();
+    assert!(e.to_string().contains("inlined copy"), "{e}");
 
     let paper = preset == "paper";
     let random_frames = if paper {

@@ -198,6 +198,20 @@ def _frame(orientation: ArrayLike, acceleration: ArrayLike) -> _capi.AagcFrame:
     return f
 
 
+def _sequence(orientations: ArrayLike, accelerations: ArrayLike) -> Tuple[np.ndarray, np.ndarray]:
+    """`T` frames as float32 arrays, their shapes checked: `[T, 6, 4]` or `[T, 6, 3, 3]` and
+    `[T, 6, 3]` (each frame's own shape is checked by `_frame`)."""
+    ori = np.asarray(orientations, dtype=np.float32)
+    acc = np.asarray(accelerations, dtype=np.float32)
+    if ori.ndim not in (3, 4) or acc.ndim != 3 or len(ori) != len(acc):
+        raise AagcError(
+            Status.BAD_LENGTH,
+            f"orientations {ori.shape} and accelerations {acc.shape}: expected [T, 6, 4] or "
+            "[T, 6, 3, 3] and [T, 6, 3] with the same T",
+        )
+    return ori, acc
+
+
 _H = TypeVar("_H", bound="_Handle")
 
 
@@ -266,6 +280,27 @@ class Model(_Handle):
         i = _capi.AagcModelInfo()
         _check(_capi.lib().aagc_model_info(self._handle(), byref(i)))
         return ModelInfo(int(i.hidden), int(i.layers), int(i.nodes), bool(i.bidirectional), float(i.fps))
+
+    def run(
+        self,
+        orientations: ArrayLike,
+        accelerations: ArrayLike,
+        calibration: Optional[Calibration] = None,
+    ) -> List[Pose]:
+        """Runs a whole recording offline (`aagc_model_run`): `orientations` `[T, 6, 4]`
+        (wxyz) or `[T, 6, 3, 3]`, `accelerations` `[T, 6, 3]`, raw when a finished
+        `calibration` is given. Returns one `Pose` per frame: what a session whose lookahead
+        covers the recording gives (within 1e-5), computed at once. A bad frame raises
+        `AagcError` naming its index."""
+        ori, acc = _sequence(orientations, accelerations)
+        n = len(ori)
+        frames = (_capi.AagcFrame * max(n, 1))()
+        for t in range(n):
+            frames[t] = _frame(ori[t], acc[t])
+        poses = (_capi.AagcPose * max(n, 1))()
+        cal = calibration._handle() if calibration is not None else None
+        _check(_capi.lib().aagc_model_run(self._handle(), frames, n, cal, poses))
+        return [Pose._from_c(poses[t]) for t in range(n)]
 
     def session(self, lookahead: int = 0) -> Session:
         """A new `Session` on this model."""
@@ -497,14 +532,7 @@ class Session(_Handle):
         or `[T, 6, 3, 3]`, `accelerations` `[T, 6, 3]`. Returns the poses that came out, in
         frame order (`T - L` of them on a fresh session; `flush` gives the rest). A bad frame
         raises `AagcError` naming its index; the frames before it stay pushed."""
-        ori = np.asarray(orientations, dtype=np.float32)
-        acc = np.asarray(accelerations, dtype=np.float32)
-        if ori.ndim not in (3, 4) or acc.ndim != 3 or len(ori) != len(acc):
-            raise AagcError(
-                Status.BAD_LENGTH,
-                f"orientations {ori.shape} and accelerations {acc.shape}: expected [T, 6, 4] or "
-                "[T, 6, 3, 3] and [T, 6, 3] with the same T",
-            )
+        ori, acc = _sequence(orientations, accelerations)
         out = []
         for t in range(len(ori)):
             try:

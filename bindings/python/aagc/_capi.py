@@ -152,6 +152,10 @@ def lib():
         "aagc_model_load_bytes": (status, [c_char_p, c_size_t, out_handle]),
         "aagc_model_free": (status, [Handle]),
         "aagc_model_info": (status, [Handle, POINTER(AagcModelInfo)]),
+        "aagc_model_run": (
+            status,
+            [Handle, POINTER(AagcFrame), c_size_t, Handle, POINTER(AagcPose)],
+        ),
         "aagc_session_new": (status, [Handle, c_uint32, out_handle]),
         "aagc_session_free": (status, [Handle]),
         "aagc_session_reset": (status, [Handle]),

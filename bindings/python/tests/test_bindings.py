@@ -473,3 +473,69 @@ def test_push_many_equals_pushes_and_names_a_bad_frame(model):
         with pytest.raises(AagcError) as e:
             s.push_many(seq.orientation[:3], seq.acceleration[:2])
         assert e.value.status == Status.BAD_LENGTH
+
+
+def test_onnxruntime_helpers_match_the_session(model):
+    """`aagc.ort` (numpy only) builds the input from six sensors and projects the output as
+    libaagc does: onnxruntime on its input equals a session whose window covers the stream."""
+    import onnxruntime as ort
+
+    from aagc import ort as aort
+
+    seq = read_sequence(scenario_file("frames.bin"))
+    sess = ort.InferenceSession(str(scenario_file("model.onnx")), providers=["CPUExecutionProvider"])
+    meta = aort.metadata(sess)
+    assert meta["aagc.sensors"]["nodes"] == [13, 14, 3, 4, 10, None]
+    x = aort.network_input(seq.orientation, seq.acceleration, meta)  # quaternions [T, 6, 4]
+    assert x.shape == (seq.frames, 15, 12) and x.dtype == np.float32
+    mats = aort.quat_wxyz_to_matrix(seq.orientation)
+    assert np.allclose(aort.network_input(mats, seq.acceleration, meta), x, atol=1e-6)
+    (pose,) = sess.run(["pose"], {"imu": x})
+    nodes = aort.project_so3(pose.reshape(-1, 15, 3, 3))
+    with model.session(seq.frames) as s:  # lookahead >= T: the offline result
+        poses = s.push_many(seq.orientation, seq.acceleration) + s.flush()
+    want = np.stack([p.nodes for p in poses]).astype(np.float64)
+    err = float(np.max(np.abs(nodes - want)))
+    print(f"aagc.ort + onnxruntime vs the session: max abs diff {err:.2e}")
+    assert err < 1e-4
+    with pytest.raises(ValueError, match="orientation has shape"):
+        aort.network_input(seq.orientation[:, :5], seq.acceleration, meta)
+    with pytest.raises(ValueError, match="NaN"):
+        bad = np.array(seq.acceleration, copy=True)
+        bad[3, 1, 2] = np.nan
+        aort.network_input(seq.orientation, bad, meta)
+    with pytest.raises(ValueError, match="not an `aagc export` model"):
+        aort.metadata({"producer": "x"})
+
+
+def test_project_so3_never_reflects():
+    from aagc import ort as aort
+
+    rng = np.random.default_rng(3)
+    m = rng.normal(size=(200, 3, 3))
+    m[:100] *= np.array([1.0, 1.0, -1.0])  # half of them with a negative determinant
+    r = aort.project_so3(m)
+    assert np.allclose(np.linalg.det(r), 1.0)
+    assert np.allclose(r @ np.swapaxes(r, -1, -2), np.eye(3), atol=1e-12)
+    u, _, vt = np.linalg.svd(m)
+    naive = u @ vt
+    assert (np.linalg.det(naive) < 0).sum() > 50, "the plain U V^T reflects these"
+    # A rotation is its own projection.
+    q = aort.quat_wxyz_to_matrix(rng.normal(size=(10, 4)))
+    assert np.allclose(aort.project_so3(q), q, atol=1e-12)
+
+
+def test_model_run_equals_a_session_covering_the_stream(model):
+    seq = read_sequence(scenario_file("frames.bin"))
+    offline = model.run(seq.orientation, seq.acceleration)
+    assert [p.frame for p in offline] == list(range(seq.frames))
+    with model.session(seq.frames) as s:
+        streamed = s.push_many(seq.orientation, seq.acceleration) + s.flush()
+    err = max(float(np.max(np.abs(a.nodes - b.nodes))) for a, b in zip(offline, streamed))
+    assert err < SCENARIO_ABS_TOL, err
+    acc = np.array(seq.acceleration, copy=True)
+    acc[9, 1, 1] = np.inf
+    with pytest.raises(AagcError) as e:
+        model.run(seq.orientation, acc)
+    assert e.value.status == Status.BAD_VALUE and "frames[9]" in e.value.message
+    assert model.run(seq.orientation[:0], seq.acceleration[:0]) == []

@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 import onnx
+import onnx.version_converter
 import onnxruntime as ort
 import pytest
 
@@ -100,3 +101,40 @@ def test_a_wrong_input_shape_is_refused_by_onnxruntime():
         str(preset_dir("small") / "model.onnx"), providers=["CPUExecutionProvider"])
     with pytest.raises(Exception, match="imu"):
         session.run(["pose"], {"imu": np.zeros((4, 15, 11), np.float32)})
+
+
+def all_nodes(graph):
+    """Every node of `graph` and of its subgraphs (the Scan body)."""
+    for n in graph.node:
+        yield n
+        for a in n.attribute:
+            if a.type == onnx.AttributeProto.GRAPH:
+                yield from all_nodes(a.g)
+
+
+@pytest.mark.parametrize("preset", PRESETS)
+def test_inlined_model_is_standard_onnx_and_runs_the_same(preset):
+    d = preset_dir(preset)
+    inlined = onnx.load(d / "model-inline.onnx")
+    onnx.checker.check_model(inlined, full_check=True)
+    assert len(inlined.functions) == 0
+    assert {o.domain for o in inlined.opset_import} == {""}
+    assert all(n.domain in ("", "ai.onnx") for n in all_nodes(inlined.graph))
+    # What the inlined copy is for: the version converter keeps it whole (it drops the local
+    # function of the regular file), and onnxruntime gives the same poses.
+    converted = onnx.version_converter.convert_version(inlined, 21)
+    onnx.checker.check_model(converted, full_check=True)
+    options = ort.SessionOptions()
+    options.intra_op_num_threads = 1
+    run = {
+        name: ort.InferenceSession(m.SerializeToString(), options, providers=["CPUExecutionProvider"])
+        for name, m in [("regular", onnx.load(d / "model.onnx")), ("inlined", inlined),
+                        ("opset 21", converted)]
+    }
+    for case, x, ref in cases(preset):
+        (want,) = run["regular"].run(["pose"], {"imu": x})
+        for name in ("inlined", "opset 21"):
+            (got,) = run[name].run(["pose"], {"imu": x})
+            err = float(np.max(np.abs(got - want)))
+            assert err < 1e-6, f"{preset} {case} {name}: {err}"
+            assert float(np.max(np.abs(got.astype(np.float64) - ref))) < ORT_ABS_TOL

@@ -51,6 +51,11 @@ pub struct ExportArgs {
     /// what a model card says (data and licences, commands, training time, test table).
     #[arg(long, value_name = "FILE.json")]
     card: Option<PathBuf>,
+    /// Write the recurrent layers inlined (standard ONNX ops only, no `ai.aagc` function):
+    /// for `onnx.version_converter`, converters and runtimes without model-local functions.
+    /// onnxruntime gives the same outputs; libaagc's runtime loads only the regular file.
+    #[arg(long)]
+    inline: bool,
 }
 
 /// Which implementation runs the recurrent layers.
@@ -211,13 +216,19 @@ pub fn run_export(args: ExportArgs) -> Result<()> {
     }
     let meta = ModelMetadata::new(config.clone(), training);
     let model = aagc_onnx::export::export(&params, &meta)?;
+    let model = if args.inline {
+        aagc_onnx::inline::inline_functions(&model)?
+    } else {
+        model
+    };
     aagc_onnx::export::write(&args.out, &model)
         .with_context(|| format!("writing {}", args.out.display()))?;
     let size = std::fs::metadata(&args.out).map(|m| m.len()).unwrap_or(0);
     println!(
-        "wrote {} ({}, H = {}, {} parameters, {:.1} MB)",
+        "wrote {} ({}{}, H = {}, {} parameters, {:.1} MB)",
         args.out.display(),
         config.name,
+        if args.inline { ", inlined" } else { "" },
         config.hidden,
         aagc_model::config::group_thousands(params.param_count()),
         size as f64 / 1e6

@@ -428,6 +428,79 @@ pub unsafe extern "C" fn aagc_sessions_push(
     })
 }
 
+/// Most frames one `aagc_model_run` takes (4.6 hours at 60 Hz).
+pub const AAGC_MAX_RUN_FRAMES: usize = 1_000_000;
+
+/// Runs a whole recording offline: `frames[0 .. count]` through the model at once (every
+/// recurrent direction over all frames, as onnxruntime runs the file), writing one pose per
+/// frame to `out[0 .. count]`, each as a session gives it. The same poses as a session whose
+/// lookahead covers the recording (within 1e-5), computed once instead of frame by frame.
+///
+/// - `model`: a live model handle.
+/// - `frames`: caller-owned array of `count` frames (as `aagc_session_push` takes them), read
+///   during the call.
+/// - `count`: 0 to 1,000,000 (`AAGC_MAX_RUN_FRAMES`); with 0 nothing happens and `frames` and
+///   `out` may be NULL.
+/// - `calibration`: NULL for calibrated frames, or a finished calibration that converts raw
+///   frames (as after `aagc_session_set_calibration`); borrowed for the call.
+/// - `out`: caller-owned array of `count` poses; `out[t].frame` is `t`.
+///
+/// A bad frame gives `AAGC_BAD_VALUE` naming its index, and nothing is written. Thread-safe.
+///
+/// # Safety
+/// `frames` is NULL or points to `count` readable frames; `out` is NULL or points to `count`
+/// writable poses.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn aagc_model_run(
+    model: *const AagcModel,
+    frames: *const AagcFrame,
+    count: usize,
+    calibration: *const AagcCalibration,
+    out: *mut AagcPose,
+) -> AagcStatus {
+    guard("aagc_model_run", || {
+        let m = model_of(model, "model")?;
+        if count == 0 {
+            return Ok(());
+        }
+        if count > AAGC_MAX_RUN_FRAMES {
+            return Err(FfiError::value(format!(
+                "count {count}: one run takes at most {AAGC_MAX_RUN_FRAMES} frames (split the \
+                 recording, or stream it through a session)"
+            )));
+        }
+        let out = Out::new(out, "out")?;
+        if frames.is_null() {
+            return Err(FfiError::null("frames"));
+        }
+        let cal = if calibration.is_null() {
+            None
+        } else {
+            Some(finished_of(calibration)?)
+        };
+        let inputs = (0..count)
+            .map(|t| {
+                // SAFETY: non-NULL (checked above), `t < count` readable frames by the
+                // caller's contract.
+                let f = unsafe { read_in(frames.add(t), "frames")? };
+                frame_inputs(&f, &format!("frames[{t}]"))
+            })
+            .collect::<FfiResult<Vec<_>>>()?;
+        let poses = aagc_runtime::run_frames(&m, &inputs, cal.as_ref())?;
+        if poses.len() != count {
+            return Err(FfiError::new(
+                AagcStatus::AAGC_INTERNAL,
+                format!("{} poses for {count} frames", poses.len()),
+            ));
+        }
+        for (t, p) in poses.iter().enumerate() {
+            // SAFETY: `t < count` elements are writable by the caller's contract.
+            unsafe { out.write_at(t, pose_out(p)) };
+        }
+        Ok(())
+    })
+}
+
 /// Ends the stream: writes the poses of every frame still pending, in frame order, to
 /// `out[0 .. *written]`.
 ///

@@ -1199,3 +1199,106 @@ fn timestamped_pushes_resample_and_refuse_misuse() {
         aagc_model_free(model);
     }
 }
+
+#[test]
+fn an_offline_run_equals_the_runtime_and_refuses_misuse() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = export(dir.path(), "small", 29);
+    let model = load(&path);
+    let frames: Vec<AagcFrame> = stream(25, 30)
+        .iter()
+        .map(|(o, a)| AagcFrame::from_quaternions(o, a))
+        .collect();
+    let rust = Model::load(&path, LoadOptions::default()).unwrap();
+    let seen: Vec<_> = frames.iter().map(as_seen).collect();
+    let want = aagc_runtime::run_frames(&rust, &seen, None).unwrap();
+    let mut out = vec![AagcPose::ZERO; frames.len()];
+    // SAFETY: `frames.len()` readable frames and writable poses; NULL where documented.
+    unsafe {
+        let st = aagc_model_run(
+            model,
+            frames.as_ptr(),
+            frames.len(),
+            null(),
+            out.as_mut_ptr(),
+        );
+        assert_eq!(st, AAGC_OK, "{}", last_error());
+        assert!(pose_diff(&out, &want) < FFI_ABS_TOL);
+        assert!(out.iter().enumerate().all(|(t, p)| p.frame == t as u64));
+        // The same as a session whose lookahead covers the recording.
+        let streamed = run_ffi(new_session(model, 24), &frames);
+        let worst = out
+            .iter()
+            .zip(&streamed)
+            .flat_map(|(a, b)| a.nodes.iter().flatten().zip(b.nodes.iter().flatten()))
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0f32, f32::max);
+        assert!(f64::from(worst) < OFFLINE_ABS_TOL, "{worst}");
+        let mut bad = frames.clone();
+        bad[11].acceleration[4][0] = f32::NAN;
+        let mut untouched = vec![AagcPose::ZERO; frames.len()];
+        expect(
+            aagc_model_run(
+                model,
+                bad.as_ptr(),
+                bad.len(),
+                null(),
+                untouched.as_mut_ptr(),
+            ),
+            AAGC_BAD_VALUE,
+            "aagc_model_run",
+            "frames[11]",
+        );
+        assert!(
+            untouched.iter().all(|p| *p == AagcPose::ZERO),
+            "nothing written"
+        );
+        expect(
+            aagc_model_run(model, null(), 3, null(), out.as_mut_ptr()),
+            AAGC_NULL_ARGUMENT,
+            "aagc_model_run",
+            "`frames` is NULL",
+        );
+        expect(
+            aagc_model_run(model, frames.as_ptr(), 3, null(), null_mut()),
+            AAGC_NULL_ARGUMENT,
+            "aagc_model_run",
+            "`out` is NULL",
+        );
+        assert_eq!(
+            aagc_model_run(model, null(), 0, null(), null_mut()),
+            AAGC_OK
+        );
+        expect(
+            aagc_model_run(
+                model,
+                frames.as_ptr(),
+                AAGC_MAX_RUN_FRAMES + 1,
+                null(),
+                out.as_mut_ptr(),
+            ),
+            AAGC_BAD_VALUE,
+            "aagc_model_run",
+            "at most 1000000 frames",
+        );
+        let unfinished = {
+            let mut c = null_mut();
+            assert_eq!(aagc_calibration_new(null(), &mut c), AAGC_OK);
+            c
+        };
+        expect(
+            aagc_model_run(
+                model,
+                frames.as_ptr(),
+                frames.len(),
+                unfinished,
+                out.as_mut_ptr(),
+            ),
+            AAGC_WRONG_STATE,
+            "aagc_model_run",
+            "",
+        );
+        aagc_calibration_free(unfinished);
+        aagc_model_free(model);
+    }
+}

@@ -1,6 +1,6 @@
 //! The hand-written declarations of the bindings cannot drift from the header: every function
 //! of `include/aagc.h` is declared in `bindings/python/aagc/_capi.py` (ctypes prototypes) and
-//! `bindings/csharp/Aagc.cs` (P/Invoke), with the same number of parameters and the same kind
+//! `bindings/csharp/Runtime/Aagc.cs` (P/Invoke), with the same number of parameters and the same kind
 //! of each parameter and of the result (a pointer, `double`, `uint32_t`, `int32_t`, `size_t`),
 //! no binding declares a function the header lacks, and both status enums hold the header's
 //! `AagcStatus` values. (`include/aagc.h` itself is checked against the Rust source by
@@ -178,14 +178,14 @@ fn csharp_kind(param: &str) -> Kind {
         ["UIntPtr"] => Kind::Usize,
         ["Status"] => Kind::Status,
         ["void"] => Kind::Void,
-        other => panic!("bindings/csharp/Aagc.cs: unknown parameter `{param}` ({other:?})"),
+        other => panic!("bindings/csharp/Runtime/Aagc.cs: unknown parameter `{param}` ({other:?})"),
     }
 }
 
 /// Every `static extern` of `Aagc.cs`, by its entry point (`EntryPoint = "…"` or its name);
 /// an entry point declared twice (two C# overloads of one C function) is checked twice.
 fn csharp_functions() -> Vec<(String, Sig)> {
-    let src = read("bindings/csharp/Aagc.cs");
+    let src = read("bindings/csharp/Runtime/Aagc.cs");
     let mut out = Vec::new();
     let mut entry: Option<String> = None;
     for line in src.lines().map(str::trim) {
@@ -293,7 +293,7 @@ fn status_enums_match_the_header() {
         "\n\n\n",
     );
     let cs = enum_values(
-        &read("bindings/csharp/Aagc.cs"),
+        &read("bindings/csharp/Runtime/Aagc.cs"),
         "public enum Status : int",
         "}",
     );

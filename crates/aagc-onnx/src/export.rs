@@ -259,6 +259,15 @@ pub fn check_graph(model: &ModelProto) -> Result<()> {
     }
     match version(DOMAIN) {
         Some(DOMAIN_VERSION) => {}
+        None if model.functions.is_empty()
+            && model.metadata_props.iter().any(|p| p.key == "aagc.format") =>
+        {
+            return Err(OnnxError::Graph(
+                "an inlined copy (`aagc export --inline`: standard ops only, for onnxruntime \
+                 and converters); libaagc's runtime loads the regular export of the model"
+                    .into(),
+            ));
+        }
         other => {
             return Err(OnnxError::Graph(format!(
                 "operator set `{DOMAIN}` version {other:?}; this runtime reads version \

@@ -9,13 +9,16 @@
 //! - [`export`](mod@export): the whole graph ([`export::export`]), encoding, atomic writes,
 //!   decoding, graph checks, parameters read back from initializers;
 //! - [`metadata`]: the typed `metadata_props` (config, node and sensor order, units,
-//!   normalisation, training summary).
+//!   normalisation, training summary);
+//! - [`inline`]: the same model with the function calls inlined (standard ops only), for
+//!   converters and runtimes without model-local functions (`aagc export --inline`).
 //!
 //! Shapes: input `imu [T, 15, 12]`, output `pose [T, 15, 9]` (symbolic `T`, 60 fps; layout in
 //! [`metadata::INPUT_LAYOUT`] and [`metadata::OUTPUT_LAYOUT`]).
 
 pub mod error;
 pub mod export;
+pub mod inline;
 pub mod metadata;
 pub mod op;
 pub mod proto;

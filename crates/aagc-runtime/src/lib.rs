@@ -20,7 +20,7 @@ pub mod session;
 
 pub use error::{Result, RuntimeError};
 pub use model::{Kernel, LoadOptions, Model, Optimization};
-pub use session::{PoseFrame, SensorFrame, Session, push_sessions};
+pub use session::{PoseFrame, SensorFrame, Session, push_sessions, run_frames};
 
 /// Projects every row-major 3×3 of `pose [T, 15, 9]` onto SO(3) (nearest rotation, SVD), in
 /// place.

@@ -481,6 +481,43 @@ impl Session {
     }
 }
 
+/// Runs a whole sequence offline through `model`'s tract plan (every direction over all frames,
+/// as [`Model::run`]) and returns one pose per frame, each as a session gives it (projected node
+/// rotations, SMPL globals and locals, positions): what a session with a lookahead covering the
+/// sequence emits, computed once instead of frame by frame. With `calibration`, the frames are
+/// raw readings it converts (as after [`Session::set_calibration`]).
+///
+/// # Errors
+/// Anything [`Session::push`] refuses in a frame, naming the frame; the model's errors.
+pub fn run_frames(
+    model: &Model,
+    frames: &[SensorFrame],
+    calibration: Option<&Calibration>,
+) -> Result<Vec<PoseFrame>> {
+    let mut s = Session::new(model, 0)?;
+    s.calibration = calibration.cloned();
+    let mut x = Vec::with_capacity(frames.len() * s.n * FEATURES);
+    let mut pelvis = Vec::with_capacity(frames.len());
+    for (t, (o, a)) in frames.iter().enumerate() {
+        // The frame index in error messages (and of the calibration's frames).
+        s.pushed = t as u64;
+        let p = s.prepare(o, a)?;
+        x.extend_from_slice(&p.x);
+        pelvis.push(p.pelvis);
+    }
+    if frames.is_empty() {
+        return Ok(Vec::new());
+    }
+    let out = model.run(&x)?;
+    let per = out.len() / frames.len();
+    Ok(out
+        .chunks_exact(per)
+        .zip(pelvis)
+        .enumerate()
+        .map(|(t, (o, p))| s.pose(t as u64, o, p))
+        .collect())
+}
+
 /// One frame of six sensors as [`Session::push`] takes it: rotations, then accelerations.
 pub use crate::resample::SensorFrame;
 
@@ -1202,5 +1239,37 @@ mod tests {
         assert!(s.set_max_gap(0.0).is_err());
         s.set_max_gap(0.5).unwrap();
         assert_eq!(s.max_poses_per_push_at(), 31);
+    }
+
+    #[test]
+    fn an_offline_run_equals_a_window_to_the_end_and_names_a_bad_frame() {
+        let m = model("small", 24);
+        let imu = stream(30, 7);
+        let frames: Vec<SensorFrame> = imu
+            .ori
+            .iter()
+            .copied()
+            .zip(imu.acc.iter().copied())
+            .collect();
+        let offline = run_frames(&m, &frames, None).unwrap();
+        let streamed = streamed(&m, &imu, 29);
+        assert_eq!(offline.len(), 30);
+        let nodes: Vec<[Mat3; NUM_NODES]> = offline.iter().map(|p| p.nodes).collect();
+        assert!(max_diff(&streamed, &nodes) < STREAM_ABS_TOL);
+        assert!(offline.iter().enumerate().all(|(i, p)| p.frame == i as u64));
+        for (a, b) in offline.iter().zip(&streamed) {
+            let d = a
+                .positions
+                .iter()
+                .zip(&b.positions)
+                .map(|(x, y)| (x - y).norm())
+                .fold(0.0, f64::max);
+            assert!(d < 1e-4, "positions differ by {d} m");
+        }
+        let mut bad = frames.clone();
+        bad[17].1[2].y = f64::NAN;
+        let e = run_frames(&m, &bad, None).unwrap_err();
+        assert!(e.to_string().contains("frame 17"), "{e}");
+        assert!(run_frames(&m, &[], None).unwrap().is_empty());
     }
 }

@@ -1,7 +1,7 @@
 //! The stream file: six sensors' frames (and optionally their ground truth) in the flat binary
 //! layout the examples and bindings read (`bindings/README.md`, "Sequence file"; readers in
 //! `bindings/cpp/aagc_files.hpp`, `bindings/python/aagc/files.py`,
-//! `bindings/csharp/Tests/AagcFiles.cs`). `aagc infer --stream-file` writes one from a
+//! `bindings/csharp/Runtime/AagcFiles.cs`). `aagc infer --stream-file` writes one from a
 //! prepared sequence or a recording.
 //!
 //! Layout, little-endian, `f32` IEEE 754 binary32: a 24-byte header (magic [`MAGIC`], `u32`

@@ -1,13 +1,13 @@
-// AagcFiles.cs: readers of the bindings' scenario and clip files (written by
-// tests/tests/bindings_scenario.rs; layouts documented there and in bindings/README.md).
-// Used by TestAagc.cs and examples/csharp; not needed in a Unity project.
+// AagcFiles.cs: readers of the stream files `aagc infer --stream-file` writes (and the pose
+// files of the bindings scenario, tests/tests/bindings_scenario.rs; layouts in
+// bindings/README.md). Used by the mono test (Tests~/TestAagc.cs), examples/csharp and the
+// Unity sample Samples~/StreamPlayback (from a TextAsset's bytes).
 //
-// Sequence file: magic "AAGCSEQ1", u32 frames T, u32 orientation kind (0 wxyz, 1 matrix),
-// u32 has-truth, u32 reserved; f32 orientation[T][6][4|9], f32 acceleration[T][6][3], with
-// truth f32 nodes[T][15][9] and f32 positions[T][24][3].
+// Sequence (stream) file: magic "AAGCSEQ1", u32 frames T, u32 orientation kind (0 wxyz, 1
+// matrix), u32 has-truth, u32 reserved; f32 orientation[T][6][4|9], f32 acceleration[T][6][3],
+// with truth f32 nodes[T][15][9] and f32 positions[T][24][3].
 // Pose file: magic "AAGCPOS1", u32 poses N, u32 lookahead, u32 frames pushed, u32 poses from
 // push; N records of 735 f32 (the AagcPose fields after Frame, in order). Little-endian.
-#if !UNITY_5_3_OR_NEWER
 using System;
 using System.IO;
 using System.Text;
@@ -64,11 +64,15 @@ namespace Aagc.Files
 
         private static BinaryReader Open(string path, string magic, out long length)
         {
+            return Open(File.ReadAllBytes(path), path, magic, out length);
+        }
+
+        private static BinaryReader Open(byte[] all, string path, string magic, out long length)
+        {
             if (!BitConverter.IsLittleEndian)
             {
                 throw new InvalidDataException("little-endian hosts only");
             }
-            byte[] all = File.ReadAllBytes(path);
             length = all.Length;
             if (all.Length < 24 || Encoding.ASCII.GetString(all, 0, 8) != magic)
             {
@@ -82,8 +86,16 @@ namespace Aagc.Files
         /// <summary>Reads a sequence file.</summary>
         public static Sequence ReadSequence(string path)
         {
+            return ReadSequence(File.ReadAllBytes(path), path);
+        }
+
+        /// <summary>Reads a sequence file from its bytes (e.g. a Unity TextAsset's); `name`
+        /// names it in errors.</summary>
+        public static Sequence ReadSequence(byte[] bytes, string name)
+        {
+            string path = name;
             long length;
-            using (BinaryReader r = Open(path, "AAGCSEQ1", out length))
+            using (BinaryReader r = Open(bytes, name, "AAGCSEQ1", out length))
             {
                 Sequence s = new Sequence();
                 s.Frames = (int)r.ReadUInt32();
@@ -149,4 +161,3 @@ namespace Aagc.Files
         }
     }
 }
-#endif

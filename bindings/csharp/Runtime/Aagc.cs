@@ -246,6 +246,11 @@ namespace Aagc
         public static extern Status aagc_model_info(ModelHandle model, out ModelInfo info);
 
         [DllImport(Lib, CallingConvention = CallingConvention.Cdecl)]
+        public static extern Status aagc_model_run(ModelHandle model, [In] AagcFrame[] frames, UIntPtr count, CalibrationHandle calibration, [Out] AagcPose[] poses);
+        [DllImport(Lib, CallingConvention = CallingConvention.Cdecl, EntryPoint = "aagc_model_run")]
+        public static extern Status aagc_model_run_uncalibrated(ModelHandle model, [In] AagcFrame[] frames, UIntPtr count, IntPtr nullCalibration, [Out] AagcPose[] poses);
+
+        [DllImport(Lib, CallingConvention = CallingConvention.Cdecl)]
         public static extern Status aagc_session_new(ModelHandle model, uint lookahead, out SessionHandle session);
         [DllImport(Lib, CallingConvention = CallingConvention.Cdecl)]
         public static extern Status aagc_session_free(IntPtr session);
@@ -437,6 +442,28 @@ namespace Aagc
         }
 
         public ModelHandle Handle { get { return handle; } }
+
+        /// <summary>Runs a whole recording offline (aagc_model_run): one pose per frame, what a
+        /// session whose lookahead covers the recording gives (within 1e-5); with a finished
+        /// calibration the frames are raw readings. Throws AagcException naming a bad frame's
+        /// index.</summary>
+        public AagcPose[] Run(AagcFrame[] frames, Calibration calibration = null)
+        {
+            if (frames == null)
+            {
+                throw new AagcException(Status.NullArgument, "Run: frames is null");
+            }
+            AagcPose[] poses = new AagcPose[frames.Length];
+            if (frames.Length == 0)
+            {
+                return poses;
+            }
+            UIntPtr n = (UIntPtr)frames.Length;
+            Native.Check(calibration == null
+                ? Native.aagc_model_run_uncalibrated(handle, frames, n, IntPtr.Zero, poses)
+                : Native.aagc_model_run(handle, frames, n, calibration.Handle, poses));
+            return poses;
+        }
 
         /// <summary>Hidden size, layers, nodes, bidirectional, fps.</summary>
         public ModelInfo Info

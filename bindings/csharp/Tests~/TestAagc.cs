@@ -5,8 +5,8 @@
 //
 // Build and run from the repository root with mono (tools/check does exactly this):
 //   cargo build -p aagc-ffi
-//   mcs -unsafe -out:target/debug/TestAagc.exe bindings/csharp/Aagc.cs \
-//       bindings/csharp/Tests/AagcFiles.cs bindings/csharp/Tests/TestAagc.cs
+//   mcs -unsafe -out:target/debug/TestAagc.exe bindings/csharp/Runtime/Aagc.cs \
+//       bindings/csharp/Runtime/AagcFiles.cs 'bindings/csharp/Tests~/TestAagc.cs'
 //   LD_LIBRARY_PATH=target/debug mono target/debug/TestAagc.exe [SCENARIO_DIR]
 #if !UNITY_5_3_OR_NEWER
 using System;
@@ -327,6 +327,34 @@ public static class TestAagc
                     string msg;
                     Expect(StatusOf(() => Model.FromBytes(new byte[] { 7, 7, 7 }), out msg) == Status.BadModel && msg.Contains("<memory>"),
                            "junk bytes: BAD_MODEL (" + msg + ")");
+                }
+
+                // An offline run equals a session whose lookahead covers the stream.
+                {
+                    AagcFrame[] frames = new AagcFrame[seq.Frames];
+                    for (int i = 0; i < seq.Frames; ++i)
+                    {
+                        frames[i] = seq.Frame(i);
+                    }
+                    AagcPose[] offline = model.Run(frames);
+                    using (var full = new Session(model, (uint)seq.Frames))
+                    {
+                        AagcPose[] streamed = Stream(full, seq).Poses;
+                        var want = new float[streamed.Length][];
+                        for (int i = 0; i < streamed.Length; ++i)
+                        {
+                            want[i] = Reader.Flatten(streamed[i]);
+                        }
+                        double worst = MaxDiff(offline, want);
+                        Expect(offline.Length == seq.Frames && worst >= 0.0 && worst < ScenarioAbsTol,
+                               "Model.Run equals a session covering the stream within 1e-5 (" + worst + ")");
+                    }
+                    AagcFrame badFrame = frames[6];
+                    badFrame.Acceleration[0] = float.NaN;
+                    frames[6] = badFrame;
+                    string msg;
+                    Expect(StatusOf(() => model.Run(frames), out msg) == Status.BadValue && msg.Contains("frames[6]"),
+                           "Model.Run with a bad frame: BAD_VALUE (" + msg + ")");
                 }
 
                 // Timestamped samples at 120 Hz (each frame on the 60 Hz grid and again

@@ -1,8 +1,8 @@
 // AagcAvatar.cs: a Unity component that drives a humanoid's bones from a libaagc session.
 // Compiled only inside Unity (UNITY_5_3_OR_NEWER); mono builds of the rest skip it, and
-// tools/check compiles it against Tests/UnityStandIns.cs (a compile check, no Unity behaviour).
+// tools/check compiles it against Tests~/UnityStandIns.cs (a compile check, no Unity behaviour).
 //
-// Use: put Aagc.cs, AagcAvatar.cs and Aagc.asmdef in Assets/Plugins/Aagc/, the native library
+// Use: add the package (bindings/csharp, package.json; see its README.md), the native library
 // in the platform folders of bindings/csharp/README.md and the model either as a TextAsset
 // (the .onnx file renamed to .bytes, assigned to modelAsset: loaded from memory, works in an
 // Android APK) or under Assets/StreamingAssets/ (modelPath, default "aagc/model.onnx";
@@ -158,6 +158,24 @@ namespace Aagc
                 fresh = true;
             }
             return true;
+        }
+
+        /// <summary>Pushes one sample taken at `timestamp` seconds, for sensors at another rate
+        /// than 60 Hz or with jitter and dropped packets (Session.PushAt: resampled onto the
+        /// 60 Hz grid). Returns how many poses became ready; the newest is applied. Throws
+        /// AagcException on bad input or a timestamp that goes back.</summary>
+        public int PushFrameAt(double timestamp, ref AagcFrame frame)
+        {
+            AagcPose[] poses = session.PushAt(timestamp, ref frame);
+            if (poses.Length > 0)
+            {
+                lock (gate)
+                {
+                    latest = poses[poses.Length - 1];
+                    fresh = true;
+                }
+            }
+            return poses.Length;
         }
 
         /// <summary>PushFrame from flat arrays: 24 quaternion floats (wxyz per sensor) and 18

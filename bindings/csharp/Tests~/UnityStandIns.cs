@@ -1,11 +1,11 @@
-// UnityStandIns.cs: the few UnityEngine types AagcAvatar.cs uses, as empty stand-ins, so that
-// mono can compile the component outside Unity (`mcs -define:UNITY_5_3_OR_NEWER`, in
+// UnityStandIns.cs: the few UnityEngine types Runtime/AagcAvatar.cs and the sample
+// (Samples~/StreamPlayback) use, as empty stand-ins, so that mono can compile them outside Unity (`mcs -define:UNITY_5_3_OR_NEWER`, in
 // tools/check). A compile check only: nothing here behaves like Unity.
 using System;
 
 namespace UnityEngine
 {
-    public class Object { }
+    public class Object { public string name = ""; }
     public class Component : Object
     {
         public Transform transform = new Transform();
@@ -21,6 +21,7 @@ namespace UnityEngine
     }
     public class TextAsset : Object { public byte[] bytes = new byte[0]; }
     public static class Application { public static string streamingAssetsPath = ""; }
+    public static class Time { public static float deltaTime; }
     public static class Debug { public static void LogError(object message) { } }
     public struct Vector3
     {

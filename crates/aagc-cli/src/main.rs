@@ -262,15 +262,19 @@ enum Command {
         datasets: Vec<PathBuf>,
     },
     /// Check a recording of your own sensors before streaming it: a folder with ori.npy
-    /// [T, 6, 3, 3] and acc.npy [T, 6, 3]. Reports values a session refuses (NaN, matrices
-    /// that are not rotations), gravity left in, g instead of m/s², a rate other than 60 Hz,
-    /// repeated readings, sensors that never move and orientation jumps.
+    /// [T, 6, 3, 3] and acc.npy [T, 6, 3], or a CSV file whose header declares its columns:
+    /// `time` (seconds, optional) and per sensor (left_forearm, right_forearm, left_shank,
+    /// right_shank, head, pelvis) `<name>_qw,_qx,_qy,_qz` (or `<name>_r00 … _r22`) and
+    /// `<name>_ax,_ay,_az`. Reports values a session refuses (NaN, matrices that are not
+    /// rotations), gravity left in, g instead of m/s², a rate other than 60 Hz (measured from
+    /// the time column), gaps and disorder in the times, repeated readings, sensors that never
+    /// move and orientation jumps.
     ///
     /// Exit status: 0 when nothing looks wrong, 2 with warnings only, 1 with a problem (or an
     /// unreadable folder).
     #[command(display_order = 3)]
     CheckRecording {
-        /// The recording folder.
+        /// The recording folder, or a `.csv` file.
         dir: PathBuf,
         /// The rate the recording was captured at, Hz (the files do not store one).
         #[arg(long, default_value_t = 60.0)]
@@ -637,9 +641,16 @@ fn run_check_recording(dir: &Path, fps: f64) -> Result<ExitCode> {
     if !(fps.is_finite() && fps > 0.0) {
         bail!("--fps {fps}: give the capture rate in Hz (a positive number)");
     }
-    let report = check_dir(dir, fps)?;
+    let csv = dir
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("csv"));
+    let report = if csv {
+        aagc_data::check::check_csv(dir, fps)?
+    } else {
+        check_dir(dir, fps)?
+    };
     println!(
-        "{}: {} frames at {} Hz",
+        "{}: {} frames at {:.1} Hz",
         dir.display(),
         report.frames,
         report.fps

@@ -183,3 +183,37 @@ fn a_stream_file_of_several_sequences_asks_for_one() {
     assert!(e.contains("choose one with --sequence"), "{e}");
     assert!(!clip.exists());
 }
+
+#[test]
+fn check_recording_reads_a_csv_with_declared_columns() {
+    let tmp = tempfile::tempdir().unwrap();
+    let path = tmp.path().join("log.csv");
+    let names = aagc_body::sensors::SENSOR_NAMES;
+    let mut header = vec!["time".to_string()];
+    for n in names {
+        header.extend(["qw", "qx", "qy", "qz", "ax", "ay", "az"].map(|c| format!("{n}_{c}")));
+    }
+    let mut text = header.join(",") + "\n";
+    for t in 0..120 {
+        let a = (t as f64 * 0.1).sin();
+        let mut row = vec![format!("{}", t as f64 / 60.0)];
+        for _ in names {
+            let (c, s) = ((0.5 * a).cos(), (0.5 * a).sin());
+            row.extend([c, 0.0, s, 0.0, 3.0 * a, 1.0, -2.0 * a].map(|v| format!("{v}")));
+        }
+        text += &(row.join(",") + "\n");
+    }
+    std::fs::write(&path, text).unwrap();
+    let o = aagc(&["check-recording", s(&path)]);
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(out.contains("120 frames at 60.0 Hz"), "{out}");
+    assert!(out.contains("timestamps increasing"), "{out}");
+    let missing = tmp.path().join("bad.csv");
+    std::fs::write(&missing, "time,head_qw\n0,1\n").unwrap();
+    let e = fails(&aagc(&["check-recording", s(&missing)]));
+    assert!(
+        e.contains("no column `left_forearm_qw`")
+            || e.contains("no orientation columns for left_forearm"),
+        "{e}"
+    );
+}

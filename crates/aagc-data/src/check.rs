@@ -16,7 +16,7 @@ use aagc_body::rotation::geodesic_angle;
 use aagc_body::sensors::{NUM_SENSORS, SENSOR_NAMES};
 
 use crate::Result;
-use crate::formats::recording::{RECORDING_FPS, read_raw};
+use crate::formats::recording::{RECORDING_FPS, read_csv, read_raw};
 
 /// Largest entry of `|RᵀR − I|` and `|det R − 1|` a session accepts (its
 /// `ROTATION_TOL`).
@@ -134,6 +134,32 @@ fn hits_msg(what: &str, hits: &[Option<Hits>], frames: usize) -> Option<String> 
 /// counts that differ, no frames), as [`read_raw`] says.
 pub fn check_dir(dir: &Path, fps: f64) -> Result<Report> {
     let (frames, ori, acc) = read_raw(dir)?;
+    Ok(check_arrays(frames, &ori, &acc, fps, None))
+}
+
+/// Checks a recording in a CSV file with declared columns ([`read_csv`]); with a time column
+/// the rate is measured from it (and `fps` is only the fallback), and gaps are found.
+///
+/// # Errors
+/// As [`read_csv`].
+pub fn check_csv(path: &Path, fps: f64) -> Result<Report> {
+    let (frames, ori, acc, times) = read_csv(path)?;
+    Ok(check_arrays(frames, &ori, &acc, fps, times.as_deref()))
+}
+
+/// A time step more than this times the median step is a gap (dropped samples).
+pub const GAP_FACTOR: f64 = 1.5;
+/// A measured rate within this fraction of 60 Hz is 60 Hz.
+pub const RATE_REL_TOL: f64 = 0.01;
+
+/// The checks on arrays: `ori [T, 6, 3, 3]`, `acc [T, 6, 3]` flat, optional times (seconds).
+fn check_arrays(
+    frames: usize,
+    ori: &[f64],
+    acc: &[f64],
+    fps: f64,
+    times: Option<&[f64]>,
+) -> Report {
     let mat = |t: usize, k: usize| -> Mat3 {
         let m = &ori[(t * NUM_SENSORS + k) * 9..][..9];
         Mat3::from_fn(|i, j| m[3 * i + j])
@@ -297,14 +323,71 @@ pub fn check_dir(dir: &Path, fps: f64) -> Result<Report> {
         );
     }
 
-    // Rate.
-    if (fps - RECORDING_FPS).abs() > 1e-6 {
+    // Rate: measured from the time column if there is one, else as declared.
+    let measured = times.and_then(|ts| {
+        let mut dt: Vec<f64> = ts.windows(2).map(|w| w[1] - w[0]).collect();
+        let back = dt.iter().position(|d| !(d.is_finite() && *d > 0.0));
+        dt.sort_by(f64::total_cmp);
+        let median = *dt.get(dt.len() / 2)?;
+        let gaps: Vec<(usize, f64)> = ts
+            .windows(2)
+            .enumerate()
+            .filter(|(_, w)| w[1] - w[0] > GAP_FACTOR * median)
+            .map(|(i, w)| (i + 1, w[1] - w[0]))
+            .collect();
+        Some((median, back, gaps))
+    });
+    let fps = match measured {
+        Some((median, _, _)) if median > 0.0 => 1.0 / median,
+        _ => fps,
+    };
+    if let Some((median, back, gaps)) = &measured {
+        if let Some(i) = back {
+            push(
+                "timestamps",
+                Level::Problem,
+                format!(
+                    "the time column does not increase at row {} (a repeated or earlier time): \
+                     sort the samples, drop repeats",
+                    i + 1
+                ),
+            );
+        } else if gaps.is_empty() {
+            push(
+                "timestamps",
+                Level::Ok,
+                format!("increasing, median step {:.2} ms, no gaps", 1e3 * median),
+            );
+        } else {
+            let (first, _) = gaps[0];
+            let longest = gaps.iter().map(|g| g.1).fold(0.0, f64::max);
+            push(
+                "timestamps",
+                Level::Warning,
+                format!(
+                    "{} gap(s) longer than {GAP_FACTOR} × the median step {:.2} ms, first before \
+                     row {first}, longest {:.1} ms: dropped samples; push with timestamps \
+                     (push_at) to bridge them",
+                    gaps.len(),
+                    1e3 * median,
+                    1e3 * longest
+                ),
+            );
+        }
+    }
+    if (fps - RECORDING_FPS).abs() > RATE_REL_TOL * RECORDING_FPS {
         push(
             "rate",
             Level::Problem,
             format!(
-                "declared {fps} Hz ({frames} frames, {:.1} s); the model runs at \
-                 {RECORDING_FPS} Hz: resample the recording to {RECORDING_FPS} Hz first",
+                "{} {fps:.1} Hz ({frames} frames, {:.1} s); the model runs at \
+                 {RECORDING_FPS} Hz: resample the recording to {RECORDING_FPS} Hz first, or \
+                 push the samples with their timestamps (push_at), which resamples",
+                if measured.is_some() {
+                    "measured"
+                } else {
+                    "declared"
+                },
                 frames as f64 / fps
             ),
         );
@@ -441,11 +524,11 @@ pub fn check_dir(dir: &Path, fps: f64) -> Result<Report> {
         ),
     }
 
-    Ok(Report {
+    Report {
         frames,
         fps,
         findings,
-    })
+    }
 }
 
 #[cfg(test)]
@@ -586,7 +669,10 @@ mod tests {
             "{m}"
         );
         let (l, m) = level(&r, "rate");
-        assert!(l == Level::Problem && m.contains("100 Hz"), "{m}");
+        assert!(
+            l == Level::Problem && m.contains("declared 100.0 Hz"),
+            "{m}"
+        );
         assert_eq!(r.worst(), Level::Problem);
     }
 
@@ -607,6 +693,92 @@ mod tests {
                 .filter(|f| ["values", "rotations", "gravity", "units", "rate"].contains(&f.check))
                 .all(|f| f.level == Level::Ok),
             "{r:#?}"
+        );
+    }
+
+    /// `clean(frames)` as CSV with declared columns (quaternions for the arms, matrices for
+    /// the rest) and a time column `t_k`.
+    fn write_csv(path: &Path, ori: &Array4<f64>, acc: &Array3<f64>, times: &[f64]) {
+        let mut header = vec!["time".to_string()];
+        for (k, name) in SENSOR_NAMES.iter().enumerate() {
+            if k < 2 {
+                header.extend(["qw", "qx", "qy", "qz"].map(|c| format!("{name}_{c}")));
+            } else {
+                header.extend((0..9).map(|e| format!("{name}_r{}{}", e / 3, e % 3)));
+            }
+            header.extend(["ax", "ay", "az"].map(|c| format!("{name}_{c}")));
+        }
+        let mut text = header.join(",") + "\n";
+        for (t, &time) in times.iter().enumerate() {
+            let mut row = vec![format!("{time}")];
+            for k in 0..6 {
+                let r = Mat3::from_fn(|i, j| ori[[t, k, i, j]]);
+                if k < 2 {
+                    let q = aagc_body::rotation::matrix_to_quat_wxyz(&r);
+                    row.extend(q.iter().map(|v| format!("{v}")));
+                } else {
+                    row.extend(r.transpose().iter().map(|v| format!("{v}")));
+                }
+                row.extend((0..3).map(|i| format!("{}", acc[[t, k, i]])));
+            }
+            text += &(row.join(",") + "\n");
+        }
+        std::fs::write(path, text).unwrap();
+    }
+
+    #[test]
+    fn a_csv_recording_with_times_is_checked_and_its_gaps_named() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("log.csv");
+        let (ori, acc) = clean(240);
+        let times: Vec<f64> = (0..240).map(|t| 5.0 + t as f64 / 60.0).collect();
+        write_csv(&path, &ori, &acc, &times);
+        let r = check_csv(&path, 60.0).unwrap();
+        assert_eq!(r.frames, 240);
+        assert_eq!(r.worst(), Level::Ok, "{r:#?}");
+        assert!(level(&r, "timestamps").1.contains("no gaps"));
+        // The same data as npy gives the same findings on the checks both have.
+        write(dir.path(), &ori, &acc);
+        let npy = check_dir(dir.path(), 60.0).unwrap();
+        for f in &npy.findings {
+            assert_eq!(level(&r, f.check).0, f.level, "{}", f.check);
+        }
+        // A 100 ms hole, then 100 Hz timestamps.
+        let mut holed = times.clone();
+        for t in holed.iter_mut().skip(100) {
+            *t += 0.1;
+        }
+        write_csv(&path, &ori, &acc, &holed);
+        let (l, m) = level(&check_csv(&path, 60.0).unwrap(), "timestamps");
+        assert!(
+            l == Level::Warning && m.contains("1 gap(s)") && m.contains("row 100"),
+            "{m}"
+        );
+        let fast: Vec<f64> = (0..240).map(|t| t as f64 / 100.0).collect();
+        write_csv(&path, &ori, &acc, &fast);
+        let (l, m) = level(&check_csv(&path, 60.0).unwrap(), "rate");
+        assert!(
+            l == Level::Problem && m.contains("measured 100.0 Hz"),
+            "{m}"
+        );
+        let mut back = times.clone();
+        back[50] = back[49];
+        write_csv(&path, &ori, &acc, &back);
+        let (l, m) = level(&check_csv(&path, 60.0).unwrap(), "timestamps");
+        assert!(l == Level::Problem && m.contains("row 50"), "{m}");
+        // A missing column and a bad cell are named.
+        let text = std::fs::read_to_string(&path).unwrap();
+        std::fs::write(&path, text.replacen("head_az", "head_zz", 1)).unwrap();
+        let e = check_csv(&path, 60.0).unwrap_err().to_string();
+        assert!(
+            e.contains("no column `head_az`") && e.contains("log.csv"),
+            "{e}"
+        );
+        std::fs::write(&path, text.replacen("\n5,", "\nfive,", 1)).unwrap();
+        let e = check_csv(&path, 60.0).unwrap_err().to_string();
+        assert!(
+            e.contains("line 2, column `time`: `five` is not a number"),
+            "{e}"
         );
     }
 }

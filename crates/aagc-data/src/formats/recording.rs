@@ -162,6 +162,157 @@ pub fn read_dir(dir: &Path) -> Result<Recording> {
     })
 }
 
+/// A recording as CSV ([`read_csv`]): frames, orientations `[T, 6, 3, 3]` and accelerations
+/// `[T, 6, 3]` flat, row-major, and the time column if there is one (seconds).
+pub type CsvRecording = (usize, Vec<f64>, Vec<f64>, Option<Vec<f64>>);
+
+/// Reads a recording from a CSV file with a header row that declares the columns, in any order
+/// (other columns are ignored): `time` (or `t`, seconds; optional), and per sensor, named as
+/// [`SENSOR_NAMES`] (`left_forearm`, …, `pelvis`), either a quaternion `<name>_qw, _qx, _qy,
+/// _qz` (sensor → world, wxyz) or a matrix `<name>_r00 … _r22` (row-major), and the
+/// acceleration `<name>_ax, _ay, _az` (m/s², world frame). Separators: comma, semicolon or tab;
+/// an empty cell or `nan` reads as NaN (for the checks to find). Quaternions are turned into
+/// matrices as given (a non-unit one gives a non-rotation, which the checks name).
+///
+/// # Errors
+/// No header, a missing column (named), a cell that is not a number (row and column), rows of
+/// different lengths, no rows.
+pub fn read_csv(path: &Path) -> Result<CsvRecording> {
+    let text = std::fs::read_to_string(path).map_err(|e| DataError::io(path, e))?;
+    let mut lines = text
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty() && !l.starts_with('#'));
+    let (_, header) = lines
+        .next()
+        .ok_or_else(|| DataError::invalid(path, "empty: no header row"))?;
+    let sep = [',', ';', '\t']
+        .into_iter()
+        .max_by_key(|c| header.matches(*c).count())
+        .unwrap_or(',');
+    let names: Vec<String> = header
+        .split(sep)
+        .map(|h| h.trim().trim_matches('"').to_ascii_lowercase())
+        .collect();
+    let col = |name: &str| names.iter().position(|n| n == name);
+    let need = |name: String| {
+        col(&name).ok_or_else(|| {
+            DataError::invalid(
+                path,
+                format!(
+                    "no column `{name}` in the header (columns: {}); see aagc check-recording \
+                     --help for the names",
+                    names.join(", ")
+                ),
+            )
+        })
+    };
+    let time = col("time").or_else(|| col("t"));
+    enum Ori {
+        Quat([usize; 4]),
+        Mat([usize; 9]),
+    }
+    let mut sensors = Vec::with_capacity(NUM_SENSORS);
+    for name in SENSOR_NAMES {
+        let ori = if col(&format!("{name}_qw")).is_some() {
+            let mut q = [0; 4];
+            for (i, c) in ["w", "x", "y", "z"].iter().enumerate() {
+                q[i] = need(format!("{name}_q{c}"))?;
+            }
+            Ori::Quat(q)
+        } else {
+            let mut m = [0; 9];
+            for (e, slot) in m.iter_mut().enumerate() {
+                *slot = need(format!("{name}_r{}{}", e / 3, e % 3)).map_err(|_| {
+                    DataError::invalid(
+                        path,
+                        format!(
+                            "no orientation columns for {name}: give `{name}_qw … {name}_qz` \
+                             (wxyz) or `{name}_r00 … {name}_r22` (columns: {})",
+                            names.join(", ")
+                        ),
+                    )
+                })?;
+            }
+            Ori::Mat(m)
+        };
+        let mut a = [0; 3];
+        for (i, c) in ["x", "y", "z"].iter().enumerate() {
+            a[i] = need(format!("{name}_a{c}"))?;
+        }
+        sensors.push((ori, a));
+    }
+    let (mut ori, mut acc, mut times) = (Vec::new(), Vec::new(), Vec::new());
+    let mut frames = 0;
+    for (line_no, line) in lines {
+        let cells: Vec<&str> = line.split(sep).map(str::trim).collect();
+        if cells.len() != names.len() {
+            return Err(DataError::invalid(
+                path,
+                format!(
+                    "line {}: {} cells, the header has {}",
+                    line_no + 1,
+                    cells.len(),
+                    names.len()
+                ),
+            ));
+        }
+        let cell = |c: usize| -> Result<f64> {
+            let v = cells[c].trim_matches('"');
+            if v.is_empty() || v.eq_ignore_ascii_case("nan") {
+                return Ok(f64::NAN);
+            }
+            v.parse::<f64>().map_err(|_| {
+                DataError::invalid(
+                    path,
+                    format!(
+                        "line {}, column `{}`: `{v}` is not a number",
+                        line_no + 1,
+                        names[c]
+                    ),
+                )
+            })
+        };
+        if let Some(c) = time {
+            times.push(cell(c)?);
+        }
+        for (o, a) in &sensors {
+            let m = match o {
+                Ori::Quat(q) => {
+                    let [w, x, y, z] = [cell(q[0])?, cell(q[1])?, cell(q[2])?, cell(q[3])?];
+                    [
+                        w * w + x * x - y * y - z * z,
+                        2.0 * (x * y - w * z),
+                        2.0 * (x * z + w * y),
+                        2.0 * (x * y + w * z),
+                        w * w - x * x + y * y - z * z,
+                        2.0 * (y * z - w * x),
+                        2.0 * (x * z - w * y),
+                        2.0 * (y * z + w * x),
+                        w * w - x * x - y * y + z * z,
+                    ]
+                }
+                Ori::Mat(m) => {
+                    let mut out = [0.0; 9];
+                    for (e, &c) in m.iter().enumerate() {
+                        out[e] = cell(c)?;
+                    }
+                    out
+                }
+            };
+            ori.extend_from_slice(&m);
+            for &c in a {
+                acc.push(cell(c)?);
+            }
+        }
+        frames += 1;
+    }
+    if frames == 0 {
+        return Err(DataError::invalid(path, "the recording has no rows"));
+    }
+    Ok((frames, ori, acc, time.map(|_| times)))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -280,6 +280,16 @@ pub unsafe extern "C" fn aagc_session_push_at(
         let poses = st
             .push_at(timestamp, &ori, &acc)
             .map_err(|e| FfiError::from(e).hint_state("aagc_session_reset"))?;
+        if poses.len() > capacity {
+            // The bound above is proven in aagc_runtime::resample; never write past `out`.
+            return Err(FfiError::new(
+                AagcStatus::AAGC_INTERNAL,
+                format!(
+                    "{} poses for a capacity of {capacity} (a bug in libaagc's bound)",
+                    poses.len()
+                ),
+            ));
+        }
         for (i, p) in poses.iter().enumerate() {
             // SAFETY: `i < poses.len() <= need <= capacity` elements are writable by the
             // caller's contract.

@@ -310,4 +310,28 @@ mod tests {
         assert!(Resampler::check_max_gap(fps, f64::NAN).is_err());
         assert!(Resampler::check_max_gap(fps, 0.25).is_ok());
     }
+
+    /// The bound the C ABI sizes its buffer by holds for random rates, jitter, gaps up to the
+    /// limit and any max gap.
+    #[test]
+    fn no_sample_produces_more_frames_than_the_bound() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        for _ in 0..40 {
+            let max_gap = rng.random_range(2.0 / 60.0..=MAX_MAX_GAP);
+            let bound = Resampler::max_frames_per_sample(60.0, max_gap);
+            let mut r = Resampler::new(60.0);
+            let mut t = rng.random_range(-100.0..100.0);
+            for _ in 0..100 {
+                let out = r.push(t, &frame(0.0), max_gap).unwrap();
+                assert!(out.frames.len() <= bound, "{} > {bound}", out.frames.len());
+                t += match rng.random_range(0..4) {
+                    0 => max_gap,
+                    1 => rng.random_range(0.0..max_gap),
+                    2 => 1.0 / rng.random_range(20.0..400.0),
+                    _ => rng.random_range(0.0..3.0),
+                };
+            }
+        }
+    }
 }

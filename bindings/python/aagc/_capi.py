@@ -102,7 +102,7 @@ def _library_name():
 
 HERE = Path(__file__).resolve().parent
 # The checkout this file is in, if it is in one (bindings/python/aagc/_capi.py).
-REPO = next((p for p in HERE.parents[2:3] if (p / "Cargo.toml").is_file()), None)
+REPO = next((p for p in list(HERE.parents)[2:3] if (p / "Cargo.toml").is_file()), None)
 
 
 def find_library():

@@ -9,10 +9,11 @@ use aagc_body::graph::NUM_NODES;
 use aagc_body::metrics::{MeanStd, paper_errors};
 use aagc_body::normalize::output_rotations;
 use aagc_body::{Body, Skeleton};
+use aagc_data::formats::recording;
 use aagc_data::formats::stream_file::StreamFile;
 use aagc_data::pipeline::shard::Dataset;
 use aagc_eval::Predictor;
-use aagc_eval::predict::{SensorFrame, sensor_frames};
+use aagc_eval::evaluate::{EvalSeq, load_source};
 use aagc_model::{ModelConfig, Params};
 use aagc_onnx::ModelMetadata;
 use aagc_runtime::{Kernel, LoadOptions, Model, Optimization};
@@ -294,21 +295,12 @@ pub fn run_infer(args: InferArgs) -> Result<()> {
         }
     );
     let mut seqs: Vec<Seq> = Vec::new();
-    let recording = input
-        .join(aagc_data::formats::recording::ORI_FILE)
-        .is_file()
-        && !input.join("manifest.json").exists();
-    if recording {
-        if args.sequence.is_some() {
-            bail!("--sequence applies to a dataset folder, not to a recording folder");
-        }
-        let rec = aagc_data::formats::recording::read_dir(input)?;
+    if recording::is_recording_dir(input) && !input.join("manifest.json").exists() {
+        // The loader `aagc render` uses (it refuses --sequence on a recording).
+        let source = load_source(input, args.sequence.as_deref())?;
         seqs.push(Seq {
             key: "pose".into(),
-            name: input.display().to_string(),
-            x: rec.x,
-            truth: None,
-            sensors: rec.imu.ori.into_iter().zip(rec.imu.acc).collect(),
+            seq: source.seq,
         });
     } else if input.is_dir() {
         let ds = Dataset::open(input)?;
@@ -322,14 +314,9 @@ pub fn run_infer(args: InferArgs) -> Result<()> {
         for i in indices {
             let name = ds.manifest().sequences[i].name.clone();
             let d = ds.load(i)?;
-            let truth = d.y.iter().any(|&v| v != 0.0).then_some(d.y.clone());
-            let sensors = sensor_frames(&d.imu_ori, &d.imu_acc);
             seqs.push(Seq {
                 key: name.replace('/', "__"),
-                name,
-                x: d.x,
-                truth,
-                sensors,
+                seq: EvalSeq::from_data(&name, d),
             });
         }
     } else {
@@ -345,10 +332,12 @@ pub fn run_infer(args: InferArgs) -> Result<()> {
         let x = read_npz_input(input)?;
         seqs.push(Seq {
             key: "pose".into(),
-            name: input.display().to_string(),
-            x,
-            truth: None,
-            sensors: Vec::new(),
+            seq: EvalSeq {
+                name: input.display().to_string(),
+                x,
+                truth: None,
+                sensors: Vec::new(),
+            },
         });
     }
     if let Some(path) = &args.stream_file {
@@ -368,10 +357,13 @@ pub fn run_infer(args: InferArgs) -> Result<()> {
     );
     for Seq {
         key,
-        name,
-        x,
-        truth,
-        sensors,
+        seq:
+            EvalSeq {
+                name,
+                x,
+                truth,
+                sensors,
+            },
     } in seqs
     {
         let t0 = Instant::now();
@@ -413,22 +405,16 @@ pub fn run_infer(args: InferArgs) -> Result<()> {
     Ok(())
 }
 
-/// One sequence to infer.
+/// One sequence to infer, with its key in the output npz (sensor frames are empty for an npz
+/// of network inputs).
 struct Seq {
-    /// Its key in the output npz.
     key: String,
-    name: String,
-    /// Network input `[T, 15, 12]`.
-    x: Vec<f32>,
-    /// Target node rotations `[T, 15, 9]`, when known.
-    truth: Option<Vec<f32>>,
-    /// Sensor frames (none for an npz of network inputs).
-    sensors: Vec<SensorFrame>,
+    seq: EvalSeq,
 }
 
 /// `aagc infer --stream-file`: the one sequence's frames (and truth) as a stream file.
 fn write_stream_file(path: &Path, seqs: &[Seq]) -> Result<()> {
-    let [seq] = seqs else {
+    let [Seq { seq, .. }] = seqs else {
         bail!(
             "--stream-file writes one sequence, the input holds {}: choose one with --sequence",
             seqs.len()

@@ -36,7 +36,7 @@ pub struct ExperimentArgs {
     #[arg(long, value_delimiter = ',', default_value = "1,2,3")]
     seeds: Vec<u64>,
     /// Variants to run (comma-separated keys; default all): aagc-lstm, flat-lstm, gcn-lstm,
-    /// g-gru, no-llw, no-cda, aagc-kipf-init.
+    /// g-gru, gru, no-llw, no-cda, aagc-kipf-init.
     #[arg(long, value_delimiter = ',')]
     variants: Vec<String>,
     /// Windows per batch.

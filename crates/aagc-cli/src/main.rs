@@ -70,7 +70,7 @@ enum Command {
     /// write demo.gif and demo.png.
     #[command(display_order = 12)]
     Demo(demo::DemoArgs),
-    /// Train every variant (AAGC-LSTM, flat BiLSTM, GCN-LSTM, G-GRU-style, without LLW,
+    /// Train every variant (AAGC-LSTM, flat BiLSTM, GCN-LSTM, G-GRU, graph GRU, without LLW,
     /// without CDA) at the same budget with several seeds, evaluate on held-out data and print
     /// the comparison in the shape of the paper's Tables 1 and 2 (resumable).
     #[command(display_order = 10)]
@@ -173,7 +173,7 @@ enum Command {
     Train {
         /// Network configuration: paper (H = 512), medium (H = 128, Kipf init: the shipped
         /// model's), small (H = 64), causal (H = 64, forward only),
-        /// or a baseline: gcn-lstm, flat-lstm, g-gru. Default: small, or the configuration of
+        /// or a baseline: gcn-lstm, flat-lstm, g-gru, gru. Default: small, or the configuration of
         /// --init.
         #[arg(long)]
         config: Option<String>,
@@ -248,7 +248,7 @@ enum Command {
     /// The layer table and parameter count of a network configuration.
     #[command(display_order = 4)]
     Info {
-        /// paper, medium, small, causal, gcn-lstm, flat-lstm or g-gru.
+        /// paper, medium, small, causal, gcn-lstm, flat-lstm, g-gru, paper-g-gru or gru.
         #[arg(long, default_value = "paper")]
         config: String,
         /// Override the hidden size per node.

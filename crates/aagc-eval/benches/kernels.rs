@@ -167,6 +167,7 @@ fn main() {
         w: tensor(vec![2 * h, 4 * h], 3, 0.05),
         a: tensor(vec![4, nodes, nodes], 4, 0.2),
         b: tensor(vec![4 * h], 5, 0.1),
+        hconv: None,
     };
     let x = values(frames * nodes * h, 6);
     let pc = PackedCell::new(&cell, nodes, h).expect("cell shapes");

@@ -53,7 +53,7 @@ pub struct Variant {
 }
 
 /// The variants, in table order.
-pub const VARIANTS: [Variant; 7] = [
+pub const VARIANTS: [Variant; 8] = [
     Variant {
         key: "aagc-lstm",
         label: "AAGC-LSTM (ours)",
@@ -83,8 +83,17 @@ pub const VARIANTS: [Variant; 7] = [
     },
     Variant {
         key: "g-gru",
-        label: "G-GRU-style",
+        label: "G-GRU (paper's count)",
         preset: "g-gru",
+        llw: true,
+        cda: true,
+        tables: &[1],
+        adjacency: None,
+    },
+    Variant {
+        key: "gru",
+        label: "graph GRU (3 gates)",
+        preset: "gru",
         llw: true,
         cda: true,
         tables: &[1],

@@ -31,12 +31,19 @@
 //!   bitwise `[B,T,1,180]` (and `[B,T,15,9]` is `[B,T,1,135]`), so data, loss and metrics are
 //!   unchanged. The cell keeps the output squash `tanh(h_t)` (Eq. 4), so the only difference
 //!   from AAGC-LSTM is the graph (none) — DIP's BiLSTM has no such squash.
-//! - `g-gru` (our reading of a G-GRU-style cell): per layer and direction,
-//!   `r = σ(x W_xr + h W_hr + b_r)`, `z = σ(x W_xz + h W_hz + b_z)` (linear gates, no graph),
-//!   `n = tanh(x W_xn + A ((r ⊙ h) W_hn) + b_n)` (one adaptive graph convolution on the hidden
-//!   state), `h_t = (1 − z) ⊙ n + z ⊙ h_{t−1}`, layer output `h_t` (no squash). Tensors
-//!   `l{k}{f,b}.A [1,N,N]`, `.W [In+H, 3H]` (column blocks r, z, n), `.b [3H]`. Input and
-//!   output layers are the usual AAGCs.
+//! - `g-gru` (G-GRU as the paper counts it, Sec. 3 "Number of Parameters Compared": Li et
+//!   al.'s formulation applied to an LSTM cell): the four gates are linear (no adjacency) and
+//!   one adjacency adaptive graph convolution acts on the hidden state before them,
+//!   `h̃ = A_g ((h_{t−1} ⊙ m_h) W_g) + b_g`, `z = [x_t ⊙ m_x, h̃] W + b`, then the LSTM update
+//!   and output `tanh(h_t)` of AAGC-LSTM. Tensors `l{k}{f,b}.A [1,N,N]` (= `A_g`),
+//!   `.W [In+H, 4H]`, `.b [4H]`, `.Wg [H,H]`, `.bg [H]`: per cell `N² + H² + H − 4N²` more than
+//!   AAGC-LSTM, 9,460,047 in all at the paper's size (preset `paper-g-gru`).
+//! - `gru` (a 3-gate graph GRU, our earlier reading of G-GRU, kept as a baseline): per layer
+//!   and direction, `r = σ(x W_xr + h W_hr + b_r)`, `z = σ(x W_xz + h W_hz + b_z)` (linear
+//!   gates, no graph), `n = tanh(x W_xn + A ((r ⊙ h) W_hn) + b_n)` (one adaptive graph
+//!   convolution on the hidden state), `h_t = (1 − z) ⊙ n + z ⊙ h_{t−1}`, layer output `h_t`
+//!   (no squash). Tensors `l{k}{f,b}.A [1,N,N]`, `.W [In+H, 3H]` (column blocks r, z, n),
+//!   `.b [3H]`. Input and output layers are the usual AAGCs.
 //!
 //! Frozen tensors ([`LayerRow::trainable`] = false) count in [`ModelConfig::param_count`] ("all
 //! tensors") but not in [`ModelConfig::trainable_count`].
@@ -86,7 +93,7 @@ pub enum AdjacencyScale {
 
 /// The recurrent cell of the network (and with it how the adjacencies are treated); see the
 /// module doc. JSON names are kebab-case (`"aagc-lstm"`, `"gcn-lstm"`, `"flat-lstm"`,
-/// `"g-gru"`); a `config.json` without `cell` is `aagc-lstm`.
+/// `"g-gru"`, `"gru"`); a `config.json` without `cell` is `aagc-lstm`.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum CellKind {
@@ -97,17 +104,21 @@ pub enum CellKind {
     GcnLstm,
     /// DIP-style flat LSTM: one node of 180 inputs / 135 outputs, `A = [[1]]` fixed.
     FlatLstm,
-    /// G-GRU-style cell: linear r, z gates, one adaptive graph convolution in the candidate.
+    /// G-GRU as the paper counts it: linear LSTM gates after one adaptive graph convolution
+    /// of the hidden state (`A [1, N, N]`, `Wg [H, H]`, `bg [H]`).
     GGru,
+    /// A 3-gate graph GRU: linear r, z gates, one adaptive graph convolution in the candidate.
+    Gru,
 }
 
 impl CellKind {
     /// Every kind, in the order of the presets.
-    pub const ALL: [CellKind; 4] = [
+    pub const ALL: [CellKind; 5] = [
         CellKind::AagcLstm,
         CellKind::GcnLstm,
         CellKind::FlatLstm,
         CellKind::GGru,
+        CellKind::Gru,
     ];
 
     /// The kebab-case name (`aagc-lstm`, …), as in `config.json`.
@@ -117,24 +128,32 @@ impl CellKind {
             CellKind::GcnLstm => "gcn-lstm",
             CellKind::FlatLstm => "flat-lstm",
             CellKind::GGru => "g-gru",
+            CellKind::Gru => "gru",
         }
     }
 
-    /// Gate blocks per cell: 4 (i, f, g, o) for the LSTM kinds, 3 (r, z, n) for `g-gru`.
+    /// Gate blocks per cell: 4 (i, f, g, o) for the LSTM kinds, 3 (r, z, n) for `gru`.
     pub fn gates(self) -> usize {
         match self {
-            CellKind::GGru => 3,
+            CellKind::Gru => 3,
             _ => 4,
         }
     }
 
-    /// Number of adjacency matrices per cell (`A [k, N, N]`): one per gate for the LSTM kinds,
-    /// one for `g-gru` (the candidate's graph convolution).
+    /// Number of adjacency matrices per cell (`A [k, N, N]`): one per gate for the AAGC-LSTM
+    /// kinds, one for `g-gru` (the hidden state's graph convolution) and `gru` (the
+    /// candidate's).
     pub fn cell_adjacencies(self) -> usize {
         match self {
-            CellKind::GGru => 1,
+            CellKind::Gru | CellKind::GGru => 1,
             _ => 4,
         }
+    }
+
+    /// True if each cell has a graph convolution of its hidden state before linear gates
+    /// (`g-gru`: tensors `Wg [H, H]`, `bg [H]` besides `A [1, N, N]`).
+    pub fn hidden_conv(self) -> bool {
+        matches!(self, CellKind::GGru)
     }
 
     /// True if every `*.A` tensor is fixed (never trained, zero gradient).
@@ -142,9 +161,9 @@ impl CellKind {
         matches!(self, CellKind::GcnLstm | CellKind::FlatLstm)
     }
 
-    /// True for the LSTM kinds (AAGC-LSTM update, output `tanh(h_t)`).
+    /// True for the LSTM kinds (LSTM update, output `tanh(h_t)`; `g-gru` included).
     pub fn is_lstm(self) -> bool {
-        !matches!(self, CellKind::GGru)
+        !matches!(self, CellKind::Gru)
     }
 }
 
@@ -277,7 +296,7 @@ fn default_dropout_hidden() -> f64 {
 }
 
 /// Names of the presets of [`ModelConfig::preset`].
-pub const PRESETS: [&str; 7] = [
+pub const PRESETS: [&str; 9] = [
     "paper",
     "medium",
     "small",
@@ -285,6 +304,8 @@ pub const PRESETS: [&str; 7] = [
     "gcn-lstm",
     "flat-lstm",
     "g-gru",
+    "paper-g-gru",
+    "gru",
 ];
 
 impl Default for ModelConfig {
@@ -337,8 +358,9 @@ impl ModelConfig {
     /// `small` (H = 64, bidirectional),
     /// `causal` (H = 64, forward only), and the baselines, each bidirectional with 2 layers
     /// like `small`: `gcn-lstm` (H = 64), `flat-lstm` (H = [`FLAT_HIDDEN`] = 61, one node of
-    /// 180 → 135 features), `g-gru` (H = 64). Other fields take their defaults (2 layers,
-    /// distance adjacency, dropout 0.2 / 0.3).
+    /// 180 → 135 features), `g-gru` (H = 64; `paper-g-gru` the same cell at H = 512, the
+    /// paper's 9,460,047 parameters) and `gru` (H = 64). Other fields take their defaults
+    /// (2 layers, distance adjacency, dropout 0.2 / 0.3).
     pub fn preset(name: &str) -> Result<Self> {
         match name {
             "paper" => Ok(ModelConfig::with_hidden("paper", 512)),
@@ -365,6 +387,14 @@ impl ModelConfig {
             "g-gru" => Ok(ModelConfig {
                 cell: CellKind::GGru,
                 ..ModelConfig::with_hidden("g-gru", 64)
+            }),
+            "paper-g-gru" => Ok(ModelConfig {
+                cell: CellKind::GGru,
+                ..ModelConfig::with_hidden("paper-g-gru", 512)
+            }),
+            "gru" => Ok(ModelConfig {
+                cell: CellKind::Gru,
+                ..ModelConfig::with_hidden("gru", 64)
             }),
             other => Err(ModelError::Config(format!(
                 "unknown preset `{other}`; known presets: {}",
@@ -457,11 +487,11 @@ impl ModelConfig {
     }
 
     /// The initial value of every `A` of this configuration, row-major `[N·N]` (`N` =
-    /// [`ModelConfig::nodes`]): [`ModelConfig::adjacency_init`] for `aagc-lstm` and `g-gru`,
-    /// [`kipf_adjacency`] for `gcn-lstm` (fixed), `[1]` for `flat-lstm` (fixed).
+    /// [`ModelConfig::nodes`]): [`ModelConfig::adjacency_init`] for `aagc-lstm`, `g-gru`
+    /// and `gru`, [`kipf_adjacency`] for `gcn-lstm` (fixed), `[1]` for `flat-lstm` (fixed).
     pub fn initial_adjacency(&self) -> Vec<f64> {
         match self.cell {
-            CellKind::AagcLstm | CellKind::GGru => {
+            CellKind::AagcLstm | CellKind::GGru | CellKind::Gru => {
                 self.adjacency_init().iter().flatten().copied().collect()
             }
             CellKind::GcnLstm => kipf_adjacency().iter().flatten().copied().collect(),
@@ -513,6 +543,10 @@ impl ModelConfig {
                 rows.push(row(&label, format!("{p}.A"), vec![adj, n, n]));
                 rows.push(row(&label, format!("{p}.W"), vec![cell_in + h, gates * h]));
                 rows.push(row(&label, format!("{p}.b"), vec![gates * h]));
+                if self.cell.hidden_conv() {
+                    rows.push(row(&label, format!("{p}.Wg"), vec![h, h]));
+                    rows.push(row(&label, format!("{p}.bg"), vec![h]));
+                }
             }
         }
         rows.push(row("output AAGC", "out.A".into(), vec![n, n]));
@@ -655,6 +689,46 @@ mod tests {
         print!("{}", format_layer_table(&c.layer_table()));
     }
 
+    /// G-GRU as the paper counts it (Sec. 3): per cell the AAGC-LSTM cell's count with the four
+    /// gate adjacencies removed and one graph convolution of the hidden state added,
+    /// `+ N² + F_h² + F_h − 4N²`, which over the 4 cells of the paper network gives 9,460,047.
+    #[test]
+    fn paper_g_gru_parameter_count_is_the_papers() {
+        let c = ModelConfig::preset("paper-g-gru").unwrap();
+        let (n, h) = (15 * 15, 512);
+        let per_cell = n + h * h + h - 4 * n;
+        assert_eq!(8_412_123 + 4 * per_cell, 9_460_047);
+        assert_eq!(c.param_count(), 9_460_047);
+        assert_eq!(c.trainable_count(), 9_460_047);
+        let table = c.layer_table();
+        for p in ["l1f", "l1b", "l2f", "l2b"] {
+            let shape = |t: &str| {
+                let name = format!("{p}.{t}");
+                table
+                    .iter()
+                    .find(|r| r.tensor == name)
+                    .map(|r| r.shape.clone())
+            };
+            assert_eq!(shape("A"), Some(vec![1, 15, 15]), "{p}");
+            assert_eq!(shape("W"), Some(vec![1024, 2048]), "{p}");
+            assert_eq!(shape("b"), Some(vec![2048]), "{p}");
+            assert_eq!(shape("Wg"), Some(vec![512, 512]), "{p}");
+            assert_eq!(shape("bg"), Some(vec![512]), "{p}");
+        }
+        // The H = 64 preset is the same cell.
+        let small = ModelConfig::preset("g-gru").unwrap();
+        let cell = 225 + 128 * 256 + 256 + 64 * 64 + 64;
+        assert_eq!(
+            small.param_count(),
+            (225 + 768 + 64) + 4 * cell + (225 + 576 + 9)
+        );
+        println!(
+            "paper-g-gru: {} parameters",
+            group_thousands(c.param_count())
+        );
+        print!("{}", format_layer_table(&table));
+    }
+
     #[test]
     fn preset_counts() {
         // H = 64 by the same block formula: inp 225+768+64, cell 4·(225+128·64+64), out 225+576+9.
@@ -706,8 +780,8 @@ mod tests {
             };
             assert!(c.param_count().abs_diff(small) > flat.param_count().abs_diff(small));
         }
-        // g-gru: inp 225 + 768 + 64, 4 cells of 225 + 128·192 + 192, out 225 + 576 + 9.
-        let gru = ModelConfig::preset("g-gru").unwrap();
+        // gru: inp 225 + 768 + 64, 4 cells of 225 + 128·192 + 192, out 225 + 576 + 9.
+        let gru = ModelConfig::preset("gru").unwrap();
         let gru_want = (225 + 768 + 64) + 4 * (225 + 128 * 192 + 192) + (225 + 576 + 9);
         assert_eq!(gru.param_count(), gru_want);
         assert_eq!(gru.trainable_count(), gru_want);
@@ -816,7 +890,8 @@ mod tests {
             assert!(serde_json::to_string(&c).unwrap().contains(kind.name()));
         }
         assert!(
-            serde_json::from_str::<ModelConfig>(r#"{"name":"x","hidden":8,"cell":"gru"}"#).is_err()
+            serde_json::from_str::<ModelConfig>(r#"{"name":"x","hidden":8,"cell":"lstm"}"#)
+                .is_err()
         );
         let flat = ModelConfig::preset("flat-lstm").unwrap();
         for bad in [

@@ -48,7 +48,11 @@
 //!
 //! # Cell kinds
 //! `aagc-lstm`, `gcn-lstm` and `flat-lstm` run the code above (their fixed `A` are ordinary
-//! values; `flat-lstm` has `N = 1`). `g-gru` runs its own recurrence (`gru_forward`, same
+//! values; `flat-lstm` has `N = 1`). `g-gru` runs it too, with two changes per step: the
+//! recurrent input is the hidden state's convolution `h̃ = A_g ((h_{t−1} ⊙ m_h) W_g) + b_g`
+//! (a `[N, H] × [H, H]` GEMM and one mixing; at the first frame `h̃ = b_g`, so the recurrent
+//! GEMM is never skipped), `z_t += h̃ W_h`, and the gates are linear (`pre = z_t + b`, no
+//! mixing). `gru` runs its own recurrence (`gru_forward`, same
 //! hoisting: `X W_x` for all steps in one GEMM, per step two small GEMMs for the hidden
 //! part), dispatched on [`Params::cell`]. [`cell_sequence`] (one cell on its own) is
 //! AAGC-LSTM only.
@@ -96,6 +100,10 @@ pub struct CellTrace {
     pub c: Vec<f32>,
     /// `[L, N, H]`: hidden state `h_t = tanh(c_t) ⊙ o` (unmasked).
     pub h: Vec<f32>,
+    /// `g-gru` only (empty otherwise), `[L, N, H]`: `q_t = (h_{t−1} ⊙ m_h) W_g`.
+    pub hq: Vec<f32>,
+    /// `g-gru` only, `[L, N, H]`: `h̃_t = A_g q_t + b_g`, the gates' recurrent input.
+    pub hg: Vec<f32>,
 }
 
 /// Everything the fast forward computed on one sequence (its `L` valid frames only).
@@ -337,7 +345,7 @@ fn forward_item(
         for (d, cell) in layer.cells().enumerate() {
             let masks = dropout.map(|dr| &dr.cells[l][d]);
             let input = seqs.last().expect("seqs starts non-empty");
-            let ct = if params.cell == CellKind::GGru {
+            let ct = if params.cell == CellKind::Gru {
                 gru_forward(
                     cell,
                     n,
@@ -548,6 +556,15 @@ fn cell_forward(
     let mut hs = vec![0.0; state_frames * nh];
     let mut hm = vec![0.0; nh];
     let zeros = vec![0.0; nh];
+    // g-gru: the hidden state's convolution, q = hm W_g and h̃ = A_g q + b_g per step.
+    let hconv = cell.hconv.as_ref();
+    let conv_frames = match (hconv, keep) {
+        (None, _) => 0,
+        (Some(_), true) => len,
+        (Some(_), false) => 1,
+    };
+    let mut hq = vec![0.0; conv_frames * nh];
+    let mut hg = vec![0.0; conv_frames * nh];
     let order = visit_order(len, backward);
     // Storage slot of the state of frame `t` visited at step `s`.
     let slot = |s: usize, t: usize| if keep { t } else { s % 2 };
@@ -568,25 +585,56 @@ fn cell_forward(
                 }
                 None => hm.copy_from_slice(hp),
             }
+        }
+        if let Some(g) = hconv {
+            let cs = if keep { t } else { 0 };
+            let (qt, ht) = (
+                &mut hq[cs * nh..(cs + 1) * nh],
+                &mut hg[cs * nh..(cs + 1) * nh],
+            );
+            if h_prev.is_some() {
+                gemm(
+                    view_mut(qt, n, h, h),
+                    false,
+                    view(&hm, n, h, h),
+                    view(&g.w.data, h, h, h),
+                );
+            } else {
+                qt.fill(0.0);
+            }
+            for row in ht.chunks_exact_mut(h) {
+                row.copy_from_slice(&g.b.data);
+            }
+            mix(mixing, false, &cell.a.data[..n * n], n, h, qt, h, ht, h);
+            gemm(view_mut(zt, n, g4, g4), true, view(ht, n, h, h), w_h);
+        } else if h_prev.is_some() {
             gemm(view_mut(zt, n, g4, g4), true, view(&hm, n, h, h), w_h);
         }
         let gs = if keep { t } else { 0 };
         let gt = &mut gates[gs * ng..(gs + 1) * ng];
-        for row in gt.chunks_exact_mut(g4) {
-            row.copy_from_slice(&cell.b.data);
-        }
-        for k in 0..4 {
-            mix(
-                mixing,
-                false,
-                &cell.a.data[k * n * n..(k + 1) * n * n],
-                n,
-                h,
-                &zt[k * h..],
-                g4,
-                &mut gt[k * h..],
-                g4,
-            );
+        if hconv.is_some() {
+            for (row, zrow) in gt.chunks_exact_mut(g4).zip(zt.chunks_exact(g4)) {
+                for ((gv, zv), bv) in row.iter_mut().zip(zrow).zip(&cell.b.data) {
+                    *gv = zv + bv;
+                }
+            }
+        } else {
+            for row in gt.chunks_exact_mut(g4) {
+                row.copy_from_slice(&cell.b.data);
+            }
+            for k in 0..4 {
+                mix(
+                    mixing,
+                    false,
+                    &cell.a.data[k * n * n..(k + 1) * n * n],
+                    n,
+                    h,
+                    &zt[k * h..],
+                    g4,
+                    &mut gt[k * h..],
+                    g4,
+                );
+            }
         }
         let cur = slot(s, t);
         let (c_prev, c_cur) = split_prev_cur(&mut c, prev, cur, nh);
@@ -608,7 +656,14 @@ fn cell_forward(
     let h_last = hs[last * nh..(last + 1) * nh].to_vec();
     let c_last = c[last * nh..(last + 1) * nh].to_vec();
     let trace = if keep {
-        CellTrace { z, gates, c, h: hs }
+        CellTrace {
+            z,
+            gates,
+            c,
+            h: hs,
+            hq,
+            hg,
+        }
     } else {
         CellTrace::default()
     };
@@ -734,6 +789,7 @@ fn gru_forward(
             gates,
             c: qs,
             h: hs,
+            ..CellTrace::default()
         }
     } else {
         CellTrace::default()
@@ -913,7 +969,8 @@ mod tests {
     }
 
     /// The baseline kinds through the fast kernels (table of paddings and dropout forms, init
-    /// and perturbed parameters); for g-gru also thread counts and the trace-free forward.
+    /// and perturbed parameters); for gru and g-gru also thread counts and the trace-free
+    /// forward.
     #[test]
     fn baselines_match_reference() {
         let cases = [
@@ -933,12 +990,17 @@ mod tests {
             (64, 7, vec![7, 5], Drop::Shared, 0.1),
             (5, 6, vec![6, 0, 3], Drop::None, 0.3),
         ];
-        for (i, (hidden, frames, lengths, drop, perturb)) in gru_cases.into_iter().enumerate() {
+        let kinds = ["gru", "g-gru"];
+        let gru_cases = kinds
+            .iter()
+            .flat_map(|k| gru_cases.iter().map(move |c| (*k, c.clone())));
+        for (i, (preset, (hidden, frames, lengths, drop, perturb))) in gru_cases.enumerate() {
             let config = ModelConfig {
                 hidden,
-                ..ModelConfig::preset("g-gru").unwrap()
+                ..ModelConfig::preset(preset).unwrap()
             };
-            let name = format!("g-gru H={hidden} T={frames} lengths {lengths:?} dropout {drop:?}");
+            let name =
+                format!("{preset} H={hidden} T={frames} lengths {lengths:?} dropout {drop:?}");
             let c = case(&config, frames, lengths, drop, perturb, 50 + i as u64);
             check(&name, &c);
             let one = fast(&c, Mixing::Gemm, 1);

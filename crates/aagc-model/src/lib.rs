@@ -25,5 +25,5 @@ pub mod testing;
 pub use config::{AdjacencyInit, AdjacencyScale, CellKind, LayerRow, ModelConfig};
 pub use error::{ModelError, Result};
 pub use float::Float;
-pub use params::{Aagc, Cell, Dims, Layer, Params, Tensor};
+pub use params::{Aagc, Cell, Dims, HiddenConv, Layer, Params, Tensor};
 pub use reference::{Dropout, Mask, SeqShape, Trace};

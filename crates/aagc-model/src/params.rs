@@ -9,15 +9,17 @@
 //!
 //! Initialisation ([`Params::init`], deterministic in the seed, ChaCha8):
 //! - every `A` (input AAGC, the four gates of every cell, output AAGC) = the adjacency init of
-//!   the config ([`ModelConfig::initial_adjacency`]: paper Eq. 2 for `aagc-lstm` and `g-gru`,
+//!   the config ([`ModelConfig::initial_adjacency`]: paper Eq. 2 for `aagc-lstm`, `g-gru` and `gru`,
 //!   the fixed Kipf `Â` for `gcn-lstm`, `[[1]]` for `flat-lstm`);
 //! - every `W` Glorot-uniform, `U(−l, l)` with `l = √(6 / (fan_in + fan_out))`, where a cell's
 //!   fan is that of one gate's block, `fan_in = In + H`, `fan_out = H` (each gate is its own
 //!   AAGC in paper Eq. 3); AAGC `W [F_in, F_out]` uses `F_in + F_out`;
 //! - every `b` zero, except the forget-gate block of each cell's `b` (entries `H..2H`) = 1.0,
 //!   the usual LSTM choice (Jozefowicz et al. 2015; Keras `unit_forget_bias`) so that early
-//!   training keeps the cell state. `g-gru` cells (`W [In+H, 3H]`, blocks r, z, n) use the
-//!   same Glorot rule per block and a zero `b` (Keras's GRU default).
+//!   training keeps the cell state. `gru` cells (`W [In+H, 3H]`, blocks r, z, n) use the
+//!   same Glorot rule per block and a zero `b` (Keras's GRU default). `g-gru` cells are LSTM
+//!   cells (same `W`, `b`, forget bias) whose hidden-state convolution has its `A` from the
+//!   adjacency init, `Wg [H, H]` Glorot-uniform (`fan_in = fan_out = H`) and `bg` zero.
 //!
 //! [`Params::cell`] records the [`CellKind`]; the forward and backward passes dispatch on it.
 //!
@@ -97,27 +99,77 @@ pub struct Aagc<T> {
 }
 
 /// One recurrent cell (one direction of one layer). AAGC-LSTM kinds: four gates i, f, g, o,
-/// `A [4, N, N]`, `W [In + H, 4H]`, `b [4H]`; `g-gru`: blocks r, z, n, `A [1, N, N]`,
-/// `W [In + H, 3H]`, `b [3H]`.
+/// `A [4, N, N]`, `W [In + H, 4H]`, `b [4H]`; `g-gru`: the same `W`, `b` (linear gates),
+/// `A [1, N, N]` and [`Cell::hconv`]; `gru`: blocks r, z, n, `A [1, N, N]`, `W [In + H, 3H]`,
+/// `b [3H]`.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Cell<T> {
-    /// Adjacency per gate `[4, N, N]` (`g-gru`: `[1, N, N]`).
+    /// Adjacency per gate `[4, N, N]` (`g-gru`: the hidden-state convolution's, `gru`: the
+    /// candidate's, both `[1, N, N]`).
     pub a: Tensor<T>,
-    /// Weights `[In + H, 4H]` (`g-gru`: `[In + H, 3H]`; rows: input features, then hidden
+    /// Weights `[In + H, 4H]` (`gru`: `[In + H, 3H]`; rows: input features, then hidden
     /// features).
     pub w: Tensor<T>,
-    /// Bias `[4H]` (`g-gru`: `[3H]`).
+    /// Bias `[4H]` (`gru`: `[3H]`).
+    pub b: Tensor<T>,
+    /// `g-gru` only: the rest of the hidden state's graph convolution
+    /// `h̃ = A ((h ⊙ m_h) Wg) + bg`.
+    pub hconv: Option<HiddenConv<T>>,
+}
+
+/// The weights of a `g-gru` cell's graph convolution of the hidden state (its adjacency is
+/// the cell's `A [1, N, N]`).
+#[derive(Clone, Debug, PartialEq)]
+pub struct HiddenConv<T> {
+    /// `Wg [H, H]` (tensor `{p}.Wg`).
+    pub w: Tensor<T>,
+    /// `bg [H]` (tensor `{p}.bg`), shared over nodes.
     pub b: Tensor<T>,
 }
 
 impl<T: Float> Cell<T> {
+    /// A cell without a hidden-state convolution (every kind but `g-gru`).
+    pub fn new(a: Tensor<T>, w: Tensor<T>, b: Tensor<T>) -> Self {
+        Cell {
+            a,
+            w,
+            b,
+            hconv: None,
+        }
+    }
+
     /// Converts every value to `U`.
     pub fn cast<U: Float>(&self) -> Cell<U> {
         Cell {
             a: self.a.cast(),
             w: self.w.cast(),
             b: self.b.cast(),
+            hconv: self.hconv.as_ref().map(|g| HiddenConv {
+                w: g.w.cast(),
+                b: g.b.cast(),
+            }),
         }
+    }
+
+    /// The cell's tensors with their name suffixes (`A`, `W`, `b`, then `Wg`, `bg`).
+    pub fn tensors(&self) -> Vec<(&'static str, &Tensor<T>)> {
+        let mut v = vec![("A", &self.a), ("W", &self.w), ("b", &self.b)];
+        if let Some(g) = &self.hconv {
+            v.push(("Wg", &g.w));
+            v.push(("bg", &g.b));
+        }
+        v
+    }
+
+    /// The cell's tensors, mutable, like [`Cell::tensors`].
+    pub fn tensors_mut(&mut self) -> Vec<(&'static str, &mut Tensor<T>)> {
+        let Cell { a, w, b, hconv } = self;
+        let mut v = vec![("A", a), ("W", w), ("b", b)];
+        if let Some(g) = hconv {
+            v.push(("Wg", &mut g.w));
+            v.push(("bg", &mut g.b));
+        }
+        v
     }
 }
 
@@ -246,11 +298,13 @@ impl<T: Float> Params<T> {
                         *v = T::ONE;
                     }
                 }
-                Cell {
-                    a: adjacency(Some(kind.cell_adjacencies())),
-                    w: glorot(h + h, gates * h, h + h, h),
-                    b,
-                }
+                let a = adjacency(Some(kind.cell_adjacencies()));
+                let w = glorot(h + h, gates * h, h + h, h);
+                let hconv = kind.hidden_conv().then(|| HiddenConv {
+                    w: glorot(h, h, h, h),
+                    b: Tensor::zeros(&[h]),
+                });
+                Cell { a, w, b, hconv }
             };
             let fwd = cell();
             let bwd = config.bidirectional.then(cell);
@@ -326,10 +380,15 @@ impl<T: Float> Params<T> {
         };
         let inp = aagc("inp");
         let out = aagc("out");
+        let hidden_conv = config.cell.hidden_conv();
         let mut cell = |p: String| Cell {
             a: take(format!("{p}.A")),
             w: take(format!("{p}.W")),
             b: take(format!("{p}.b")),
+            hconv: hidden_conv.then(|| HiddenConv {
+                w: take(format!("{p}.Wg")),
+                b: take(format!("{p}.bg")),
+            }),
         };
         let layers = (0..config.layers)
             .map(|l| Layer {
@@ -404,9 +463,11 @@ impl<T: Float> Params<T> {
             for (backward, c) in [(false, Some(&layer.fwd)), (true, layer.bwd.as_ref())] {
                 if let Some(c) = c {
                     let p = cell_prefix(l, backward);
-                    v.push((format!("{p}.A"), &c.a));
-                    v.push((format!("{p}.W"), &c.w));
-                    v.push((format!("{p}.b"), &c.b));
+                    v.extend(
+                        c.tensors()
+                            .into_iter()
+                            .map(|(k, t)| (format!("{p}.{k}"), t)),
+                    );
                 }
             }
         }
@@ -428,9 +489,11 @@ impl<T: Float> Params<T> {
             for (backward, c) in [(false, Some(fwd)), (true, bwd.as_mut())] {
                 if let Some(c) = c {
                     let p = cell_prefix(l, backward);
-                    v.push((format!("{p}.A"), &mut c.a));
-                    v.push((format!("{p}.W"), &mut c.w));
-                    v.push((format!("{p}.b"), &mut c.b));
+                    v.extend(
+                        c.tensors_mut()
+                            .into_iter()
+                            .map(|(k, t)| (format!("{p}.{k}"), t)),
+                    );
                 }
             }
         }
@@ -756,9 +819,28 @@ mod tests {
                     assert_eq!(*v, want as f32, "{name} {tn}[{i}]");
                 }
             }
-            if c.cell == CellKind::GGru {
+            if c.cell == CellKind::Gru {
                 assert_eq!(p.layers[0].fwd.a.shape, vec![1, 15, 15]);
                 assert!(p.layers[1].fwd.b.data.iter().all(|v| *v == 0.0));
+            }
+            if c.cell == CellKind::GGru {
+                let cell = &p.layers[1].bwd.as_ref().unwrap();
+                assert_eq!(cell.a.shape, vec![1, 15, 15]);
+                let h = c.hidden;
+                assert!(cell.b.data[h..2 * h].iter().all(|v| *v == 1.0));
+                let g = cell.hconv.as_ref().unwrap();
+                let l = (6.0 / (2 * h) as f64).sqrt() as f32;
+                assert_eq!(g.w.shape, vec![h, h]);
+                assert!(
+                    g.w.data.iter().all(|v| v.abs() <= l) && g.w.data.iter().any(|v| *v != 0.0)
+                );
+                assert!(g.b.data.iter().all(|v| *v == 0.0));
+            } else {
+                assert!(
+                    p.layers
+                        .iter()
+                        .all(|l| l.cells().all(|c| c.hconv.is_none()))
+                );
             }
         }
         // Parameters of one cell kind do not save under another kind's config.

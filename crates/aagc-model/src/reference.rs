@@ -22,7 +22,12 @@
 //!    prediction there is **zero** (not the output AAGC's bias).
 //!
 //! `gcn-lstm` and `flat-lstm` run exactly this computation (their fixed `A` are ordinary values
-//! here). `g-gru` ([`gru_step`]) replaces step 2's cell: with `xm = x_t ⊙ m_x`,
+//! here). `g-gru` ([`ggru_step`]) keeps step 2's LSTM update but moves the graph: with
+//! `hm = h_{t−1} ⊙ m_h`, the hidden state is convolved first, `h̃ = A_g (hm W_g) + b_g`
+//! (`A_g` = the cell's `A [1, N, N]`, `W_g`, `b_g` = [`crate::params::HiddenConv`]), and the
+//! gates are linear, gate k pre-activation `([x_t ⊙ m_x, h̃] W)_k + b_k` (no adjacency; at a
+//! direction's first frame `h_{t−1} = 0` and `h̃ = b_g`). `gru` ([`gru_step`]) replaces
+//! step 2's cell: with `xm = x_t ⊙ m_x`,
 //! `hm = h_{t−1} ⊙ m_h`, `r = σ([xm, hm] W_r + b_r)`, `z = σ([xm, hm] W_z + b_z)`,
 //! `n = tanh(xm W_xn + A ((r ⊙ hm) W_hn) + b_n)`, `h_t = (1 − z) ⊙ n + z ⊙ h_{t−1}` (the
 //! state term uses the **unmasked** `h_{t−1}`, as the LSTM's `c_{t−1}` is never masked), and
@@ -279,7 +284,8 @@ impl<T: Float> Dropout<T> {
 /// What one cell step computed, kept for the backward pass. All per node, row-major.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct StepTrace<T> {
-    /// `[N, In + H]`: the masked cell input `x_t ⊙ m_x`, then the masked `h_{t−1} ⊙ m_h`.
+    /// `[N, In + H]`: the masked cell input `x_t ⊙ m_x`, then the masked `h_{t−1} ⊙ m_h`
+    /// (`g-gru`: then `h̃`, the gates' input).
     pub xh: Vec<T>,
     /// `[N, 4H]`: `z = xh W`.
     pub z: Vec<T>,
@@ -291,13 +297,14 @@ pub struct StepTrace<T> {
     pub c: Vec<T>,
     /// `[N, H]`: hidden state `h_t = tanh(c_t) ⊙ o`.
     pub h: Vec<T>,
-    /// `[N, H]`: the cell output `tanh(h_t)` (`g-gru`: `h_t`).
+    /// `[N, H]`: the cell output `tanh(h_t)` (`gru`: `h_t`).
     pub out: Vec<T>,
-    /// `g-gru` only (empty otherwise), `[N, H]`: the unmasked `h_{t−1}`.
+    /// `gru` only (empty otherwise), `[N, H]`: the unmasked `h_{t−1}`.
     pub h_prev: Vec<T>,
-    /// `g-gru` only, `[N, H]`: `r ⊙ (h_{t−1} ⊙ m_h)`.
+    /// `gru`, `[N, H]`: `r ⊙ (h_{t−1} ⊙ m_h)`; `g-gru`: `hm = h_{t−1} ⊙ m_h`.
     pub rh: Vec<T>,
-    /// `g-gru` only, `[N, H]`: `q = (r ⊙ h_{t−1} ⊙ m_h) W_hn`, before the adjacency.
+    /// `gru`, `[N, H]`: `q = (r ⊙ h_{t−1} ⊙ m_h) W_hn`, before the adjacency; `g-gru`:
+    /// `q = hm W_g`, before the adjacency.
     pub q: Vec<T>,
 }
 
@@ -370,6 +377,56 @@ pub fn cell_step<T: Float>(
     xh: &[T],
     c_prev: &[T],
 ) -> StepTrace<T> {
+    lstm_step(cell, Some(&cell.a.data), n, h, xh, c_prev)
+}
+
+/// One `g-gru` cell step on one frame (see the module doc).
+///
+/// # Shapes
+/// `xh [N, In + H]` the already masked `[x_t ⊙ m_x, h_{t−1} ⊙ m_h]`, `c_prev [N, H]`;
+/// `cell.a [1, N, N]`, `cell.w [In + H, 4H]`, `cell.b [4H]`, `cell.hconv` `Wg [H, H]`,
+/// `bg [H]`. Returns the [`StepTrace`] of the LSTM step on `[x_t ⊙ m_x, h̃]` (in `xh`), with
+/// `rh` = `h_{t−1} ⊙ m_h` and `q` = `rh W_g`.
+///
+/// # Panics
+/// If the cell has no `hconv` (not a `g-gru` cell).
+pub fn ggru_step<T: Float>(
+    cell: &Cell<T>,
+    n: usize,
+    h: usize,
+    xh: &[T],
+    c_prev: &[T],
+) -> StepTrace<T> {
+    let g = cell.hconv.as_ref().expect("a g-gru cell has Wg and bg");
+    let k_in = xh.len() / n;
+    let fin = k_in - h;
+    let mut hm = vec![T::ZERO; n * h];
+    for m in 0..n {
+        hm[m * h..(m + 1) * h].copy_from_slice(&xh[m * k_in + fin..(m + 1) * k_in]);
+    }
+    let (mut q, mut ht) = (vec![T::ZERO; n * h], vec![T::ZERO; n * h]);
+    let a = &cell.a.data[..n * n];
+    aagc(a, &hm, &g.w.data, &g.b.data, n, h, h, &mut q, &mut ht);
+    let mut xg = xh.to_vec();
+    for m in 0..n {
+        xg[m * k_in + fin..(m + 1) * k_in].copy_from_slice(&ht[m * h..(m + 1) * h]);
+    }
+    let mut st = lstm_step(cell, None, n, h, &xg, c_prev);
+    st.rh = hm;
+    st.q = q;
+    st
+}
+
+/// The LSTM step of [`cell_step`], gate k mixed by `adjacency[k]` (`None`: linear gates, as
+/// `g-gru`).
+fn lstm_step<T: Float>(
+    cell: &Cell<T>,
+    adjacency: Option<&[T]>,
+    n: usize,
+    h: usize,
+    xh: &[T],
+    c_prev: &[T],
+) -> StepTrace<T> {
     let k_in = xh.len() / n;
     let g4 = 4 * h;
     let w = &cell.w.data;
@@ -385,13 +442,18 @@ pub fn cell_step<T: Float>(
     }
     let mut gates = vec![T::ZERO; n * g4];
     for k in 0..4 {
-        let a = &cell.a.data[k * n * n..(k + 1) * n * n];
+        let a = adjacency.map(|a| &a[k * n * n..(k + 1) * n * n]);
         for r in 0..n {
             for j in 0..h {
                 let col = k * h + j;
                 let mut s = cell.b.data[col];
-                for m in 0..n {
-                    s += a[r * n + m] * z[m * g4 + col];
+                match a {
+                    Some(a) => {
+                        for m in 0..n {
+                            s += a[r * n + m] * z[m * g4 + col];
+                        }
+                    }
+                    None => s += z[r * g4 + col],
                 }
                 gates[r * g4 + col] = if k == 2 { s.tanh() } else { sigmoid(s) };
             }
@@ -425,7 +487,7 @@ pub fn cell_step<T: Float>(
     }
 }
 
-/// One `g-gru` cell step on one frame (see the module doc).
+/// One `gru` cell step on one frame (see the module doc).
 ///
 /// # Shapes
 /// `xh [N, In + H]` the already masked `[x_t ⊙ m_x, h_{t−1} ⊙ m_h]`, `h_prev [N, H]` the
@@ -653,7 +715,8 @@ pub fn forward_trace<T: Float>(
                         }
                     }
                     let st = match params.cell {
-                        CellKind::GGru => gru_step(cell, n, h, &xh, &h_prev),
+                        CellKind::Gru => gru_step(cell, n, h, &xh, &h_prev),
+                        CellKind::GGru => ggru_step(cell, n, h, &xh, &c_prev),
                         _ => cell_step(cell, n, h, &xh, &c_prev),
                     };
                     for (o, v) in output[f * n * h..(f + 1) * n * h].iter_mut().zip(&st.out) {
@@ -719,10 +782,14 @@ pub fn forward_trace<T: Float>(
 /// Parameters that are not an AAGC-LSTM network, or `x` not `[T, N, F_in]`.
 pub fn windowed_stream(params: &Params<f64>, x: &[f64], lookahead: usize) -> Result<Vec<f64>> {
     let dims = params.dims()?;
-    if params.cell == CellKind::GGru {
+    if matches!(params.cell, CellKind::Gru | CellKind::GGru) {
         return Err(ModelError::input(
             "params",
-            "windowed_stream takes LSTM cells (aagc-lstm, gcn-lstm, flat-lstm), not g-gru",
+            format!(
+                "windowed_stream takes the AAGC-LSTM cells (aagc-lstm, gcn-lstm, flat-lstm), \
+                 not {}",
+                params.cell
+            ),
         ));
     }
     let (n, fin, h) = (dims.nodes, dims.input, dims.hidden);
@@ -981,12 +1048,66 @@ mod tests {
         assert!(e < PLAIN_TOL, "{e}");
     }
 
-    /// One g-gru step against hand-expanded scalar formulas (H = 1, N = 15, identity A so each
+    /// One g-gru step (the paper's G-GRU) against hand-expanded scalar formulas (H = 1,
+    /// N = 15): `h̃_m = Σ_k A_mk (hm_k w_g) + b_g`, then four linear gates on `[x_m, h̃_m]` and
+    /// the LSTM update, output `tanh(h)`.
+    #[test]
+    fn ggru_step_matches_scalar_formulas() {
+        const TOL: f64 = 1e-15;
+        let config = ModelConfig {
+            hidden: 1,
+            ..ModelConfig::preset("g-gru").unwrap()
+        };
+        let mut p = Params::<f64>::init(&config, 1).unwrap();
+        let cell = &mut p.layers[0].fwd;
+        assert_eq!(
+            (cell.w.shape.clone(), cell.a.shape.clone()),
+            (vec![2, 4], vec![1, 15, 15])
+        );
+        cell.w.data = vec![0.5, -0.3, 0.8, 0.2, -0.7, 0.4, 0.6, -0.1];
+        cell.b.data = vec![0.1, -0.2, 0.05, 0.3];
+        let g = cell.hconv.as_mut().unwrap();
+        g.w.data = vec![0.9];
+        g.b.data = vec![-0.25];
+        for i in 0..15 {
+            for j in 0..15 {
+                cell.a.data[i * 15 + j] = 0.1 * ((i + 2 * j) % 5) as f64 - 0.15;
+            }
+        }
+        let s = |v: f64| 1.0 / (1.0 + (-v).exp());
+        let xh: Vec<f64> = (0..15)
+            .flat_map(|m| [0.1 * m as f64 - 0.5, 0.3 - 0.05 * m as f64])
+            .collect();
+        let c_prev: Vec<f64> = (0..15).map(|m| 0.2 - 0.03 * m as f64).collect();
+        let st = ggru_step(cell, 15, 1, &xh, &c_prev);
+        let w = &cell.w.data;
+        for m in 0..15 {
+            let ht: f64 = (0..15)
+                .map(|k| cell.a.data[m * 15 + k] * xh[2 * k + 1] * 0.9)
+                .sum::<f64>()
+                - 0.25;
+            let pre = |k: usize| xh[2 * m] * w[k] + ht * w[4 + k] + cell.b.data[k];
+            let (i, f, gg, o) = (s(pre(0)), s(pre(1)), pre(2).tanh(), s(pre(3)));
+            let c = f * c_prev[m] + i * gg;
+            let hv = c.tanh() * o;
+            assert!((st.c[m] - c).abs() < TOL, "node {m}: c {} vs {c}", st.c[m]);
+            assert!(
+                (st.h[m] - hv).abs() < TOL,
+                "node {m}: h {} vs {hv}",
+                st.h[m]
+            );
+            assert!((st.out[m] - hv.tanh()).abs() < TOL, "node {m}: out");
+            assert!((st.xh[2 * m + 1] - ht).abs() < TOL, "node {m}: h̃");
+            assert_eq!(st.rh[m], xh[2 * m + 1]);
+        }
+    }
+
+    /// One gru step against hand-expanded scalar formulas (H = 1, N = 15, identity A so each
     /// node is a scalar GRU, then a non-identity A on the candidate only).
     #[test]
     fn gru_step_matches_scalar_formulas() {
         const GRU_TOL: f64 = 1e-15;
-        let config = ModelConfig::preset("g-gru").unwrap();
+        let config = ModelConfig::preset("gru").unwrap();
         let config = ModelConfig {
             hidden: 1,
             ..config

@@ -404,7 +404,7 @@ mod tests {
     /// Baseline cells are refused with an error naming the cell and the run folder.
     #[test]
     fn baselines_are_refused() {
-        for preset in ["gcn-lstm", "flat-lstm", "g-gru"] {
+        for preset in ["gcn-lstm", "flat-lstm", "g-gru", "gru"] {
             let config = ModelConfig::preset(preset).unwrap();
             let params = Params::<f32>::init(&config, 1).unwrap();
             let meta = ModelMetadata::new(config.clone(), json!({}));

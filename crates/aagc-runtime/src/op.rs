@@ -172,6 +172,7 @@ impl Expansion for AagcLstmExpansion {
                     w: Arc::unwrap_or_clone(w),
                     a: Arc::unwrap_or_clone(a),
                     b: Arc::unwrap_or_clone(b),
+                    hconv: None,
                 };
                 let packed = PackedCell::new(&cell, n, self.hidden)
                     .map_err(|e| anyhow!("{OP_TYPE} `{prefix}`: {e}"))?;
@@ -243,6 +244,7 @@ fn to_cell(w: &TValue, a: &TValue, b: &TValue) -> TractResult<Cell<f32>> {
         w: t(w)?,
         a: t(a)?,
         b: t(b)?,
+        hconv: None,
     })
 }
 

@@ -25,7 +25,9 @@
 //!
 //! # Cell kinds and loss weights
 //! `gcn-lstm` and `flat-lstm` run this code unchanged, and their `*.A` gradients are then set
-//! to zero ([`crate::grad::zero_frozen`]). `g-gru` cells run their own recursion
+//! to zero ([`crate::grad::zero_frozen`]). `g-gru` cells run it with linear gates and the
+//! hidden state's convolution (see `cell_backward`; `∂W_g` per sequence in phase 1, `∂W` in
+//! phase 2 with `h̃` as the recurrent operand). `gru` cells run their own recursion
 //! (`gru_backward`, derivation in [`crate::grad`]) and compute their `∂W` per sequence in
 //! phase 1 (three GEMMs after the recursion; summed in batch order like `∂A`, so the thread
 //! count still changes nothing). [`loss_and_grad_weighted`] takes node weights in place of the
@@ -114,15 +116,28 @@ struct AagcGrad {
     b: Vec<f32>,
 }
 
-/// Phase-1 gradients of one cell on one sequence: (`∂A`, `∂b`, `∂W`), see [`ItemGrad::cells`].
-type CellGrad = (Vec<f32>, Vec<f32>, Vec<f32>);
+/// Phase-1 gradients of one cell on one sequence, see [`ItemGrad::cells`]. An empty vector is
+/// a gradient computed in phase 2 (`w` of the LSTM kinds) or a tensor the kind does not have.
+#[derive(Clone, Default)]
+struct CellGrad {
+    /// `∂A`.
+    a: Vec<f32>,
+    /// `∂b`.
+    b: Vec<f32>,
+    /// `∂W [2H, 3H]` of a `gru` cell.
+    w: Vec<f32>,
+    /// `∂W_g [H, H]` of a `g-gru` cell.
+    wg: Vec<f32>,
+    /// `∂b_g [H]` of a `g-gru` cell.
+    bg: Vec<f32>,
+}
 
 /// Per-sequence gradients of phase 1 (everything but the LSTM cells' `W`).
 struct ItemGrad {
     inp: AagcGrad,
     out: AagcGrad,
-    /// `cells[layer][direction]` = (`∂A [4, N, N]`, `∂b [4H]`, `∂W`): `∂W [2H, 3H]` of a
-    /// `g-gru` cell (per sequence), empty for the LSTM kinds (their `∂W` is phase 2).
+    /// `cells[layer][direction]`: `∂A`, `∂b`, and `∂W` of a `gru` cell (per sequence; the
+    /// LSTM kinds' `∂W` is phase 2), `∂W_g`, `∂b_g` of a `g-gru` cell.
     cells: Vec<Vec<CellGrad>>,
     /// `[L, N, F_in]`.
     dx: Vec<f32>,
@@ -205,11 +220,15 @@ pub fn backward_weighted(
         }
         for (gl, il) in grad.layers.iter_mut().zip(&g.cells) {
             let gcells = std::iter::once(&mut gl.fwd).chain(gl.bwd.as_mut());
-            for (gc, (ga, gb, gw)) in gcells.zip(il) {
-                add(&mut gc.a.data, ga);
-                add(&mut gc.b.data, gb);
-                if !gw.is_empty() {
-                    add(&mut gc.w.data, gw);
+            for (gc, cg) in gcells.zip(il) {
+                add(&mut gc.a.data, &cg.a);
+                add(&mut gc.b.data, &cg.b);
+                if !cg.w.is_empty() {
+                    add(&mut gc.w.data, &cg.w);
+                }
+                if let Some(hc) = gc.hconv.as_mut() {
+                    add(&mut hc.w.data, &cg.wg);
+                    add(&mut hc.b.data, &cg.bg);
                 }
             }
         }
@@ -221,7 +240,7 @@ pub fn backward_weighted(
     let dirs = if dims.bidirectional { 2 } else { 1 };
     let blocks = g4.div_ceil(W_COL_BLOCK);
     // g-gru cells got their W gradient in phase 1.
-    let lstm_layers = if params.cell == CellKind::GGru {
+    let lstm_layers = if params.cell == CellKind::Gru {
         0
     } else {
         dims.layers
@@ -388,7 +407,7 @@ fn backward_item(
         let mut dinput = vec![0.0; len * nh];
         for (d, cell) in layer.cells().enumerate() {
             let masks = dropout.map(|dr| &dr.cells[l][d]);
-            if params.cell == CellKind::GGru {
+            if params.cell == CellKind::Gru {
                 cells[l].push(gru_backward(
                     cell,
                     &item.cells[l][d],
@@ -421,7 +440,7 @@ fn backward_item(
                 h,
                 mixing,
             );
-            cells[l].push((g.0, g.1, Vec::new()));
+            cells[l].push(g);
         }
         dseq = dinput;
     }
@@ -447,11 +466,15 @@ fn backward_item(
 }
 
 /// The backward recursion of one direction of one cell on one sequence. Adds the gradient of
-/// the cell input into `dinput [L, N, H]`; returns (`∂A [4, N, N]`, `∂b [4H]`). Leaves in `ct`
-/// what phase 2 needs: `z` = `δZ [L, N, 4H]`, `h` = the masked recurrent inputs
-/// `h_{t−1} ⊙ m_h` of every step (zero at the first visited frame), `c` = the masked inputs
-/// `x_t ⊙ m_x` (with dropout; otherwise emptied, phase 2 reads the layer input); `gates`
-/// emptied.
+/// the cell input into `dinput [L, N, H]`; returns `∂A`, `∂b` (and for `g-gru` `∂W_g`, `∂b_g`).
+/// Leaves in `ct` what phase 2 needs: `z` = `δZ [L, N, 4H]`, `h` = the recurrent inputs of
+/// every step (the masked `h_{t−1} ⊙ m_h`, zero at the first visited frame; `g-gru`: `h̃`),
+/// `c` = the masked inputs `x_t ⊙ m_x` (with dropout; otherwise emptied, phase 2 reads the
+/// layer input); `gates` emptied.
+///
+/// `g-gru` (linear gates): `δz_t = δpre_t`, `δh̃ = δz_t W_hᵀ`, `∂b_g += Σ_n δh̃`,
+/// `∂A_g += δh̃ q_tᵀ`, `δq_t = A_gᵀ δh̃`, `δh_{t−1} = (δq_t W_gᵀ) ⊙ m_h`, and after the
+/// recursion `∂W_g = HMᵀ δQ` in one GEMM.
 fn cell_backward(
     cell: &Cell<f32>,
     ct: &mut CellTrace,
@@ -466,13 +489,19 @@ fn cell_backward(
     n: usize,
     h: usize,
     mixing: Mixing,
-) -> (Vec<f32>, Vec<f32>) {
+) -> CellGrad {
     let (nh, g4) = (n * h, 4 * h);
     let ng = n * g4;
     let rows = len * n;
     let w = &cell.w.data;
     let w_h_t = view(&w[h * g4..], h, g4, g4).transpose();
-    let mut ga = vec![0.0_f32; 4 * n * n];
+    let mut ga = vec![0.0_f32; cell.a.data.len()];
+    // g-gru: the hidden state's convolution (δh̃ of a step, δq of every step, ∂W_g, ∂b_g).
+    let hconv = cell.hconv.as_ref();
+    let w_g_t = hconv.map(|g| view(&g.w.data, h, h, h).transpose());
+    let mut dht = vec![0.0_f32; if hconv.is_some() { nh } else { 0 }];
+    let mut dqs = vec![0.0_f32; if hconv.is_some() { rows * h } else { 0 }];
+    let mut gbg = vec![0.0_f32; if hconv.is_some() { h } else { 0 }];
     let mut gb = vec![0.0_f32; g4];
     let mut dh_next = vec![0.0_f32; nh];
     let mut dc_next = vec![0.0_f32; nh];
@@ -512,6 +541,40 @@ fn cell_backward(
             }
         }
         let zt = &mut ct.z[t * ng..(t + 1) * ng];
+        if let Some(w_g_t) = w_g_t {
+            // Linear gates: δz = δpre; then back through h̃ = A_g q + b_g, q = hm W_g.
+            zt.copy_from_slice(gt);
+            gemm(
+                view_mut(&mut dht, n, h, h),
+                false,
+                view(zt, n, g4, g4),
+                w_h_t,
+            );
+            for row in dht.chunks_exact(h) {
+                for (acc, v) in gbg.iter_mut().zip(row) {
+                    *acc += *v;
+                }
+            }
+            let qt = &ct.hq[t * nh..(t + 1) * nh];
+            outer_acc(mixing, &mut ga, n, h, &dht, h, qt, h);
+            let dq = &mut dqs[t * nh..(t + 1) * nh];
+            mix(mixing, true, &cell.a.data[..n * n], n, h, &dht, h, dq, h);
+            if prev.is_some() {
+                gemm(
+                    view_mut(&mut dh_next, n, h, h),
+                    false,
+                    view(dq, n, h, h),
+                    w_g_t,
+                );
+                if let Some(m) = masks {
+                    let mh = m.h.slice(b, t, frames, nh);
+                    for (v, k) in dh_next.iter_mut().zip(mh) {
+                        *v *= *k;
+                    }
+                }
+            }
+            continue;
+        }
         dz.fill(0.0);
         for k in 0..4 {
             let a = &cell.a.data[k * n * n..(k + 1) * n * n];
@@ -597,7 +660,26 @@ fn cell_backward(
         }
     }
     ct.c = masked_input(input, masks, b, len, frames, nh).unwrap_or_default();
-    (ga, gb)
+    let mut gwg = Vec::new();
+    if hconv.is_some() {
+        // ∂W_g = HMᵀ δQ over all steps; phase 2's recurrent operand is h̃, not hm.
+        gwg = vec![0.0_f32; h * h];
+        gemm(
+            view_mut(&mut gwg, h, h, h),
+            false,
+            view(&ct.h, rows, h, h).transpose(),
+            view(&dqs, rows, h, h),
+        );
+        ct.h = std::mem::take(&mut ct.hg);
+        ct.hq = Vec::new();
+    }
+    CellGrad {
+        a: ga,
+        b: gb,
+        wg: gwg,
+        bg: gbg,
+        ..CellGrad::default()
+    }
 }
 
 /// The backward recursion of one direction of one `g-gru` cell on one sequence (trace of
@@ -762,7 +844,12 @@ fn gru_backward(
         view(&rhs, rows, h, h).transpose(),
         view(&dqs, rows, h, h),
     );
-    (ga, gb, gw)
+    CellGrad {
+        a: ga,
+        b: gb,
+        w: gw,
+        ..CellGrad::default()
+    }
 }
 
 /// Backward of the elementwise LSTM update of one node: `gates [4H]` holds the activated
@@ -955,8 +1042,8 @@ mod tests {
     }
 
     /// The baseline kinds against the reference backward, through the fast kernels: gcn-lstm
-    /// and flat-lstm (their frozen `A` gradients exactly zero), g-gru (also bitwise the same
-    /// for 1 and 3 threads); and the uniform (no-LLW) loss, fast vs reference.
+    /// and flat-lstm (their frozen `A` gradients exactly zero), gru and g-gru (also bitwise the
+    /// same for 1 and 3 threads); and the uniform (no-LLW) loss, fast vs reference.
     #[test]
     fn baselines_and_uniform_loss_match_reference() {
         let tiny_flat = ModelConfig {
@@ -997,39 +1084,33 @@ mod tests {
                 }
             }
         }
-        let gru = ModelConfig {
-            hidden: 6,
-            ..ModelConfig::preset("g-gru").unwrap()
-        };
-        let gru_cases = [
-            (
-                "g-gru H=6 random",
-                gru.clone(),
-                vec![5, 2],
-                Drop::PerStep,
-                0.4,
-            ),
-            (
-                "g-gru H=6 random",
-                gru.clone(),
-                vec![5, 0, 4],
-                Drop::Shared,
-                0.4,
-            ),
-            ("g-gru H=6 random", gru, vec![5, 5], Drop::None, 0.4),
-            (
-                "g-gru init",
-                ModelConfig::preset("g-gru").unwrap(),
-                vec![5, 3],
-                Drop::PerStep,
-                0.0,
-            ),
-        ];
-        for (i, (name, config, lengths, drop, range)) in gru_cases.into_iter().enumerate() {
-            let c = case(&config, 5, lengths, drop, range, 70 + i as u64);
-            check(name, &c);
-            let one = fast(&c, Mixing::Gemm, 1);
-            assert_eq!(fast(&c, Mixing::Gemm, 3), one, "{name}: threads");
+        // gru, then g-gru (the paper's G-GRU: linear gates, the hidden state's convolution).
+        for (k, preset) in ["gru", "g-gru"].into_iter().enumerate() {
+            let tiny = ModelConfig {
+                hidden: 6,
+                ..ModelConfig::preset(preset).unwrap()
+            };
+            let init = ModelConfig::preset(preset).unwrap();
+            let cases = [
+                ("H=6 random", tiny.clone(), vec![5, 2], Drop::PerStep, 0.4),
+                ("H=6 random", tiny.clone(), vec![5, 0, 4], Drop::Shared, 0.4),
+                ("H=6 random", tiny, vec![5, 5], Drop::None, 0.4),
+                ("init", init, vec![5, 3], Drop::PerStep, 0.0),
+            ];
+            for (i, (what, config, lengths, drop, range)) in cases.into_iter().enumerate() {
+                let name = format!("{preset} {what}");
+                let c = case(
+                    &config,
+                    5,
+                    lengths,
+                    drop,
+                    range,
+                    70 + 10 * k as u64 + i as u64,
+                );
+                check(&name, &c);
+                let one = fast(&c, Mixing::Gemm, 1);
+                assert_eq!(fast(&c, Mixing::Gemm, 3), one, "{name}: threads");
+            }
         }
         // Uniform loss: fast vs reference, both weighted by 1.0.
         use crate::loss::UNIFORM_WEIGHTS;

@@ -20,7 +20,12 @@
 //! sum over its directions; the AAGC layers are `Z = A (X W) + b` with `∂A = δZ (XW)ᵀ`,
 //! `δ(XW) = Aᵀ δZ`, `∂W = Xᵀ δ(XW)`, `∂b = Σ_n δZ`, `δX = δ(XW) Wᵀ`.
 //!
-//! `g-gru` step ([`gru_step_backward`], forward in `aagc_model::reference::gru_step`), with
+//! `g-gru` step ([`ggru_step_backward`], forward in `aagc_model::reference::ggru_step`): the
+//! LSTM step above with linear gates (`δz = δpre`, no `∂A_k`) on `[x_t ⊙ m_x, h̃]`, whose
+//! `δh̃` goes back through the hidden state's AAGC `h̃ = A_g (hm W_g) + b_g` like any AAGC
+//! (`∂A_g`, `∂W_g`, `∂b_g`, `δhm`).
+//!
+//! `gru` step ([`gru_step_backward`], forward in `aagc_model::reference::gru_step`), with
 //! `δh = ∂L/∂h_t` (output path, derivative 1 since the output is `h_t`, plus recurrence):
 //! `δn = δh (1 − z)`, `δpre_z = δh (h_{t−1} − n) z(1−z)`, `δh_{t−1} ⊇ δh z` (unmasked state
 //! path); `δpre_n = δn (1 − n²)`, `∂A += δpre_n qᵀ`, `δq = Aᵀ δpre_n`, `∂W_hn += (r⊙hm)ᵀ δq`,
@@ -192,6 +197,67 @@ pub fn cell_step_backward<T: Float>(
     h: usize,
     grad: &mut Cell<T>,
 ) -> (Vec<T>, Vec<T>) {
+    lstm_step_backward(cell, true, st, dh, dc, n, h, grad)
+}
+
+/// Backward of one `g-gru` step ([`aagc_model::reference::ggru_step`]); accumulates the
+/// cell's parameter gradients (`A`, `W`, `b`, `Wg`, `bg`) into `grad`. Shapes and returns as
+/// [`cell_step_backward`]: `∂L/∂xh` is w.r.t. the masked `[x_t, h_{t−1}]`.
+///
+/// # Panics
+/// If `cell` or `grad` has no `hconv` (not a `g-gru` cell).
+pub fn ggru_step_backward<T: Float>(
+    cell: &Cell<T>,
+    st: &StepTrace<T>,
+    dh: &[T],
+    dc: &[T],
+    n: usize,
+    h: usize,
+    grad: &mut Cell<T>,
+) -> (Vec<T>, Vec<T>) {
+    let (mut dxh, dc_prev) = lstm_step_backward(cell, false, st, dh, dc, n, h, grad);
+    let k_in = st.xh.len() / n;
+    let fin = k_in - h;
+    let mut dht = vec![T::ZERO; n * h];
+    for m in 0..n {
+        dht[m * h..(m + 1) * h].copy_from_slice(&dxh[m * k_in + fin..(m + 1) * k_in]);
+    }
+    let g = cell.hconv.as_ref().expect("a g-gru cell has Wg and bg");
+    let Cell { a: ga, hconv, .. } = grad;
+    let gg = hconv.as_mut().expect("a g-gru gradient has Wg and bg");
+    let mut dhm = vec![T::ZERO; n * h];
+    aagc_backward(
+        &cell.a.data[..n * n],
+        &g.w.data,
+        &st.rh,
+        &st.q,
+        &dht,
+        n,
+        h,
+        h,
+        &mut ga.data[..n * n],
+        &mut gg.w.data,
+        &mut gg.b.data,
+        Some(&mut dhm),
+    );
+    for m in 0..n {
+        dxh[m * k_in + fin..(m + 1) * k_in].copy_from_slice(&dhm[m * h..(m + 1) * h]);
+    }
+    (dxh, dc_prev)
+}
+
+/// The LSTM step backward of [`cell_step_backward`]; `mixed = false`: linear gates (no `A`,
+/// `δz = δpre`, `grad.a` untouched).
+fn lstm_step_backward<T: Float>(
+    cell: &Cell<T>,
+    mixed: bool,
+    st: &StepTrace<T>,
+    dh: &[T],
+    dc: &[T],
+    n: usize,
+    h: usize,
+    grad: &mut Cell<T>,
+) -> (Vec<T>, Vec<T>) {
     let g4 = 4 * h;
     let k_in = st.xh.len() / n;
     let mut dpre = vec![T::ZERO; n * g4];
@@ -213,7 +279,15 @@ pub fn cell_step_backward<T: Float>(
         }
     }
     let mut dz = vec![T::ZERO; n * g4];
-    for k in 0..4 {
+    if !mixed {
+        for row in dpre.chunks_exact(g4) {
+            for (gb, v) in grad.b.data.iter_mut().zip(row) {
+                *gb += *v;
+            }
+        }
+        dz.copy_from_slice(&dpre);
+    }
+    for k in 0..if mixed { 4 } else { 0 } {
         let a = &cell.a.data[k * n * n..(k + 1) * n * n];
         let ga = &mut grad.a.data[k * n * n..(k + 1) * n * n];
         for r in 0..n {
@@ -369,7 +443,7 @@ pub fn backward_weighted<T: Float>(
     let (n, fin, h, fout) = (dims.nodes, dims.input, dims.hidden, dims.output);
     let (bsz, frames) = (shape.batch, shape.frames);
     let (loss, dpred) = weighted_loss_grad(&trace.pred, y, shape, weights)?;
-    let gru = params.cell == CellKind::GGru;
+    let gru = params.cell == CellKind::Gru;
     let mut grad = params.zeros_like();
     let frame = |b: usize, t: usize| b * frames + t;
     let nh = n * h;
@@ -429,8 +503,12 @@ pub fn backward_weighted<T: Float>(
                         let (dxh, direct) = gru_step_backward(cell, st, &dh, n, h, gcell);
                         (dxh, Vec::new(), direct)
                     } else {
-                        let (dxh, dc_prev) =
-                            cell_step_backward(cell, st, &dh, &dc_next, n, h, gcell);
+                        let step_backward = if params.cell == CellKind::GGru {
+                            ggru_step_backward
+                        } else {
+                            cell_step_backward
+                        };
+                        let (dxh, dc_prev) = step_backward(cell, st, &dh, &dc_next, n, h, gcell);
                         (dxh, dc_prev, vec![T::ZERO; nh])
                     };
                     for m in 0..n {
@@ -820,9 +898,12 @@ mod tests {
             (CellKind::GcnLstm, false, Drop::None, 111),
             (CellKind::FlatLstm, true, Drop::Shared, 112),
             (CellKind::FlatLstm, true, Drop::None, 113),
-            (CellKind::GGru, true, Drop::None, 114),
-            (CellKind::GGru, true, Drop::PerStep, 115),
-            (CellKind::GGru, false, Drop::Shared, 116),
+            (CellKind::Gru, true, Drop::None, 114),
+            (CellKind::Gru, true, Drop::PerStep, 115),
+            (CellKind::Gru, false, Drop::Shared, 116),
+            (CellKind::GGru, true, Drop::None, 117),
+            (CellKind::GGru, true, Drop::PerStep, 118),
+            (CellKind::GGru, false, Drop::Shared, 119),
         ];
         for (kind, bi, drop, seed) in cases {
             finite_differences_of(tiny(kind, bi), drop, seed, false);
@@ -834,7 +915,7 @@ mod tests {
     #[test]
     fn finite_differences_uniform_loss() {
         finite_differences_of(ModelConfig::with_hidden("fd", 4), Drop::PerStep, 120, true);
-        finite_differences_of(tiny(CellKind::GGru, true), Drop::None, 121, true);
+        finite_differences_of(tiny(CellKind::Gru, true), Drop::None, 121, true);
     }
 
     /// The uniform loss really differs from LLW (so the two tests above test different things),

@@ -28,6 +28,7 @@ pub mod skeleton;
 mod smpl_constants;
 #[cfg(test)]
 mod testutil;
+pub mod translation;
 
 pub use nalgebra;
 

@@ -922,7 +922,28 @@ fn run_train(
     Ok(ExitCode::SUCCESS)
 }
 
+/// Output piped into a reader that stops early (`aagc info | head -3`) is not an error: the
+/// process ends quietly with the status of one killed by SIGPIPE (141, as `yes | head` gives),
+/// where `println!` would panic with a backtrace. Rust ignores SIGPIPE, so a closed pipe shows
+/// up as that panic; every other panic keeps the default report.
+fn quiet_broken_pipe() {
+    let default = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        let payload = info.payload();
+        let msg = payload
+            .downcast_ref::<String>()
+            .map(String::as_str)
+            .or_else(|| payload.downcast_ref::<&str>().copied())
+            .unwrap_or("");
+        if msg.starts_with("failed printing to stdout") && msg.contains("Broken pipe") {
+            std::process::exit(141);
+        }
+        default(info);
+    }));
+}
+
 fn main() -> ExitCode {
+    quiet_broken_pipe();
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Bench(args) => bench::run_bench(args).map(|()| ExitCode::SUCCESS),
@@ -980,7 +1001,11 @@ fn main() -> ExitCode {
         Command::Model { file } => run_model(&file),
         Command::Completions { shell } => {
             let mut cmd = <Cli as clap::CommandFactory>::command();
-            clap_complete::generate(shell, &mut cmd, "aagc", &mut std::io::stdout());
+            // Into a buffer, then printed: a closed pipe then ends quietly (quiet_broken_pipe)
+            // instead of panicking inside clap_complete.
+            let mut script = Vec::new();
+            clap_complete::generate(shell, &mut cmd, "aagc", &mut script);
+            print!("{}", String::from_utf8_lossy(&script));
             Ok(ExitCode::SUCCESS)
         }
         Command::Info { config, hidden } => run_info(&config, hidden),

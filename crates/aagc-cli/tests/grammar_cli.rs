@@ -217,3 +217,31 @@ fn check_recording_reads_a_csv_with_declared_columns() {
         "{e}"
     );
 }
+
+/// A reader that stops early (`aagc info --config paper | head -1`) ends the command quietly:
+/// no panic report on stderr, and the status of a process killed by SIGPIPE (141), or 0 if the
+/// whole output fitted into the pipe before it closed.
+#[test]
+fn a_closed_pipe_ends_the_command_quietly() {
+    use std::process::{Command, Stdio};
+    for args in [
+        &["info", "--config", "paper"][..],
+        &["completions", "bash"][..],
+    ] {
+        let mut child = Command::new(env!("CARGO_BIN_EXE_aagc"))
+            .args(args)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        drop(child.stdout.take()); // the reader is gone before the command writes
+        let out = child.wait_with_output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.is_empty(), "{args:?}: stderr {err}");
+        assert!(
+            matches!(out.status.code(), Some(141 | 0)),
+            "{args:?}: {:?}",
+            out.status
+        );
+    }
+}

@@ -64,9 +64,18 @@ pub fn status_field_mb(status: &str, field: &str) -> Option<f64> {
 
 /// This process's peak resident set (VmHWM), MB; NaN where `/proc` is not available.
 pub fn peak_mb() -> f64 {
+    self_status_mb("VmHWM")
+}
+
+/// This process's resident set now (VmRSS), MB; NaN where `/proc` is not available.
+pub fn rss_mb() -> f64 {
+    self_status_mb("VmRSS")
+}
+
+fn self_status_mb(field: &str) -> f64 {
     std::fs::read_to_string("/proc/self/status")
         .ok()
-        .and_then(|s| status_field_mb(&s, "VmHWM"))
+        .and_then(|s| status_field_mb(&s, field))
         .unwrap_or(f64::NAN)
 }
 

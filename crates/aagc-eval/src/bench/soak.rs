@@ -18,7 +18,7 @@ use aagc_runtime::calibration::{Calibration, CalibrationOptions};
 use aagc_runtime::{Model, PoseFrame, Session};
 use serde_json::{Value, json};
 
-use super::harness::{percentile, status_field_mb};
+use super::harness::{percentile, rss_mb};
 use crate::error::{EvalError, Result};
 
 /// What a soak run does.
@@ -106,13 +106,6 @@ pub struct SoakReport {
     pub rss_first_last_mb: (f64, f64),
     /// Every figure as JSON.
     pub json: Value,
-}
-
-fn rss_mb() -> f64 {
-    std::fs::read_to_string("/proc/self/status")
-        .ok()
-        .and_then(|s| status_field_mb(&s, "VmRSS"))
-        .unwrap_or(f64::NAN)
 }
 
 /// The bits of a session's poses: what "bitwise identical" compares.

@@ -541,7 +541,7 @@ fn cell_backward(
             }
         }
         let zt = &mut ct.z[t * ng..(t + 1) * ng];
-        if let Some(w_g_t) = w_g_t {
+        if w_g_t.is_some() {
             // Linear gates: δz = δpre; then back through h̃ = A_g q + b_g, q = hm W_g.
             zt.copy_from_slice(gt);
             gemm(
@@ -559,54 +559,45 @@ fn cell_backward(
             outer_acc(mixing, &mut ga, n, h, &dht, h, qt, h);
             let dq = &mut dqs[t * nh..(t + 1) * nh];
             mix(mixing, true, &cell.a.data[..n * n], n, h, &dht, h, dq, h);
-            if prev.is_some() {
-                gemm(
-                    view_mut(&mut dh_next, n, h, h),
-                    false,
-                    view(dq, n, h, h),
-                    w_g_t,
+        } else {
+            dz.fill(0.0);
+            for k in 0..4 {
+                let a = &cell.a.data[k * n * n..(k + 1) * n * n];
+                outer_acc(
+                    mixing,
+                    &mut ga[k * n * n..(k + 1) * n * n],
+                    n,
+                    h,
+                    &gt[k * h..],
+                    g4,
+                    &zt[k * h..],
+                    g4,
                 );
-                if let Some(m) = masks {
-                    let mh = m.h.slice(b, t, frames, nh);
-                    for (v, k) in dh_next.iter_mut().zip(mh) {
-                        *v *= *k;
-                    }
-                }
+                mix(
+                    mixing,
+                    true,
+                    a,
+                    n,
+                    h,
+                    &gt[k * h..],
+                    g4,
+                    &mut dz[k * h..],
+                    g4,
+                );
             }
-            continue;
+            zt.copy_from_slice(&dz);
         }
-        dz.fill(0.0);
-        for k in 0..4 {
-            let a = &cell.a.data[k * n * n..(k + 1) * n * n];
-            outer_acc(
-                mixing,
-                &mut ga[k * n * n..(k + 1) * n * n],
-                n,
-                h,
-                &gt[k * h..],
-                g4,
-                &zt[k * h..],
-                g4,
-            );
-            mix(
-                mixing,
-                true,
-                a,
-                n,
-                h,
-                &gt[k * h..],
-                g4,
-                &mut dz[k * h..],
-                g4,
-            );
-        }
-        zt.copy_from_slice(&dz);
         if prev.is_some() {
+            // δh_{t−1} = (δz_t W_hᵀ) ⊙ m_h, or for g-gru (δq_t W_gᵀ) ⊙ m_h.
+            let (delta, cols, w_t) = match w_g_t {
+                Some(w_g_t) => (&dqs[t * nh..(t + 1) * nh], h, w_g_t),
+                None => (&ct.z[t * ng..(t + 1) * ng], g4, w_h_t),
+            };
             gemm(
                 view_mut(&mut dh_next, n, h, h),
                 false,
-                view(&dz, n, g4, g4),
-                w_h_t,
+                view(delta, n, cols, cols),
+                w_t,
             );
             if let Some(m) = masks {
                 let mh = m.h.slice(b, t, frames, nh);

@@ -279,25 +279,20 @@ fn lstm_step_backward<T: Float>(
         }
     }
     let mut dz = vec![T::ZERO; n * g4];
-    if !mixed {
-        for row in dpre.chunks_exact(g4) {
-            for (gb, v) in grad.b.data.iter_mut().zip(row) {
-                *gb += *v;
-            }
-        }
-        dz.copy_from_slice(&dpre);
-    }
-    for k in 0..if mixed { 4 } else { 0 } {
-        let a = &cell.a.data[k * n * n..(k + 1) * n * n];
-        let ga = &mut grad.a.data[k * n * n..(k + 1) * n * n];
+    for k in 0..4 {
         for r in 0..n {
             for j in 0..h {
                 let col = k * h + j;
                 let g = dpre[r * g4 + col];
                 grad.b.data[col] += g;
-                for m in 0..n {
-                    ga[r * n + m] += g * st.z[m * g4 + col];
-                    dz[m * g4 + col] += a[r * n + m] * g;
+                if mixed {
+                    let row = k * n * n + r * n;
+                    for m in 0..n {
+                        grad.a.data[row + m] += g * st.z[m * g4 + col];
+                        dz[m * g4 + col] += cell.a.data[row + m] * g;
+                    }
+                } else {
+                    dz[r * g4 + col] += g;
                 }
             }
         }

@@ -339,6 +339,14 @@ typedef struct AagcModelInfo {
      * Frames per second the network expects (60).
      */
     double fps;
+    /**
+     * 1 when the model has a root-motion head (poses carry `translation`), else 0.
+     */
+    uint32_t has_root;
+    /**
+     * Always 0 (names the 4 bytes that would otherwise be padding).
+     */
+    uint32_t reserved;
 } AagcModelInfo;
 
 /**
@@ -371,15 +379,28 @@ typedef struct AagcPose {
     float local_quat_wxyz[24][4];
     /**
      * The 24 joint positions by forward kinematics on the SMPL neutral skeleton, metres,
-     * world axes, pelvis at the origin.
+     * world axes, pelvis at the origin (add `translation` to place the body in the world).
      */
     float positions[24][3];
     /**
-     * Always 0. Names the 4 bytes that would otherwise be padding (the struct is aligned to
-     * 8), so every byte the library writes is defined and two equal poses compare equal with
-     * `memcmp`.
+     * 1 when the model has a root-motion head (`aagc fit-root`) and the three fields below
+     * hold its outputs; 0 otherwise (they are then zero and the root stays at the origin).
      */
-    uint32_t reserved;
+    uint32_t has_root;
+    /**
+     * Probability that the left (0) and right (1) foot (SMPL `L_Foot`, `R_Foot`) is planted.
+     */
+    float contact[2];
+    /**
+     * The regressed root velocity, world axes, m/s.
+     */
+    float root_velocity[3];
+    /**
+     * The root (pelvis) position, world axes (the calibration's world when one is attached),
+     * metres: the planted foot's motion fused with the regressed velocity, from the origin
+     * at the first frame since the session was made or reset.
+     */
+    float translation[3];
 } AagcPose;
 
 #ifdef __cplusplus

@@ -56,7 +56,8 @@ enum class Status : int {
 enum class HeldPose : uint32_t { TPose = AAGC_TPOSE, NPose = AAGC_NPOSE };
 
 /// One output pose (the C struct: frame, nodes[15][9], global[24][9], local[24][9],
-/// local_quat_wxyz[24][4], positions[24][3]).
+/// local_quat_wxyz[24][4], positions[24][3]; with a root-motion head has_root 1, contact[2],
+/// root_velocity[3] and translation[3], the root's world position in metres).
 using Pose = AagcPose;
 /// Facts of a loaded model.
 using ModelInfo = AagcModelInfo;

@@ -5,8 +5,9 @@
 // Sequence file: magic "AAGCSEQ1", u32 frames T, u32 orientation kind (0 wxyz, 1 matrix),
 // u32 has-truth, u32 reserved; f32 orientation[T][6][4|9], f32 acceleration[T][6][3], with
 // truth f32 nodes[T][15][9] and f32 positions[T][24][3].
-// Pose file: magic "AAGCPOS1", u32 poses N, u32 lookahead, u32 frames pushed, u32 poses from
-// push; N records of 735 f32 (the AagcPose fields after `frame`, in order).
+// Pose file: magic "AAGCPOS2", u32 poses N, u32 lookahead, u32 frames pushed, u32 poses from
+// push; N records of 743 f32 (the float fields of AagcPose, in order: nodes, global, local,
+// local_quat_wxyz, positions, contact, root_velocity, translation).
 #ifndef AAGC_FILES_HPP
 #define AAGC_FILES_HPP
 
@@ -24,7 +25,7 @@ namespace aagc {
 namespace files {
 
 /// Floats per pose record.
-constexpr std::size_t kPoseFloats = 15 * 9 + 24 * 9 + 24 * 9 + 24 * 4 + 24 * 3;
+constexpr std::size_t kPoseFloats = 15 * 9 + 24 * 9 + 24 * 9 + 24 * 4 + 24 * 3 + 2 + 3 + 3;
 
 /// Frames of six sensors, flat row-major float arrays.
 struct Sequence {
@@ -124,7 +125,7 @@ inline Sequence read_sequence(const std::string &path) {
 /// Reads a pose file.
 inline Poses read_poses(const std::string &path) {
     std::vector<char> b = detail::read_all(path);
-    detail::header(b, "AAGCPOS1", path);
+    detail::header(b, "AAGCPOS2", path);
     Poses p;
     const std::size_t n = detail::u32_at(b, 8);
     p.lookahead = detail::u32_at(b, 12);
@@ -148,6 +149,12 @@ inline Poses read_poses(const std::string &path) {
         std::memcpy(q.local_quat_wxyz, f, sizeof q.local_quat_wxyz);
         f += 24 * 4;
         std::memcpy(q.positions, f, sizeof q.positions);
+        f += 24 * 3;
+        std::memcpy(q.contact, f, sizeof q.contact);
+        f += 2;
+        std::memcpy(q.root_velocity, f, sizeof q.root_velocity);
+        f += 3;
+        std::memcpy(q.translation, f, sizeof q.translation);
         p.poses.push_back(q);
     }
     return p;

@@ -69,8 +69,9 @@ double diff_floats(const float *a, const float *b, std::size_t n) {
     return worst;
 }
 
-// Max abs difference over every field (quaternions up to sign); -1 on a count or frame
-// mismatch.
+// Max abs difference over every field (quaternions up to sign), the root's included; -1 on a
+// count or frame mismatch or a pose without its root (the scenario model has a root-motion
+// head).
 double max_diff(const std::vector<aagc::Pose> &got, const aagc::files::Poses &ref) {
     if (got.size() != ref.poses.size()) {
         return -1.0;
@@ -79,9 +80,12 @@ double max_diff(const std::vector<aagc::Pose> &got, const aagc::files::Poses &re
     for (std::size_t i = 0; i < got.size(); ++i) {
         const aagc::Pose &p = got[i];
         const aagc::Pose &r = ref.poses[i];
-        if (p.frame != i) {
+        if (p.frame != i || p.has_root != 1) {
             return -1.0;
         }
+        worst = std::max(worst, diff_floats(p.contact, r.contact, 2));
+        worst = std::max(worst, diff_floats(p.root_velocity, r.root_velocity, 3));
+        worst = std::max(worst, diff_floats(p.translation, r.translation, 3));
         worst = std::max(worst, diff_floats(&p.nodes[0][0], &r.nodes[0][0], 15 * 9));
         worst = std::max(worst, diff_floats(&p.global[0][0], &r.global[0][0], 24 * 9));
         worst = std::max(worst, diff_floats(&p.local[0][0], &r.local[0][0], 24 * 9));
@@ -159,8 +163,8 @@ int main(int argc, char **argv) {
         const aagc::Model model(dir + "/model.onnx");
         const aagc::ModelInfo info = model.info();
         expect(info.hidden == 64 && info.layers == 2 && info.nodes == 15 && info.bidirectional == 1 &&
-                   info.fps == 60.0,
-               "model info: hidden 64, 2 layers, 15 nodes, bidirectional, 60 fps");
+                   info.fps == 60.0 && info.has_root == 1,
+               "model info: hidden 64, 2 layers, 15 nodes, bidirectional, 60 fps, a root-motion head");
 
         const aagc::files::Sequence seq = aagc::files::read_sequence(dir + "/frames.bin");
         const aagc::files::Poses ref = aagc::files::read_poses(dir + "/expected.bin");
@@ -174,6 +178,10 @@ int main(int argc, char **argv) {
         std::printf("c++ scenario: %zu poses, max abs diff vs Rust %.2e\n", a.poses.size(), err);
         expect(err >= 0.0 && err < kScenarioAbsTol, "scenario (quaternions) equals Rust within 1e-5");
         expect(a.none_first && a.from_push == ref.from_push, "no pose for the first 5 pushes, then one per push");
+        {
+            const float *t = a.poses.back().translation;
+            expect(std::sqrt(t[0] * t[0] + t[1] * t[1] + t[2] * t[2]) > 0.05f, "the root moves (translation)");
+        }
 
         // Push after flush: wrong state; reset starts a new stream, bit-identically.
         expect_status([&] { s.push(seq.frame(0)); }, aagc::Status::WrongState, "push after flush");

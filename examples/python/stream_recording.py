@@ -1,6 +1,7 @@
 #!/usr/bin/env python3
 """Streams a real six-IMU recording through the installed `aagc` package, frame by frame, and
-prints what came out: poses per frame, time per frame, and where the head and the feet were.
+prints what came out: poses per frame, time per frame, where the head and the feet were, and
+(with a model that has a root-motion head, as the shipped one) how far the root travelled.
 
 A recording is a folder with `ori.npy` `[T, 6, 3, 3]` (sensor -> world, calibrated into the
 SMPL frame: +Y up) and `acc.npy` `[T, 6, 3]` (free acceleration, m/s^2, world frame) at 60 Hz,
@@ -60,6 +61,12 @@ def main() -> int:
           f"{1e3 * elapsed / frames:.2f} ms per frame")
     print(f"head above the pelvis in {100 * head_up:.1f} % of frames, "
           f"a foot 0.6 m below it in {100 * feet_down:.1f} %")
+    if info.has_root:
+        path = np.stack([p.translation for p in poses])
+        walked = float(np.sum(np.linalg.norm(np.diff(path[:, [0, 2]], axis=0), axis=1)))
+        end = path[-1]
+        print(f"root: {walked:.2f} m of horizontal path, ending at x {end[0]:+.2f} m, "
+              f"y {end[1]:+.2f} m, z {end[2]:+.2f} m from where it started")
     ok = len(poses) == frames and [p.frame for p in poses] == list(range(frames))
     if not ok:
         print("error: the poses are not one per frame in order", file=sys.stderr)

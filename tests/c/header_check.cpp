@@ -22,9 +22,10 @@ static_assert(std::is_standard_layout<AagcFrame>::value && std::is_trivially_cop
 static_assert(std::is_standard_layout<AagcPose>::value && std::is_trivially_copyable<AagcPose>::value,
               "AagcPose is plain data");
 static_assert(sizeof(AagcFrame) == 292 && alignof(AagcFrame) == 4, "AagcFrame layout");
-static_assert(sizeof(AagcPose) == 2952 && alignof(AagcPose) == 8, "AagcPose layout");
-static_assert(offsetof(AagcPose, reserved) == 2948, "AagcPose has no padding: reserved is the last 4 bytes");
-static_assert(sizeof(AagcModelInfo) == 24, "AagcModelInfo layout");
+static_assert(sizeof(AagcPose) == 2984 && alignof(AagcPose) == 8, "AagcPose layout");
+static_assert(offsetof(AagcPose, has_root) == 2948 && offsetof(AagcPose, translation) == 2972,
+              "AagcPose has no padding: has_root follows the positions, translation ends the struct");
+static_assert(sizeof(AagcModelInfo) == 32 && offsetof(AagcModelInfo, reserved) == 28, "AagcModelInfo layout");
 static_assert(sizeof(AagcCalibrationOptions) == 64, "AagcCalibrationOptions layout");
 static_assert(sizeof(AagcHeading) == 104, "AagcHeading layout");
 static_assert(sizeof(AagcCalibrationParts) == 648, "AagcCalibrationParts layout");

@@ -21,7 +21,7 @@
 
 /* The bindings' shared tolerance: C vs the Rust runtime, per float. */
 #define SCENARIO_ABS_TOL 1e-5
-#define POSE_FLOATS 735
+#define POSE_FLOATS 743
 
 static unsigned char *read_file(const char *path, size_t *len) {
     FILE *f = fopen(path, "rb");
@@ -66,10 +66,11 @@ static void check(enum AagcStatus s, const char *what) {
     }
 }
 
-/* Max abs difference between a pose and an expected record (735 floats). */
+/* Max abs difference between a pose and an expected record (743 floats); a pose without its
+ * root (has_root 0, the scenario model has a root-motion head) counts as a difference of 1e9. */
 static double pose_diff(const AagcPose *p, const unsigned char *rec) {
-    const float *fields[5];
-    const size_t counts[5] = {15 * 9, 24 * 9, 24 * 9, 24 * 4, 24 * 3};
+    const float *fields[8];
+    const size_t counts[8] = {15 * 9, 24 * 9, 24 * 9, 24 * 4, 24 * 3, 2, 3, 3};
     double worst = 0.0;
     size_t f, i, off = 0;
     fields[0] = &p->nodes[0][0];
@@ -77,7 +78,13 @@ static double pose_diff(const AagcPose *p, const unsigned char *rec) {
     fields[2] = &p->local[0][0];
     fields[3] = &p->local_quat_wxyz[0][0];
     fields[4] = &p->positions[0][0];
-    for (f = 0; f < 5; f++) {
+    fields[5] = &p->contact[0];
+    fields[6] = &p->root_velocity[0];
+    fields[7] = &p->translation[0];
+    if (p->has_root != 1) {
+        return 1e9;
+    }
+    for (f = 0; f < 8; f++) {
         for (i = 0; i < counts[f]; i++) {
             double want = f32_at(rec + 4 * (off + i));
             double got = fields[f][i];
@@ -117,7 +124,7 @@ int main(int argc, char **argv) {
     snprintf(path, sizeof path, "%s/expected.bin", dir);
     expected = read_file(path, &elen);
     if (!frames || !expected || flen < 24 || elen < 24 || memcmp(frames, "AAGCSEQ1", 8) != 0 ||
-        memcmp(expected, "AAGCPOS1", 8) != 0) {
+        memcmp(expected, "AAGCPOS2", 8) != 0) {
         fprintf(stderr, "error: bad scenario files in %s\n", dir);
         return 1;
     }

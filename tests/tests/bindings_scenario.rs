@@ -5,7 +5,9 @@
 //! `examples/<language>` program streams.
 //!
 //! Written to `$CARGO_TARGET_TMPDIR/bindings-scenario/` (`target/tmp/bindings-scenario/`):
-//! - `model.onnx`: the `small` preset, init perturbed by U(±0.05) (seed [`MODEL_SEED`]);
+//! - `model.onnx`: the `small` preset, init perturbed by U(±0.05) (seed [`MODEL_SEED`]), with
+//!   a root-motion head (Glorot init, seed [`MODEL_SEED`], biases U(±0.5)), so poses carry
+//!   contacts, root velocity and translation;
 //! - `frames.bin`: [`FRAMES`] frames of six sensors, quaternions (a sequence file, below);
 //! - `expected.bin`: the poses of [`aagc_runtime::Session`] with lookahead [`LOOKAHEAD`] for
 //!   `frames.bin`, in push order then flush order (a pose file, below);
@@ -35,11 +37,12 @@
 //! pelvis at the origin, world axes, metres). Sensor order: left forearm, right forearm, left
 //! shank, right shank, head, pelvis.
 //!
-//! Pose file (`expected.bin`): 24-byte header, magic `b"AAGCPOS1"`, then `u32` poses `N`, `u32`
+//! Pose file (`expected.bin`): 24-byte header, magic `b"AAGCPOS2"`, then `u32` poses `N`, `u32`
 //! lookahead, `u32` frames pushed, `u32` poses returned by the pushes (the rest came from
-//! flush). Then `N` records of 735 `f32`, the fields of `AagcPose` after `frame` in its order:
+//! flush). Then `N` records of 743 `f32`, the float fields of `AagcPose` in its order:
 //! `nodes[15][9]`, `global[24][9]`, `local[24][9]`, `local_quat_wxyz[24][4]` (w ≥ 0; compare up
-//! to sign), `positions[24][3]`. Record `i` is frame `i`.
+//! to sign), `positions[24][3]`, `contact[2]`, `root_velocity[3]`, `translation[3]` (zeros for
+//! a model without a root-motion head). Record `i` is frame `i`.
 //!
 //! The runtime reads the sequence exactly as the bindings pass it: each `f32` widened to `f64`,
 //! quaternions normalised and turned into matrices ([`quat_wxyz_to_matrix`]).
@@ -78,7 +81,7 @@ const MOUNT_SEED: u64 = 7;
 /// Poses from the calibrated raw stream vs from the calibrated input, degrees (f32 inputs).
 const CALIB_RECOVER_DEG: f64 = 0.01;
 /// Floats per pose record of `expected.bin`.
-const POSE_FLOATS: usize = 15 * 9 + 24 * 9 + 24 * 9 + 24 * 4 + 24 * 3;
+const POSE_FLOATS: usize = 15 * 9 + 24 * 9 + 24 * 9 + 24 * 4 + 24 * 3 + 2 + 3 + 3;
 /// Orientation kinds (the C API's `AAGC_ORIENTATION_QUAT_WXYZ`, `AAGC_ORIENTATION_MATRIX`).
 const KIND_QUAT: u32 = 0;
 const KIND_MATRIX: u32 = 1;
@@ -232,7 +235,7 @@ fn write_poses(
     pushed: usize,
     from_push: usize,
 ) {
-    let mut b = b"AAGCPOS1".to_vec();
+    let mut b = b"AAGCPOS2".to_vec();
     for v in [poses.len(), lookahead, pushed, from_push] {
         put_u32(&mut b, v as u32);
     }
@@ -267,6 +270,14 @@ fn pose_record(p: &PoseFrame) -> Vec<f32> {
     for q in &p.positions {
         v.extend(q.iter().map(|&x| x as f32));
     }
+    match &p.root {
+        Some(r) => {
+            v.extend(r.contact.map(|x| x as f32));
+            v.extend(r.velocity.iter().map(|&x| x as f32));
+            v.extend(r.translation.iter().map(|&x| x as f32));
+        }
+        None => v.extend([0.0; 8]),
+    }
     v
 }
 
@@ -278,8 +289,14 @@ fn scenario_model(path: Option<&Path>) -> Model {
     let params = Params::<f32>::init(&config, MODEL_SEED)
         .unwrap()
         .map(|v| v + rng.random_range(-0.05..0.05));
+    let mut head = aagc_train::root_fit::init_head(15 * config.hidden, 16, MODEL_SEED);
+    for b in [&mut head.b1, &mut head.bc, &mut head.bv] {
+        b.data
+            .iter_mut()
+            .for_each(|v| *v = rng.random_range(-0.5..0.5));
+    }
     let meta = ModelMetadata::new(config, serde_json::json!({"bindings_scenario": true}));
-    let proto = aagc_onnx::export::export(&params, &meta).unwrap();
+    let proto = aagc_onnx::export::export_with_root(&params, Some(&head), &meta).unwrap();
     match path {
         Some(path) => {
             aagc_onnx::export::write(path, &proto).unwrap();
@@ -302,6 +319,12 @@ fn scenario_files() {
     assert_eq!(poses.len(), FRAMES);
     assert_eq!(from_push, FRAMES - LOOKAHEAD);
     assert!(poses.iter().enumerate().all(|(t, p)| p.frame == t as u64));
+    // The root moves, so the bindings' translations are compared on something.
+    let end = poses
+        .last()
+        .and_then(|p| p.root)
+        .expect("a root-motion head");
+    assert!(end.translation.norm() > 0.05, "{end:?}");
     write_poses(
         &dir.join("expected.bin"),
         &poses,

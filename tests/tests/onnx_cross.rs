@@ -67,8 +67,19 @@ fn cross_check(preset: &str) {
     let params = Params::<f32>::init(&config, 2026)
         .unwrap()
         .map(|v| v + rng.random_range(-0.05..0.05));
+    // `small` carries a root-motion head (outputs `contact`, `root_velocity`), `paper` none:
+    // both graph forms are cross-checked.
+    let head = (preset == "small").then(|| {
+        let mut h = aagc_train::root_fit::init_head(15 * config.hidden, 16, 2026);
+        for b in [&mut h.b1, &mut h.bc, &mut h.bv] {
+            b.data
+                .iter_mut()
+                .for_each(|v| *v = rng.random_range(-0.5..0.5));
+        }
+        h
+    });
     let meta = ModelMetadata::new(config.clone(), serde_json::json!({"cross_check": true}));
-    let model = aagc_onnx::export::export(&params, &meta).unwrap();
+    let model = aagc_onnx::export::export_with_root(&params, head.as_ref(), &meta).unwrap();
     let dir = cases_dir(preset);
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("model.onnx");
@@ -140,18 +151,42 @@ fn cross_check(preset: &str) {
         let frames = x.len() / 180;
         let x64: Vec<f64> = x.iter().map(|&v| f64::from(v)).collect();
         let shape = SeqShape::padded(frames, vec![frames]).unwrap();
-        let want = reference::forward(&p64, &x64, &shape, None).unwrap();
+        let trace = reference::forward_trace(&p64, &x64, &shape, None).unwrap();
+        let want = trace.pred.clone();
+        let root_want = head.as_ref().map(|h| {
+            aagc_model::root::forward_reference(&h.cast::<f64>(), trace.seqs.last().unwrap())
+                .unwrap()
+        });
+        let worst = |got: &[f32], want: &[f64]| {
+            assert_eq!(got.len(), want.len());
+            got.iter()
+                .zip(want)
+                .fold(0.0_f64, |e, (a, b)| e.max((f64::from(*a) - b).abs()))
+        };
         for (opts, m) in &models {
-            let got = m.run(x).unwrap();
-            let err = got
-                .iter()
-                .zip(&want)
-                .fold(0.0_f64, |e, (a, b)| e.max((f64::from(*a) - b).abs()));
+            let out = m.run_all(x).unwrap();
+            let mut err = worst(&out.pose, &want);
+            if let Some(r) = &root_want {
+                let (c, v) = out.root.as_ref().expect("the file has a root head");
+                err = err.max(worst(c, &r.contact)).max(worst(v, &r.velocity));
+            }
             println!(
                 "{preset} {name} ({frames} frames) {:?} {:?}: max abs err {err:.2e}",
                 opts.kernel, opts.optimization
             );
             assert!(err < TRACT_ABS_TOL, "{preset} {name} {opts:?}: {err:e}");
+        }
+        if let Some(r) = &root_want {
+            npz.add_array(
+                format!("{name}_contact_ref"),
+                &ndarray::Array2::from_shape_vec((frames, 2), r.contact.clone()).unwrap(),
+            )
+            .unwrap();
+            npz.add_array(
+                format!("{name}_root_velocity_ref"),
+                &ndarray::Array2::from_shape_vec((frames, 3), r.velocity.clone()).unwrap(),
+            )
+            .unwrap();
         }
         npz.add_array(
             format!("{name}_x"),
@@ -166,7 +201,7 @@ fn cross_check(preset: &str) {
         names.push(serde_json::json!({"name": name, "frames": frames}));
     }
     npz.finish().unwrap();
-    let manifest = serde_json::json!({"preset": preset, "cases": names});
+    let manifest = serde_json::json!({"preset": preset, "cases": names, "root": head.is_some()});
     std::fs::write(
         dir.join("cases.json"),
         serde_json::to_string_pretty(&manifest).unwrap(),

@@ -122,7 +122,7 @@ namespace Aagc
         }
     }
 
-    /// <summary>The pose of one frame (C AagcPose; 2952 bytes). Rotations row-major.</summary>
+    /// <summary>The pose of one frame (C AagcPose; 2984 bytes). Rotations row-major.</summary>
     [StructLayout(LayoutKind.Sequential)]
     public unsafe struct AagcPose
     {
@@ -136,10 +136,19 @@ namespace Aagc
         public fixed float Local[216];
         /// <summary>[24][4] the local rotations as quaternions wxyz, w ≥ 0.</summary>
         public fixed float LocalQuatWxyz[96];
-        /// <summary>[24][3] joint positions, metres, world axes, pelvis at the origin.</summary>
+        /// <summary>[24][3] joint positions, metres, world axes, pelvis at the origin (add
+        /// Translation to place the body in the world).</summary>
         public fixed float Positions[72];
-        /// <summary>Always 0 (names the padding, so every byte is defined).</summary>
-        public uint Reserved;
+        /// <summary>1 when the model has a root-motion head and the fields below hold its
+        /// outputs; 0 otherwise (they are zero, the root stays at the origin).</summary>
+        public uint HasRoot;
+        /// <summary>[2] probability that the left and right foot are planted.</summary>
+        public fixed float Contact[2];
+        /// <summary>[3] regressed root velocity, world axes, m/s.</summary>
+        public fixed float RootVelocity[3];
+        /// <summary>[3] the root (pelvis) position, world axes, metres, from the origin at the
+        /// first frame since creation or reset.</summary>
+        public fixed float Translation[3];
     }
 
     /// <summary>C AagcModelInfo.</summary>
@@ -152,6 +161,10 @@ namespace Aagc
         /// <summary>1 bidirectional (any lookahead), 0 causal (lookahead 0).</summary>
         public uint Bidirectional;
         public double Fps;
+        /// <summary>1 when the model has a root-motion head (poses carry Translation).</summary>
+        public uint HasRoot;
+        /// <summary>Always 0 (names the padding).</summary>
+        public uint Reserved;
     }
 
     /// <summary>C AagcCalibrationOptions (fill defaults with CalibrationOptions.Defaults()).</summary>

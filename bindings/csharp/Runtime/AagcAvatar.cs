@@ -26,8 +26,16 @@
 // relative to the character's root in the rig's T-pose, rest_j = root⁻¹ · bone_j. A pose then
 // sets bone_j = root · S G_j S · rest_j, whatever the rig's own bone axes are. Bones are set
 // as world rotations parent-first, so a rig without one of the spine bones still works
-// (that SMPL joint is skipped, its children are placed in the world anyway). The network does
-// not estimate translation: the hips keep their position.
+// (that SMPL joint is skipped, its children are placed in the world anyway).
+//
+// # Translation
+// With a model that has a root-motion head (`aagc fit-root`; ModelInfo.HasRoot), each pose
+// carries the root's position in the SMPL world (metres, from the origin at the session's
+// first frame). With applyTranslation on (the default), LateUpdate moves translationTarget
+// (default: this object) to its start position plus that translation in Unity axes, turned by
+// the target's start rotation and scaled by translationScale (the rig's size against the SMPL
+// body's; 1 for a human-sized rig): the avatar walks through the scene. Without a head, or with
+// applyTranslation off, the object stays where it is and only the bones turn.
 //
 // # SMPL joints -> HumanBodyBones
 // 0 Pelvis Hips, 1 L_Hip LeftUpperLeg, 2 R_Hip RightUpperLeg, 3 Spine1 Spine,
@@ -62,6 +70,15 @@ namespace Aagc
         [Tooltip("Lookahead in frames (latency lookahead / 60 s); 0 for causal models.")]
         public int lookahead = 5;
 
+        [Tooltip("Move translationTarget by the model's root translation (models with a root-motion head).")]
+        public bool applyTranslation = true;
+
+        [Tooltip("The transform moved by the root translation (default: this object).")]
+        public Transform translationTarget;
+
+        [Tooltip("Metres of the rig per metre of the SMPL body (1 for a human-sized rig).")]
+        public float translationScale = 1.0f;
+
         /// <summary>The HumanBodyBones driven by each SMPL joint (LastBone: not mapped).</summary>
         public static readonly HumanBodyBones[] SmplToUnity =
         {
@@ -89,6 +106,15 @@ namespace Aagc
         private readonly object gate = new object();
         private AagcPose latest;
         private bool fresh;
+        private Vector3 startPosition;
+        private Quaternion startRotation;
+
+        /// <summary>Whether the model has a root-motion head (poses carry a translation).</summary>
+        public bool HasRoot { get; private set; }
+
+        /// <summary>The newest applied root translation in Unity axes, metres (zero without a
+        /// root-motion head).</summary>
+        public Vector3 Translation { get; private set; }
 
         /// <summary>The session (for SetCalibration, Reset, latency).</summary>
         public Session Session { get { return session; } }
@@ -121,6 +147,7 @@ namespace Aagc
             {
                 model = modelAsset != null ? Model.FromBytes(modelAsset.bytes) : new Model(path);
                 session = new Session(model, (uint)Math.Max(0, lookahead));
+                HasRoot = model.Info.HasRoot == 1;
             }
             catch (AagcException e)
             {
@@ -128,6 +155,12 @@ namespace Aagc
                 enabled = false;
                 return;
             }
+            if (translationTarget == null)
+            {
+                translationTarget = transform;
+            }
+            startPosition = translationTarget.position;
+            startRotation = translationTarget.rotation;
             Quaternion rootInv = Quaternion.Inverse(transform.rotation);
             for (int j = 0; j < 24; ++j)
             {
@@ -211,6 +244,14 @@ namespace Aagc
                 }
                 pose = latest;
                 fresh = false;
+            }
+            if (pose.HasRoot == 1)
+            {
+                Translation = SmplToUnityVector(pose.Translation[0], pose.Translation[1], pose.Translation[2]);
+                if (applyTranslation && translationTarget != null)
+                {
+                    translationTarget.position = startPosition + startRotation * (Translation * translationScale);
+                }
             }
             Quaternion root = transform.rotation;
             for (int j = 0; j < 24; ++j)

@@ -6,8 +6,9 @@
 // Sequence (stream) file: magic "AAGCSEQ1", u32 frames T, u32 orientation kind (0 wxyz, 1
 // matrix), u32 has-truth, u32 reserved; f32 orientation[T][6][4|9], f32 acceleration[T][6][3],
 // with truth f32 nodes[T][15][9] and f32 positions[T][24][3].
-// Pose file: magic "AAGCPOS1", u32 poses N, u32 lookahead, u32 frames pushed, u32 poses from
-// push; N records of 735 f32 (the AagcPose fields after Frame, in order). Little-endian.
+// Pose file: magic "AAGCPOS2", u32 poses N, u32 lookahead, u32 frames pushed, u32 poses from
+// push; N records of 743 f32 (the float fields of AagcPose, in order: nodes, global, local,
+// local_quat_wxyz, positions, contact, root_velocity, translation). Little-endian.
 using System;
 using System.IO;
 using System.Text;
@@ -44,13 +45,14 @@ namespace Aagc.Files
         public int Lookahead;
         public int Pushed;
         public int FromPush;
-        /// <summary>[N][735]: nodes[135], global[216], local[216], local_quat_wxyz[96], positions[72].</summary>
+        /// <summary>[N][743]: nodes[135], global[216], local[216], local_quat_wxyz[96], positions[72],
+        /// contact[2], root_velocity[3], translation[3].</summary>
         public float[][] Records;
     }
 
     public static class Reader
     {
-        public const int PoseFloats = 135 + 216 + 216 + 96 + 72;
+        public const int PoseFloats = 135 + 216 + 216 + 96 + 72 + 2 + 3 + 3;
 
         private static float[] Floats(BinaryReader r, int n)
         {
@@ -127,7 +129,7 @@ namespace Aagc.Files
         public static Poses ReadPoses(string path)
         {
             long length;
-            using (BinaryReader r = Open(path, "AAGCPOS1", out length))
+            using (BinaryReader r = Open(path, "AAGCPOS2", out length))
             {
                 Poses p = new Poses();
                 int n = (int)r.ReadUInt32();
@@ -147,7 +149,7 @@ namespace Aagc.Files
             }
         }
 
-        /// <summary>A pose's 735 floats in the record order.</summary>
+        /// <summary>A pose's 743 floats in the record order.</summary>
         public static unsafe float[] Flatten(AagcPose p)
         {
             float[] v = new float[PoseFloats];
@@ -157,6 +159,9 @@ namespace Aagc.Files
             for (int i = 0; i < 216; ++i) v[o++] = p.Local[i];
             for (int i = 0; i < 96; ++i) v[o++] = p.LocalQuatWxyz[i];
             for (int i = 0; i < 72; ++i) v[o++] = p.Positions[i];
+            for (int i = 0; i < 2; ++i) v[o++] = p.Contact[i];
+            for (int i = 0; i < 3; ++i) v[o++] = p.RootVelocity[i];
+            for (int i = 0; i < 3; ++i) v[o++] = p.Translation[i];
             return v;
         }
     }

@@ -113,8 +113,9 @@ public static class TestAagc
         return Stream(s, seq, seq.Frame);
     }
 
-    // Max abs difference over every field (quaternions up to sign); -1 on a count or frame
-    // mismatch.
+    // Max abs difference over every field (quaternions up to sign), the root's included; -1 on
+    // a count or frame mismatch or a pose without its root (the scenario model has a
+    // root-motion head).
     static double MaxDiff(AagcPose[] got, float[][] want)
     {
         if (got.Length != want.Length)
@@ -124,7 +125,7 @@ public static class TestAagc
         double worst = 0.0;
         for (int i = 0; i < got.Length; ++i)
         {
-            if (got[i].Frame != (ulong)i)
+            if (got[i].Frame != (ulong)i || got[i].HasRoot != 1)
             {
                 return -1.0;
             }
@@ -222,15 +223,16 @@ public static class TestAagc
         {
             Expect(Library.Version == "0.1.0", "version " + Library.Version);
             Expect(Library.StatusName(Status.BadValue) == "AAGC_BAD_VALUE", "status name");
-            Expect(sizeof(AagcFrame) == 292 && sizeof(AagcPose) == 2952 && sizeof(ModelInfo) == 24 &&
+            Expect(sizeof(AagcFrame) == 292 && sizeof(AagcPose) == 2984 && sizeof(ModelInfo) == 32 &&
                    sizeof(CalibrationOptions) == 64 && sizeof(Heading) == 104 && sizeof(CalibrationParts) == 648,
                    "struct sizes match the C layouts");
 
             using (var model = new Model(Path.Combine(dir, "model.onnx")))
             {
                 ModelInfo info = model.Info;
-                Expect(info.Hidden == 64 && info.Layers == 2 && info.Nodes == 15 && info.Bidirectional == 1 && info.Fps == 60.0,
-                       "model info: hidden 64, 2 layers, 15 nodes, bidirectional, 60 fps");
+                Expect(info.Hidden == 64 && info.Layers == 2 && info.Nodes == 15 && info.Bidirectional == 1 && info.Fps == 60.0 &&
+                       info.HasRoot == 1,
+                       "model info: hidden 64, 2 layers, 15 nodes, bidirectional, 60 fps, a root-motion head");
                 Sequence seq = Reader.ReadSequence(Path.Combine(dir, "frames.bin"));
                 Poses expected = Reader.ReadPoses(Path.Combine(dir, "expected.bin"));
 
@@ -242,6 +244,14 @@ public static class TestAagc
                     Console.WriteLine("c# scenario: {0} poses, max abs diff vs Rust {1:e2}", a.Poses.Length, err);
                     Expect(err >= 0.0 && err < ScenarioAbsTol, "scenario (quaternions) equals Rust within 1e-5");
                     Expect(a.NoneFirst && a.FromPush == expected.FromPush, "no pose for the first 5 pushes, then one per push");
+                    AagcPose last = a.Poses[a.Poses.Length - 1];
+                    double moved;
+                    unsafe
+                    {
+                        moved = Math.Sqrt(last.Translation[0] * last.Translation[0] + last.Translation[1] * last.Translation[1] +
+                                          last.Translation[2] * last.Translation[2]);
+                    }
+                    Expect(moved > 0.05, string.Format("the root moves ({0:f3} m)", moved));
                     double conv = UnityConversionError(a.Poses);
                     Expect(conv < UnityAxesTol, string.Format("SMPL -> Unity: converted locals compose to S G S ({0:e2})", conv));
                     string msg;

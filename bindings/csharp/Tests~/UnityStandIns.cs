@@ -13,7 +13,7 @@ namespace UnityEngine
     }
     public class Behaviour : Component { public bool enabled = true; }
     public class MonoBehaviour : Behaviour { }
-    public class Transform : Component { public Quaternion rotation; }
+    public class Transform : Component { public Quaternion rotation; public Vector3 position; }
     public class Animator : Behaviour
     {
         public bool isHuman;
@@ -27,6 +27,8 @@ namespace UnityEngine
     {
         public float x, y, z;
         public Vector3(float x, float y, float z) { this.x = x; this.y = y; this.z = z; }
+        public static Vector3 operator +(Vector3 a, Vector3 b) { return a; }
+        public static Vector3 operator *(Vector3 a, float s) { return a; }
     }
     public struct Quaternion
     {
@@ -35,6 +37,7 @@ namespace UnityEngine
         public static Quaternion identity { get { return new Quaternion(0, 0, 0, 1); } }
         public static Quaternion Inverse(Quaternion q) { return new Quaternion(-q.x, -q.y, -q.z, q.w); }
         public static Quaternion operator *(Quaternion a, Quaternion b) { return a; }
+        public static Vector3 operator *(Quaternion a, Vector3 v) { return v; }
     }
     public enum HumanBodyBones
     {

@@ -129,13 +129,15 @@ def version() -> str:
 
 @dataclass(frozen=True)
 class ModelInfo:
-    """`AagcModelInfo`: hidden size, LSTM layers, graph nodes, bidirectional, frame rate (Hz)."""
+    """`AagcModelInfo`: hidden size, LSTM layers, graph nodes, bidirectional, frame rate (Hz),
+    and whether the model has a root-motion head (poses then carry `translation`)."""
 
     hidden: int
     layers: int
     nodes: int
     bidirectional: bool
     fps: float
+    has_root: bool = False
 
 
 @dataclass
@@ -150,7 +152,11 @@ class Pose:
       identity), ready for an SMPL-style rig;
     - `local_quat_wxyz [24, 4]`: the same as wxyz quaternions;
     - `positions [24, 3]`: joint positions by FK on the SMPL neutral skeleton, world axes,
-      metres, pelvis at the origin.
+      metres, pelvis at the origin (add `translation` to place the body in the world);
+    - with a model that has a root-motion head (`aagc fit-root`; else `None`):
+      `contact [2]` the probability that the left and right foot are planted,
+      `root_velocity [3]` (world axes, m/s) and `translation [3]`, the root's position (world
+      axes, metres, from the origin at the first frame since creation or reset).
     """
 
     frame: int
@@ -159,6 +165,9 @@ class Pose:
     local: np.ndarray
     local_quat_wxyz: np.ndarray
     positions: np.ndarray
+    contact: Optional[np.ndarray] = None
+    root_velocity: Optional[np.ndarray] = None
+    translation: Optional[np.ndarray] = None
 
     @staticmethod
     def _from_c(p: _capi.AagcPose) -> Pose:
@@ -172,6 +181,9 @@ class Pose:
             local=arr(p.local, (NUM_JOINTS, 3, 3)),
             local_quat_wxyz=arr(p.local_quat_wxyz, (NUM_JOINTS, 4)),
             positions=arr(p.positions, (NUM_JOINTS, 3)),
+            contact=arr(p.contact, (2,)) if p.has_root else None,
+            root_velocity=arr(p.root_velocity, (3,)) if p.has_root else None,
+            translation=arr(p.translation, (3,)) if p.has_root else None,
         )
 
 
@@ -279,7 +291,14 @@ class Model(_Handle):
         """The model's `ModelInfo`."""
         i = _capi.AagcModelInfo()
         _check(_capi.lib().aagc_model_info(self._handle(), byref(i)))
-        return ModelInfo(int(i.hidden), int(i.layers), int(i.nodes), bool(i.bidirectional), float(i.fps))
+        return ModelInfo(
+            int(i.hidden),
+            int(i.layers),
+            int(i.nodes),
+            bool(i.bidirectional),
+            float(i.fps),
+            bool(i.has_root),
+        )
 
     def run(
         self,

@@ -39,6 +39,8 @@ class AagcModelInfo(ctypes.Structure):
         ("nodes", c_uint32),
         ("bidirectional", c_uint32),
         ("fps", c_double),
+        ("has_root", c_uint32),
+        ("reserved", c_uint32),
     ]
 
 
@@ -58,7 +60,10 @@ class AagcPose(ctypes.Structure):
         ("local", (c_float * 9) * NUM_JOINTS),
         ("local_quat_wxyz", (c_float * 4) * NUM_JOINTS),
         ("positions", (c_float * 3) * NUM_JOINTS),
-        ("reserved", c_uint32),
+        ("has_root", c_uint32),
+        ("contact", c_float * 2),
+        ("root_velocity", c_float * 3),
+        ("translation", c_float * 3),
     ]
 
 

@@ -5,9 +5,10 @@
   orientation kind (0 quaternion wxyz, 1 row-major matrix), `u32` has-truth, `u32` reserved;
   `f32 orientation [T, 6, 4 | 9]`, `f32 acceleration [T, 6, 3]`, then with truth
   `f32 nodes [T, 15, 9]` and `f32 positions [T, 24, 3]`. Little-endian.
-- Pose file (`expected.bin`): magic `AAGCPOS1`, `u32` poses N, `u32` lookahead, `u32` frames
-  pushed, `u32` poses returned by the pushes; then N records of 735 `f32` (the `AagcPose`
-  fields after `frame`).
+- Pose file (`expected.bin`): magic `AAGCPOS2`, `u32` poses N, `u32` lookahead, `u32` frames
+  pushed, `u32` poses returned by the pushes; then N records of 743 `f32` (the float fields
+  of `AagcPose`: nodes, global, local, local_quat_wxyz, positions, contact, root_velocity,
+  translation).
 """
 
 from dataclasses import dataclass
@@ -17,7 +18,7 @@ import numpy as np
 
 from ._capi import NUM_JOINTS, NUM_NODES, NUM_SENSORS
 
-POSE_FLOATS = NUM_NODES * 9 + NUM_JOINTS * (9 + 9 + 4 + 3)
+POSE_FLOATS = NUM_NODES * 9 + NUM_JOINTS * (9 + 9 + 4 + 3) + 2 + 3 + 3
 
 
 @dataclass
@@ -40,7 +41,8 @@ class Sequence:
 class Poses:
     """Reference poses: `lookahead`, `pushed` frames, `from_push` poses came from push; arrays
     `nodes [N, 15, 3, 3]`, `global_ [N, 24, 3, 3]`, `local [N, 24, 3, 3]`,
-    `local_quat_wxyz [N, 24, 4]`, `positions [N, 24, 3]`."""
+    `local_quat_wxyz [N, 24, 4]`, `positions [N, 24, 3]`, `contact [N, 2]`,
+    `root_velocity [N, 3]`, `translation [N, 3]`."""
 
     lookahead: int
     pushed: int
@@ -50,6 +52,9 @@ class Poses:
     local: np.ndarray
     local_quat_wxyz: np.ndarray
     positions: np.ndarray
+    contact: np.ndarray
+    root_velocity: np.ndarray
+    translation: np.ndarray
 
 
 def _header(data, magic, path):
@@ -85,11 +90,11 @@ def read_poses(path):
     """Reads a pose file."""
     path = Path(path)
     data = path.read_bytes()
-    n, lookahead, pushed, from_push = _header(data, b"AAGCPOS1", path)
+    n, lookahead, pushed, from_push = _header(data, b"AAGCPOS2", path)
     if len(data) != 24 + 4 * n * POSE_FLOATS:
         raise ValueError(f"{path}: {len(data)} bytes, expected {24 + 4 * n * POSE_FLOATS}")
     rec = np.frombuffer(data, "<f4", offset=24).astype(np.float32).reshape(n, POSE_FLOATS)
-    sizes = [NUM_NODES * 9, NUM_JOINTS * 9, NUM_JOINTS * 9, NUM_JOINTS * 4, NUM_JOINTS * 3]
+    sizes = [NUM_NODES * 9, NUM_JOINTS * 9, NUM_JOINTS * 9, NUM_JOINTS * 4, NUM_JOINTS * 3, 2, 3, 3]
     cols = np.split(rec, np.cumsum(sizes)[:-1], axis=1)
     return Poses(
         lookahead,
@@ -100,4 +105,7 @@ def read_poses(path):
         cols[2].reshape(n, NUM_JOINTS, 3, 3),
         cols[3].reshape(n, NUM_JOINTS, 4),
         cols[4].reshape(n, NUM_JOINTS, 3),
+        cols[5],
+        cols[6],
+        cols[7],
     )

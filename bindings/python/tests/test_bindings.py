@@ -77,12 +77,14 @@ def stream(session, seq, orientation=None):
 
 
 def max_diff(poses, ref):
-    """Max abs difference over every field of every pose (quaternions up to sign)."""
+    """Max abs difference over every field of every pose (quaternions up to sign), the root
+    fields included (the scenario model has a root-motion head)."""
     assert len(poses) == len(ref.nodes)
     worst = 0.0
     for i, p in enumerate(poses):
         assert p.frame == i
-        for name in ["nodes", "global_", "local", "positions"]:
+        assert p.translation is not None, "the scenario model's poses carry a root"
+        for name in ["nodes", "global_", "local", "positions", "contact", "root_velocity", "translation"]:
             worst = max(worst, float(np.abs(getattr(p, name) - getattr(ref, name)[i]).max()))
         q, r = p.local_quat_wxyz, ref.local_quat_wxyz[i]
         worst = max(worst, float(np.minimum(np.abs(q - r), np.abs(q + r)).max()))
@@ -92,9 +94,9 @@ def max_diff(poses, ref):
 def test_struct_sizes():
     # The sizes the header's layouts imply (C alignment rules, no packing).
     assert ctypes.sizeof(_capi.AagcFrame) == 4 + 6 * 9 * 4 + 6 * 3 * 4
-    # 8 + 735 floats, rounded up to the 8-byte alignment of `frame`.
-    assert ctypes.sizeof(_capi.AagcPose) == 2952
-    assert ctypes.sizeof(_capi.AagcModelInfo) == 4 * 4 + 8
+    # u64 frame, 735 pose floats, u32 has_root, 8 root floats (no padding).
+    assert ctypes.sizeof(_capi.AagcPose) == 8 + 735 * 4 + 4 + 8 * 4 == 2984
+    assert ctypes.sizeof(_capi.AagcModelInfo) == 4 * 4 + 8 + 2 * 4
     assert ctypes.sizeof(_capi.AagcCalibrationOptions) == 6 * 8 + 4 * 4
     assert ctypes.sizeof(_capi.AagcHeading) == 2 * 4 + 12 * 8
     assert ctypes.sizeof(_capi.AagcCalibrationParts) == (9 + 54 + 18) * 8
@@ -106,7 +108,9 @@ def test_version():
 
 
 def test_model_info(model):
-    assert model.info == aagc.ModelInfo(hidden=64, layers=2, nodes=15, bidirectional=True, fps=60.0)
+    assert model.info == aagc.ModelInfo(
+        hidden=64, layers=2, nodes=15, bidirectional=True, fps=60.0, has_root=True
+    )
 
 
 def test_scenario_matches_rust(model):
@@ -129,7 +133,10 @@ def test_scenario_matches_rust(model):
         s.reset()
         again, _, _ = stream(s, seq)
         assert all(np.array_equal(a.nodes, b.nodes) and np.array_equal(a.positions, b.positions)
+                   and np.array_equal(a.translation, b.translation)
                    for a, b in zip(again, poses))
+        # The root moves (the scenario checks a translation, not zeros).
+        assert float(np.linalg.norm(poses[-1].translation)) > 0.05
         # Two threads give the same poses; 0 threads is refused.
         s.reset()
         s.set_threads(2)
@@ -379,7 +386,7 @@ def test_batched_push_equals_separate_sessions(model):
             want[k].append(s.push(ori[k], acc[k]))
         for k, p in enumerate(aagc.push_sessions(together, ori, acc)):
             got[k].append(p)
-    fields = ["frame", "nodes", "global_", "local", "local_quat_wxyz", "positions"]
+    fields = ["frame", "nodes", "global_", "local", "local_quat_wxyz", "positions", "translation"]
     for k in range(len(lookaheads)):
         assert [p is None for p in got[k]] == [p is None for p in want[k]]
         for a, b in zip(got[k], want[k]):

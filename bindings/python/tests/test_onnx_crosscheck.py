@@ -55,12 +55,29 @@ def cases(preset):
     return [(n, data[f"{n}_x"], data[f"{n}_ref"]) for n in names]
 
 
+def has_root(preset):
+    """Whether the preset's cross-check model has a root-motion head (`small` does)."""
+    return json.loads((preset_dir(preset) / "cases.json").read_text()).get("root", False)
+
+
+def root_refs(preset, name):
+    """The f64 reference `contact [T, 2]` and `root_velocity [T, 3]` of a case."""
+    data = np.load(preset_dir(preset) / "cases.npz")
+    return {"contact": data[f"{name}_contact_ref"], "root_velocity": data[f"{name}_root_velocity_ref"]}
+
+
+def output_names(preset):
+    return ["pose", "contact", "root_velocity"] if has_root(preset) else ["pose"]
+
+
 @pytest.mark.parametrize("preset", PRESETS)
 def test_checker_full_check(preset):
     model = onnx.load(preset_dir(preset) / "model.onnx")
     onnx.checker.check_model(model, full_check=True)
     assert [f.name for f in model.functions] == ["AagcLstm"]
     assert {o.domain: o.version for o in model.opset_import} == {"": 18, "ai.aagc": 1}
+    assert [o.name for o in model.graph.output] == output_names(preset)
+    assert has_root(preset) == (preset == "small"), "one preset with a root head, one without"
 
 
 @pytest.mark.parametrize("preset", PRESETS)
@@ -89,9 +106,14 @@ def test_onnxruntime_matches_reference(preset, level):
     found = cases(preset)
     assert len(found) >= 2, "random input and at least one real clip"
     for name, x, ref in found:
-        (pose,) = session.run(["pose"], {"imu": x})
+        outs = dict(zip(output_names(preset), session.run(output_names(preset), {"imu": x})))
+        pose = outs["pose"]
         assert pose.shape == ref.shape
         err = float(np.max(np.abs(pose.astype(np.float64) - ref)))
+        if has_root(preset):
+            for key, want in root_refs(preset, name).items():
+                assert outs[key].shape == want.shape
+                err = max(err, float(np.max(np.abs(outs[key].astype(np.float64) - want))))
         print(f"{preset} {name} ({x.shape[0]} frames) onnxruntime {level}: max abs err {err:.2e}")
         assert err < ORT_ABS_TOL, f"{preset} {name}: {err}"
 
@@ -131,10 +153,12 @@ def test_inlined_model_is_standard_onnx_and_runs_the_same(preset):
         for name, m in [("regular", onnx.load(d / "model.onnx")), ("inlined", inlined),
                         ("opset 21", converted)]
     }
+    outputs = output_names(preset)
     for case, x, ref in cases(preset):
-        (want,) = run["regular"].run(["pose"], {"imu": x})
+        want = run["regular"].run(outputs, {"imu": x})
         for name in ("inlined", "opset 21"):
-            (got,) = run[name].run(["pose"], {"imu": x})
-            err = float(np.max(np.abs(got - want)))
-            assert err < 1e-6, f"{preset} {case} {name}: {err}"
-            assert float(np.max(np.abs(got.astype(np.float64) - ref))) < ORT_ABS_TOL
+            got = run[name].run(outputs, {"imu": x})
+            for o, g, w in zip(outputs, got, want):
+                err = float(np.max(np.abs(g - w)))
+                assert err < 1e-6, f"{preset} {case} {name} {o}: {err}"
+            assert float(np.max(np.abs(got[0].astype(np.float64) - ref))) < ORT_ABS_TOL

@@ -73,20 +73,27 @@ pub fn feet_relative(positions: &[[Vec3; NUM_JOINTS]]) -> Vec<[Vec3; 2]> {
 }
 
 /// The contact probabilities at which [`fuse_translation`] trusts the feet not at all
-/// (`lower`) and fully (`upper`).
+/// (`lower`) and fully (`upper`), and whether the ground is taken as flat.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct FusionOptions {
     /// Below this probability the regressed velocity alone is used.
     pub lower: f64,
     /// From this probability on the foot velocity alone is used.
     pub upper: f64,
+    /// A flat floor at the height of the lower foot of the first frame: with the same blend
+    /// weight as the foot velocity, the root's height is pulled to the one that puts the
+    /// planted foot on that floor, so the body does not sink or float away over time (off for
+    /// stairs and uneven ground).
+    pub floor: bool,
 }
 
 impl Default for FusionOptions {
+    /// 0.5, 0.9, no floor.
     fn default() -> Self {
         FusionOptions {
             lower: 0.5,
             upper: 0.9,
+            floor: false,
         }
     }
 }
@@ -159,18 +166,90 @@ pub fn fuse_translation(
     let t = contact.len();
     check_frames("feet", feet.len(), t)?;
     check_frames("velocity", velocity.len(), t)?;
-    let FusionOptions { lower, upper } = opts;
-    if !(0.0 <= lower && lower < upper && upper <= 1.0 && fps > 0.0 && fps.is_finite()) {
-        return Err(TranslationError::Options(format!(
-            "fusion needs 0 ≤ lower < upper ≤ 1 and fps > 0 (got lower {lower}, upper {upper}, \
-             fps {fps})"
-        )));
+    let mut fusion = RootFusion::new(fps, start, opts)?;
+    (0..t)
+        .map(|i| fusion.step(contact[i], feet[i], velocity[i]))
+        .collect()
+}
+
+/// [`fuse_translation`] one frame at a time, as a streaming session runs it: the position so
+/// far and the previous frame's feet.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RootFusion {
+    opts: FusionOptions,
+    fps: f64,
+    pos: Vec3,
+    prev_feet: Option<[Vec3; 2]>,
+    frame: usize,
+    /// World height of the floor ([`FusionOptions::floor`]), set at the first frame.
+    floor_y: Option<f64>,
+}
+
+impl RootFusion {
+    /// A trajectory starting at `start`, frames at `fps`.
+    ///
+    /// # Errors
+    /// Options that are not `0 ≤ lower < upper ≤ 1` with `fps > 0`, or a non-finite start.
+    pub fn new(fps: f64, start: Vec3, opts: FusionOptions) -> Result<Self, TranslationError> {
+        let FusionOptions { lower, upper, .. } = opts;
+        if !(0.0 <= lower && lower < upper && upper <= 1.0 && fps > 0.0 && fps.is_finite()) {
+            return Err(TranslationError::Options(format!(
+                "fusion needs 0 ≤ lower < upper ≤ 1 and fps > 0 (got lower {lower}, upper \
+                 {upper}, fps {fps})"
+            )));
+        }
+        check_finite("start", 0, &start)?;
+        Ok(RootFusion {
+            opts,
+            fps,
+            pos: start,
+            prev_feet: None,
+            frame: 0,
+            floor_y: None,
+        })
     }
-    check_finite("start", 0, &start)?;
-    let mut out = Vec::with_capacity(t);
-    let mut pos = start;
-    for i in 0..t {
-        for &p in &contact[i] {
+
+    /// The position after the frames stepped so far (the start before any).
+    pub fn position(&self) -> Vec3 {
+        self.pos
+    }
+
+    /// A fresh trajectory with the same options from a finite `start` (a new stream, or the
+    /// same one after a break: the frame after it does not move the root).
+    pub fn restarted_at(self, start: Vec3) -> Self {
+        RootFusion {
+            pos: if start.iter().all(|v| v.is_finite()) {
+                start
+            } else {
+                self.pos
+            },
+            prev_feet: None,
+            frame: 0,
+            floor_y: None,
+            ..self
+        }
+    }
+
+    /// Frames stepped so far.
+    pub fn frames(&self) -> usize {
+        self.frame
+    }
+
+    /// The next frame: its contact probabilities, feet relative to the root (world
+    /// orientation) and regressed root velocity (m/s, world); returns the root's position at
+    /// it (the first frame stays where the trajectory starts).
+    ///
+    /// # Errors
+    /// A probability outside [0, 1] or a non-finite value, named with the frame (counted from
+    /// the first step); the state is then unchanged.
+    pub fn step(
+        &mut self,
+        contact: [f64; 2],
+        feet: [Vec3; 2],
+        velocity: Vec3,
+    ) -> Result<Vec3, TranslationError> {
+        let i = self.frame;
+        for p in contact {
             if !(0.0..=1.0).contains(&p) {
                 return Err(TranslationError::Value {
                     what: "contact",
@@ -180,19 +259,33 @@ pub fn fuse_translation(
                 });
             }
         }
-        check_finite("feet", i, &feet[i][0])?;
-        check_finite("feet", i, &feet[i][1])?;
-        check_finite("velocity", i, &velocity[i])?;
-        if i > 0 {
-            let k_foot = usize::from(contact[i][1] > contact[i][0]);
-            let p = contact[i][k_foot];
-            let v_foot = -(feet[i][k_foot] - feet[i - 1][k_foot]) * fps;
-            let k = ((p - lower) / (upper - lower)).clamp(0.0, 1.0);
-            pos += (v_foot * k + velocity[i] * (1.0 - k)) / fps;
+        check_finite("feet", i, &feet[0])?;
+        check_finite("feet", i, &feet[1])?;
+        check_finite("velocity", i, &velocity)?;
+        let FusionOptions {
+            lower,
+            upper,
+            floor,
+        } = self.opts;
+        let k_foot = usize::from(contact[1] > contact[0]);
+        let k = ((contact[k_foot] - lower) / (upper - lower)).clamp(0.0, 1.0);
+        if let Some(prev) = self.prev_feet {
+            let v_foot = -(feet[k_foot] - prev[k_foot]) * self.fps;
+            self.pos += (v_foot * k + velocity * (1.0 - k)) / self.fps;
         }
-        out.push(pos);
+        if floor {
+            match self.floor_y {
+                None => self.floor_y = Some(self.pos.y + feet[0].y.min(feet[1].y)),
+                Some(f) => {
+                    let on_floor = f - feet[k_foot].y;
+                    self.pos.y = k * on_floor + (1.0 - k) * self.pos.y;
+                }
+            }
+        }
+        self.prev_feet = Some(feet);
+        self.frame += 1;
+        Ok(self.pos)
     }
-    Ok(out)
 }
 
 /// How far an estimated root trajectory drifts from the true one ([`translation_drift`]).
@@ -383,9 +476,37 @@ mod tests {
         let swapped = FusionOptions {
             lower: 0.9,
             upper: 0.5,
+            floor: false,
         };
         let e = fuse_translation(&ok, &feet, &vel, FPS, Vec3::zeros(), swapped).unwrap_err();
         assert!(e.to_string().contains("lower < upper"), "{e}");
+    }
+
+    /// A flat floor holds the root's height where a half-trusted foot (p = 0.7, weight ½)
+    /// stands still while the regressed velocity rises at 0.5 m/s: without the floor the
+    /// root climbs 0.5 · 0.5 m/s for a second (≈ 0.25 m); with it the height settles at the
+    /// fixed point of `y ← ½ · 0 + ½ (y + d)`, `d = 0.25 / 60` m, i.e. `y = d`. Horizontal
+    /// motion is the same either way.
+    #[test]
+    fn a_flat_floor_keeps_the_planted_foot_down() {
+        let t = 61;
+        let contact = vec![[0.7, 0.1]; t];
+        let feet = vec![[Vec3::new(0.1, -0.9, 0.0), Vec3::new(-0.1, -0.8, 0.2)]; t];
+        let velocity = vec![Vec3::new(0.3, 0.5, 0.0); t];
+        let run = |floor| {
+            let o = FusionOptions {
+                floor,
+                ..FusionOptions::default()
+            };
+            fuse_translation(&contact, &feet, &velocity, FPS, Vec3::zeros(), o).unwrap()
+        };
+        let (free, floored) = (run(false), run(true));
+        let d = 0.25 / FPS;
+        assert!((free[t - 1].y - 0.25).abs() < 1e-9, "{}", free[t - 1].y);
+        assert!((floored[t - 1].y - d).abs() < 1e-9, "{}", floored[t - 1].y);
+        for (a, b) in free.iter().zip(&floored) {
+            assert_eq!((a.x, a.z), (b.x, b.z));
+        }
     }
 
     /// Drift of hand-made trajectories: a constant lateral offset growing linearly in time.

@@ -77,6 +77,37 @@ pub fn run_eval(args: EvalArgs) -> Result<()> {
     let json_to_stdout = args.json.as_deref() == Some(Path::new("-"));
     let mut rows = Vec::new();
     let mut json_sets = Vec::new();
+    let root_model = match &predictor {
+        aagc_eval::Predictor::Onnx(m) if m.root_head().is_some() => Some(m),
+        _ => None,
+    };
+    let mut root_rows = Vec::new();
+    let mut root_json = Vec::new();
+    for dir in args.data.iter().filter(|_| root_model.is_some()) {
+        let model = root_model.expect("filtered");
+        let scores = aagc_eval::root::evaluate_root(model, dir, args.lookahead, threads)
+            .with_context(|| format!("root translation on {}", dir.display()))?;
+        let label = dir.file_name().map_or_else(
+            || dir.display().to_string(),
+            |n| n.to_string_lossy().into_owned(),
+        );
+        let mut groups: Vec<(String, Vec<aagc_eval::root::RootScores>)> =
+            vec![(label.clone(), scores.clone())];
+        if args.by_source {
+            for s in &scores {
+                let g = format!("{label}: {}", s.source);
+                match groups.iter_mut().skip(1).find(|(k, _)| *k == g) {
+                    Some((_, v)) => v.push(s.clone()),
+                    None => groups.push((g, vec![s.clone()])),
+                }
+            }
+        }
+        for (g, sc) in groups {
+            let summary = aagc_eval::root::RootSummary::of(&sc);
+            root_json.push(json!({"data": g, "summary": summary, "sequences": sc}));
+            root_rows.push((g, summary));
+        }
+    }
     for dir in &args.data {
         let mut seqs = load_dataset(dir)?;
         if let Some(noise) = &noise {
@@ -153,6 +184,7 @@ pub fn run_eval(args: EvalArgs) -> Result<()> {
         "perturb": args.perturb,
         "perturb_seed": args.perturb_seed,
         "datasets": json_sets,
+        "root": root_json,
     });
     if json_to_stdout {
         write_json(Path::new("-"), &out, "eval")?;
@@ -183,6 +215,13 @@ pub fn run_eval(args: EvalArgs) -> Result<()> {
         println!();
     }
     print!("{}", aagc_eval::score::format_tables(&rows));
+    if !root_rows.is_empty() {
+        println!(
+            "\nroot translation (the model's root-motion head fused with the planted foot, \
+             against each sequence's pelvis track; both start at the origin):"
+        );
+        print!("{}", aagc_eval::root::root_table(&root_rows));
+    }
     if let Some(path) = &args.json {
         write_json(path, &out, "eval")?;
     }

@@ -17,6 +17,7 @@ mod cli;
 mod demo;
 mod eval;
 mod experiment;
+mod fit_root;
 mod onnx_cmds;
 mod render;
 
@@ -61,6 +62,11 @@ enum Command {
     /// onnxruntime and libaagc's runtime both load.
     #[command(display_order = 6)]
     Export(onnx_cmds::ExportArgs),
+    /// Give an exported model a root-motion head (foot contacts and root velocity, fused into
+    /// the root's translation so the avatar walks), fitted on prepared real motion with the
+    /// network frozen (its poses do not change); writes a new ONNX file.
+    #[command(name = "fit-root", display_order = 7)]
+    FitRoot(fit_root::FitRootArgs),
     /// The paper's Table 1 columns (DIP, Ang, Pos, Jerk Err; mean ± std over sequences) per
     /// prepared dataset, and the TransPose/PIP form beside them, for an ONNX model or a run.
     #[command(display_order = 9)]
@@ -747,6 +753,27 @@ fn run_model(file: &Path) -> Result<ExitCode> {
         aagc_onnx::metadata::INPUT_LAYOUT,
         aagc_onnx::metadata::OUTPUT_LAYOUT
     );
+    match model.root_head() {
+        Some(head) => {
+            for (name, t) in head.tensors() {
+                println!(
+                    "root head         {name:<7} {:<17} {:>9}",
+                    format!("{:?}", t.shape),
+                    aagc_model::config::group_thousands(t.len())
+                );
+            }
+            println!(
+                "root-motion head: {} hidden units, {} parameters (aagc fit-root)\noutput: {}\noutput: {}",
+                head.hidden(),
+                aagc_model::config::group_thousands(head.param_count()),
+                aagc_onnx::export::CONTACT_LAYOUT,
+                aagc_onnx::export::ROOT_VELOCITY_LAYOUT
+            );
+        }
+        None => println!(
+            "no root-motion head: the root does not move (give it one with `aagc fit-root`)"
+        ),
+    }
     let sensors: Vec<String> = m
         .sensor_names
         .iter()
@@ -948,6 +975,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Bench(args) => bench::run_bench(args).map(|()| ExitCode::SUCCESS),
         Command::Export(args) => onnx_cmds::run_export(args).map(|()| ExitCode::SUCCESS),
+        Command::FitRoot(args) => fit_root::run_fit_root(args).map(|()| ExitCode::SUCCESS),
         Command::Eval(args) => eval::run_eval(args).map(|()| ExitCode::SUCCESS),
         Command::Demo(args) => demo::run_demo(args).map(|()| ExitCode::SUCCESS),
         Command::Experiment(args) => experiment::run_experiment(args).map(|()| ExitCode::SUCCESS),

@@ -13,6 +13,12 @@
 //!   FK: root fixed at the origin, non-node joints identity local rotation) on the skeleton of
 //!   the sequence's body (`manifest.json`; SMPL neutral for a recording); per-frame Ang Err
 //!   and Pos Err by `aagc_body::metrics::paper_errors` on the same skeleton.
+//! - **Where the body is.** With a model that has a root-motion head (`aagc fit-root`) both
+//!   skeletons are drawn in the world (world axes, not the pelvis frame), each where its root
+//!   is: the prediction at the runtime's fused translation, the truth at its pelvis track, both
+//!   starting at the origin, under one fixed camera for the whole clip, so a walk crosses the
+//!   picture. The drift of the shown clip is printed. `--in-place` draws the pelvis-frame
+//!   skeletons at the origin instead, as for a model without a head.
 //! - **Frames.** The whole sequence is predicted (the backward directions need it); the
 //!   pictures show its first `--frames × --stride` frames (the GIF gets every `--stride`-th,
 //!   at most `--frames`; the sheet `--sheet-frames` evenly spaced over the same span, and the
@@ -65,6 +71,18 @@ pub struct RenderArgs {
     /// Frames on the contact sheet.
     #[arg(long = "sheet-frames", default_value_t = 6)]
     sheet_frames: usize,
+    /// With a model that has a root-motion head: draw the skeletons at the origin in the pelvis
+    /// frame instead of walking through the world.
+    #[arg(long)]
+    in_place: bool,
+}
+
+/// Joint positions `[24][3]` of a pose moved by `offset`.
+fn moved(p: &[aagc_body::Vec3; 24], offset: aagc_body::Vec3) -> aagc_viz::Joints {
+    std::array::from_fn(|j| {
+        let q = p[j] + offset;
+        [q.x, q.y, q.z]
+    })
 }
 
 /// `aagc render`.
@@ -108,6 +126,44 @@ pub fn run_render(args: RenderArgs) -> Result<()> {
             "{} ({n} frames, {mode}): no ground truth, drawing the prediction alone",
             seq.name
         ),
+    }
+    let mut clip = clip;
+    let root_model = match &predictor {
+        Predictor::Onnx(m) if m.root_head().is_some() && !args.in_place => Some(m),
+        _ => None,
+    };
+    if let Some(model) = root_model {
+        let poses = aagc_eval::root::poses(model, &seq.sensors, args.lookahead)
+            .with_context(|| format!("sequence {}", seq.name))?;
+        let estimate: Vec<aagc_body::Vec3> = poses
+            .iter()
+            .map(|p| p.root.map_or(aagc_body::Vec3::zeros(), |r| r.translation))
+            .collect();
+        let pred_world = poses
+            .iter()
+            .zip(&estimate)
+            .map(|(p, t)| moved(&p.positions, *t))
+            .collect();
+        if let Some(motion) = &src.motion {
+            let start = motion.pelvis.first().copied().unwrap_or_default();
+            let truth_world = motion
+                .joint_positions()
+                .iter()
+                .map(|p| moved(p, -start))
+                .collect();
+            if let Some(t) = clip.tracks.iter_mut().find(|t| t.label == "ground truth") {
+                t.frames = truth_world;
+            }
+            let d = aagc_body::translation::translation_drift(&estimate, &motion.pelvis, src.fps)?;
+            println!(
+                "root: {:.2} m of path in {:.1} s; the fused translation ends {:.1} cm from the truth ({:.1} cm per m walked), mean error {:.1} cm",
+                d.path_m, d.seconds, d.end_error_cm, d.cm_per_m, d.mean_error_cm
+            );
+        }
+        if let Some(t) = clip.tracks.iter_mut().find(|t| t.label == "prediction") {
+            t.frames = pred_world;
+        }
+        clip.validate()?;
     }
     let clip = clip.truncated(shown);
     let opts = RenderOptions {

@@ -133,6 +133,9 @@ pub struct Source {
     pub body: Body,
     /// Frame rate, Hz.
     pub fps: f64,
+    /// The true motion (world joint rotations and pelvis track) of a dataset sequence; `None`
+    /// for a recording.
+    pub motion: Option<aagc_body::motion::Motion>,
 }
 
 /// One sequence of `data`: a prepared dataset (`manifest.json`; `sequence` picks one and may
@@ -167,6 +170,7 @@ pub fn load_source(data: &Path, sequence: Option<&str>) -> Result<Source> {
             },
             body: Body::Neutral,
             fps: rec.fps,
+            motion: None,
         });
     }
     if !data.join("manifest.json").is_file() {
@@ -204,10 +208,12 @@ pub fn load_source(data: &Path, sequence: Option<&str>) -> Result<Source> {
         name: meta.name.clone(),
         source,
     })?;
+    let motion = d.to_motion(aagc_body::Skeleton::smpl(meta.body));
     Ok(Source {
         seq: EvalSeq::from_data(&meta.name, d),
         body: meta.body,
         fps: meta.fps,
+        motion: Some(motion),
     })
 }
 

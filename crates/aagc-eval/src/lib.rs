@@ -22,6 +22,7 @@ pub mod error;
 pub mod evaluate;
 pub mod experiment;
 pub mod predict;
+pub mod root;
 pub mod score;
 
 pub use error::{EvalError, Result};

@@ -167,6 +167,8 @@ pub unsafe extern "C" fn aagc_model_info(
             nodes: u32_of(c.nodes, "nodes")?,
             bidirectional: u32::from(c.bidirectional),
             fps: meta.fps,
+            has_root: u32::from(m.root_head().is_some()),
+            reserved: 0,
         };
         // SAFETY: checked non-NULL, writable by the caller's contract.
         unsafe { out.write(info) };

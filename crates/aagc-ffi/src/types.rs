@@ -65,12 +65,19 @@ pub struct AagcPose {
     /// `local` as unit quaternions wxyz with w ≥ 0.
     pub local_quat_wxyz: [[f32; 4]; 24],
     /// The 24 joint positions by forward kinematics on the SMPL neutral skeleton, metres,
-    /// world axes, pelvis at the origin.
+    /// world axes, pelvis at the origin (add `translation` to place the body in the world).
     pub positions: [[f32; 3]; 24],
-    /// Always 0. Names the 4 bytes that would otherwise be padding (the struct is aligned to
-    /// 8), so every byte the library writes is defined and two equal poses compare equal with
-    /// `memcmp`.
-    pub reserved: u32,
+    /// 1 when the model has a root-motion head (`aagc fit-root`) and the three fields below
+    /// hold its outputs; 0 otherwise (they are then zero and the root stays at the origin).
+    pub has_root: u32,
+    /// Probability that the left (0) and right (1) foot (SMPL `L_Foot`, `R_Foot`) is planted.
+    pub contact: [f32; 2],
+    /// The regressed root velocity, world axes, m/s.
+    pub root_velocity: [f32; 3],
+    /// The root (pelvis) position, world axes (the calibration's world when one is attached),
+    /// metres: the planted foot's motion fused with the regressed velocity, from the origin
+    /// at the first frame since the session was made or reset.
+    pub translation: [f32; 3],
 }
 
 /// Sizes and facts of a loaded model.
@@ -87,6 +94,10 @@ pub struct AagcModelInfo {
     pub bidirectional: u32,
     /// Frames per second the network expects (60).
     pub fps: f64,
+    /// 1 when the model has a root-motion head (poses carry `translation`), else 0.
+    pub has_root: u32,
+    /// Always 0 (names the 4 bytes that would otherwise be padding).
+    pub reserved: u32,
 }
 
 impl AagcPose {
@@ -98,7 +109,10 @@ impl AagcPose {
         local: [[0.0; 9]; 24],
         local_quat_wxyz: [[0.0; 4]; 24],
         positions: [[0.0; 3]; 24],
-        reserved: 0,
+        has_root: 0,
+        contact: [0.0; 2],
+        root_velocity: [0.0; 3],
+        translation: [0.0; 3],
     };
 }
 
@@ -229,7 +243,10 @@ pub(crate) fn pose_out(p: &PoseFrame) -> AagcPose {
             matrix_to_quat_wxyz(&p.local[j]).map(|v| v as f32)
         }),
         positions: std::array::from_fn(|j| vec_to_f32(&p.positions[j])),
-        reserved: 0,
+        has_root: u32::from(p.root.is_some()),
+        contact: p.root.map_or([0.0; 2], |r| r.contact.map(|v| v as f32)),
+        root_velocity: p.root.map_or([0.0; 3], |r| vec_to_f32(&r.velocity)),
+        translation: p.root.map_or([0.0; 3], |r| vec_to_f32(&r.translation)),
     }
 }
 
@@ -255,8 +272,8 @@ mod tests {
         // the bindings); a change here is an ABI break.
         use std::mem::{align_of, size_of};
         assert_eq!((size_of::<AagcFrame>(), align_of::<AagcFrame>()), (292, 4));
-        assert_eq!((size_of::<AagcPose>(), align_of::<AagcPose>()), (2952, 8));
-        assert_eq!(size_of::<AagcModelInfo>(), 24);
+        assert_eq!((size_of::<AagcPose>(), align_of::<AagcPose>()), (2984, 8));
+        assert_eq!(size_of::<AagcModelInfo>(), 32);
         assert_eq!(size_of::<crate::AagcCalibrationOptions>(), 64);
         assert_eq!(size_of::<crate::AagcHeading>(), 104);
         assert_eq!(size_of::<crate::AagcCalibrationParts>(), 648);

@@ -32,14 +32,21 @@ const CALIBRATED_ABS_TOL: f64 = 1e-4;
 /// Exports an untrained `preset` network with perturbed parameters (so outputs vary) to
 /// `dir/<preset>.onnx`.
 fn export(dir: &Path, preset: &str, seed: u64) -> PathBuf {
+    export_with(dir, preset, seed, false)
+}
+
+/// [`export`], with a root-motion head (Glorot init, seed `seed`) when `root`, to
+/// `dir/<preset>-root.onnx`.
+fn export_with(dir: &Path, preset: &str, seed: u64, root: bool) -> PathBuf {
     let config = ModelConfig::preset(preset).unwrap();
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let params = Params::<f32>::init(&config, seed)
         .unwrap()
         .map(|v| v + rng.random_range(-0.05..0.05));
+    let head = root.then(|| aagc_train::root_fit::init_head(15 * config.hidden, 8, seed));
     let meta = ModelMetadata::new(config, serde_json::json!({"test": "aagc-ffi abi"}));
-    let proto = aagc_onnx::export::export(&params, &meta).unwrap();
-    let path = dir.join(format!("{preset}.onnx"));
+    let proto = aagc_onnx::export::export_with_root(&params, head.as_ref(), &meta).unwrap();
+    let path = dir.join(format!("{preset}{}.onnx", if root { "-root" } else { "" }));
     aagc_onnx::export::write(&path, &proto).unwrap();
     path
 }
@@ -211,6 +218,27 @@ fn pose_diff(ffi: &[AagcPose], rust: &[PoseFrame]) -> f64 {
             p.positions.iter().map(|r| &r[..]),
             q.positions.iter().map(|v| vec![v.x, v.y, v.z]),
         ));
+        // The root motion: present exactly when the runtime has it, the same values.
+        assert_eq!(p.has_root, u32::from(q.root.is_some()));
+        match &q.root {
+            Some(r) => {
+                let root = [
+                    r.contact.to_vec(),
+                    vec![r.velocity.x, r.velocity.y, r.velocity.z],
+                    vec![r.translation.x, r.translation.y, r.translation.z],
+                ];
+                e = e.max(max_abs(
+                    [&p.contact[..], &p.root_velocity[..], &p.translation[..]],
+                    root,
+                ));
+            }
+            None => {
+                assert_eq!(
+                    (p.contact, p.root_velocity, p.translation),
+                    ([0.0; 2], [0.0; 3], [0.0; 3])
+                );
+            }
+        }
         // The quaternions are the same rotations as the local matrices.
         for (qu, m) in p.local_quat_wxyz.iter().zip(&q.local) {
             assert!(qu[0] >= 0.0);
@@ -219,6 +247,49 @@ fn pose_diff(ffi: &[AagcPose], rust: &[PoseFrame]) -> f64 {
         }
     }
     e
+}
+
+/// A model with a root-motion head: the ABI reports it in the model info and every pose
+/// carries the runtime's contacts, velocity and translation (offline and streamed).
+#[test]
+fn the_root_motion_reaches_the_abi() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = export_with(dir.path(), "small", 12, true);
+    let model = load(&path);
+    let rust_model = Model::load(&path, LoadOptions::default()).unwrap();
+    let mut info = AagcModelInfo {
+        hidden: 0,
+        layers: 0,
+        nodes: 0,
+        bidirectional: 0,
+        fps: 0.0,
+        has_root: 0,
+        reserved: 9,
+    };
+    // SAFETY: valid pointers.
+    assert_eq!(unsafe { aagc_model_info(model, &mut info) }, AAGC_OK);
+    assert_eq!((info.has_root, info.reserved), (1, 0));
+    let frames: Vec<AagcFrame> = stream(30, 8)
+        .iter()
+        .map(|(o, a)| AagcFrame::from_matrices(o, a))
+        .collect();
+    for lookahead in [0, 5] {
+        let s = new_session(model, lookahead);
+        let ffi = run_ffi(s, &frames);
+        let rust = run_rust(&rust_model, lookahead as usize, &frames);
+        assert!(rust.iter().all(|p| p.root.is_some()));
+        let e = pose_diff(&ffi, &rust);
+        assert!(e < FFI_ABS_TOL, "L = {lookahead}: {e:e}");
+        let end = ffi.last().unwrap().translation;
+        assert!(
+            end.iter().any(|v| v.abs() > 1e-3),
+            "the root moves: {end:?}"
+        );
+        // SAFETY: live handle.
+        assert_eq!(unsafe { aagc_session_free(s) }, AAGC_OK);
+    }
+    // SAFETY: live handle.
+    assert_eq!(unsafe { aagc_model_free(model) }, AAGC_OK);
 }
 
 #[test]
@@ -233,6 +304,8 @@ fn streaming_through_the_abi_equals_the_runtime_session() {
         nodes: 0,
         bidirectional: 9,
         fps: 0.0,
+        has_root: 9,
+        reserved: 9,
     };
     // SAFETY: valid pointers.
     assert_eq!(unsafe { aagc_model_info(model, &mut info) }, AAGC_OK);
@@ -242,6 +315,8 @@ fn streaming_through_the_abi_equals_the_runtime_session() {
         nodes: 15,
         bidirectional: 1,
         fps: 60.0,
+        has_root: 0,
+        reserved: 0,
     };
     assert_eq!(info, want);
     let data = stream(24, 5);
@@ -446,6 +521,8 @@ fn misuse_gets_a_status_and_a_message() {
                     nodes: 0,
                     bidirectional: 0,
                     fps: 0.0,
+                    has_root: 0,
+                    reserved: 0,
                 },
             ),
             AAGC_INVALID_HANDLE,
@@ -764,7 +841,8 @@ fn raw_sensors_through_a_calibration_equal_perfect_mounting() {
     }
 }
 
-/// Every byte of a pose is defined (no padding: `reserved` is the last 4 bytes, always 0), so
+/// Every byte of a pose is defined (no padding: `has_root` fills the 4 bytes after the
+/// positions and the root fields end on the 8-byte boundary), so
 /// two sessions fed the same frames give byte-identical poses; and the lookahead is capped.
 #[test]
 fn poses_are_byte_identical_and_lookahead_is_capped() {

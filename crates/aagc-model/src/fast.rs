@@ -169,7 +169,7 @@ pub fn forward(
         threads,
         ..FastOptions::default()
     };
-    Ok(run(params, x, shape, dropout, opts, false)?.pred)
+    Ok(run(params, x, shape, dropout, opts, Keep::Nothing)?.pred)
 }
 
 /// The fast forward keeping the [`FastTrace`] for the backward pass, default [`Mixing`].
@@ -184,7 +184,7 @@ pub fn forward_trace(
         threads,
         ..FastOptions::default()
     };
-    run(params, x, shape, dropout, opts, true)
+    run(params, x, shape, dropout, opts, Keep::All)
 }
 
 /// [`forward_trace`] with explicit [`FastOptions`] (the mixing kernel, for tests and benches).
@@ -195,7 +195,40 @@ pub fn forward_trace_with(
     dropout: Option<&Dropout<f32>>,
     opts: FastOptions,
 ) -> Result<FastTrace> {
-    run(params, x, shape, dropout, opts, true)
+    run(params, x, shape, dropout, opts, Keep::All)
+}
+
+/// What the fast forward keeps of each sequence.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Keep {
+    /// The prediction only.
+    Nothing,
+    /// The prediction and the last layer's output (`seqs = [u_L]`).
+    Last,
+    /// Everything the backward pass reads.
+    All,
+}
+
+/// The fast forward (no dropout) returning, besides the prediction `[B, T, N, F_out]`, each
+/// sequence's last recurrent layer output `u_L [L_b, N, H]` (sum of the directions): the
+/// features the root-motion head reads ([`crate::root`]). Keeps no other trace.
+pub fn forward_features(
+    params: &Params<f32>,
+    x: &[f32],
+    shape: &SeqShape,
+    threads: usize,
+) -> Result<(Vec<f32>, Vec<Vec<f32>>)> {
+    let opts = FastOptions {
+        threads,
+        ..FastOptions::default()
+    };
+    let trace = run(params, x, shape, None, opts, Keep::Last)?;
+    let features = trace
+        .items
+        .into_iter()
+        .map(|mut item| item.seqs.pop().unwrap_or_default())
+        .collect();
+    Ok((trace.pred, features))
 }
 
 fn run(
@@ -204,7 +237,7 @@ fn run(
     shape: &SeqShape,
     dropout: Option<&Dropout<f32>>,
     opts: FastOptions,
-    keep: bool,
+    keep: Keep,
 ) -> Result<FastTrace> {
     let dims = check_inputs(params, x, shape, dropout, opts.threads)?;
     let (n, fin, fout) = (dims.nodes, dims.input, dims.output);
@@ -321,8 +354,9 @@ fn forward_item(
     shape: &SeqShape,
     dropout: Option<&Dropout<f32>>,
     mixing: Mixing,
-    keep: bool,
+    what: Keep,
 ) -> (ItemTrace, Vec<f32>) {
+    let keep = what == Keep::All;
     let (n, fin, h, fout) = (dims.nodes, dims.input, dims.hidden, dims.output);
     let len = shape.lengths[b];
     let nh = n * h;
@@ -401,19 +435,23 @@ fn forward_item(
         h,
         fout,
     );
-    let item = if keep {
-        ItemTrace {
+    let item = match what {
+        Keep::All => ItemTrace {
             len,
             inp_xw,
             seqs,
             cells,
             out_xw,
-        }
-    } else {
-        ItemTrace {
+        },
+        Keep::Last => ItemTrace {
+            len,
+            seqs,
+            ..ItemTrace::default()
+        },
+        Keep::Nothing => ItemTrace {
             len,
             ..ItemTrace::default()
-        }
+        },
     };
     (item, pred)
 }
@@ -1030,6 +1068,22 @@ mod tests {
     }
 
     /// Padding values never enter a GEMM: NaN on padding frames changes nothing.
+    /// The features of [`forward_features`] are the traced last layer outputs, bitwise, and
+    /// its prediction the plain forward's.
+    #[test]
+    fn features_are_the_last_layer_outputs() {
+        let config = ModelConfig::preset("small").unwrap();
+        let c = case(&config, 9, vec![9, 4], Drop::None, 0.1, 5);
+        let trace = forward_trace(&c.params, &c.x, &c.shape, None, 1).unwrap();
+        let (pred, features) = forward_features(&c.params, &c.x, &c.shape, 2).unwrap();
+        assert_eq!(pred, trace.pred);
+        assert_eq!(features.len(), 2);
+        for (f, item) in features.iter().zip(&trace.items) {
+            assert_eq!(f.len(), item.len * 15 * config.hidden);
+            assert_eq!(Some(f), item.seqs.last());
+        }
+    }
+
     #[test]
     fn nan_padding_does_not_leak() {
         let config = ModelConfig::with_hidden("t", 8);

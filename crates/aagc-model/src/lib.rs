@@ -19,6 +19,7 @@ pub mod kernels;
 pub mod packed;
 pub mod params;
 pub mod reference;
+pub mod root;
 #[cfg(any(test, feature = "testing"))]
 pub mod testing;
 

@@ -32,6 +32,7 @@ use crate::error::{ModelError, Result};
 use crate::fast::CellRun;
 use crate::fast::lstm_update;
 use crate::params::{Aagc, Cell, Params};
+use crate::root::{CONTACTS, RootHead, VELOCITY};
 
 /// Columns of a panel (two 8-lane f32 vectors).
 pub const PANEL: usize = 16;
@@ -881,6 +882,81 @@ impl PackedAagc {
     }
 }
 
+/// The head packed for inference: `W1` and the joined second layer `[Wc | Wv] [K, 5]` in
+/// [`PackedMatrix`] panels.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PackedRoot {
+    w1: PackedMatrix,
+    b1: Vec<f32>,
+    w2: PackedMatrix,
+    b2: Vec<f32>,
+}
+
+impl PackedRoot {
+    /// Packs a checked head.
+    ///
+    /// # Errors
+    /// A head that [`RootHead::check`] refuses.
+    pub fn new(head: &RootHead<f32>) -> Result<Self> {
+        head.check(None)?;
+        let (d, k) = (head.inputs(), head.hidden());
+        let outs = CONTACTS + VELOCITY;
+        let mut w2 = Vec::with_capacity(k * outs);
+        for j in 0..k {
+            w2.extend_from_slice(&head.wc.data[j * CONTACTS..(j + 1) * CONTACTS]);
+            w2.extend_from_slice(&head.wv.data[j * VELOCITY..(j + 1) * VELOCITY]);
+        }
+        let mut b2 = head.bc.data.clone();
+        b2.extend_from_slice(&head.bv.data);
+        Ok(PackedRoot {
+            w1: PackedMatrix::pack(&head.w1.data, d, k, k),
+            b1: head.b1.data.clone(),
+            w2: PackedMatrix::pack(&w2, k, outs, outs),
+            b2,
+        })
+    }
+
+    /// Input features `D`.
+    pub fn inputs(&self) -> usize {
+        self.w1.rows()
+    }
+
+    /// Bytes of the packed weights.
+    pub fn bytes(&self) -> usize {
+        self.w1.bytes() + self.w2.bytes() + (self.b1.len() + self.b2.len()) * 4
+    }
+
+    /// `(contact [L, 2] probabilities, velocity [L, 3])` of `x [L, D]`.
+    ///
+    /// # Errors
+    /// A length that is not a whole number of `D`-value frames.
+    pub fn run(&self, isa: Isa, x: &[f32]) -> Result<(Vec<f32>, Vec<f32>)> {
+        let (d, k) = (self.w1.rows(), self.w1.cols());
+        let outs = CONTACTS + VELOCITY;
+        let frames = crate::root::frames_of(x.len(), d)?;
+        let mut a = vec![0.0; frames * k];
+        gemm_packed(isa, &mut a, k, false, x, d, frames, &self.w1);
+        for row in a.chunks_exact_mut(k) {
+            for (v, b) in row.iter_mut().zip(&self.b1) {
+                *v = (*v + b).max(0.0);
+            }
+        }
+        let mut y = vec![0.0; frames * outs];
+        gemm_packed(isa, &mut y, outs, false, &a, k, frames, &self.w2);
+        let mut contact = Vec::with_capacity(frames * CONTACTS);
+        let mut velocity = Vec::with_capacity(frames * VELOCITY);
+        for row in y.chunks_exact(outs) {
+            for (c, b) in row[..CONTACTS].iter().zip(&self.b2) {
+                contact.push(crate::float::sigmoid(c + b));
+            }
+            for (v, b) in row[CONTACTS..].iter().zip(&self.b2[CONTACTS..]) {
+                velocity.push(v + b);
+            }
+        }
+        Ok((contact, velocity))
+    }
+}
+
 /// A whole AAGC-LSTM network packed for inference: input AAGC, per layer the forward cell and
 /// (bidirectional) the backward cell, output AAGC.
 #[derive(Clone, Debug, PartialEq)]
@@ -891,6 +967,8 @@ pub struct PackedNet {
     pub layers: Vec<(PackedCell, Option<PackedCell>)>,
     /// The output AAGC (`H → F_out`).
     pub out: PackedAagc,
+    /// The root-motion head, when the model has one ([`PackedNet::with_root`]).
+    pub root: Option<PackedRoot>,
 }
 
 impl PackedNet {
@@ -917,7 +995,19 @@ impl PackedNet {
             inp: PackedAagc::new(&params.inp, n)?,
             layers,
             out: PackedAagc::new(&params.out, n)?,
+            root: None,
         })
+    }
+
+    /// The same network with the root-motion head `head` packed beside it.
+    ///
+    /// # Errors
+    /// A head that does not read the last layer's `N·H` features.
+    pub fn with_root(mut self, head: &crate::root::RootHead<f32>) -> Result<Self> {
+        let (n, h) = (self.inp.n, self.inp.outputs());
+        head.check(Some(n * h))?;
+        self.root = Some(PackedRoot::new(head)?);
+        Ok(self)
     }
 
     /// Bytes of the packed weights.
@@ -927,7 +1017,10 @@ impl PackedNet {
             .iter()
             .map(|(f, b)| f.bytes() + b.as_ref().map_or(0, PackedCell::bytes))
             .sum();
-        cells + self.inp.bytes() + self.out.bytes()
+        cells
+            + self.inp.bytes()
+            + self.out.bytes()
+            + self.root.as_ref().map_or(0, PackedRoot::bytes)
     }
 }
 
@@ -1073,6 +1166,45 @@ mod tests {
                 prop_assert_eq!(bits(&one.out), bits(&out_b), "stream {}", b);
                 prop_assert_eq!(bits(&one.h_last), bits(&all.h_last[b * nh..(b + 1) * nh]));
                 prop_assert_eq!(bits(&one.c_last), bits(&all.c_last[b * nh..(b + 1) * nh]));
+            }
+        }
+    }
+
+    /// A head with weights of the scale an initialised or fitted head has (fan-in
+    /// 1/√fan_in), so that the sums stay of order one as in use.
+    fn root_head(d: usize, k: usize, seed: u64) -> RootHead<f32> {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let mut head = RootHead::<f32>::zeros(d, k);
+        for (name, t) in head.tensors_mut() {
+            let fan_in = if name == "root.W1" { d } else { k };
+            let s = 1.0 / (fan_in as f32).sqrt();
+            t.data.iter_mut().for_each(|v| *v = rng.random_range(-s..s));
+        }
+        head
+    }
+
+    /// The packed head against the plain f64 loops, < 1e-5 relative, at sizes around the
+    /// panel width (and the shipped model's D = 15 · 128).
+    #[test]
+    fn packed_matches_reference() {
+        for (d, k, frames) in [(1, 1, 1), (7, 17, 5), (33, 16, 9), (1920, 64, 11)] {
+            let head = root_head(d, k, d as u64);
+            let mut rng = ChaCha8Rng::seed_from_u64(3);
+            let x: Vec<f32> = (0..frames * d)
+                .map(|_| rng.random_range(-2.0..2.0))
+                .collect();
+            let wide: Vec<f64> = x.iter().map(|&v| f64::from(v)).collect();
+            let want = crate::root::forward_reference(&head.cast::<f64>(), &wide).unwrap();
+            let packed = PackedRoot::new(&head).unwrap();
+            for isa in [Isa::Best, Isa::Portable] {
+                let (c, v) = packed.run(isa, &x).unwrap();
+                for (got, want) in [(&c, &want.contact), (&v, &want.velocity)] {
+                    assert_eq!(got.len(), want.len());
+                    for (g, w) in got.iter().zip(want.iter()) {
+                        let err = (f64::from(*g) - w).abs() / w.abs().max(1.0);
+                        assert!(err < 1e-5, "d {d} k {k}: {g} vs {w}");
+                    }
+                }
             }
         }
     }

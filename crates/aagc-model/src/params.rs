@@ -223,10 +223,10 @@ pub struct Params<T> {
 }
 
 /// A tensor as raw little-endian bytes, for safetensors serialisation.
-struct Raw {
-    dtype: safetensors::Dtype,
-    shape: Vec<usize>,
-    bytes: Vec<u8>,
+pub(crate) struct Raw {
+    pub(crate) dtype: safetensors::Dtype,
+    pub(crate) shape: Vec<usize>,
+    pub(crate) bytes: Vec<u8>,
 }
 
 impl safetensors::View for &Raw {

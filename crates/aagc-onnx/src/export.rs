@@ -7,6 +7,12 @@
 //!     └─ AagcLstm l1b (direction=−1) ─┴─ Add ─► u1 … (layer 2 alike) ─► u2
 //! u2 ─ MatMul out.W ─ MatMul out.A (left) ─ Add out.b ─► pose [T,15,9]
 //! ```
+//! With a root-motion head (`aagc_model::root`, [`export_with_root`]) two more outputs read
+//! the last layer:
+//! ```text
+//! u2 ─ Reshape [T, 15·H] ─ MatMul root.W1 ─ Add root.b1 ─ Relu ─┬─ MatMul root.Wc ─ Add root.bc ─ Sigmoid ─► contact [T,2]
+//!                                                               └─ MatMul root.Wv ─ Add root.bv ─► root_velocity [T,3]
+//! ```
 //! `MatMul(A [N,N], Z [T,N,F])` broadcasts A over time: `A (X W) = (A X) W` per frame, the
 //! AAGC of the paper. Each cell's initial state is one shared zero tensor `[N, H]`
 //! (`ConstantOfShape`). Initializers carry the parameter names of `aagc_model` (`inp.A`,
@@ -17,6 +23,7 @@
 use std::collections::HashMap;
 use std::path::Path;
 
+use aagc_model::root::RootHead;
 use aagc_model::{Params, Tensor};
 use prost::Message;
 use tract_onnx::pb::{GraphProto, ModelProto, NodeProto, StringStringEntryProto};
@@ -32,6 +39,17 @@ use crate::proto::{Dim, attr_int, attr_tensor, float_value, node, node_with, ops
 pub const INPUT: &str = "imu";
 /// Name of the graph output.
 pub const OUTPUT: &str = "pose";
+/// Name of the contact output of a model with a root-motion head.
+pub const CONTACT: &str = "contact";
+/// Name of the root-velocity output of a model with a root-motion head.
+pub const ROOT_VELOCITY: &str = "root_velocity";
+/// Layout of [`CONTACT`].
+pub const CONTACT_LAYOUT: &str = "contact [T, 2] float32: probability that the SMPL L_Foot \
+    (column 0) and R_Foot (column 1) are planted on the ground";
+/// Layout of [`ROOT_VELOCITY`].
+pub const ROOT_VELOCITY_LAYOUT: &str = "root_velocity [T, 3] float32: the root's velocity in \
+    the pelvis frame, m/s (world velocity = R_pelvis · v; the root's translation fuses it \
+    with the planted foot, aagc_body::translation)";
 /// The symbolic time dimension.
 pub const TIME: &str = "T";
 /// The ONNX IR version written.
@@ -58,6 +76,19 @@ fn aagc_nodes(prefix: &str, input: &str, output: &str) -> Vec<NodeProto> {
 /// If `meta.config` does not describe `params` (hidden size, layers, directions, features), or
 /// the cell is not `aagc-lstm` (baselines are evaluated from their run folder).
 pub fn export(params: &Params<f32>, meta: &ModelMetadata) -> Result<ModelProto> {
+    export_with_root(params, None, meta)
+}
+
+/// [`export`] with an optional root-motion head (outputs `contact` and `root_velocity`, the
+/// module doc).
+///
+/// # Errors
+/// Those of [`export`], and a head that does not read the last layer's `N·H` features.
+pub fn export_with_root(
+    params: &Params<f32>,
+    root: Option<&RootHead<f32>>,
+    meta: &ModelMetadata,
+) -> Result<ModelProto> {
     for cell in [params.cell, meta.config.cell] {
         if cell != aagc_model::CellKind::AagcLstm {
             return Err(OnnxError::metadata(
@@ -142,6 +173,68 @@ pub fn export(params: &Params<f32>, meta: &ModelMetadata) -> Result<ModelProto> 
         initializers.push(tensor_f32(&name, &t.shape, &t.data));
     }
     let (nn, fin, fout) = (dims.nodes, dims.input, dims.output);
+    let mut outputs = vec![float_value(
+        OUTPUT,
+        Some(&[Dim::Symbol(TIME), Dim::Fixed(nn), Dim::Fixed(fout)]),
+        crate::metadata::OUTPUT_LAYOUT,
+    )];
+    if let Some(head) = root {
+        head.check(Some(dims.nodes * dims.hidden))
+            .map_err(|e| OnnxError::metadata("root head", e.to_string()))?;
+        let flat = "root.X";
+        initializers.push(crate::proto::tensor_i64(
+            "root.shape",
+            &[2],
+            &[-1, (dims.nodes * dims.hidden) as i64],
+        ));
+        nodes.push(node("Reshape", flat, &[&current, "root.shape"], &[flat]));
+        nodes.push(node(
+            "MatMul",
+            "root.XW1",
+            &[flat, "root.W1"],
+            &["root.XW1"],
+        ));
+        nodes.push(node("Add", "root.A", &["root.XW1", "root.b1"], &["root.A"]));
+        nodes.push(node("Relu", "root.R", &["root.A"], &["root.R"]));
+        nodes.push(node(
+            "MatMul",
+            "root.RWc",
+            &["root.R", "root.Wc"],
+            &["root.RWc"],
+        ));
+        nodes.push(node(
+            "Add",
+            "root.Zc",
+            &["root.RWc", "root.bc"],
+            &["root.Zc"],
+        ));
+        nodes.push(node("Sigmoid", CONTACT, &["root.Zc"], &[CONTACT]));
+        nodes.push(node(
+            "MatMul",
+            "root.RWv",
+            &["root.R", "root.Wv"],
+            &["root.RWv"],
+        ));
+        nodes.push(node(
+            "Add",
+            ROOT_VELOCITY,
+            &["root.RWv", "root.bv"],
+            &[ROOT_VELOCITY],
+        ));
+        for (name, t) in head.tensors() {
+            initializers.push(tensor_f32(name, &t.shape, &t.data));
+        }
+        outputs.push(float_value(
+            CONTACT,
+            Some(&[Dim::Symbol(TIME), Dim::Fixed(aagc_model::root::CONTACTS)]),
+            CONTACT_LAYOUT,
+        ));
+        outputs.push(float_value(
+            ROOT_VELOCITY,
+            Some(&[Dim::Symbol(TIME), Dim::Fixed(aagc_model::root::VELOCITY)]),
+            ROOT_VELOCITY_LAYOUT,
+        ));
+    }
     let graph = GraphProto {
         node: nodes,
         name: format!("aagc_lstm_{}", c.name),
@@ -162,11 +255,7 @@ pub fn export(params: &Params<f32>, meta: &ModelMetadata) -> Result<ModelProto> 
             Some(&[Dim::Symbol(TIME), Dim::Fixed(nn), Dim::Fixed(fin)]),
             crate::metadata::INPUT_LAYOUT,
         )],
-        output: vec![float_value(
-            OUTPUT,
-            Some(&[Dim::Symbol(TIME), Dim::Fixed(nn), Dim::Fixed(fout)]),
-            crate::metadata::OUTPUT_LAYOUT,
-        )],
+        output: outputs,
         ..GraphProto::default()
     };
     Ok(ModelProto {
@@ -311,14 +400,16 @@ pub fn check_graph(model: &ModelProto) -> Result<()> {
 pub fn check_structure(
     model: &ModelProto,
     params: &Params<f32>,
+    root: Option<&RootHead<f32>>,
     meta: &ModelMetadata,
 ) -> Result<()> {
-    let fresh = export(params, meta)?;
+    let fresh = export_with_root(params, root, meta)?;
     let weights: Vec<String> = meta
         .config
         .tensor_specs()
         .into_iter()
         .map(|s| s.name)
+        .chain(aagc_model::root::NAMES.map(String::from))
         .collect();
     let (Some(a), Some(b)) = (model.graph.as_ref(), fresh.graph.as_ref()) else {
         return Err(OnnxError::Graph("no graph".into()));
@@ -387,6 +478,39 @@ pub fn params(model: &ModelProto) -> Result<Params<f32>> {
         named.insert(t.name.clone(), Tensor { shape, data });
     }
     Ok(Params::from_named(&meta.config, named)?)
+}
+
+/// The root-motion head stored in `model`'s initializers (`root.W1`, …), if it has one
+/// (`root.W1` present). Errors name the missing or misshapen tensor.
+pub fn root_head(model: &ModelProto) -> Result<Option<RootHead<f32>>> {
+    let graph = model
+        .graph
+        .as_ref()
+        .ok_or_else(|| OnnxError::Graph("no graph".into()))?;
+    if !graph
+        .initializer
+        .iter()
+        .any(|t| t.name == aagc_model::root::NAMES[0])
+    {
+        return Ok(None);
+    }
+    let mut named = HashMap::new();
+    for t in graph
+        .initializer
+        .iter()
+        .filter(|t| aagc_model::root::NAMES.contains(&t.name.as_str()))
+    {
+        let (shape, data) = crate::proto::read_f32(t).ok_or_else(|| {
+            OnnxError::Graph(format!(
+                "initializer `{}` is not an inline float32 tensor",
+                t.name
+            ))
+        })?;
+        named.insert(t.name.clone(), Tensor { shape, data });
+    }
+    RootHead::from_named(named)
+        .map(Some)
+        .map_err(|e| OnnxError::Graph(e.to_string()))
 }
 
 #[cfg(test)]

@@ -19,8 +19,9 @@ pub mod resample;
 pub mod session;
 
 pub use error::{Result, RuntimeError};
+pub use model::Outputs;
 pub use model::{Kernel, LoadOptions, Model, Optimization};
-pub use session::{PoseFrame, SensorFrame, Session, push_sessions, run_frames};
+pub use session::{PoseFrame, RootMotion, SensorFrame, Session, push_sessions, run_frames};
 
 /// Projects every row-major 3×3 of `pose [T, 15, 9]` onto SO(3) (nearest rotation, SVD), in
 /// place.

@@ -3,8 +3,10 @@
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, OnceLock};
 
+use aagc_body::translation::FusionOptions;
 use aagc_model::Params;
 use aagc_model::packed::PackedNet;
+use aagc_model::root::RootHead;
 use aagc_onnx::export::{INPUT, OUTPUT};
 use aagc_onnx::pb::ModelProto;
 use aagc_onnx::pb::tensor_shape_proto::dimension;
@@ -58,6 +60,8 @@ pub struct Model {
     path: PathBuf,
     meta: ModelMetadata,
     params: Arc<Params<f32>>,
+    /// The root-motion head, if the file has one (outputs `contact`, `root_velocity`).
+    root: Option<Arc<RootHead<f32>>>,
     /// The parameters packed for sessions, made by the first [`Model::packed`] call (offline
     /// runs use the plan's own packed copy) and shared by every clone.
     packed: Arc<OnceLock<Arc<PackedNet>>>,
@@ -99,17 +103,27 @@ fn tract_err(path: &Path, e: impl std::fmt::Debug) -> RuntimeError {
 
 /// Checks that the graph input is `imu [T, N, F_in]` and the output `pose [T, N, F_out]` for
 /// the metadata's configuration.
-fn check_io(model: &ModelProto, meta: &ModelMetadata) -> std::result::Result<(), OnnxError> {
+/// With a root-motion head the outputs are `pose`, `contact`, `root_velocity`; only the first
+/// is checked here, the others by [`aagc_onnx::export::check_structure`].
+fn check_io(
+    model: &ModelProto,
+    meta: &ModelMetadata,
+    root: bool,
+) -> std::result::Result<(), OnnxError> {
     let graph = model
         .graph
         .as_ref()
         .ok_or_else(|| OnnxError::Graph("no graph".into()))?;
     let c = &meta.config;
+    let outputs = match (root, graph.output.len()) {
+        (true, 3) => &graph.output[..1],
+        _ => &graph.output[..],
+    };
     for (values, name, features) in [
-        (&graph.input, INPUT, c.input_features),
-        (&graph.output, OUTPUT, c.output_features),
+        (&graph.input[..], INPUT, c.input_features),
+        (outputs, OUTPUT, c.output_features),
     ] {
-        let [v] = values.as_slice() else {
+        let [v] = values else {
             return Err(OnnxError::Graph(format!(
                 "expected one graph {} `{name}`, found {}",
                 if name == INPUT { "input" } else { "output" },
@@ -221,9 +235,11 @@ impl Model {
     pub fn from_proto(proto: &ModelProto, path: &Path, options: LoadOptions) -> Result<Model> {
         let meta = aagc_onnx::export::metadata(proto).map_err(|e| load_err(path, e))?;
         aagc_onnx::export::check_graph(proto).map_err(|e| load_err(path, e))?;
-        check_io(proto, &meta).map_err(|e| load_err(path, e))?;
+        let root = aagc_onnx::export::root_head(proto).map_err(|e| load_err(path, e))?;
+        check_io(proto, &meta, root.is_some()).map_err(|e| load_err(path, e))?;
         let params = aagc_onnx::export::params(proto).map_err(|e| load_err(path, e))?;
-        aagc_onnx::export::check_structure(proto, &params, &meta).map_err(|e| load_err(path, e))?;
+        aagc_onnx::export::check_structure(proto, &params, root.as_ref(), &meta)
+            .map_err(|e| load_err(path, e))?;
         // tract panics on some malformed graphs (a dangling output, say); such a file is not a
         // valid model, reported as an error like any other.
         let plan = aagc_body::isolate::catch(|| build_plan(proto, path, options)).unwrap_or_else(
@@ -238,6 +254,7 @@ impl Model {
             path: path.to_path_buf(),
             meta,
             params: Arc::new(params),
+            root: root.map(Arc::new),
             packed: Arc::default(),
             plan,
             options,
@@ -262,8 +279,36 @@ impl Model {
         if let Some(p) = self.packed.get() {
             return Ok(Arc::clone(p));
         }
-        let p = Arc::new(PackedNet::new(&self.params, self.meta.config.nodes)?);
+        let mut p = PackedNet::new(&self.params, self.meta.config.nodes)?;
+        if let Some(head) = &self.root {
+            p = p.with_root(head)?;
+        }
+        let p = Arc::new(p);
         Ok(Arc::clone(self.packed.get_or_init(|| p)))
+    }
+
+    /// The root-motion head, if the model has one.
+    pub fn root_head(&self) -> Option<&Arc<RootHead<f32>>> {
+        self.root.as_ref()
+    }
+
+    /// How sessions of this model fuse the root trajectory: the contact probabilities at
+    /// which they trust the planted foot and whether they hold it on a flat floor
+    /// (`aagc.training.root.fusion` `{lower, upper, floor}`, chosen on validation by
+    /// `aagc fit-root`), or the defaults (0.5, 0.9, no floor) when the file does not say or
+    /// says something that is not a blend.
+    pub fn fusion_options(&self) -> FusionOptions {
+        let f = &self.meta.training["root"]["fusion"];
+        match (f["lower"].as_f64(), f["upper"].as_f64()) {
+            (Some(lower), Some(upper)) if 0.0 <= lower && lower < upper && upper <= 1.0 => {
+                FusionOptions {
+                    lower,
+                    upper,
+                    floor: f["floor"].as_bool().unwrap_or(false),
+                }
+            }
+            _ => FusionOptions::default(),
+        }
     }
 
     /// The options it was loaded with.
@@ -297,6 +342,15 @@ impl Model {
     /// A length that is not a whole number of frames, or a non-finite value (named by frame,
     /// node and feature); a tract failure.
     pub fn run(&self, imu: &[f32]) -> Result<Vec<f32>> {
+        Ok(self.run_all(imu)?.pose)
+    }
+
+    /// [`Model::run`] with every output of the file: the pose, and with a root-motion head the
+    /// contact probabilities `[T, 2]` and the pelvis-frame root velocity `[T, 3]` (m/s).
+    ///
+    /// # Errors
+    /// Those of [`Model::run`].
+    pub fn run_all(&self, imu: &[f32]) -> Result<Outputs> {
         let c = &self.meta.config;
         let per_frame = c.nodes * c.input_features;
         if !imu.len().is_multiple_of(per_frame) {
@@ -324,7 +378,10 @@ impl Model {
         }
         let frames = imu.len() / per_frame;
         if frames == 0 {
-            return Ok(Vec::new());
+            return Ok(Outputs {
+                pose: Vec::new(),
+                root: self.root.as_ref().map(|_| (Vec::new(), Vec::new())),
+            });
         }
         let input = Tensor::from_shape(&[frames, c.nodes, c.input_features], imu)
             .map_err(|e| tract_err(&self.path, e))?;
@@ -332,11 +389,33 @@ impl Model {
             .plan
             .run(tvec![input.into_tvalue()])
             .map_err(|e| tract_err(&self.path, e))?;
-        let pose = out[0]
-            .try_as_plain_ram()
-            .and_then(|v| v.as_slice::<f32>().map(<[f32]>::to_vec))
-            .map_err(|e| tract_err(&self.path, e))?;
-        check_output(&pose, c.nodes * c.output_features, &self.path)?;
-        Ok(pose)
+        let value = |k: usize, per_frame: usize| -> Result<Vec<f32>> {
+            let v = out
+                .get(k)
+                .ok_or_else(|| tract_err(&self.path, format!("the plan has no output {k}")))?
+                .try_as_plain_ram()
+                .and_then(|v| v.as_slice::<f32>().map(<[f32]>::to_vec))
+                .map_err(|e| tract_err(&self.path, e))?;
+            check_output(&v, per_frame, &self.path)?;
+            Ok(v)
+        };
+        let pose = value(0, c.nodes * c.output_features)?;
+        let root = match self.root {
+            Some(_) => Some((
+                value(1, aagc_model::root::CONTACTS)?,
+                value(2, aagc_model::root::VELOCITY)?,
+            )),
+            None => None,
+        };
+        Ok(Outputs { pose, root })
     }
+}
+
+/// Every output of one [`Model::run_all`] call.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Outputs {
+    /// `pose [T, 15, 9]`.
+    pub pose: Vec<f32>,
+    /// With a root-motion head: `(contact [T, 2], root_velocity [T, 3])`.
+    pub root: Option<(Vec<f32>, Vec<f32>)>,
 }

@@ -42,6 +42,7 @@ use aagc_body::normalize::network_input;
 use aagc_body::rotation::is_rotation;
 use aagc_body::sensors::{NUM_SENSORS, PELVIS_SENSOR};
 use aagc_body::skeleton::{NUM_JOINTS, PARENTS};
+use aagc_body::translation::{FEET, FusionOptions, RootFusion};
 use aagc_body::{Body, Mat3, Skeleton, Vec3};
 use aagc_model::packed::{Isa, PackedCell, PackedNet};
 
@@ -73,8 +74,26 @@ pub struct PoseFrame {
     /// ready to drive an SMPL-style rig. Non-predicted joints are identity.
     pub local: Pose,
     /// The 24 joint positions by forward kinematics on the SMPL neutral skeleton, world axes,
-    /// metres, pelvis at the origin (the network does not estimate translation).
+    /// metres, pelvis at the origin (the root's own motion is [`PoseFrame::root`]).
     pub positions: [Vec3; NUM_JOINTS],
+    /// The root's motion, when the model has a root-motion head (`aagc fit-root`); `None`
+    /// otherwise.
+    pub root: Option<RootMotion>,
+}
+
+/// The root's motion at one frame (a model with a root-motion head, `aagc_model::root`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RootMotion {
+    /// Probability that SMPL `L_Foot` (0) and `R_Foot` (1) are planted.
+    pub contact: [f64; 2],
+    /// The regressed root velocity, world axes, m/s (the head's pelvis-frame velocity turned
+    /// by the pelvis rotation).
+    pub velocity: Vec3,
+    /// The root (pelvis) position, world axes, metres: the planted foot's motion fused with
+    /// the regressed velocity (`aagc_body::translation::RootFusion`), from the origin at the
+    /// first frame since the session was made or reset (a timestamped stream's restart keeps
+    /// the position and starts the fusion again).
+    pub translation: Vec3,
 }
 
 /// A carried recurrent state `(h, c)`, each `[N, H]`; `None` = zero.
@@ -123,6 +142,13 @@ pub struct Session {
     max_gap: f64,
     /// The timestamped stream's grid, once [`Session::push_at`] was called (until reset).
     resampler: Option<Resampler>,
+    /// The root trajectory so far (a model with a root-motion head).
+    fusion: RootFusion,
+}
+
+/// A root trajectory at the origin of a stream at `fps`, with `opts`.
+fn new_fusion(fps: f64, opts: FusionOptions) -> Result<RootFusion> {
+    RootFusion::new(fps, Vec3::zeros(), opts).map_err(|e| RuntimeError::input("fps", e.to_string()))
 }
 
 /// Largest lookahead a session takes, frames (10 s at 60 Hz). A session buffers `L` frames and
@@ -182,7 +208,13 @@ impl Session {
             fps: meta.fps,
             max_gap: DEFAULT_MAX_GAP,
             resampler: None,
+            fusion: new_fusion(meta.fps, model.fusion_options())?,
         })
+    }
+
+    /// Whether poses carry [`PoseFrame::root`] (the model has a root-motion head).
+    pub fn has_root(&self) -> bool {
+        self.net.root.is_some()
     }
 
     /// Lets this session's large products use up to `threads` threads (1, the default: the
@@ -267,6 +299,7 @@ impl Session {
         self.fwd_state.iter_mut().for_each(|s| *s = None);
         self.ended = false;
         self.resampler = None;
+        self.fusion = self.fusion.restarted_at(Vec3::zeros());
     }
 
     /// Sets the longest gap between two timestamped samples that [`Session::push_at`]
@@ -330,7 +363,9 @@ impl Session {
         let mut out = Vec::new();
         if step.restart {
             out = self.flush()?;
+            let at = self.fusion.position();
             self.reset();
+            self.fusion = self.fusion.restarted_at(at);
             self.pushed = step.first;
             self.emitted = step.first;
         }
@@ -456,7 +491,30 @@ impl Session {
         }
         let frame = self.emitted;
         self.emitted += 1;
-        self.pose(frame, &e.out, e.pelvis)
+        let mut pose = self.pose(frame, &e.out, e.pelvis);
+        if let Some((contact, velocity)) = e.root {
+            self.fuse(&mut pose, contact, velocity, e.pelvis);
+        }
+        pose
+    }
+
+    /// Steps the root trajectory with one frame's head outputs (`contact` probabilities,
+    /// pelvis-frame `velocity`, checked finite by the emission) and fills [`PoseFrame::root`].
+    fn fuse(&mut self, pose: &mut PoseFrame, contact: [f32; 2], velocity: [f32; 3], pelvis: Mat3) {
+        let contact = contact.map(f64::from);
+        let velocity = pelvis * Vec3::from(velocity.map(f64::from));
+        let feet = FEET.map(|j| pose.positions[j] - pose.positions[0]);
+        // The emission checked the head's outputs (finite; σ is in [0, 1]) and the feet come
+        // from rotations, so the step cannot fail; were it to, the root would stay put.
+        let translation = self
+            .fusion
+            .step(contact, feet, velocity)
+            .unwrap_or_else(|_| self.fusion.position());
+        pose.root = Some(RootMotion {
+            contact,
+            velocity,
+            translation,
+        });
     }
 
     fn pose(&self, frame: u64, out: &[f32], pelvis: Mat3) -> PoseFrame {
@@ -477,6 +535,7 @@ impl Session {
             global,
             local,
             positions,
+            root: None,
         }
     }
 }
@@ -508,14 +567,19 @@ pub fn run_frames(
     if frames.is_empty() {
         return Ok(Vec::new());
     }
-    let out = model.run(&x)?;
-    let per = out.len() / frames.len();
-    Ok(out
-        .chunks_exact(per)
-        .zip(pelvis)
-        .enumerate()
-        .map(|(t, (o, p))| s.pose(t as u64, o, p))
-        .collect())
+    let out = model.run_all(&x)?;
+    let per = out.pose.len() / frames.len();
+    let mut poses = Vec::with_capacity(frames.len());
+    for (t, (o, p)) in out.pose.chunks_exact(per).zip(pelvis).enumerate() {
+        let mut pose = s.pose(t as u64, o, p);
+        if let Some((contact, velocity)) = &out.root {
+            let c = [contact[2 * t], contact[2 * t + 1]];
+            let v = [velocity[3 * t], velocity[3 * t + 1], velocity[3 * t + 2]];
+            s.fuse(&mut pose, c, v, p);
+        }
+        poses.push(pose);
+    }
+    Ok(poses)
 }
 
 /// One frame of six sensors as [`Session::push`] takes it: rotations, then accelerations.
@@ -691,6 +755,8 @@ struct Emission {
     states: Vec<(Vec<f32>, Vec<f32>)>,
     /// The frame's pelvis rotation.
     pelvis: Mat3,
+    /// The root-motion head's contact probabilities and pelvis-frame velocity of the frame.
+    root: Option<([f32; 2], [f32; 3])>,
 }
 
 /// The emission of each window's first frame, the windows (of equal length, one per
@@ -762,14 +828,35 @@ fn emit_windows(
         y = next;
     }
     let out = net.out.run(Isa::Best, &y[..gnh])?;
+    let session = std::path::Path::new("<session>");
+    let root = match &net.root {
+        Some(head) => {
+            let (c, v) = head.run(Isa::Best, &y[..gnh])?;
+            crate::model::check_output(&c, 2, session)?;
+            crate::model::check_output(&v, 3, session)?;
+            Some((c, v))
+        }
+        None => None,
+    };
     let per_out = out.len() / g.max(1);
     let mut emitted = Vec::with_capacity(g);
-    for ((o, states), win) in out.chunks_exact(per_out).zip(carried).zip(windows) {
-        crate::model::check_output(o, o.len(), std::path::Path::new("<session>"))?;
+    for (k, ((o, states), win)) in out
+        .chunks_exact(per_out)
+        .zip(carried)
+        .zip(windows)
+        .enumerate()
+    {
+        crate::model::check_output(o, o.len(), session)?;
         emitted.push(Emission {
             out: o.to_vec(),
             states,
             pelvis: win[0].pelvis,
+            root: root.as_ref().map(|(c, v)| {
+                (
+                    [c[2 * k], c[2 * k + 1]],
+                    [v[3 * k], v[3 * k + 1], v[3 * k + 2]],
+                )
+            }),
         });
     }
     Ok(emitted)

@@ -10,6 +10,7 @@ pub mod grad;
 pub mod loss;
 pub mod optim;
 pub mod options;
+pub mod root_fit;
 pub mod train;
 
 pub use error::{Result, TrainError};

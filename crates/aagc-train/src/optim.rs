@@ -7,7 +7,7 @@
 //! staircase). Gradients are scaled by `min(1, clip / ‖g‖)` with ‖g‖ the global norm over every
 //! parameter tensor.
 
-use aagc_model::Params;
+use aagc_model::{Params, Tensor};
 use serde::{Deserialize, Serialize};
 
 /// Optimiser settings (defaults: the paper's).
@@ -75,9 +75,12 @@ pub struct Adam {
 
 /// The global L2 norm over every tensor of `g`, accumulated in f64 in canonical tensor order.
 pub fn global_norm(g: &Params<f32>) -> f64 {
-    g.tensors()
-        .iter()
-        .flat_map(|(_, t)| t.data.iter())
+    norm(g.tensors().into_iter().map(|(_, t)| t))
+}
+
+fn norm<'a>(tensors: impl Iterator<Item = &'a Tensor<f32>>) -> f64 {
+    tensors
+        .flat_map(|t| t.data.iter())
         .map(|&x| f64::from(x) * f64::from(x))
         .sum::<f64>()
         .sqrt()
@@ -96,39 +99,51 @@ impl Adam {
 
     /// Clips `grads` to the global norm and applies one update to `params`.
     pub fn update(&mut self, params: &mut Params<f32>, grads: &Params<f32>) -> UpdateInfo {
-        let c = &self.config;
-        let grad_norm = global_norm(grads);
-        let scale = if grad_norm > c.clip_norm {
-            c.clip_norm / grad_norm
-        } else {
-            1.0
-        };
-        let lr = c.lr_at(self.t);
-        self.t += 1;
-        let t = self.t as f64;
-        let lr_t = lr * (1.0 - c.beta2.powf(t)).sqrt() / (1.0 - c.beta1.powf(t));
-        let (b1, b2, eps) = (c.beta1, c.beta2, c.eps);
-        let mut ps = params.tensors_mut();
-        let gs = grads.tensors();
-        let mut ms = self.m.tensors_mut();
-        let mut vs = self.v.tensors_mut();
-        for i in 0..ps.len() {
-            debug_assert_eq!(ps[i].0, gs[i].0);
-            let p = &mut ps[i].1.data;
-            let g = &gs[i].1.data;
-            let m = &mut ms[i].1.data;
-            let v = &mut vs[i].1.data;
-            for k in 0..p.len() {
-                let gk = f64::from(g[k]) * scale;
-                let mk = b1 * f64::from(m[k]) + (1.0 - b1) * gk;
-                let vk = b2 * f64::from(v[k]) + (1.0 - b2) * gk * gk;
-                m[k] = mk as f32;
-                v[k] = vk as f32;
-                p[k] = (f64::from(p[k]) - lr_t * mk / (vk.sqrt() + eps)) as f32;
-            }
-        }
-        UpdateInfo { lr, grad_norm }
+        let ps = params.tensors_mut().into_iter().map(|(_, t)| t).collect();
+        let gs = grads.tensors().into_iter().map(|(_, t)| t).collect();
+        let ms = self.m.tensors_mut().into_iter().map(|(_, t)| t).collect();
+        let vs = self.v.tensors_mut().into_iter().map(|(_, t)| t).collect();
+        adam_update(&self.config, &mut self.t, ps, gs, ms, vs)
     }
+}
+
+/// One Adam update (module doc) of the tensors `params` with gradients `grads` and moments
+/// `m`, `v` (all in the same order and shapes), clipped to the global norm of `grads`; `t`
+/// counts the updates made. [`Adam::update`] and the root head's fit run this.
+pub fn adam_update(
+    c: &AdamConfig,
+    t: &mut u64,
+    mut params: Vec<&mut Tensor<f32>>,
+    grads: Vec<&Tensor<f32>>,
+    mut m: Vec<&mut Tensor<f32>>,
+    mut v: Vec<&mut Tensor<f32>>,
+) -> UpdateInfo {
+    let grad_norm = norm(grads.iter().copied());
+    let scale = if grad_norm > c.clip_norm {
+        c.clip_norm / grad_norm
+    } else {
+        1.0
+    };
+    let lr = c.lr_at(*t);
+    *t += 1;
+    let tf = *t as f64;
+    let lr_t = lr * (1.0 - c.beta2.powf(tf)).sqrt() / (1.0 - c.beta1.powf(tf));
+    let (b1, b2, eps) = (c.beta1, c.beta2, c.eps);
+    for i in 0..params.len() {
+        let p = &mut params[i].data;
+        let g = &grads[i].data;
+        let m = &mut m[i].data;
+        let v = &mut v[i].data;
+        for k in 0..p.len() {
+            let gk = f64::from(g[k]) * scale;
+            let mk = b1 * f64::from(m[k]) + (1.0 - b1) * gk;
+            let vk = b2 * f64::from(v[k]) + (1.0 - b2) * gk * gk;
+            m[k] = mk as f32;
+            v[k] = vk as f32;
+            p[k] = (f64::from(p[k]) - lr_t * mk / (vk.sqrt() + eps)) as f32;
+        }
+    }
+    UpdateInfo { lr, grad_norm }
 }
 
 #[cfg(test)]

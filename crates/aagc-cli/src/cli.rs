@@ -101,3 +101,64 @@ pub fn write_json(target: &Path, value: &Value, command: &str) -> Result<bool> {
     eprintln!("{command}: wrote {}", target.display());
     Ok(false)
 }
+
+/// Ground truth and prediction of `seq` in the world, each where its root is, for a model with
+/// a root-motion head: the prediction from `poses` (world positions plus the fused
+/// translation), the truth (when `seq` has it) from its pelvis-relative nodes turned by the
+/// pelvis sensor's rotation (virtual IMUs: the pelvis bone's) at its pelvis track, both from
+/// the origin; with the drift of the prediction's root against the truth's. Positions by the
+/// metrics' FK on `skeleton`, as the in-place pictures draw them.
+pub struct WorldTracks {
+    /// `[T]` true joint positions in the world, when the sequence has ground truth.
+    pub truth: Option<Vec<aagc_viz::Joints>>,
+    /// `[T]` predicted joint positions in the world.
+    pub pred: Vec<aagc_viz::Joints>,
+    /// The predicted root's drift against the true one, with ground truth.
+    pub drift: Option<aagc_body::translation::DriftMetrics>,
+}
+
+/// [`WorldTracks`] of `seq` from its `poses` (one per frame, from a model with a head).
+pub fn world_tracks(
+    seq: &aagc_eval::EvalSeq,
+    poses: &[aagc_runtime::PoseFrame],
+    skeleton: &aagc_body::Skeleton,
+    fps: f64,
+) -> Result<WorldTracks> {
+    use aagc_body::Vec3;
+    let shift = |p: &[Vec3], offset: Vec3| -> aagc_viz::Joints {
+        std::array::from_fn(|j| {
+            let q = p[j] + offset;
+            [q.x, q.y, q.z]
+        })
+    };
+    let estimate: Vec<Vec3> = poses
+        .iter()
+        .map(|p| p.root.map_or(Vec3::zeros(), |r| r.translation))
+        .collect();
+    let pred = poses
+        .iter()
+        .zip(&estimate)
+        .map(|(p, t)| shift(&p.positions, *t))
+        .collect();
+    let (truth, drift) = match (&seq.truth, &seq.pelvis) {
+        (Some(t), Some(pelvis)) => {
+            let nodes = aagc_body::normalize::output_rotations(t, false);
+            let local = aagc_viz::positions_from_nodes(&nodes, skeleton);
+            let start = pelvis.first().copied().unwrap_or_default();
+            let world = local
+                .iter()
+                .zip(&seq.sensors)
+                .zip(pelvis)
+                .map(|((joints, (ori, _)), p)| {
+                    let r = ori[aagc_body::sensors::PELVIS_SENSOR];
+                    let turned: Vec<Vec3> = joints.iter().map(|q| r * Vec3::from(*q)).collect();
+                    shift(&turned, p - start)
+                })
+                .collect();
+            let d = aagc_body::translation::translation_drift(&estimate, pelvis, fps)?;
+            (Some(world), Some(d))
+        }
+        _ => (None, None),
+    };
+    Ok(WorldTracks { truth, pred, drift })
+}

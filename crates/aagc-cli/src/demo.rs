@@ -2,7 +2,9 @@
 //! into the binary) runs through a streaming session on built-in procedural test motion and,
 //! when `../shared/data` is found, on the real clips the model never saw in training; it prints
 //! the metrics table and writes `demo.gif` (ground truth beside the streamed prediction) and a
-//! PNG contact sheet into the output folder.
+//! PNG contact sheet into the output folder. With a root-motion head (the shipped model has
+//! one) it also prints how far each real clip's fused root drifts from the true one, and the
+//! pictures show both skeletons walking through the world.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -138,18 +140,29 @@ pub fn run_demo(args: DemoArgs) -> Result<()> {
         l as f64 / 0.06
     );
     let mut rows: Vec<(String, Vec<SeqScores>)> = Vec::new();
-    let mut gif_source: Option<(String, Vec<f32>, Vec<f32>)> = None;
+    let mut gif_source: Option<(EvalSeq, Vec<f32>)> = None;
+    let root_model = match &predictor {
+        Predictor::Onnx(m) if m.root_head().is_some() => Some(m.as_ref()),
+        _ => None,
+    };
+    let mut root_rows: Vec<(String, aagc_body::translation::DriftMetrics)> = Vec::new();
     for (label, seqs) in sets {
         let frames: usize = seqs.iter().map(EvalSeq::frames).sum();
         // The GIF shows the first sequence of the last set (a real clip when there are any).
-        let first = seqs.first().map(|s| {
-            (
-                s.name.clone(),
-                s.x.clone(),
-                s.truth.clone(),
-                s.sensors.clone(),
-            )
-        });
+        let first = seqs.first().cloned();
+        if let Some(model) = root_model.filter(|_| label.starts_with("real")) {
+            let drifts = aagc_model::kernels::par_map(seqs.clone(), threads, |_, s| {
+                aagc_eval::root::poses(model, &s.sensors, Some(l))
+                    .map_err(anyhow::Error::from)
+                    .and_then(|p| crate::cli::world_tracks(&s, &p, &skeleton, 60.0))
+                    .map(|w| (s.name.clone(), w.drift))
+            });
+            for d in drifts {
+                if let (name, Some(d)) = d? {
+                    root_rows.push((name, d));
+                }
+            }
+        }
         let (offline, _) = evaluate(&predictor, seqs.clone(), None, threads, &skeleton)?;
         let t0 = Instant::now();
         let (streamed, _) = evaluate(&predictor, seqs, Some(l), threads, &skeleton)?;
@@ -161,23 +174,48 @@ pub fn run_demo(args: DemoArgs) -> Result<()> {
         );
         rows.push((format!("{label}, streamed L={l}"), streamed));
         rows.push((format!("{label}, offline"), offline));
-        if let Some((name, x, Some(truth), sensors)) = first {
+        if let Some(s) = first.filter(|s| s.truth.is_some()) {
             let pred = predictor
-                .predict(&x, &sensors, Some(l))
-                .with_context(|| format!("sequence {name}"))?;
-            gif_source = Some((name, truth, pred));
+                .predict(&s.x, &s.sensors, Some(l))
+                .with_context(|| format!("sequence {}", s.name))?;
+            gif_source = Some((s, pred));
         }
     }
     println!();
     print!("{}", aagc_eval::score::format_tables(&rows));
     println!();
-    if let Some((name, truth, pred)) = gif_source {
+    if !root_rows.is_empty() {
+        println!(
+            "root translation, streamed L={l} (the root-motion head fused with the planted foot, \
+             against the clip's own pelvis track; both from the origin):"
+        );
+        println!(
+            "{:<44} {:>7} {:>8} {:>12} {:>11}",
+            "clip", "seconds", "path m", "drift cm/m", "end err cm"
+        );
+        for (name, d) in &root_rows {
+            println!(
+                "{name:<44} {:>7.1} {:>8.2} {:>12.1} {:>11.1}",
+                d.seconds, d.path_m, d.cm_per_m, d.end_error_cm
+            );
+        }
+        println!();
+    }
+    if let Some((seq, pred)) = gif_source {
+        let world = match root_model {
+            Some(model) => {
+                let poses = aagc_eval::root::poses(model, &seq.sensors, Some(l))
+                    .with_context(|| format!("sequence {}", seq.name))?;
+                Some(crate::cli::world_tracks(&seq, &poses, &skeleton, 60.0)?)
+            }
+            None => None,
+        };
         write_pictures(
             &args.out,
-            &name,
+            &seq,
             l,
-            &truth,
             &pred,
+            world.as_ref(),
             args.gif_frames,
             &skeleton,
         )?;
@@ -186,23 +224,38 @@ pub fn run_demo(args: DemoArgs) -> Result<()> {
     Ok(())
 }
 
-/// Writes `demo.gif` and `demo.png` (ground truth beside the streamed prediction) into `out`.
+/// Writes `demo.gif` and `demo.png` (ground truth beside the streamed prediction of `seq`)
+/// into `out`; with `world`, both skeletons are drawn in the world where their roots are.
 fn write_pictures(
     out: &Path,
-    name: &str,
+    seq: &EvalSeq,
     lookahead: usize,
-    truth: &[f32],
     pred: &[f32],
+    world: Option<&crate::cli::WorldTracks>,
     max_frames: usize,
     skeleton: &Skeleton,
 ) -> Result<()> {
-    let clip = Clip::from_nodes(
-        format!("{name} · shipped small model · streamed, lookahead {lookahead}"),
+    let truth = seq.truth.as_deref().map(|t| output_rotations(t, false));
+    let mut clip = Clip::from_nodes(
+        format!(
+            "{} · shipped model · streamed, lookahead {lookahead}",
+            seq.name
+        ),
         60.0,
-        Some(&output_rotations(truth, false)),
+        truth.as_deref(),
         &output_rotations(pred, false),
         skeleton,
     )?;
+    if let Some(w) = world {
+        for t in &mut clip.tracks {
+            match (t.label.as_str(), &w.truth) {
+                ("prediction", _) => t.frames = w.pred.clone(),
+                ("ground truth", Some(truth)) => t.frames = truth.clone(),
+                _ => {}
+            }
+        }
+        clip.validate()?;
+    }
     let out = std::path::absolute(out).unwrap_or_else(|_| out.to_path_buf());
     let opts = RenderOptions {
         max_frames,

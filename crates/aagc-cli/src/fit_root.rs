@@ -117,8 +117,8 @@ fn collect(
 /// `aagc fit-root`.
 pub fn run_fit_root(args: FitRootArgs) -> Result<()> {
     let t0 = Instant::now();
-    let proto = aagc_onnx::export::read(&args.model)
-        .with_context(|| format!("reading --model {}", args.model.display()))?;
+    // The read error names the file itself.
+    let proto = aagc_onnx::export::read(&args.model).context("reading --model")?;
     let mut meta = aagc_onnx::export::metadata(&proto)
         .with_context(|| format!("--model {}", args.model.display()))?;
     let params = aagc_onnx::export::params(&proto)

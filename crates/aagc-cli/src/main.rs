@@ -56,7 +56,7 @@ enum Command {
     /// Time streaming, offline inference (against onnxruntime when found) and training
     /// steps, and print one table of the figures with peak memory (nothing is written but an
     /// optional --json FILE). About a minute in a release build.
-    #[command(display_order = 13)]
+    #[command(display_order = 14)]
     Bench(bench::BenchArgs),
     /// Write a trained network (a run folder of `aagc train`) as one ONNX file that
     /// onnxruntime and libaagc's runtime both load.
@@ -69,28 +69,28 @@ enum Command {
     FitRoot(fit_root::FitRootArgs),
     /// The paper's Table 1 columns (DIP, Ang, Pos, Jerk Err; mean ± std over sequences) per
     /// prepared dataset, and the TransPose/PIP form beside them, for an ONNX model or a run.
-    #[command(display_order = 9)]
+    #[command(display_order = 10)]
     Eval(eval::EvalArgs),
     /// Run the shipped model through a streaming session on built-in procedural test motion
     /// (and the held-out real clips of ../shared/data when present); print the metrics and
     /// write demo.gif and demo.png.
-    #[command(display_order = 12)]
+    #[command(display_order = 13)]
     Demo(demo::DemoArgs),
     /// Train every variant (AAGC-LSTM, flat BiLSTM, GCN-LSTM, G-GRU, graph GRU, without LLW,
     /// without CDA) at the same budget with several seeds, evaluate on held-out data and print
     /// the comparison in the shape of the paper's Tables 1 and 2 (resumable).
-    #[command(display_order = 10)]
+    #[command(display_order = 11)]
     Experiment(experiment::ExperimentArgs),
     /// Run an exported model on prepared sequences, a recording folder (ori.npy + acc.npy) or
     /// an npz of network inputs, offline or streamed; print the errors where the truth is known,
     /// write the predicted node rotations (projected to SO(3)) as npz and the sensor frames as
     /// a stream file for the examples and bindings.
-    #[command(display_order = 8)]
+    #[command(display_order = 9)]
     Infer(onnx_cmds::InferArgs),
     /// Draw one sequence as an animated GIF and a PNG contact sheet: ground truth beside the
     /// prediction of an exported model (front and side views, per-frame Ang/Pos Err), or the
     /// prediction alone for a recording folder (ori.npy + acc.npy).
-    #[command(display_order = 11)]
+    #[command(display_order = 12)]
     Render(render::RenderArgs),
     /// Turn motion files (BVH, CMU ASF/AMC, AMASS/AIST++ npz) into training shards with virtual
     /// IMUs, and real IMU datasets (DIP-IMU, TotalCapture as DIP distributes it, DIP's network
@@ -288,14 +288,14 @@ enum Command {
     },
     /// What a model file holds: its configuration and layer table, input and output layout,
     /// sensors, and its training summary (data, licences, validation figures, model card).
-    #[command(display_order = 7)]
+    #[command(display_order = 8)]
     Model {
         /// An `aagc export` file.
         file: PathBuf,
     },
     /// Print a shell completion script: `aagc completions bash > ~/.local/share/bash-completion/completions/aagc`
     /// (zsh: into a folder of `$fpath` as `_aagc`; fish: `~/.config/fish/completions/aagc.fish`).
-    #[command(display_order = 14)]
+    #[command(display_order = 15)]
     Completions {
         /// bash, zsh, fish, elvish or powershell.
         shell: clap_complete::Shell,

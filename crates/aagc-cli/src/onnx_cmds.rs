@@ -337,6 +337,7 @@ pub fn run_infer(args: InferArgs) -> Result<()> {
                 x,
                 truth: None,
                 sensors: Vec::new(),
+                pelvis: None,
             },
         });
     }
@@ -363,6 +364,7 @@ pub fn run_infer(args: InferArgs) -> Result<()> {
                 x,
                 truth,
                 sensors,
+                ..
             },
     } in seqs
     {

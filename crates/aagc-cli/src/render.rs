@@ -77,14 +77,6 @@ pub struct RenderArgs {
     in_place: bool,
 }
 
-/// Joint positions `[24][3]` of a pose moved by `offset`.
-fn moved(p: &[aagc_body::Vec3; 24], offset: aagc_body::Vec3) -> aagc_viz::Joints {
-    std::array::from_fn(|j| {
-        let q = p[j] + offset;
-        [q.x, q.y, q.z]
-    })
-}
-
 /// `aagc render`.
 pub fn run_render(args: RenderArgs) -> Result<()> {
     let started = Instant::now();
@@ -135,33 +127,23 @@ pub fn run_render(args: RenderArgs) -> Result<()> {
     if let Some(model) = root_model {
         let poses = aagc_eval::root::poses(model, &seq.sensors, args.lookahead)
             .with_context(|| format!("sequence {}", seq.name))?;
-        let estimate: Vec<aagc_body::Vec3> = poses
-            .iter()
-            .map(|p| p.root.map_or(aagc_body::Vec3::zeros(), |r| r.translation))
-            .collect();
-        let pred_world = poses
-            .iter()
-            .zip(&estimate)
-            .map(|(p, t)| moved(&p.positions, *t))
-            .collect();
-        if let Some(motion) = &src.motion {
-            let start = motion.pelvis.first().copied().unwrap_or_default();
-            let truth_world = motion
-                .joint_positions()
-                .iter()
-                .map(|p| moved(p, -start))
-                .collect();
-            if let Some(t) = clip.tracks.iter_mut().find(|t| t.label == "ground truth") {
-                t.frames = truth_world;
+        let world = crate::cli::world_tracks(seq, &poses, &skeleton, src.fps)?;
+        for t in &mut clip.tracks {
+            match t.label.as_str() {
+                "prediction" => t.frames = world.pred.clone(),
+                "ground truth" => {
+                    if let Some(w) = &world.truth {
+                        t.frames = w.clone();
+                    }
+                }
+                _ => {}
             }
-            let d = aagc_body::translation::translation_drift(&estimate, &motion.pelvis, src.fps)?;
+        }
+        if let Some(d) = world.drift {
             println!(
                 "root: {:.2} m of path in {:.1} s; the fused translation ends {:.1} cm from the truth ({:.1} cm per m walked), mean error {:.1} cm",
                 d.path_m, d.seconds, d.end_error_cm, d.cm_per_m, d.mean_error_cm
             );
-        }
-        if let Some(t) = clip.tracks.iter_mut().find(|t| t.label == "prediction") {
-            t.frames = pred_world;
         }
         clip.validate()?;
     }

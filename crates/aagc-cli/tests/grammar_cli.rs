@@ -77,6 +77,7 @@ fn commands_are_listed_in_workflow_order() {
             "info",
             "train",
             "export",
+            "fit-root",
             "model",
             "infer",
             "eval",
@@ -100,6 +101,9 @@ fn model_prints_what_a_file_holds_and_names_a_bad_one_once() {
         "input:  imu [T, 15, 12]",
         "left_forearm (SMPL joint 18)",
         "\"card\"",
+        "root-motion head: 64 hidden units, 123,269 parameters",
+        "output: contact [T, 2]",
+        "\"floor\": true",
     ] {
         assert!(out.contains(needle), "missing `{needle}`:\n{out}");
     }

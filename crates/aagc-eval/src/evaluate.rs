@@ -32,6 +32,9 @@ pub struct EvalSeq {
     pub truth: Option<Vec<f32>>,
     /// The six sensors per frame, `[T]` (for streaming).
     pub sensors: Vec<SensorFrame>,
+    /// The true root (pelvis) track, world, metres, `[T]`, with the ground truth (`None`
+    /// without): what a root-motion head's trajectory is measured against.
+    pub pelvis: Option<Vec<aagc_body::Vec3>>,
 }
 
 impl EvalSeq {
@@ -39,11 +42,18 @@ impl EvalSeq {
     /// `truth = None`.
     pub fn from_data(name: &str, d: SequenceData) -> EvalSeq {
         let truth = d.y.iter().any(|&v| v != 0.0).then_some(d.y);
+        let pelvis = truth.as_ref().map(|_| {
+            d.pelvis
+                .chunks_exact(3)
+                .map(|p| aagc_body::Vec3::new(p[0].into(), p[1].into(), p[2].into()))
+                .collect()
+        });
         EvalSeq {
             name: name.to_string(),
             sensors: sensor_frames(&d.imu_ori, &d.imu_acc),
             x: d.x,
             truth,
+            pelvis,
         }
     }
 
@@ -67,6 +77,7 @@ impl EvalSeq {
             x: network_input(&noisy),
             truth: self.truth.clone(),
             sensors: noisy.ori.into_iter().zip(noisy.acc).collect(),
+            pelvis: self.pelvis.clone(),
         }
     }
 }
@@ -133,9 +144,6 @@ pub struct Source {
     pub body: Body,
     /// Frame rate, Hz.
     pub fps: f64,
-    /// The true motion (world joint rotations and pelvis track) of a dataset sequence; `None`
-    /// for a recording.
-    pub motion: Option<aagc_body::motion::Motion>,
 }
 
 /// One sequence of `data`: a prepared dataset (`manifest.json`; `sequence` picks one and may
@@ -167,10 +175,10 @@ pub fn load_source(data: &Path, sequence: Option<&str>) -> Result<Source> {
                 x: rec.x,
                 truth: None,
                 sensors,
+                pelvis: None,
             },
             body: Body::Neutral,
             fps: rec.fps,
-            motion: None,
         });
     }
     if !data.join("manifest.json").is_file() {
@@ -208,12 +216,10 @@ pub fn load_source(data: &Path, sequence: Option<&str>) -> Result<Source> {
         name: meta.name.clone(),
         source,
     })?;
-    let motion = d.to_motion(aagc_body::Skeleton::smpl(meta.body));
     Ok(Source {
         seq: EvalSeq::from_data(&meta.name, d),
         body: meta.body,
         fps: meta.fps,
-        motion: Some(motion),
     })
 }
 
@@ -370,6 +376,7 @@ mod tests {
             x: clip.x[t0 * 180..t1 * 180].to_vec(),
             truth: truth.then(|| clip.truth.as_ref().unwrap()[t0 * 135..t1 * 135].to_vec()),
             sensors: clip.sensors[t0..t1].to_vec(),
+            pelvis: None,
         };
         let seqs = vec![
             piece("a", 0, 40, true),

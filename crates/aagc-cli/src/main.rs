@@ -83,7 +83,8 @@ enum Command {
     Experiment(experiment::ExperimentArgs),
     /// Run an exported model on prepared sequences, a recording folder (ori.npy + acc.npy) or
     /// an npz of network inputs, offline or streamed; print the errors where the truth is known,
-    /// write the predicted node rotations (projected to SO(3)) as npz and the sensor frames as
+    /// write the predicted node rotations (projected to SO(3)) as npz (with a root-motion head
+    /// also each sequence's translation and contacts) and the sensor frames as
     /// a stream file for the examples and bindings.
     #[command(display_order = 9)]
     Infer(onnx_cmds::InferArgs),

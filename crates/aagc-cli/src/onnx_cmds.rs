@@ -52,6 +52,11 @@ pub struct ExportArgs {
     /// what a model card says (data and licences, commands, training time, test table).
     #[arg(long, value_name = "FILE.json")]
     card: Option<PathBuf>,
+    /// Attach a root-motion head saved by `aagc fit-root --save-head` (its fit, fusion
+    /// thresholds included, goes into the training summary under `root`), so the exported
+    /// model gives the root's translation as `aagc fit-root` wrote it.
+    #[arg(long, value_name = "HEAD.safetensors")]
+    root: Option<PathBuf>,
     /// Write the recurrent layers inlined (standard ONNX ops only, no `ai.aagc` function):
     /// for `onnx.version_converter`, converters and runtimes without model-local functions.
     /// onnxruntime gives the same outputs; libaagc's runtime loads only the regular file.
@@ -215,8 +220,24 @@ pub fn run_export(args: ExportArgs) -> Result<()> {
         }
         training["card"] = v;
     }
+    let head = match &args.root {
+        Some(path) => {
+            let bytes = std::fs::read(path)
+                .with_context(|| format!("reading --root {}", path.display()))?;
+            let (head, info) = aagc_model::root::RootHead::from_safetensors(&bytes, path)?;
+            training["root"] = info;
+            Some(head)
+        }
+        None => None,
+    };
     let meta = ModelMetadata::new(config.clone(), training);
-    let model = aagc_onnx::export::export(&params, &meta)?;
+    let model =
+        aagc_onnx::export::export_with_root(&params, head.as_ref(), &meta).with_context(|| {
+            match &args.root {
+                Some(p) => format!("attaching --root {}", p.display()),
+                None => "exporting".to_string(),
+            }
+        })?;
     let model = if args.inline {
         aagc_onnx::inline::inline_functions(&model)?
     } else {
@@ -226,10 +247,15 @@ pub fn run_export(args: ExportArgs) -> Result<()> {
         .with_context(|| format!("writing {}", args.out.display()))?;
     let size = std::fs::metadata(&args.out).map(|m| m.len()).unwrap_or(0);
     println!(
-        "wrote {} ({}{}, H = {}, {} parameters, {:.1} MB)",
+        "wrote {} ({}{}{}, H = {}, {} parameters, {:.1} MB)",
         args.out.display(),
         config.name,
         if args.inline { ", inlined" } else { "" },
+        if head.is_some() {
+            ", with a root-motion head"
+        } else {
+            ""
+        },
         config.hidden,
         aagc_model::config::group_thousands(params.param_count()),
         size as f64 / 1e6
@@ -351,6 +377,11 @@ pub fn run_infer(args: InferArgs) -> Result<()> {
     println!("{mode}");
     let skeleton = Skeleton::smpl(Body::Neutral);
     let mut npz = Vec::new();
+    let root_model = match &predictor {
+        aagc_eval::Predictor::Onnx(m) if m.root_head().is_some() => Some(m.as_ref()),
+        _ => None,
+    };
+    let mut with_root = 0usize;
     let (mut ang, mut pos) = (Vec::new(), Vec::new());
     println!(
         "{:<40} {:>7} {:>9} {:>9} {:>9}",
@@ -388,9 +419,28 @@ pub fn run_infer(args: InferArgs) -> Result<()> {
             cell(errs.map(|e| e.0)),
             cell(errs.map(|e| e.1))
         );
+        if let Some(model) = root_model.filter(|_| !sensors.is_empty()) {
+            let poses = aagc_eval::root::poses(model, &sensors, args.lookahead)
+                .with_context(|| format!("sequence {name}"))?;
+            let (mut t, mut c) = (Vec::new(), Vec::new());
+            for p in &poses {
+                let r = p.root.expect("a model with a root-motion head");
+                t.extend(r.translation.iter().map(|&v| v as f32));
+                c.extend(r.contact.map(|v| v as f32));
+            }
+            npz.push((
+                format!("{key}.translation"),
+                ArrayD::from_shape_vec(IxDyn(&[poses.len(), 3]), t)?,
+            ));
+            npz.push((
+                format!("{key}.contact"),
+                ArrayD::from_shape_vec(IxDyn(&[poses.len(), 2]), c)?,
+            ));
+            with_root += 1;
+        }
         npz.push((
             key,
-            Array4::from_shape_vec((frames, NUM_NODES, 3, 3), pose)?,
+            Array4::from_shape_vec((frames, NUM_NODES, 3, 3), pose)?.into_dyn(),
         ));
     }
     if !ang.is_empty() {
@@ -402,7 +452,19 @@ pub fn run_infer(args: InferArgs) -> Result<()> {
     }
     if let Some(out) = out {
         write_npz(out, &npz)?;
-        println!("wrote {} ({} sequences)", out.display(), npz.len());
+        println!(
+            "wrote {} ({} sequences{})",
+            out.display(),
+            npz.len() - 2 * with_root,
+            if with_root > 0 {
+                format!(
+                    "; with `<key>.translation [T, 3]` (the root's position, world, m) and \
+                     `<key>.contact [T, 2]` for {with_root}"
+                )
+            } else {
+                String::new()
+            }
+        );
     }
     Ok(())
 }
@@ -447,7 +509,7 @@ fn write_stream_file(path: &Path, seqs: &[Seq]) -> Result<()> {
     Ok(())
 }
 /// Writes the arrays into `path` atomically (temporary file in the same folder, then rename).
-fn write_npz(path: &Path, arrays: &[(String, Array4<f32>)]) -> Result<()> {
+fn write_npz(path: &Path, arrays: &[(String, ArrayD<f32>)]) -> Result<()> {
     let result = (|| -> Result<()> {
         if let Some(dir) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
             std::fs::create_dir_all(dir)?;

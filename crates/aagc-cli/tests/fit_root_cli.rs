@@ -77,6 +77,55 @@ fn fit_root_then_model_eval_and_render_show_the_root() {
         "{render}"
     );
     assert!(gif.is_file());
+    // The saved head attaches to a re-export of the same network (untrained `small`, seed 1),
+    // and refuses one of another size, naming the flag and the sizes.
+    let again = tmp.path().join("again.onnx");
+    let out = ok(&aagc(&[
+        "export",
+        "--preset",
+        "small",
+        "--root",
+        s(&head),
+        "-o",
+        s(&again),
+    ]));
+    assert!(out.contains("with a root-motion head"), "{out}");
+    assert_eq!(
+        std::fs::read(&again).unwrap().len(),
+        std::fs::read(&root).unwrap().len()
+    );
+    let info = ok(&aagc(&["model", s(&again)]));
+    assert!(info.contains("root-motion head: 8 hidden units") && info.contains("\"floor\""));
+    let e = fails(&aagc(&[
+        "export",
+        "--preset",
+        "medium",
+        "--root",
+        s(&head),
+        "-o",
+        s(&again),
+    ]));
+    assert!(
+        e.contains("--root") && e.contains("960") && e.contains("1920"),
+        "{e}"
+    );
+    // `aagc infer` writes the translation and contacts beside the rotations.
+    let npz = tmp.path().join("out.npz");
+    let out = ok(&aagc(&[
+        "infer",
+        "--model",
+        s(&root),
+        "--input",
+        s(&data),
+        "--out",
+        s(&npz),
+    ]));
+    assert!(out.contains(".translation [T, 3]"), "{out}");
+    let mut r = ndarray_npy::NpzReader::new(std::fs::File::open(&npz).unwrap()).unwrap();
+    let names = r.names().unwrap();
+    let t: ndarray::Array2<f32> = r.by_name("proc-s1-0001.translation.npy").unwrap();
+    assert_eq!(t.ncols(), 3, "{names:?}");
+    assert!(t.iter().all(|v| v.is_finite()));
     // A missing model is named once; no output is written.
     let missing = tmp.path().join("nope.onnx");
     let e = fails(&aagc(&[

@@ -66,10 +66,12 @@ pub fn root_velocity(pelvis: &[Vec3], fps: f64) -> Vec<Vec3> {
 /// Positions of the two feet of [`FEET`] relative to the root (world orientation), per frame:
 /// what [`fuse_translation`] reads off a pose.
 pub fn feet_relative(positions: &[[Vec3; NUM_JOINTS]]) -> Vec<[Vec3; 2]> {
-    positions
-        .iter()
-        .map(|p| FEET.map(|j| p[j] - p[0]))
-        .collect()
+    positions.iter().map(feet_of).collect()
+}
+
+/// [`feet_relative`] of one frame: the two feet of [`FEET`] relative to the root.
+pub fn feet_of(positions: &[Vec3; NUM_JOINTS]) -> [Vec3; 2] {
+    FEET.map(|j| positions[j] - positions[0])
 }
 
 /// The contact probabilities at which [`fuse_translation`] trusts the feet not at all

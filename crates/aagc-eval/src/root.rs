@@ -8,7 +8,7 @@ use std::path::Path;
 
 use aagc_body::Vec3;
 use aagc_body::translation::{
-    DriftMetrics, FEET, FusionOptions, fuse_translation, translation_drift,
+    DriftMetrics, FusionOptions, feet_of, fuse_translation, translation_drift,
 };
 use aagc_data::pipeline::shard::Dataset;
 use aagc_runtime::{Model, PoseFrame, Session, run_frames};
@@ -197,11 +197,8 @@ pub fn fusion_grid(
                         .iter()
                         .map(|p| p.root.map_or([0.0; 2], |x| x.contact))
                         .collect();
-                    let feet: Vec<[Vec3; 2]> = r
-                        .poses
-                        .iter()
-                        .map(|p| FEET.map(|j| p.positions[j] - p.positions[0]))
-                        .collect();
+                    let feet: Vec<[Vec3; 2]> =
+                        r.poses.iter().map(|p| feet_of(&p.positions)).collect();
                     let velocity: Vec<Vec3> = r
                         .poses
                         .iter()

@@ -319,7 +319,8 @@ pub fn forward_reference<T: Float>(head: &RootHead<T>, x: &[T]) -> Result<RootOu
     Ok(out)
 }
 
-fn relu<T: Float>(a: T) -> T {
+/// `max(a, 0)`, the head's activation.
+pub fn relu<T: Float>(a: T) -> T {
     if a > T::ZERO { a } else { T::ZERO }
 }
 

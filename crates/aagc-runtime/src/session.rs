@@ -42,7 +42,7 @@ use aagc_body::normalize::network_input;
 use aagc_body::rotation::is_rotation;
 use aagc_body::sensors::{NUM_SENSORS, PELVIS_SENSOR};
 use aagc_body::skeleton::{NUM_JOINTS, PARENTS};
-use aagc_body::translation::{FEET, FusionOptions, RootFusion};
+use aagc_body::translation::{FusionOptions, RootFusion, feet_of};
 use aagc_body::{Body, Mat3, Skeleton, Vec3};
 use aagc_model::packed::{Isa, PackedCell, PackedNet};
 
@@ -503,7 +503,7 @@ impl Session {
     fn fuse(&mut self, pose: &mut PoseFrame, contact: [f32; 2], velocity: [f32; 3], pelvis: Mat3) {
         let contact = contact.map(f64::from);
         let velocity = pelvis * Vec3::from(velocity.map(f64::from));
-        let feet = FEET.map(|j| pose.positions[j] - pose.positions[0]);
+        let feet = feet_of(&pose.positions);
         // The emission checked the head's outputs (finite; σ is in [0, 1]) and the feet come
         // from rotations, so the step cannot fail; were it to, the root would stay put.
         let translation = self

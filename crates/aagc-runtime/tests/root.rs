@@ -195,7 +195,7 @@ fn altered_head_graphs_are_refused() {
 /// without them, or with thresholds that are not a blend, uses the defaults.
 #[test]
 fn sessions_fuse_with_the_files_thresholds() {
-    use aagc_body::translation::{FEET, FusionOptions, fuse_translation};
+    use aagc_body::translation::{FusionOptions, feet_of, fuse_translation};
     let frames = random_frames(40, 6);
     let fused = |training: serde_json::Value| {
         let (_, _, bytes) = model_with_training("small", 7, training);
@@ -216,10 +216,7 @@ fn sessions_fuse_with_the_files_thresholds() {
         }
     );
     let contact: Vec<[f64; 2]> = poses.iter().map(|p| p.root.unwrap().contact).collect();
-    let feet: Vec<_> = poses
-        .iter()
-        .map(|p| FEET.map(|j| p.positions[j] - p.positions[0]))
-        .collect();
+    let feet: Vec<_> = poses.iter().map(|p| feet_of(&p.positions)).collect();
     let velocity: Vec<_> = poses.iter().map(|p| p.root.unwrap().velocity).collect();
     let want = fuse_translation(
         &contact,

@@ -22,7 +22,7 @@ use aagc_body::translation::foot_contacts;
 use aagc_data::pipeline::shard::{Dataset, SequenceData};
 use aagc_model::kernels::{gemm, view, view_mut};
 use aagc_model::reference::SeqShape;
-use aagc_model::root::{CONTACTS, RootHead, VELOCITY, forward_reference};
+use aagc_model::root::{CONTACTS, RootHead, VELOCITY, forward_reference, relu};
 use aagc_model::{Float, Params};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -206,10 +206,6 @@ pub fn loss_and_grad_reference<T: Float>(
     }
     loss.loss = loss.bce + velocity_weight * loss.velocity_mse;
     Ok((loss, g))
-}
-
-fn relu<T: Float>(a: T) -> T {
-    if a > T::ZERO { a } else { T::ZERO }
 }
 
 /// The head's loss and gradient on frames `x [F, D]` (module doc), by GEMMs: the fast form of

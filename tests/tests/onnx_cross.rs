@@ -1,5 +1,6 @@
 //! The exported graph against the f64 reference forward, on random input and on prepared real
-//! clips, for the `small` and `paper` presets (CONVENTIONS.md item 6):
+//! clips, for the `small`, `paper` and `small-tp` (the TransPose-style pipeline) presets
+//! (CONVENTIONS.md item 6):
 //! - here: tract, native op and inlined function bodies, plain / decluttered / optimised;
 //! - `bindings/python/tests/test_onnx_crosscheck.py`: onnxruntime and `onnx.checker`, on the
 //!   files this test leaves in `$CARGO_TARGET_TMPDIR/onnx-cases/<preset>/`: `model.onnx`,
@@ -151,9 +152,11 @@ fn cross_check(preset: &str) {
         let frames = x.len() / 180;
         let x64: Vec<f64> = x.iter().map(|&v| f64::from(v)).collect();
         let shape = SeqShape::padded(frames, vec![frames]).unwrap();
-        let trace = reference::forward_trace(&p64, &x64, &shape, None).unwrap();
-        let want = trace.pred.clone();
+        // `forward` runs the whole chain of a pipeline (the trace is of one network, which the
+        // root head reads).
+        let want = reference::forward(&p64, &x64, &shape, None).unwrap();
         let root_want = head.as_ref().map(|h| {
+            let trace = reference::forward_trace(&p64, &x64, &shape, None).unwrap();
             aagc_model::root::forward_reference(&h.cast::<f64>(), trace.seqs.last().unwrap())
                 .unwrap()
         });
@@ -217,4 +220,11 @@ fn small_matches_the_reference_in_tract() {
 #[test]
 fn paper_matches_the_reference_in_tract() {
     cross_check("paper");
+}
+
+/// The TransPose-style pipeline: three networks, twelve `AagcLstm` nodes (3 stages × 2
+/// layers × 2 directions), the scaling, mask and concatenations between them, in one file.
+#[test]
+fn the_transpose_pipeline_matches_the_reference_in_tract() {
+    cross_check("small-tp");
 }

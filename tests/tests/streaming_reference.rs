@@ -10,8 +10,8 @@
 //! input features and the SO(3) projection.
 //!
 //! Sessions (one push at a time, and batched with [`push_sessions`]) must match it at
-//! L ∈ {0, 1, 3, 5} on random networks of 2 and 3 layers and on a real recording through the
-//! shipped model.
+//! L ∈ {0, 1, 3, 5} on random networks of 2 and 3 layers, on a TransPose-style pipeline and on
+//! a real recording through the shipped model.
 
 use std::path::Path;
 
@@ -179,6 +179,42 @@ fn finite_lookahead_matches_the_windowed_reference_on_random_networks() {
             &what,
         );
     }
+}
+
+/// The TransPose-style pipeline (three networks, each later stage reading the previous
+/// stage's output on the window), and a window to the end equals the offline tract model.
+#[test]
+fn finite_lookahead_matches_the_windowed_reference_for_the_transpose_pipeline() {
+    let config = ModelConfig {
+        pipeline: aagc_model::config::Pipeline::TransPose,
+        ..ModelConfig::with_hidden("k-tp", 6)
+    };
+    let mut rng = ChaCha8Rng::seed_from_u64(4);
+    let params = Params::<f32>::init(&config, 4)
+        .unwrap()
+        .map(|v| v + rng.random_range(-0.3..0.3));
+    let meta = ModelMetadata::new(config, serde_json::json!({}));
+    let proto = aagc_onnx::export::export(&params, &meta).unwrap();
+    let model = Model::from_proto(&proto, Path::new("mem.onnx"), LoadOptions::default()).unwrap();
+    let frames = random_frames(13, 4);
+    check(
+        &model,
+        &params.cast::<f64>(),
+        &frames,
+        "transpose pipeline, H = 6",
+    );
+    // A window to the end of the stream is the offline model (tract, all three stages).
+    let offline = aagc_runtime::run_frames(&model, &frames, None).unwrap();
+    let mut s = Session::new(&model, frames.len()).unwrap();
+    let mut streamed = Vec::new();
+    for f in &frames {
+        streamed.extend(s.push(&f.0, &f.1).unwrap());
+    }
+    streamed.extend(s.flush().unwrap());
+    let want: Vec<[Mat3; NUM_NODES]> = offline.iter().map(|p| p.nodes).collect();
+    let d = max_diff(&streamed, &want);
+    println!("transpose pipeline, L = T: max |session − offline| {d:.2e}");
+    assert!(d <= STREAM_REF_ABS_TOL, "{d:e}");
 }
 
 #[test]

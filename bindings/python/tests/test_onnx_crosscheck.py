@@ -27,7 +27,8 @@ ORT_ABS_TOL = 1e-4
 
 ROOT = Path(__file__).resolve().parents[3]
 CASES = Path(os.environ.get("AAGC_ONNX_CASES", ROOT / "target" / "tmp" / "onnx-cases"))
-PRESETS = ["small", "paper"]
+# small-tp: the TransPose-style pipeline, three networks (several AagcLstm nodes) in one file.
+PRESETS = ["small", "paper", "small-tp"]
 LEVELS = {
     "disabled": ort.GraphOptimizationLevel.ORT_DISABLE_ALL,
     "all": ort.GraphOptimizationLevel.ORT_ENABLE_ALL,
@@ -77,7 +78,7 @@ def test_checker_full_check(preset):
     assert [f.name for f in model.functions] == ["AagcLstm"]
     assert {o.domain: o.version for o in model.opset_import} == {"": 18, "ai.aagc": 1}
     assert [o.name for o in model.graph.output] == output_names(preset)
-    assert has_root(preset) == (preset == "small"), "one preset with a root head, one without"
+    assert has_root(preset) == (preset == "small"), "one preset with a root head, the others without"
 
 
 @pytest.mark.parametrize("preset", PRESETS)

@@ -42,6 +42,15 @@ pub fn pose_from_nodes(nodes: &[Mat3; NUM_NODES]) -> Pose {
     g
 }
 
+/// The 15 node joints' positions (metres, root at the origin, in the frame of the rotations:
+/// the pelvis frame for network targets) from the node rotations by FK on `skeleton`, the
+/// same FK as the Pos Err of [`paper_errors`]. A node's position depends only on its
+/// ancestors' rotations, which are all nodes or the root.
+pub fn node_positions(nodes: &[Mat3; NUM_NODES], skeleton: &Skeleton) -> [Vec3; NUM_NODES] {
+    let p = root_relative_positions(&pose_from_nodes(nodes), &skeleton.offsets());
+    std::array::from_fn(|n| p[NODE_JOINTS[n]])
+}
+
 /// Joint positions with the root at the origin, metres, `[24]`.
 fn root_relative_positions(g: &Pose, offsets: &[Vec3; NUM_JOINTS]) -> [Vec3; NUM_JOINTS] {
     joint_positions_with_offsets(g, Vec3::zeros(), offsets)

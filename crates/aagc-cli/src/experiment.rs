@@ -36,7 +36,8 @@ pub struct ExperimentArgs {
     #[arg(long, value_delimiter = ',', default_value = "1,2,3")]
     seeds: Vec<u64>,
     /// Variants to run (comma-separated keys; default all): aagc-lstm, flat-lstm, gcn-lstm,
-    /// g-gru, gru, no-llw, no-cda, aagc-kipf-init.
+    /// g-gru, gru, no-llw, no-cda, aagc-kipf-init, tp, tp-kipf-init (tp: the TransPose-style
+    /// pipeline, three networks).
     #[arg(long, value_delimiter = ',')]
     variants: Vec<String>,
     /// Windows per batch.

@@ -77,7 +77,7 @@ enum Command {
     #[command(display_order = 13)]
     Demo(demo::DemoArgs),
     /// Train every variant (AAGC-LSTM, flat BiLSTM, GCN-LSTM, G-GRU, graph GRU, without LLW,
-    /// without CDA) at the same budget with several seeds, evaluate on held-out data and print
+    /// without CDA, the TransPose-style pipeline) at the same budget with several seeds, evaluate on held-out data and print
     /// the comparison in the shape of the paper's Tables 1 and 2 (resumable).
     #[command(display_order = 11)]
     Experiment(experiment::ExperimentArgs),
@@ -255,7 +255,8 @@ enum Command {
     /// The layer table and parameter count of a network configuration.
     #[command(display_order = 4)]
     Info {
-        /// paper, medium, small, causal, gcn-lstm, flat-lstm, g-gru, paper-g-gru or gru.
+        /// paper, medium, small, causal, gcn-lstm, flat-lstm, g-gru, paper-g-gru, gru,
+        /// small-tp or paper-tp (the TransPose-style pipeline of three networks).
         #[arg(long, default_value = "paper")]
         config: String,
         /// Override the hidden size per node.
@@ -808,6 +809,26 @@ fn run_info(name: &str, hidden: Option<usize>) -> Result<ExitCode> {
         aagc_model::config::group_thousands(c.param_count()),
         aagc_model::config::group_thousands(c.trainable_count())
     );
+    if c.is_tp() {
+        let stages: Vec<String> = c
+            .stage_configs()
+            .iter()
+            .map(|s| {
+                format!(
+                    "{} → {} ({})",
+                    s.input_features,
+                    s.output_features,
+                    aagc_model::config::group_thousands(s.param_count())
+                )
+            })
+            .collect();
+        println!(
+            "transpose pipeline, three networks of this size: {} per node; stage 1 predicts the \
+             leaf-joint positions, stage 2 all 15 positions, stage 3 the rotations; \
+             accelerations × 1/30",
+            stages.join(", ")
+        );
+    }
     Ok(ExitCode::SUCCESS)
 }
 

@@ -44,6 +44,46 @@ fn assert_close(a: &[Value], b: &[Value], tol: f64, what: &str) {
     }
 }
 
+/// A 3-second procedural dataset in `dir`.
+fn synth(dir: &std::path::Path, seed: &str) {
+    ok(&aagc(&[
+        "synth",
+        "--minutes",
+        "0.05",
+        "--seed",
+        seed,
+        "--out",
+        s(dir),
+    ]));
+}
+
+/// Three updates of `aagc train` (with `extra` arguments) on `data` into `run`, exported to
+/// `onnx`; returns what train printed.
+fn train_and_export(
+    data: &std::path::Path,
+    run: &std::path::Path,
+    onnx: &std::path::Path,
+    extra: &[&str],
+) -> String {
+    let mut args = vec![
+        "train",
+        "--data",
+        s(data),
+        "--out",
+        s(run),
+        "--steps",
+        "3",
+        "--batch",
+        "2",
+        "--window",
+        "32",
+    ];
+    args.extend_from_slice(extra);
+    let out = ok(&aagc(&args));
+    ok(&aagc(&["export", "--model", s(run), "-o", s(onnx)]));
+    out
+}
+
 #[test]
 fn eval_agrees_across_runtimes_and_streaming() {
     let tmp = tempfile::tempdir().unwrap();
@@ -52,29 +92,8 @@ fn eval_agrees_across_runtimes_and_streaming() {
         tmp.path().join("run"),
         tmp.path().join("m.onnx"),
     );
-    ok(&aagc(&[
-        "synth",
-        "--minutes",
-        "0.05",
-        "--seed",
-        "5",
-        "--out",
-        s(&data),
-    ]));
-    ok(&aagc(&[
-        "train",
-        "--data",
-        s(&data),
-        "--out",
-        s(&run),
-        "--steps",
-        "3",
-        "--batch",
-        "2",
-        "--window",
-        "32",
-    ]));
-    ok(&aagc(&["export", "--model", s(&run), "-o", s(&onnx)]));
+    synth(&data, "5");
+    train_and_export(&data, &run, &onnx, &[]);
 
     let from_run = ok(&aagc(&[
         "eval",
@@ -200,15 +219,7 @@ fn eval_errors_name_the_problem() {
 
     // A baseline has no ONNX form: offline works, streaming is refused with the reason.
     let (data, run) = (tmp.path().join("data"), tmp.path().join("g-gru"));
-    ok(&aagc(&[
-        "synth",
-        "--minutes",
-        "0.05",
-        "--seed",
-        "6",
-        "--out",
-        s(&data),
-    ]));
+    synth(&data, "6");
     ok(&aagc(&[
         "train",
         "--config",
@@ -262,4 +273,55 @@ fn demo_runs_without_shared_data() {
     assert!(out.contains("demo.gif"), "{out}");
     assert!(tmp.path().join("demo.gif").is_file());
     assert!(tmp.path().join("demo.png").is_file());
+}
+
+/// The TransPose-style pipeline end to end: `aagc info`, training a tiny `small-tp`, its export
+/// (one file, twelve AagcLstm nodes), `aagc model`, and `aagc eval` from the run folder (native
+/// chain), from the file (tract) and streamed with a window to the end (sessions), agreeing.
+#[test]
+fn a_transpose_pipeline_trains_exports_evaluates_and_streams() {
+    let info = ok(&aagc(&["info", "--config", "paper-tp"]));
+    assert!(
+        info.contains("25,233,285") && info.contains("s3.out.b") && info.contains("stage 1"),
+        "{info}"
+    );
+    let tmp = tempfile::tempdir().unwrap();
+    let (data, run, onnx) = (
+        tmp.path().join("data"),
+        tmp.path().join("run"),
+        tmp.path().join("tp.onnx"),
+    );
+    synth(&data, "6");
+    let trained = train_and_export(
+        &data,
+        &run,
+        &onnx,
+        &["--config", "small-tp", "--hidden", "8"],
+    );
+    assert!(trained.contains("small-tp"), "{trained}");
+    let model = ok(&aagc(&["model", s(&onnx)]));
+    assert!(
+        model.contains("s1.l1f.W") && model.contains("s3.out.b"),
+        "{model}"
+    );
+    let eval = |args: &[&str]| {
+        let mut a = vec!["eval", "--data", s(&data), "--json", "-"];
+        a.extend_from_slice(args);
+        sequences(&ok(&aagc(&a)))
+    };
+    let native = eval(&["--model", s(&run)]);
+    let file = eval(&["--model", s(&onnx)]);
+    assert_close(
+        &native,
+        &file,
+        RUNTIME_METRIC_TOL,
+        "pipeline: run folder vs ONNX",
+    );
+    let streamed = eval(&["--model", s(&onnx), "--lookahead", "600"]);
+    assert_close(
+        &file,
+        &streamed,
+        STREAM_METRIC_TOL,
+        "pipeline: offline vs L = ∞",
+    );
 }

@@ -53,7 +53,7 @@ pub struct Variant {
 }
 
 /// The variants, in table order.
-pub const VARIANTS: [Variant; 8] = [
+pub const VARIANTS: [Variant; 10] = [
     Variant {
         key: "aagc-lstm",
         label: "AAGC-LSTM (ours)",
@@ -121,6 +121,24 @@ pub const VARIANTS: [Variant; 8] = [
         key: "aagc-kipf-init",
         label: "AAGC-LSTM, A initialised as Kipf Â (diagnostic)",
         preset: "small",
+        llw: true,
+        cda: true,
+        tables: &[1],
+        adjacency: Some(AdjacencyInit::Kipf),
+    },
+    Variant {
+        key: "tp",
+        label: "AAGC-LSTM, TransPose-style (TP)",
+        preset: "small-tp",
+        llw: true,
+        cda: true,
+        tables: &[1],
+        adjacency: None,
+    },
+    Variant {
+        key: "tp-kipf-init",
+        label: "AAGC-LSTM TP, A initialised as Kipf Â",
+        preset: "small-tp",
         llw: true,
         cda: true,
         tables: &[1],

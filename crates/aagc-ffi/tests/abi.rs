@@ -249,6 +249,33 @@ fn pose_diff(ffi: &[AagcPose], rust: &[PoseFrame]) -> f64 {
     e
 }
 
+/// A TransPose-style pipeline file (three networks) loads and streams through the C ABI as
+/// any model does, pose for pose the runtime's (offline and L = 5), and has no root.
+#[test]
+fn a_transpose_pipeline_streams_through_the_abi() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = export_with(dir.path(), "small-tp", 13, false);
+    let model = load(&path);
+    let rust_model = Model::load(&path, LoadOptions::default()).unwrap();
+    let frames: Vec<AagcFrame> = stream(20, 9)
+        .iter()
+        .map(|(o, a)| AagcFrame::from_matrices(o, a))
+        .collect();
+    for lookahead in [0, 5] {
+        let s = new_session(model, lookahead);
+        let ffi = run_ffi(s, &frames);
+        let rust = run_rust(&rust_model, lookahead as usize, &frames);
+        assert_eq!(ffi.len(), frames.len());
+        assert!(ffi.iter().all(|p| p.has_root == 0));
+        let e = pose_diff(&ffi, &rust);
+        assert!(e < FFI_ABS_TOL, "L = {lookahead}: {e:e}");
+        // SAFETY: live handle.
+        assert_eq!(unsafe { aagc_session_free(s) }, AAGC_OK);
+    }
+    // SAFETY: live handle.
+    assert_eq!(unsafe { aagc_model_free(model) }, AAGC_OK);
+}
+
 /// A model with a root-motion head: the ABI reports it in the model info and every pose
 /// carries the runtime's contacts, velocity and translation (offline and streamed).
 #[test]

@@ -47,6 +47,13 @@
 //!
 //! Frozen tensors ([`LayerRow::trainable`] = false) count in [`ModelConfig::param_count`] ("all
 //! tensors") but not in [`ModelConfig::trainable_count`].
+//!
+//! # The TransPose-style pipeline ([`Pipeline::TransPose`], presets `small-tp`, `paper-tp`)
+//! The paper's "Ours (TP)" (Sec. 3): three networks of the configured size in a chain
+//! ([`ModelConfig::stage_configs`]): stage 1 `12 → 3` (positions of the outermost graph joints),
+//! stage 2 `15 → 3` (all 15 joint positions), stage 3 `15 → 9` (the rotations). Their tensors
+//! carry the stage's prefix: `s1.inp.A`, …, `s3.out.b`. The pipeline's input and output are
+//! the standalone network's (`12` and `9` features per node); [`crate::tp`] runs it.
 
 use serde::{Deserialize, Serialize};
 
@@ -271,6 +278,9 @@ pub struct ModelConfig {
     /// The recurrent cell (`aagc-lstm` when absent, so older files load unchanged).
     #[serde(default)]
     pub cell: CellKind,
+    /// One network or the TransPose-style chain of three (`standalone` when absent).
+    #[serde(default, skip_serializing_if = "Pipeline::is_standalone")]
+    pub pipeline: Pipeline,
 }
 
 fn default_true() -> bool {
@@ -295,8 +305,38 @@ fn default_dropout_hidden() -> f64 {
     0.3
 }
 
+/// One network, or the TransPose-style three-stage chain (module doc).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Pipeline {
+    /// One network `12 → 9` per node (the paper's "Ours").
+    #[default]
+    Standalone,
+    /// Three networks: leaf-joint positions, all joint positions, rotations ("Ours (TP)").
+    TransPose,
+}
+
+impl Pipeline {
+    /// True for [`Pipeline::Standalone`] (serde leaves the field out then, so the files of
+    /// standalone networks are unchanged).
+    pub fn is_standalone(&self) -> bool {
+        *self == Pipeline::Standalone
+    }
+}
+
+/// The stages of a TransPose-style pipeline (module doc).
+pub const TP_STAGES: usize = 3;
+
+/// Output features of each TransPose-style stage: a position (3), a position, a rotation (9).
+pub const TP_STAGE_OUTPUTS: [usize; TP_STAGES] = [3, 3, 9];
+
+/// The name prefix of stage `k` (0-based) of a TransPose-style pipeline: `s1`, `s2`, `s3`.
+pub fn stage_prefix(k: usize) -> String {
+    format!("s{}", k + 1)
+}
+
 /// Names of the presets of [`ModelConfig::preset`].
-pub const PRESETS: [&str; 9] = [
+pub const PRESETS: [&str; 11] = [
     "paper",
     "medium",
     "small",
@@ -306,6 +346,8 @@ pub const PRESETS: [&str; 9] = [
     "g-gru",
     "paper-g-gru",
     "gru",
+    "small-tp",
+    "paper-tp",
 ];
 
 impl Default for ModelConfig {
@@ -359,8 +401,9 @@ impl ModelConfig {
     /// `causal` (H = 64, forward only), and the baselines, each bidirectional with 2 layers
     /// like `small`: `gcn-lstm` (H = 64), `flat-lstm` (H = [`FLAT_HIDDEN`] = 61, one node of
     /// 180 → 135 features), `g-gru` (H = 64; `paper-g-gru` the same cell at H = 512, the
-    /// paper's 9,460,047 parameters) and `gru` (H = 64). Other fields take their defaults
-    /// (2 layers, distance adjacency, dropout 0.2 / 0.3).
+    /// paper's 9,460,047 parameters) and `gru` (H = 64); `small-tp` (H = 64) and `paper-tp`
+    /// (H = 512), the TransPose-style pipeline of three such networks. Other fields take
+    /// their defaults (2 layers, distance adjacency, dropout 0.2 / 0.3).
     pub fn preset(name: &str) -> Result<Self> {
         match name {
             "paper" => Ok(ModelConfig::with_hidden("paper", 512)),
@@ -396,6 +439,14 @@ impl ModelConfig {
                 cell: CellKind::Gru,
                 ..ModelConfig::with_hidden("gru", 64)
             }),
+            "small-tp" => Ok(ModelConfig {
+                pipeline: Pipeline::TransPose,
+                ..ModelConfig::with_hidden("small-tp", 64)
+            }),
+            "paper-tp" => Ok(ModelConfig {
+                pipeline: Pipeline::TransPose,
+                ..ModelConfig::with_hidden("paper-tp", 512)
+            }),
             other => Err(ModelError::Config(format!(
                 "unknown preset `{other}`; known presets: {}",
                 PRESETS.join(", ")
@@ -418,12 +469,50 @@ impl ModelConfig {
             dropout_input: default_dropout_input(),
             dropout_hidden: default_dropout_hidden(),
             cell: CellKind::AagcLstm,
+            pipeline: Pipeline::Standalone,
         }
+    }
+
+    /// True for a TransPose-style pipeline.
+    pub fn is_tp(&self) -> bool {
+        self.pipeline == Pipeline::TransPose
+    }
+
+    /// The networks of the pipeline, first to last: `[self]` for a standalone network; for a
+    /// TransPose-style one, three standalone networks of this size, `12 → 3`, `15 → 3`,
+    /// `15 → 9` (named `NAME/s1`, …).
+    pub fn stage_configs(&self) -> Vec<ModelConfig> {
+        if !self.is_tp() {
+            return vec![self.clone()];
+        }
+        (0..TP_STAGES)
+            .map(|k| ModelConfig {
+                name: format!("{}/{}", self.name, stage_prefix(k)),
+                input_features: if k == 0 {
+                    self.input_features
+                } else {
+                    self.input_features + TP_STAGE_OUTPUTS[k - 1]
+                },
+                output_features: TP_STAGE_OUTPUTS[k],
+                pipeline: Pipeline::Standalone,
+                ..self.clone()
+            })
+            .collect()
     }
 
     /// Checks that the configuration describes a buildable network.
     pub fn validate(&self) -> Result<()> {
         let bad = |m: String| Err(ModelError::Config(m));
+        if self.is_tp()
+            && (self.cell == CellKind::FlatLstm
+                || (self.input_features, self.output_features) != (12, 9))
+        {
+            return bad(format!(
+                "the transpose pipeline needs a graph cell (not flat-lstm), input_features = \
+                 12 and output_features = 9 (got {}, {}, {})",
+                self.cell, self.input_features, self.output_features
+            ));
+        }
         if self.cell == CellKind::FlatLstm {
             if (self.nodes, self.input_features, self.output_features)
                 != (1, FLAT_INPUT_FEATURES, FLAT_OUTPUT_FEATURES)
@@ -512,7 +601,23 @@ impl ModelConfig {
     }
 
     /// The layer table: one row per tensor (layer, tensor, shape, count), canonical order.
+    /// A TransPose-style pipeline lists its stages in order, with their prefixes (`s1.inp.A`,
+    /// layer `stage 1 input AAGC`).
     pub fn layer_table(&self) -> Vec<LayerRow> {
+        if self.is_tp() {
+            return self
+                .stage_configs()
+                .iter()
+                .enumerate()
+                .flat_map(|(k, c)| {
+                    c.layer_table().into_iter().map(move |r| LayerRow {
+                        layer: format!("stage {} {}", k + 1, r.layer),
+                        tensor: format!("{}.{}", stage_prefix(k), r.tensor),
+                        ..r
+                    })
+                })
+                .collect();
+        }
         let (n, h) = (self.nodes, self.hidden);
         let frozen = self.cell.frozen_adjacency();
         let row = |layer: &str, tensor: String, shape: Vec<usize>| LayerRow {
@@ -687,6 +792,59 @@ mod tests {
         assert_eq!(c.param_count(), 8_412_123);
         println!("paper: {} parameters", group_thousands(c.param_count()));
         print!("{}", format_layer_table(&c.layer_table()));
+    }
+
+    /// The TransPose-style pipeline at paper size: three paper networks, stage 1 with 3
+    /// outputs per node instead of 9 (`out.W`, `out.b`: −6·512 − 6), stages 2 and 3 with 15
+    /// inputs instead of 12 (`inp.W`: +3·512).
+    #[test]
+    fn paper_tp_is_three_paper_networks() {
+        let c = ModelConfig::preset("paper-tp").unwrap();
+        let paper = 8_412_123;
+        let stage = [
+            paper - 6 * 512 - 6,
+            paper - 6 * 512 - 6 + 3 * 512,
+            paper + 3 * 512,
+        ];
+        assert_eq!(stage, [8_409_045, 8_410_581, 8_413_659]);
+        let counts: Vec<usize> = c.stage_configs().iter().map(|s| s.param_count()).collect();
+        assert_eq!(counts, stage);
+        assert_eq!(c.param_count(), 25_233_285);
+        let table = c.layer_table();
+        assert_eq!(
+            table.len(),
+            3 * ModelConfig::preset("paper").unwrap().layer_table().len()
+        );
+        assert_eq!(table[0].tensor, "s1.inp.A");
+        assert_eq!(table.last().unwrap().tensor, "s3.out.b");
+        assert!(table.iter().all(|r| r.layer.starts_with("stage ")));
+        // A pipeline of flat networks, or with other input or output sizes, is refused.
+        for bad in [
+            ModelConfig {
+                input_features: 13,
+                ..c.clone()
+            },
+            ModelConfig {
+                cell: CellKind::FlatLstm,
+                ..ModelConfig::preset("flat-lstm").unwrap()
+            },
+        ] {
+            let bad = ModelConfig {
+                pipeline: Pipeline::TransPose,
+                ..bad
+            };
+            assert!(
+                bad.validate()
+                    .unwrap_err()
+                    .to_string()
+                    .contains("transpose")
+            );
+        }
+        // A standalone config's JSON has no `pipeline` field; a pipeline's has.
+        let json = serde_json::to_string(&ModelConfig::preset("small").unwrap()).unwrap();
+        assert!(!json.contains("pipeline"), "{json}");
+        let json = serde_json::to_string(&c).unwrap();
+        assert!(json.contains(r#""pipeline":"transpose""#), "{json}");
     }
 
     /// G-GRU as the paper counts it (Sec. 3): per cell the AAGC-LSTM cell's count with the four

@@ -169,6 +169,12 @@ pub fn forward(
         threads,
         ..FastOptions::default()
     };
+    if params.is_tp() {
+        let mut outs = crate::tp::forward_with(params, x, dropout, |p, x, d| {
+            Ok(run(p, x, shape, d, opts, Keep::Nothing)?.pred)
+        })?;
+        return Ok(outs.pop().expect("three stages"));
+    }
     Ok(run(params, x, shape, dropout, opts, Keep::Nothing)?.pred)
 }
 
@@ -222,6 +228,12 @@ pub fn forward_features(
         threads,
         ..FastOptions::default()
     };
+    if params.is_tp() {
+        return Err(ModelError::input(
+            "params",
+            "a transpose pipeline has no root-motion features",
+        ));
+    }
     let trace = run(params, x, shape, None, opts, Keep::Last)?;
     let features = trace
         .items

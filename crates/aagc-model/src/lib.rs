@@ -9,6 +9,7 @@
 //! the 9 entries of a row-major 3×3 global joint rotation in the pelvis frame. Gate order is
 //! i, f, g, o everywhere.
 
+pub mod batch;
 pub mod config;
 pub mod error;
 pub mod fast;
@@ -22,6 +23,7 @@ pub mod reference;
 pub mod root;
 #[cfg(any(test, feature = "testing"))]
 pub mod testing;
+pub mod tp;
 
 pub use config::{AdjacencyInit, AdjacencyScale, CellKind, LayerRow, ModelConfig};
 pub use error::{ModelError, Result};

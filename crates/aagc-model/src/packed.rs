@@ -969,15 +969,33 @@ pub struct PackedNet {
     pub out: PackedAagc,
     /// The root-motion head, when the model has one ([`PackedNet::with_root`]).
     pub root: Option<PackedRoot>,
+    /// The later stages of a TransPose-style pipeline (`crate::tp`; this network is stage 1),
+    /// each packed alike; empty for a standalone network.
+    pub next: Vec<PackedNet>,
 }
 
 impl PackedNet {
-    /// Packs `params` (an AAGC-LSTM network: `aagc-lstm`, `gcn-lstm` or `flat-lstm` cells) for
-    /// `n` nodes.
+    /// Packs `params` (an AAGC-LSTM network: `aagc-lstm`, `gcn-lstm` or `flat-lstm` cells; or
+    /// a TransPose-style pipeline of them, stage 1 here and the others in
+    /// [`PackedNet::next`]) for `n` nodes.
     ///
     /// # Errors
     /// Parameters whose shapes do not form such a network.
     pub fn new(params: &Params<f32>, n: usize) -> Result<Self> {
+        if params.is_tp() {
+            let nets = crate::tp::stages(params)?;
+            let mut first = Self::one(nets[0], n)?;
+            first.next = nets[1..]
+                .iter()
+                .map(|p| Self::one(p, n))
+                .collect::<Result<_>>()?;
+            return Ok(first);
+        }
+        Self::one(params, n)
+    }
+
+    /// Packs one network (not its `stages`).
+    fn one(params: &Params<f32>, n: usize) -> Result<Self> {
         let h = params.inp.w.shape.get(1).copied().unwrap_or(0);
         let layers = params
             .layers
@@ -996,6 +1014,7 @@ impl PackedNet {
             layers,
             out: PackedAagc::new(&params.out, n)?,
             root: None,
+            next: Vec::new(),
         })
     }
 
@@ -1004,6 +1023,12 @@ impl PackedNet {
     /// # Errors
     /// A head that does not read the last layer's `N·H` features.
     pub fn with_root(mut self, head: &crate::root::RootHead<f32>) -> Result<Self> {
+        if !self.next.is_empty() {
+            return Err(ModelError::input(
+                "root head",
+                "a transpose pipeline takes no root-motion head",
+            ));
+        }
         let (n, h) = (self.inp.n, self.inp.outputs());
         head.check(Some(n * h))?;
         self.root = Some(PackedRoot::new(head)?);
@@ -1021,6 +1046,12 @@ impl PackedNet {
             + self.inp.bytes()
             + self.out.bytes()
             + self.root.as_ref().map_or(0, PackedRoot::bytes)
+            + self.next.iter().map(PackedNet::bytes).sum::<usize>()
+    }
+
+    /// The networks in order: this one, then [`PackedNet::next`].
+    pub fn stages(&self) -> impl Iterator<Item = &PackedNet> {
+        std::iter::once(self).chain(&self.next)
     }
 }
 

@@ -39,7 +39,7 @@ use rand::{Rng, SeedableRng};
 #[cfg(any(test, feature = "train"))]
 use rand_chacha::ChaCha8Rng;
 
-use crate::config::{CellKind, ModelConfig, TensorSpec, cell_prefix};
+use crate::config::{CellKind, ModelConfig, TensorSpec, cell_prefix, stage_prefix};
 use crate::error::{ModelError, Result};
 use crate::float::Float;
 
@@ -220,6 +220,12 @@ pub struct Params<T> {
     pub out: Aagc<T>,
     /// The cell kind (which recurrence the layers run, whether the `A` are frozen).
     pub cell: CellKind,
+    /// The networks that feed this one in a TransPose-style pipeline (stages 1 and 2, each
+    /// standalone; this network is stage 3), empty for a standalone network. See
+    /// [`crate::tp`]: [`crate::fast::forward`] and [`crate::reference::forward`] run the whole
+    /// chain; everything else that takes `Params` ([`Params::dims`], the traces) concerns this
+    /// network alone.
+    pub stages: Vec<Params<T>>,
 }
 
 /// A tensor as raw little-endian bytes, for safetensors serialisation.
@@ -244,6 +250,36 @@ impl safetensors::View for &Raw {
     }
 }
 
+/// The tensors of one network's parts, mutable, unprefixed, canonical order.
+fn tensors_mut_of<'a, T: Float>(
+    inp: &'a mut Aagc<T>,
+    layers: &'a mut [Layer<T>],
+    out: &'a mut Aagc<T>,
+) -> Vec<(String, &'a mut Tensor<T>)> {
+    let mut v = vec![
+        ("inp.A".to_string(), &mut inp.a),
+        ("inp.W".to_string(), &mut inp.w),
+        ("inp.b".to_string(), &mut inp.b),
+    ];
+    for (l, layer) in layers.iter_mut().enumerate() {
+        let Layer { fwd, bwd } = layer;
+        for (backward, c) in [(false, Some(fwd)), (true, bwd.as_mut())] {
+            if let Some(c) = c {
+                let p = cell_prefix(l, backward);
+                v.extend(
+                    c.tensors_mut()
+                        .into_iter()
+                        .map(|(k, t)| (format!("{p}.{k}"), t)),
+                );
+            }
+        }
+    }
+    v.push(("out.A".to_string(), &mut out.a));
+    v.push(("out.W".to_string(), &mut out.w));
+    v.push(("out.b".to_string(), &mut out.b));
+    v
+}
+
 fn memory() -> PathBuf {
     PathBuf::from("<memory>")
 }
@@ -254,6 +290,18 @@ impl<T: Float> Params<T> {
     #[cfg(any(test, feature = "train"))]
     pub fn init(config: &ModelConfig, seed: u64) -> Result<Self> {
         config.validate()?;
+        if config.is_tp() {
+            // Stage k draws from seed + k.
+            let mut nets = config
+                .stage_configs()
+                .iter()
+                .enumerate()
+                .map(|(k, c)| Self::init(c, seed.wrapping_add(k as u64)))
+                .collect::<Result<Vec<_>>>()?;
+            let mut last = nets.pop().expect("three stages");
+            last.stages = nets;
+            return Ok(last);
+        }
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let adj = config.initial_adjacency();
         let n = config.nodes;
@@ -320,6 +368,7 @@ impl<T: Float> Params<T> {
             layers,
             out,
             cell: kind,
+            stages: Vec::new(),
         })
     }
 
@@ -372,6 +421,33 @@ impl<T: Float> Params<T> {
                 format!("not a tensor of config `{}`", config.name),
             ));
         }
+        if config.is_tp() {
+            // Names checked above; each stage takes the tensors of its prefix.
+            let mut nets = config
+                .stage_configs()
+                .iter()
+                .enumerate()
+                .map(|(k, c)| {
+                    let prefix = format!("{}.", stage_prefix(k));
+                    let keys: Vec<String> = named
+                        .keys()
+                        .filter(|n| n.starts_with(&prefix))
+                        .cloned()
+                        .collect();
+                    let sub = keys
+                        .into_iter()
+                        .map(|n| {
+                            let t = named.remove(&n).expect("listed");
+                            (n[prefix.len()..].to_string(), t)
+                        })
+                        .collect();
+                    Self::from_named_at(path, c, sub)
+                })
+                .collect::<Result<Vec<_>>>()?;
+            let mut last = nets.pop().expect("three stages");
+            last.stages = nets;
+            return Ok(last);
+        }
         let mut take = |name: String| named.remove(&name).expect("checked above");
         let mut aagc = |p: &str| Aagc {
             a: take(format!("{p}.A")),
@@ -401,6 +477,7 @@ impl<T: Float> Params<T> {
             layers,
             out,
             cell: config.cell,
+            stages: Vec::new(),
         })
     }
 
@@ -445,15 +522,38 @@ impl<T: Float> Params<T> {
             ..ModelConfig::default()
         };
         config.validate()?;
-        for (spec, (name, t)) in config.tensor_specs().iter().zip(self.tensors()) {
+        for (spec, (name, t)) in config.tensor_specs().iter().zip(self.own_tensors()) {
             debug_assert_eq!(spec.name, name);
             check_shape(&memory(), spec, &t.shape, t.data.len())?;
         }
         Ok(dims)
     }
 
-    /// Every tensor with its name, in the canonical order of [`ModelConfig::tensor_specs`].
+    /// True for stage 3 of a TransPose-style pipeline (it holds the other stages).
+    pub fn is_tp(&self) -> bool {
+        !self.stages.is_empty()
+    }
+
+    /// Every tensor with its name, in the canonical order of [`ModelConfig::tensor_specs`]:
+    /// for a TransPose-style pipeline the stages' in order, each name with its stage's prefix.
     pub fn tensors(&self) -> Vec<(String, &Tensor<T>)> {
+        if !self.is_tp() {
+            return self.own_tensors();
+        }
+        let mut v = Vec::new();
+        for (k, p) in self.stages.iter().chain([self]).enumerate() {
+            let prefix = stage_prefix(k);
+            v.extend(
+                p.own_tensors()
+                    .into_iter()
+                    .map(|(n, t)| (format!("{prefix}.{n}"), t)),
+            );
+        }
+        v
+    }
+
+    /// Every tensor of this network alone (not its [`Params::stages`]), unprefixed.
+    pub fn own_tensors(&self) -> Vec<(String, &Tensor<T>)> {
         let mut v = vec![
             ("inp.A".to_string(), &self.inp.a),
             ("inp.W".to_string(), &self.inp.w),
@@ -477,30 +577,31 @@ impl<T: Float> Params<T> {
         v
     }
 
-    /// Every tensor with its name, mutable, in the canonical order.
+    /// Every tensor with its name, mutable, in the canonical order of [`Params::tensors`].
     pub fn tensors_mut(&mut self) -> Vec<(String, &mut Tensor<T>)> {
-        let mut v = vec![
-            ("inp.A".to_string(), &mut self.inp.a),
-            ("inp.W".to_string(), &mut self.inp.w),
-            ("inp.b".to_string(), &mut self.inp.b),
-        ];
-        for (l, layer) in self.layers.iter_mut().enumerate() {
-            let Layer { fwd, bwd } = layer;
-            for (backward, c) in [(false, Some(fwd)), (true, bwd.as_mut())] {
-                if let Some(c) = c {
-                    let p = cell_prefix(l, backward);
-                    v.extend(
-                        c.tensors_mut()
-                            .into_iter()
-                            .map(|(k, t)| (format!("{p}.{k}"), t)),
-                    );
-                }
-            }
+        let Params {
+            inp,
+            layers,
+            out,
+            stages,
+            ..
+        } = self;
+        if stages.is_empty() {
+            return tensors_mut_of(inp, layers, out);
         }
-        v.push(("out.A".to_string(), &mut self.out.a));
-        v.push(("out.W".to_string(), &mut self.out.w));
-        v.push(("out.b".to_string(), &mut self.out.b));
+        let mut v = Vec::new();
+        let own = tensors_mut_of(inp, layers, out);
+        let stage_tensors = stages.iter_mut().map(|p| p.own_tensors_mut());
+        for (k, ts) in stage_tensors.chain([own]).enumerate() {
+            let prefix = stage_prefix(k);
+            v.extend(ts.into_iter().map(|(n, t)| (format!("{prefix}.{n}"), t)));
+        }
         v
+    }
+
+    /// Every tensor of this network alone, mutable, unprefixed.
+    pub fn own_tensors_mut(&mut self) -> Vec<(String, &mut Tensor<T>)> {
+        tensors_mut_of(&mut self.inp, &mut self.layers, &mut self.out)
     }
 
     /// The tensor called `name`, if any.
@@ -555,6 +656,7 @@ impl<T: Float> Params<T> {
                 .collect(),
             out: aagc(&self.out),
             cell: self.cell,
+            stages: self.stages.iter().map(|p| p.cast()).collect(),
         }
     }
 
@@ -788,18 +890,21 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let kipf = crate::config::kipf_adjacency();
         for name in crate::config::PRESETS {
-            if name == "paper" {
-                continue; // same code as small, 60× the size
+            if name == "paper" || name == "paper-tp" {
+                continue; // same code as small and small-tp, 60× the size
             }
             let c = ModelConfig::preset(name).unwrap();
             let p = Params::<f32>::init(&c, 2).unwrap();
             assert_eq!(p.cell, c.cell);
             assert_eq!(p.param_count(), c.param_count(), "{name}");
+            // `dims` is the last network's (for a pipeline, stage 3: 15 inputs per node).
             let d = p.dims().unwrap();
+            let last = c.stage_configs().pop().unwrap();
             assert_eq!(
                 (d.nodes, d.input, d.hidden, d.cell),
-                (c.nodes, c.input_features, c.hidden, c.cell)
+                (last.nodes, last.input_features, last.hidden, last.cell)
             );
+            assert_eq!(p.is_tp(), c.is_tp(), "{name}");
             let path = dir.path().join(format!("{name}.safetensors"));
             p.save(&path, &c).unwrap();
             let (c2, p2) = Params::<f32>::load(&path).unwrap();

@@ -43,243 +43,11 @@
 //! A mask is either shared over time (`[B, N, F]`, the variational / Keras
 //! `recurrent_dropout` form, [`Mask::per_step`] = false) or drawn per frame (`[B, T, N, F]`).
 
-#[cfg(any(test, feature = "train"))]
-use rand::Rng;
-
+pub use crate::batch::{CellMasks, Dropout, Mask, SeqShape};
 use crate::config::CellKind;
 use crate::error::{ModelError, Result};
 use crate::float::{Float, sigmoid};
 use crate::params::{Cell, Dims, Params};
-
-/// Batch size, padded sequence length and the valid length of each sequence.
-#[derive(Clone, Debug, PartialEq, Eq)]
-pub struct SeqShape {
-    /// Batch size B.
-    pub batch: usize,
-    /// Padded frames T.
-    pub frames: usize,
-    /// Valid frames per sequence, each `≤ frames`.
-    pub lengths: Vec<usize>,
-}
-
-impl SeqShape {
-    /// `batch` sequences of `frames` valid frames each.
-    pub fn full(batch: usize, frames: usize) -> Self {
-        SeqShape {
-            batch,
-            frames,
-            lengths: vec![frames; batch],
-        }
-    }
-
-    /// `lengths.len()` sequences padded to `frames`; an error if a length exceeds `frames`.
-    pub fn padded(frames: usize, lengths: Vec<usize>) -> Result<Self> {
-        let s = SeqShape {
-            batch: lengths.len(),
-            frames,
-            lengths,
-        };
-        s.check()?;
-        Ok(s)
-    }
-
-    /// Checks `lengths.len() == batch` and every length `≤ frames`.
-    pub fn check(&self) -> Result<()> {
-        if self.lengths.len() != self.batch {
-            return Err(ModelError::input(
-                "lengths",
-                format!("{} lengths for batch {}", self.lengths.len(), self.batch),
-            ));
-        }
-        if let Some((b, l)) = self
-            .lengths
-            .iter()
-            .enumerate()
-            .find(|(_, l)| **l > self.frames)
-        {
-            return Err(ModelError::input(
-                "lengths",
-                format!("sequence {b} has length {l} > {} frames", self.frames),
-            ));
-        }
-        Ok(())
-    }
-
-    /// Total valid frames `Σ_b lengths[b]`.
-    pub fn valid_frames(&self) -> usize {
-        self.lengths.iter().sum()
-    }
-
-    /// Whether frame `t` of sequence `b` is valid.
-    pub fn is_valid(&self, b: usize, t: usize) -> bool {
-        t < self.lengths[b]
-    }
-
-    /// The frames of sequence `b` in the order a direction visits them.
-    pub fn order(&self, b: usize, backward: bool) -> Vec<usize> {
-        let len = self.lengths[b];
-        if backward {
-            (0..len).rev().collect()
-        } else {
-            (0..len).collect()
-        }
-    }
-}
-
-/// A dropout multiplier mask for one cell input, `[B, N, F]` (shared over time) or
-/// `[B, T, N, F]` (per frame), row-major.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Mask<T> {
-    /// The multipliers.
-    pub data: Vec<T>,
-    /// `true`: one mask per frame `[B, T, N, F]`; `false`: one per sequence `[B, N, F]`.
-    pub per_step: bool,
-}
-
-impl<T: Float> Mask<T> {
-    /// The same mask in another float type.
-    pub fn cast<U: Float>(&self) -> Mask<U> {
-        Mask {
-            data: self.data.iter().map(|v| U::from_f64(v.to_f64())).collect(),
-            per_step: self.per_step,
-        }
-    }
-
-    /// The `[N·F]` slice that multiplies frame `t` of sequence `b`.
-    pub fn slice(&self, b: usize, t: usize, frames: usize, size: usize) -> &[T] {
-        let o = if self.per_step {
-            (b * frames + t) * size
-        } else {
-            b * size
-        };
-        &self.data[o..o + size]
-    }
-
-    /// Inverted-dropout mask: each entry 0 with probability `p`, else `1/(1−p)`. Training
-    /// code (feature `train`).
-    #[cfg(any(test, feature = "train"))]
-    pub fn sample(
-        rng: &mut impl Rng,
-        p: f64,
-        shape: &SeqShape,
-        size: usize,
-        per_step: bool,
-    ) -> Self {
-        let count = shape.batch * size * if per_step { shape.frames } else { 1 };
-        let keep = T::from_f64(1.0 / (1.0 - p));
-        let data = (0..count)
-            .map(|_| {
-                if rng.random::<f64>() < p {
-                    T::ZERO
-                } else {
-                    keep
-                }
-            })
-            .collect();
-        Mask { data, per_step }
-    }
-
-    fn check(&self, what: &str, shape: &SeqShape, size: usize) -> Result<()> {
-        let want = shape.batch * size * if self.per_step { shape.frames } else { 1 };
-        if self.data.len() != want {
-            return Err(ModelError::input(
-                what,
-                format!(
-                    "{} values, expected {want} ({} mask of {size} per {})",
-                    self.data.len(),
-                    if self.per_step { "per-frame" } else { "shared" },
-                    if self.per_step { "frame" } else { "sequence" }
-                ),
-            ));
-        }
-        Ok(())
-    }
-}
-
-/// The two masks of one cell: on its input `x_t` (`[·, N, In]`) and on `h_{t−1}` (`[·, N, H]`).
-#[derive(Clone, Debug, PartialEq)]
-pub struct CellMasks<T> {
-    /// Multiplies the cell input `x_t`.
-    pub x: Mask<T>,
-    /// Multiplies the recurrent input `h_{t−1}`.
-    pub h: Mask<T>,
-}
-
-/// Dropout masks for every cell: `cells[layer][direction]`, direction 0 = forward, 1 = backward.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Dropout<T> {
-    /// Per layer, per direction.
-    pub cells: Vec<Vec<CellMasks<T>>>,
-}
-
-impl<T: Float> Dropout<T> {
-    /// The same masks in another float type.
-    pub fn cast<U: Float>(&self) -> Dropout<U> {
-        Dropout {
-            cells: self
-                .cells
-                .iter()
-                .map(|l| {
-                    l.iter()
-                        .map(|c| CellMasks {
-                            x: c.x.cast(),
-                            h: c.h.cast(),
-                        })
-                        .collect()
-                })
-                .collect(),
-        }
-    }
-
-    /// Draws inverted-dropout masks for every cell of a network of `dims`: probability `p_x`
-    /// on cell inputs, `p_h` on recurrent inputs. Training code (feature `train`).
-    #[cfg(any(test, feature = "train"))]
-    pub fn sample(
-        rng: &mut impl Rng,
-        dims: &Dims,
-        shape: &SeqShape,
-        p_x: f64,
-        p_h: f64,
-        per_step: bool,
-    ) -> Self {
-        let dirs = if dims.bidirectional { 2 } else { 1 };
-        let n = dims.nodes;
-        let cells = (0..dims.layers)
-            .map(|_| {
-                (0..dirs)
-                    .map(|_| CellMasks {
-                        x: Mask::sample(rng, p_x, shape, n * dims.hidden, per_step),
-                        h: Mask::sample(rng, p_h, shape, n * dims.hidden, per_step),
-                    })
-                    .collect()
-            })
-            .collect();
-        Dropout { cells }
-    }
-
-    /// Checks the mask sizes against the network and the batch.
-    pub fn check(&self, dims: &Dims, shape: &SeqShape) -> Result<()> {
-        let dirs = if dims.bidirectional { 2 } else { 1 };
-        if self.cells.len() != dims.layers || self.cells.iter().any(|c| c.len() != dirs) {
-            return Err(ModelError::input(
-                "dropout",
-                format!(
-                    "masks for {:?} cells per layer, the network has {} layers × {dirs}",
-                    self.cells.iter().map(|c| c.len()).collect::<Vec<_>>(),
-                    dims.layers
-                ),
-            ));
-        }
-        for (l, layer) in self.cells.iter().enumerate() {
-            for (d, m) in layer.iter().enumerate() {
-                let p = crate::config::cell_prefix(l, d == 1);
-                m.x.check(&format!("dropout.{p}.x"), shape, dims.nodes * dims.hidden)?;
-                m.h.check(&format!("dropout.{p}.h"), shape, dims.nodes * dims.hidden)?;
-            }
-        }
-        Ok(())
-    }
-}
 
 /// What one cell step computed, kept for the backward pass. All per node, row-major.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -647,6 +415,12 @@ pub fn forward<T: Float>(
     shape: &SeqShape,
     dropout: Option<&Dropout<T>>,
 ) -> Result<Vec<T>> {
+    if params.is_tp() {
+        let mut outs = crate::tp::forward_with(params, x, dropout, |p, x, d| {
+            Ok(forward_trace(p, x, shape, d)?.pred)
+        })?;
+        return Ok(outs.pop().expect("three stages"));
+    }
     Ok(forward_trace(params, x, shape, dropout)?.pred)
 }
 
@@ -775,23 +549,39 @@ pub fn forward_trace<T: Float>(
 ///   carries to frame `t + 1` is the one after `W`'s first frame;
 /// - the output AAGC gives frame `t` from the last layer's output at `t`.
 ///
+/// A TransPose-style pipeline ([`crate::tp`]) streams as one deeper network: each later
+/// stage's input on `W` is the scaled input with the previous stage's output on `W`, and
+/// every layer of a later stage (its first too) runs as a later layer above.
+///
 /// With `L ≥ T − 1` every window reaches the end and this is [`forward`]. f64 only (compiled
 /// optimised where the tests call it). The independent reference for `aagc_runtime::Session`.
 ///
 /// # Errors
 /// Parameters that are not an AAGC-LSTM network, or `x` not `[T, N, F_in]`.
 pub fn windowed_stream(params: &Params<f64>, x: &[f64], lookahead: usize) -> Result<Vec<f64>> {
-    let dims = params.dims()?;
-    if matches!(params.cell, CellKind::Gru | CellKind::GGru) {
+    // A TransPose-style pipeline streams as one deeper network: each later stage's input on
+    // the window is the previous stage's output on that window (with the scaled input), and
+    // every layer of a later stage runs like a later layer.
+    let nets: Vec<&Params<f64>> = if params.is_tp() {
+        crate::tp::stages(params)?
+    } else {
+        vec![params]
+    };
+    if let Some(p) = nets
+        .iter()
+        .find(|p| matches!(p.cell, CellKind::Gru | CellKind::GGru))
+    {
         return Err(ModelError::input(
             "params",
             format!(
                 "windowed_stream takes the AAGC-LSTM cells (aagc-lstm, gcn-lstm, flat-lstm), \
                  not {}",
-                params.cell
+                p.cell
             ),
         ));
     }
+    let first = nets[0];
+    let dims = first.dims()?;
     let (n, fin, h) = (dims.nodes, dims.input, dims.hidden);
     if !x.len().is_multiple_of(n * fin) {
         return Err(ModelError::input(
@@ -799,6 +589,11 @@ pub fn windowed_stream(params: &Params<f64>, x: &[f64], lookahead: usize) -> Res
             format!("{} values is not [T, {n}, {fin}]", x.len()),
         ));
     }
+    let x = if params.is_tp() {
+        crate::tp::scaled_input(x)
+    } else {
+        x.to_vec()
+    };
     let frames = x.len() / (n * fin);
     let nh = n * h;
     let per_frame = |layer: &crate::params::Aagc<f64>, x: &[f64]| -> Vec<f64> {
@@ -813,30 +608,43 @@ pub fn windowed_stream(params: &Params<f64>, x: &[f64], lookahead: usize) -> Res
         out
     };
     let add = |a: &mut Vec<f64>, b: &[f64]| a.iter_mut().zip(b).for_each(|(x, y)| *x += y);
-    let u0 = per_frame(&params.inp, x);
-    let (f1, _, _) = cell_sequence(&params.layers[0].fwd, n, h, &u0, false, None);
-    let mut carried: Vec<Option<(Vec<f64>, Vec<f64>)>> = vec![None; params.layers.len()];
-    let mut out = Vec::with_capacity(frames * n * dims.output);
+    let u0 = per_frame(&first.inp, &x);
+    let (f1, _, _) = cell_sequence(&first.layers[0].fwd, n, h, &u0, false, None);
+    // carried[stage][layer]: the forward state `(h, c)` after the last emitted frame.
+    type State = Option<(Vec<f64>, Vec<f64>)>;
+    let mut carried: Vec<Vec<State>> = nets.iter().map(|p| vec![None; p.layers.len()]).collect();
+    let last = nets.last().expect("one network at least");
+    let mut out = Vec::with_capacity(frames * n * last.out.b.data.len());
     for t in 0..frames {
         let end = (t + lookahead + 1).min(frames);
         let mut y = f1[t * nh..end * nh].to_vec();
-        if let Some(b) = &params.layers[0].bwd {
+        if let Some(b) = &first.layers[0].bwd {
             add(
                 &mut y,
                 &cell_sequence(b, n, h, &u0[t * nh..end * nh], true, None).0,
             );
         }
-        for (l, layer) in params.layers.iter().enumerate().skip(1) {
-            let init = carried[l].as_ref().map(|(a, b)| (&a[..], &b[..]));
-            let (mut next, _, _) = cell_sequence(&layer.fwd, n, h, &y, false, init);
-            let (_, h1, c1) = cell_sequence(&layer.fwd, n, h, &y[..nh], false, init);
-            carried[l] = Some((h1, c1));
-            if let Some(b) = &layer.bwd {
-                add(&mut next, &cell_sequence(b, n, h, &y, true, None).0);
+        for (k, net) in nets.iter().enumerate() {
+            let skip = if k == 0 {
+                1
+            } else {
+                let prev = per_frame(&nets[k - 1].out, &y);
+                let input = crate::tp::stage_input(&x[t * n * fin..end * n * fin], &prev, k);
+                y = per_frame(&net.inp, &input);
+                0
+            };
+            for (l, layer) in net.layers.iter().enumerate().skip(skip) {
+                let init = carried[k][l].as_ref().map(|(a, b)| (&a[..], &b[..]));
+                let (mut next, _, _) = cell_sequence(&layer.fwd, n, h, &y, false, init);
+                let (_, h1, c1) = cell_sequence(&layer.fwd, n, h, &y[..nh], false, init);
+                carried[k][l] = Some((h1, c1));
+                if let Some(b) = &layer.bwd {
+                    add(&mut next, &cell_sequence(b, n, h, &y, true, None).0);
+                }
+                y = next;
             }
-            y = next;
         }
-        out.extend(per_frame(&params.out, &y[..nh]));
+        out.extend(per_frame(&last.out, &y[..nh]));
     }
     Ok(out)
 }
@@ -846,7 +654,7 @@ mod tests {
     use super::*;
     use crate::config::ModelConfig;
     use aagc_testkit::max_rel;
-    use rand::SeedableRng;
+    use rand::{Rng, SeedableRng};
 
     fn random_setup(
         config: &ModelConfig,
@@ -890,6 +698,18 @@ mod tests {
                 assert!(apart <= 1e-12, "causal: {apart:.1e}");
             }
         }
+        // The TransPose-style pipeline: three networks streamed as one.
+        let config = ModelConfig {
+            pipeline: crate::config::Pipeline::TransPose,
+            ..ModelConfig::with_hidden("k", 4)
+        };
+        let (p, x, shape) = random_setup(&config, 7, vec![7], 12);
+        let offline = forward(&p, &x, &shape, None).unwrap();
+        assert_eq!(offline.len(), 7 * 15 * 9);
+        let full = windowed_stream(&p, &x, 6).unwrap();
+        assert!(max_rel(&full, &offline) <= 1e-12, "pipeline");
+        let apart = max_rel(&windowed_stream(&p, &x, 1).unwrap(), &offline);
+        assert!(apart > 1e-3, "pipeline: L = 1 equals offline ({apart:.1e})");
         assert!(
             windowed_stream(
                 &random_setup(&ModelConfig::with_hidden("k", 4), 1, vec![1], 1).0,

@@ -13,6 +13,10 @@
 //! u2 ─ Reshape [T, 15·H] ─ MatMul root.W1 ─ Add root.b1 ─ Relu ─┬─ MatMul root.Wc ─ Add root.bc ─ Sigmoid ─► contact [T,2]
 //!                                                               └─ MatMul root.Wv ─ Add root.bv ─► root_velocity [T,3]
 //! ```
+//! A TransPose-style pipeline (`aagc_model::tp`) is three such networks in one graph, node
+//! and tensor names prefixed `s1.`, `s2.`, `s3.`, with the scaling, mask and concatenations
+//! between them (`tp_nodes`).
+//!
 //! `MatMul(A [N,N], Z [T,N,F])` broadcasts A over time: `A (X W) = (A X) W` per frame, the
 //! AAGC of the paper. Each cell's initial state is one shared zero tensor `[N, H]`
 //! (`ConstantOfShape`). Initializers carry the parameter names of `aagc_model` (`inp.A`,
@@ -69,75 +73,38 @@ fn aagc_nodes(prefix: &str, input: &str, output: &str) -> Vec<NodeProto> {
     ]
 }
 
-/// Builds the ONNX model of `params` (the graph in the module doc), with `meta` in
-/// `metadata_props` and the `AagcLstm` function.
-///
-/// # Errors
-/// If `meta.config` does not describe `params` (hidden size, layers, directions, features), or
-/// the cell is not `aagc-lstm` (baselines are evaluated from their run folder).
-pub fn export(params: &Params<f32>, meta: &ModelMetadata) -> Result<ModelProto> {
-    export_with_root(params, None, meta)
-}
-
-/// [`export`] with an optional root-motion head (outputs `contact` and `root_velocity`, the
-/// module doc).
-///
-/// # Errors
-/// Those of [`export`], and a head that does not read the last layer's `N·H` features.
-pub fn export_with_root(
-    params: &Params<f32>,
-    root: Option<&RootHead<f32>>,
-    meta: &ModelMetadata,
-) -> Result<ModelProto> {
-    for cell in [params.cell, meta.config.cell] {
-        if cell != aagc_model::CellKind::AagcLstm {
-            return Err(OnnxError::metadata(
-                "aagc.config",
-                format!(
-                    "cell {cell} cannot be exported: only aagc-lstm networks have an ONNX form; \
-                     baselines are evaluated from their run folder"
-                ),
-            ));
-        }
-    }
-    let dims = params.dims()?;
-    let c = &meta.config;
-    if (
-        c.hidden,
-        c.layers,
-        c.bidirectional,
-        c.input_features,
-        c.output_features,
-    ) != (
-        dims.hidden,
-        dims.layers,
-        dims.bidirectional,
-        dims.input,
-        dims.output,
-    ) {
-        return Err(OnnxError::metadata(
-            "aagc.config",
-            format!("config {c:?} does not describe the parameters ({dims:?})"),
+/// One network's nodes (the graph of the module doc) from `input` to `output`, every node and
+/// tensor name with `prefix` (`""` for a standalone network, `s1.` … for a pipeline stage);
+/// the cells read the shared `zero_state`, whose node the first network defines (`first`)
+/// after its input AAGC (the node order of every file exported so far). Returns the name of
+/// the last layer's output.
+fn network_nodes(
+    prefix: &str,
+    dims: &aagc_model::Dims,
+    (input, output): (&str, &str),
+    first: bool,
+    nodes: &mut Vec<NodeProto>,
+) -> String {
+    let h = dims.hidden as i64;
+    let u0 = format!("{prefix}u0");
+    nodes.extend(aagc_nodes(&format!("{prefix}inp"), input, &u0));
+    if first {
+        nodes.push(node_with(
+            "ConstantOfShape",
+            "zero_state",
+            &["zero_state.shape"],
+            &["zero_state"],
+            vec![attr_tensor("value", tensor_f32("", &[1], &[0.0]))],
         ));
     }
-    let (n, h) = (dims.nodes as i64, dims.hidden as i64);
-    let mut nodes = aagc_nodes("inp", INPUT, "u0");
-    nodes.push(node_with(
-        "ConstantOfShape",
-        "zero_state",
-        &["zero_state.shape"],
-        &["zero_state"],
-        vec![attr_tensor("value", tensor_f32("", &[1], &[0.0]))],
-    ));
-    let mut initializers = vec![crate::proto::tensor_i64("zero_state.shape", &[2], &[n, h])];
-    let mut current = "u0".to_string();
+    let mut current = u0;
     for l in 0..dims.layers {
         let mut outs = Vec::new();
         for backward in [false, true] {
             if backward && !dims.bidirectional {
                 continue;
             }
-            let p = aagc_model::config::cell_prefix(l, backward);
+            let p = format!("{prefix}{}", aagc_model::config::cell_prefix(l, backward));
             let y = format!("{p}.Y");
             let mut lstm = node_with(
                 OP_TYPE,
@@ -160,7 +127,7 @@ pub fn export_with_root(
             nodes.push(lstm);
             outs.push(y);
         }
-        let next = format!("u{}", l + 1);
+        let next = format!("{prefix}u{}", l + 1);
         if outs.len() == 2 {
             nodes.push(node("Add", &next, &[&outs[0], &outs[1]], &[&next]));
         } else {
@@ -168,11 +135,188 @@ pub fn export_with_root(
         }
         current = next;
     }
-    nodes.extend(aagc_nodes("out", &current, OUTPUT));
+    nodes.extend(aagc_nodes(&format!("{prefix}out"), &current, output));
+    current
+}
+
+/// Name of the scaled input of a TransPose-style pipeline (accelerations × 1/30).
+pub const TP_SCALED_INPUT: &str = "tp.x";
+
+/// The TransPose-style pipeline's nodes (`aagc_model::tp`): the input's accelerations scaled
+/// in the graph (`Mul` by `tp.scale [12]`), the three stages (`s1.*`, `s2.*`, `s3.*`), stage
+/// 1's positions masked to the leaf nodes (`Mul` by `tp.leaf_mask [15, 1]`) and each position
+/// output concatenated to the scaled input (`Concat` on the feature axis) for the next stage:
+/// ```text
+/// imu ─ Mul tp.scale ─► tp.x ─ stage 1 ─► s1.Y [T,15,3] ─ Mul tp.leaf_mask ─► s1.leaf
+/// Concat(tp.x, s1.leaf) ─► s2.X [T,15,15] ─ stage 2 ─► s2.Y [T,15,3]
+/// Concat(tp.x, s2.Y) ─► s3.X [T,15,15] ─ stage 3 ─► pose [T,15,9]
+/// ```
+/// The graph's input is the standalone network's (metadata `acc_scale` 1): onnxruntime, the
+/// runtime and sessions feed it the same features. Returns stage 3's last layer output.
+fn tp_nodes(
+    dims: &aagc_model::Dims,
+    nodes: &mut Vec<NodeProto>,
+    initializers: &mut Vec<crate::pb::TensorProto>,
+) -> String {
+    use aagc_model::tp::{ACC_SCALE, INPUT_FEATURES, leaf_weights};
+    let scale: Vec<f32> = (0..INPUT_FEATURES)
+        .map(|i| if i >= 9 { ACC_SCALE as f32 } else { 1.0 })
+        .collect();
+    initializers.push(tensor_f32("tp.scale", &[INPUT_FEATURES], &scale));
+    let mask: Vec<f32> = leaf_weights().iter().map(|&w| w as f32).collect();
+    initializers.push(tensor_f32("tp.leaf_mask", &[mask.len(), 1], &mask));
+    nodes.push(node(
+        "Mul",
+        TP_SCALED_INPUT,
+        &[INPUT, "tp.scale"],
+        &[TP_SCALED_INPUT],
+    ));
+    let mut input = TP_SCALED_INPUT.to_string();
+    let mut last = String::new();
+    for k in 0..aagc_model::config::TP_STAGES {
+        let sp = aagc_model::config::stage_prefix(k);
+        let output = if k + 1 == aagc_model::config::TP_STAGES {
+            OUTPUT.to_string()
+        } else {
+            format!("{sp}.Y")
+        };
+        last = network_nodes(&format!("{sp}."), dims, (&input, &output), k == 0, nodes);
+        if k + 1 < aagc_model::config::TP_STAGES {
+            let prev = if k == 0 {
+                let leaf = format!("{sp}.leaf");
+                nodes.push(node("Mul", &leaf, &[&output, "tp.leaf_mask"], &[&leaf]));
+                leaf
+            } else {
+                output
+            };
+            let next = format!("{}.X", aagc_model::config::stage_prefix(k + 1));
+            nodes.push(node_with(
+                "Concat",
+                &next,
+                &[TP_SCALED_INPUT, &prev],
+                &[&next],
+                vec![attr_int("axis", 2)],
+            ));
+            input = next;
+        }
+    }
+    last
+}
+
+/// Builds the ONNX model of `params` (the graph in the module doc), with `meta` in
+/// `metadata_props` and the `AagcLstm` function.
+///
+/// # Errors
+/// If `meta.config` does not describe `params` (hidden size, layers, directions, features), or
+/// the cell is not `aagc-lstm` (baselines are evaluated from their run folder).
+pub fn export(params: &Params<f32>, meta: &ModelMetadata) -> Result<ModelProto> {
+    export_with_root(params, None, meta)
+}
+
+/// [`export`] with an optional root-motion head (outputs `contact` and `root_velocity`, the
+/// module doc).
+///
+/// # Errors
+/// Those of [`export`], and a head that does not read the last layer's `N·H` features.
+pub fn export_with_root(
+    params: &Params<f32>,
+    root: Option<&RootHead<f32>>,
+    meta: &ModelMetadata,
+) -> Result<ModelProto> {
+    if params.is_tp() != meta.config.is_tp() {
+        return Err(OnnxError::metadata(
+            "aagc.config",
+            if meta.config.is_tp() {
+                format!(
+                    "config `{}` is a transpose pipeline, the parameters one network",
+                    meta.config.name
+                )
+            } else {
+                format!(
+                    "config `{}` is one network, the parameters a transpose pipeline",
+                    meta.config.name
+                )
+            },
+        ));
+    }
+    if params.is_tp() && root.is_some() {
+        return Err(OnnxError::metadata(
+            "root head",
+            "a transpose pipeline takes no root-motion head (fit one on a standalone network)",
+        ));
+    }
+    if params.is_tp() {
+        // Every stage must be what its stage configuration says.
+        let nets = aagc_model::tp::stages(params)?;
+        for (k, (net, sc)) in nets.iter().zip(meta.config.stage_configs()).enumerate() {
+            let d = net.dims()?;
+            if (d.hidden, d.layers, d.bidirectional, d.input, d.output)
+                != (
+                    sc.hidden,
+                    sc.layers,
+                    sc.bidirectional,
+                    sc.input_features,
+                    sc.output_features,
+                )
+            {
+                return Err(OnnxError::metadata(
+                    "aagc.config",
+                    format!(
+                        "stage {} of config {sc:?} does not describe the parameters ({d:?})",
+                        k + 1
+                    ),
+                ));
+            }
+        }
+    }
+    for cell in [params.cell, meta.config.cell] {
+        if cell != aagc_model::CellKind::AagcLstm {
+            return Err(OnnxError::metadata(
+                "aagc.config",
+                format!(
+                    "cell {cell} cannot be exported: only aagc-lstm networks have an ONNX form; \
+                     baselines are evaluated from their run folder"
+                ),
+            ));
+        }
+    }
+    let dims = params.dims()?;
+    // The configuration of the last (for a standalone network: the only) network.
+    let c = &meta
+        .config
+        .stage_configs()
+        .pop()
+        .expect("one network at least");
+    if (
+        c.hidden,
+        c.layers,
+        c.bidirectional,
+        c.input_features,
+        c.output_features,
+    ) != (
+        dims.hidden,
+        dims.layers,
+        dims.bidirectional,
+        dims.input,
+        dims.output,
+    ) {
+        return Err(OnnxError::metadata(
+            "aagc.config",
+            format!("config {c:?} does not describe the parameters ({dims:?})"),
+        ));
+    }
+    let (n, h) = (dims.nodes as i64, dims.hidden as i64);
+    let mut nodes = Vec::new();
+    let mut initializers = vec![crate::proto::tensor_i64("zero_state.shape", &[2], &[n, h])];
+    let current = if params.is_tp() {
+        tp_nodes(&dims, &mut nodes, &mut initializers)
+    } else {
+        network_nodes("", &dims, (INPUT, OUTPUT), true, &mut nodes)
+    };
     for (name, t) in params.tensors() {
         initializers.push(tensor_f32(&name, &t.shape, &t.data));
     }
-    let (nn, fin, fout) = (dims.nodes, dims.input, dims.output);
+    let (nn, fin, fout) = (dims.nodes, meta.config.input_features, dims.output);
     let mut outputs = vec![float_value(
         OUTPUT,
         Some(&[Dim::Symbol(TIME), Dim::Fixed(nn), Dim::Fixed(fout)]),
@@ -237,11 +381,16 @@ pub fn export_with_root(
     }
     let graph = GraphProto {
         node: nodes,
-        name: format!("aagc_lstm_{}", c.name),
+        name: format!("aagc_lstm_{}", meta.config.name),
         initializer: initializers,
         doc_string: format!(
-            "AAGC-LSTM ({}, H = {}, {} layers, {}): IMU features to node rotations.",
-            c.name,
+            "AAGC-LSTM ({}{}, H = {}, {} layers, {}): IMU features to node rotations.",
+            meta.config.name,
+            if params.is_tp() {
+                ", TransPose-style: three networks"
+            } else {
+                ""
+            },
             dims.hidden,
             dims.layers,
             if dims.bidirectional {
@@ -555,6 +704,61 @@ mod tests {
                 write(&Path::new(&dir).join(format!("{preset}.onnx")), &model).unwrap();
             }
         }
+    }
+
+    /// A TransPose-style pipeline: one file with twelve `AagcLstm` nodes, its parameters read
+    /// back with their stage prefixes; a changed leaf mask or acceleration scale, or a root
+    /// head, is refused.
+    #[test]
+    fn a_pipeline_round_trips_and_its_constants_are_checked() {
+        let config = ModelConfig {
+            pipeline: aagc_model::config::Pipeline::TransPose,
+            ..ModelConfig::with_hidden("tp", 4)
+        };
+        let params = Params::<f32>::init(&config, 5).unwrap();
+        let meta = ModelMetadata::new(config.clone(), json!({}));
+        let model = export(&params, &meta).unwrap();
+        let back = decode(&encode(&model), Path::new("tp.onnx")).unwrap();
+        check_graph(&back).unwrap();
+        let graph = back.graph.as_ref().unwrap();
+        assert_eq!(
+            graph.node.iter().filter(|n| n.op_type == OP_TYPE).count(),
+            12
+        );
+        let read = super::params(&back).unwrap();
+        assert_eq!(read, params);
+        check_structure(&back, &read, None, &meta).unwrap();
+        for name in ["tp.leaf_mask", "tp.scale"] {
+            let mut m = back.clone();
+            let t = m
+                .graph
+                .as_mut()
+                .unwrap()
+                .initializer
+                .iter_mut()
+                .find(|t| t.name == name)
+                .unwrap();
+            let v: Vec<f32> = t.float_data.iter().map(|_| 1.0).collect();
+            if v.is_empty() {
+                // Raw little-endian bytes.
+                t.raw_data = t
+                    .raw_data
+                    .chunks(4)
+                    .flat_map(|_| 1.0f32.to_le_bytes())
+                    .collect();
+            } else {
+                t.float_data = v;
+            }
+            let e = check_structure(&m, &read, None, &meta).unwrap_err();
+            assert!(e.to_string().contains("constant"), "{name}: {e}");
+        }
+        let head = aagc_model::root::RootHead::<f32>::zeros(15 * 4, 3);
+        let e = export_with_root(&params, Some(&head), &meta).unwrap_err();
+        assert!(e.to_string().contains("root"), "{e}");
+        // The config must say pipeline when the parameters are one.
+        let one = ModelMetadata::new(ModelConfig::with_hidden("tp", 4), json!({}));
+        let e = export(&params, &one).unwrap_err();
+        assert!(e.to_string().contains("transpose"), "{e}");
     }
 
     #[test]

@@ -11,6 +11,12 @@
 //!   the window's inputs (only frame `t`'s step is kept), its backward direction runs over the
 //!   window from zero, and so on up to the output AAGC, which gives frame `t`.
 //!
+//! A TransPose-style pipeline (`aagc_model::tp`: three networks) streams as one deeper
+//! network: stage 1 as above, except that its last layer gives the whole window; each later
+//! stage reads the frames' scaled inputs with the previous stage's output on the window, and
+//! every one of its layers runs as a later layer (forward from the carried state over the
+//! window, backward from zero). Only stage 1's first layer runs incrementally.
+//!
 //! [`Session::flush`] ends the stream: the frames still waiting are emitted with the shorter
 //! windows `[t, T − 1]`, and the session refuses further pushes until [`Session::reset`]. With `L ≥ T − 1` every window reaches the end of the sequence, and the
 //! result equals the offline model (tested to 1e-5). The causal variant has no backward
@@ -107,6 +113,9 @@ struct Pending {
     zb1: Vec<f32>,
     /// `[N, H]` layer-1 forward output `tanh(h)` (carried state).
     f1: Vec<f32>,
+    /// `[N, 12]` the frame's input with the accelerations scaled, which every later stage of
+    /// a TransPose-style pipeline reads (`aagc_model::tp`); empty for a standalone network.
+    xs: Vec<f32>,
     /// The pelvis sensor's rotation (for world-frame outputs).
     pelvis: Mat3,
 }
@@ -191,8 +200,11 @@ impl Session {
                 ),
             ));
         }
+        let net = model.packed()?;
+        // Every layer of every stage carries a forward state.
+        let layers = net.stages().map(|s| s.layers.len()).sum();
         Ok(Session {
-            net: model.packed()?,
+            net,
             n: c.nodes,
             h: c.hidden,
             lookahead,
@@ -201,7 +213,7 @@ impl Session {
             pushed: 0,
             emitted: 0,
             pending: VecDeque::new(),
-            fwd_state: vec![None; c.layers],
+            fwd_state: vec![None; layers],
             calibration: None,
             ended: false,
             threads: 1,
@@ -671,6 +683,12 @@ fn push_batch(
     for p in &prepared {
         x.extend_from_slice(&p.x);
     }
+    // A TransPose-style pipeline scales the accelerations (in its ONNX graph too) and keeps
+    // the scaled frame for its later stages.
+    let pipeline = !net.next.is_empty();
+    if pipeline {
+        x = aagc_model::tp::scaled_input(&x);
+    }
     let u0 = net.inp.run(Isa::Best, &x)?;
     let (fwd, bwd) = &net.layers[0];
     let init: Vec<_> = sessions
@@ -690,6 +708,11 @@ fn push_batch(
         .map(|(k, p)| Pending {
             zb1: zb1.get(k * g4n..(k + 1) * g4n).unwrap_or(&[]).to_vec(),
             f1: run.out[k * nh..(k + 1) * nh].to_vec(),
+            xs: if pipeline {
+                x[k * n * FEATURES..(k + 1) * n * FEATURES].to_vec()
+            } else {
+                Vec::new()
+            },
             pelvis: p.pelvis,
         })
         .collect();
@@ -763,7 +786,8 @@ struct Emission {
 /// session, each with its sessions' carried states `states[b]`) stepped together: layer 1
 /// from the per-frame buffers (backward over the window from zero), each later layer forward
 /// from the carried state (keeping the state after the first frame) and backward from zero,
-/// then the output AAGC. Buffers are time-major `[w, B, N, ·]`.
+/// then the output AAGC; a pipeline's later stages after it, as the module doc says. Buffers
+/// are time-major `[w, B, N, ·]`.
 fn emit_windows(
     net: &PackedNet,
     threads: usize,
@@ -797,37 +821,56 @@ fn emit_windows(
             bwd.run_projected_batch(Isa::Best, threads, gather(&|q| &q.zb1), g, true, &zeros)?;
         y.iter_mut().zip(&b.out).for_each(|(a, b)| *a += b);
     }
-    let layers = net.layers.len();
+    let stages: Vec<&PackedNet> = net.stages().collect();
     let mut carried: Vec<Vec<(Vec<f32>, Vec<f32>)>> = vec![Vec::new(); g];
-    for l in 1..layers {
-        let (fwd, bwd) = &net.layers[l];
-        // The last layer's forward output is needed at the first frame only.
-        let span = if l + 1 == layers { 1 } else { w };
-        let init: Vec<_> = states
-            .iter()
-            .map(|st| st[l].as_ref().map(|(a, b)| (&a[..], &b[..])))
-            .collect();
-        let first = cell(fwd, &y[..gnh], false, &init)?;
-        let mut next = first.out.clone();
-        let per = first
-            .h_last
-            .chunks_exact(n * h)
-            .zip(first.c_last.chunks_exact(n * h));
-        if span > 1 {
-            let init: Vec<_> = per.clone().map(|(a, b)| Some((a, b))).collect();
-            let rest = cell(fwd, &y[gnh..span * gnh], false, &init)?;
-            next.extend_from_slice(&rest.out);
+    // Index of the layer in the carried states (all stages' layers in order).
+    let mut global = 0;
+    for (k, stage) in stages.iter().enumerate() {
+        let skip = if k == 0 {
+            1
+        } else {
+            // A later stage reads the scaled input and the previous stage's output on the
+            // whole window; every one of its layers runs as a later layer.
+            let prev = stages[k - 1].out.run(Isa::Best, &y)?;
+            let input = aagc_model::tp::stage_input(&gather(&|q| &q.xs), &prev, k);
+            y = stage.inp.run(Isa::Best, &input)?;
+            0
+        };
+        global += skip;
+        let layers = stage.layers.len();
+        let final_stage = k + 1 == stages.len();
+        for l in skip..layers {
+            let (fwd, bwd) = &stage.layers[l];
+            // The last layer's forward output is needed at the first frame only.
+            let span = if final_stage && l + 1 == layers { 1 } else { w };
+            let init: Vec<_> = states
+                .iter()
+                .map(|st| st[global].as_ref().map(|(a, b)| (&a[..], &b[..])))
+                .collect();
+            let first = cell(fwd, &y[..gnh], false, &init)?;
+            let mut next = first.out.clone();
+            let per = first
+                .h_last
+                .chunks_exact(n * h)
+                .zip(first.c_last.chunks_exact(n * h));
+            if span > 1 {
+                let init: Vec<_> = per.clone().map(|(a, b)| Some((a, b))).collect();
+                let rest = cell(fwd, &y[gnh..span * gnh], false, &init)?;
+                next.extend_from_slice(&rest.out);
+            }
+            for (c, (a, b)) in carried.iter_mut().zip(per) {
+                c.push((a.to_vec(), b.to_vec()));
+            }
+            if let Some(bwd) = bwd {
+                let b = cell(bwd, &y, true, &zeros)?;
+                next.iter_mut().zip(&b.out).for_each(|(a, b)| *a += b);
+            }
+            y = next;
+            global += 1;
         }
-        for (c, (a, b)) in carried.iter_mut().zip(per) {
-            c.push((a.to_vec(), b.to_vec()));
-        }
-        if let Some(bwd) = bwd {
-            let b = cell(bwd, &y, true, &zeros)?;
-            next.iter_mut().zip(&b.out).for_each(|(a, b)| *a += b);
-        }
-        y = next;
     }
-    let out = net.out.run(Isa::Best, &y[..gnh])?;
+    let last = stages.last().expect("one network at least");
+    let out = last.out.run(Isa::Best, &y[..gnh])?;
     let session = std::path::Path::new("<session>");
     let root = match &net.root {
         Some(head) => {

@@ -92,6 +92,7 @@ pub fn loss_and_grad_weighted(
     threads: usize,
     weights: &[f64; NUM_NODES],
 ) -> Result<Gradients<f32>> {
+    crate::grad::refuse_pipeline(params)?;
     let trace = fast::forward_trace(params, x, shape, dropout, threads)?;
     backward_weighted(params, x, trace, y, dropout, threads, weights)
 }
@@ -167,12 +168,30 @@ pub fn backward_weighted(
     threads: usize,
     weights: &[f64; NUM_NODES],
 ) -> Result<Gradients<f32>> {
+    let (loss, dpred) = weighted_loss_grad(&trace.pred, y, &trace.shape, weights)?;
+    let mut g = backward_from(params, x, trace, &dpred, dropout, threads)?;
+    g.loss = loss;
+    Ok(g)
+}
+
+/// The fast backward pass from `∂L/∂pred` (`[B, T, N, F_out]`, like the trace's prediction):
+/// every parameter gradient and `∂L/∂x`, the returned `loss` zero. What the TransPose-style
+/// chain runs per stage ([`crate::tp`]).
+pub fn backward_from(
+    params: &Params<f32>,
+    x: &[f32],
+    trace: FastTrace,
+    dpred: &[f32],
+    dropout: Option<&Dropout<f32>>,
+    threads: usize,
+) -> Result<Gradients<f32>> {
+    crate::grad::check_dpred(dpred.len(), trace.pred.len())?;
     let FastTrace {
         shape,
         dims: tdims,
         mixing,
         items,
-        pred,
+        pred: _,
     } = trace;
     let dims = check_inputs(params, x, &shape, dropout, threads)?;
     if dims != tdims
@@ -189,7 +208,6 @@ pub fn backward_weighted(
             ),
         ));
     }
-    let (loss, dpred) = weighted_loss_grad(&pred, y, &shape, weights)?;
     let (n, fin, h, fout) = (dims.nodes, dims.input, dims.hidden, dims.output);
     let frames = shape.frames;
 
@@ -293,7 +311,7 @@ pub fn backward_weighted(
     }
     zero_frozen(&mut grad);
     Ok(Gradients {
-        loss,
+        loss: 0.0,
         params: grad,
         x: dx,
     })

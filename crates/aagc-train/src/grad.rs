@@ -80,8 +80,32 @@ pub fn loss_and_grad_weighted<T: Float>(
     dropout: Option<&Dropout<T>>,
     weights: &[f64; NUM_NODES],
 ) -> Result<Gradients<T>> {
+    refuse_pipeline(params)?;
     let trace = forward_trace(params, x, shape, dropout)?;
     backward_weighted(params, x, &trace, y, dropout, weights)
+}
+
+/// Refuses a TransPose-style pipeline, whose loss is the chain's ([`crate::tp`]): these
+/// functions are one network's.
+pub(crate) fn refuse_pipeline<T: Float>(params: &Params<T>) -> Result<()> {
+    if params.is_tp() {
+        return Err(ModelError::input(
+            "params",
+            "a transpose pipeline: its loss and gradients are aagc_train::tp's",
+        ));
+    }
+    Ok(())
+}
+
+/// Checks that `∂L/∂pred` has as many values as the prediction (`dpred`, `pred` lengths).
+pub(crate) fn check_dpred(dpred: usize, pred: usize) -> Result<()> {
+    if dpred != pred {
+        return Err(ModelError::input(
+            "dpred",
+            format!("{dpred} values, the prediction has {pred}"),
+        ));
+    }
+    Ok(())
 }
 
 /// Sets the gradient of every `*.A` tensor to zero if the cell kind of `grad` freezes its
@@ -426,7 +450,24 @@ pub fn backward_weighted<T: Float>(
     dropout: Option<&Dropout<T>>,
     weights: &[f64; NUM_NODES],
 ) -> Result<Gradients<T>> {
+    let (loss, dpred) = weighted_loss_grad(&trace.pred, y, &trace.shape, weights)?;
+    let mut g = backward_from(params, x, trace, &dpred, dropout)?;
+    g.loss = loss;
+    Ok(g)
+}
+
+/// The backward pass from `∂L/∂pred` (`[B, T, N, F_out]`, like the trace's prediction): every
+/// parameter gradient and `∂L/∂x`; the returned `loss` is zero (the caller's loss made
+/// `dpred`). What the TransPose-style chain runs per stage ([`crate::tp`]).
+pub fn backward_from<T: Float>(
+    params: &Params<T>,
+    x: &[T],
+    trace: &Trace<T>,
+    dpred: &[T],
+    dropout: Option<&Dropout<T>>,
+) -> Result<Gradients<T>> {
     let dims = params.dims()?;
+    check_dpred(dpred.len(), trace.pred.len())?;
     if dims != trace.dims {
         return Err(ModelError::input(
             "trace",
@@ -437,7 +478,6 @@ pub fn backward_weighted<T: Float>(
     check_input(&dims, shape, x, dropout)?;
     let (n, fin, h, fout) = (dims.nodes, dims.input, dims.hidden, dims.output);
     let (bsz, frames) = (shape.batch, shape.frames);
-    let (loss, dpred) = weighted_loss_grad(&trace.pred, y, shape, weights)?;
     let gru = params.cell == CellKind::Gru;
     let mut grad = params.zeros_like();
     let frame = |b: usize, t: usize| b * frames + t;
@@ -553,7 +593,7 @@ pub fn backward_weighted<T: Float>(
     }
     zero_frozen(&mut grad);
     Ok(Gradients {
-        loss,
+        loss: T::ZERO,
         params: grad,
         x: dx,
     })
@@ -594,7 +634,7 @@ pub(crate) mod golden {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::loss::{UNIFORM_WEIGHTS, llw_loss};
     use aagc_model::ModelConfig;
@@ -610,7 +650,7 @@ mod tests {
     const F32_GRAD_REL_TOL: f64 = 1e-4;
     /// Finite differences vs analytic gradient, per entry:
     /// `|g − fd| / max(|g|, |fd|, FD_FLOOR)`.
-    const FD_REL_TOL: f64 = 1e-6;
+    pub(crate) const FD_REL_TOL: f64 = 1e-6;
     /// Gradient magnitude below which the FD comparison becomes absolute (`FD_REL_TOL ·
     /// FD_FLOOR` = 1e-10). The FD noise floor is the forward's rounding, ~ ε·|L|·(≈2)/h ≈ 1e-12
     /// at |L| ≈ 30, h = 1e-2 (measured: at h = 1e-3 an entry of 7e-6 was off by 1.4e-11).
@@ -625,7 +665,7 @@ mod tests {
     /// Random entries checked per large tensor (≥ 50 by the brief).
     const FD_SUBSET: usize = 64;
     /// Parameters of the FD test are uniform in ±this.
-    const FD_PARAM_RANGE: f64 = 0.4;
+    pub(crate) const FD_PARAM_RANGE: f64 = 0.4;
     /// Sums over a handful of frames of values of order 1–100: a few ulps of the largest term.
     const SUM_TOL: f64 = 1e-12;
 
@@ -680,7 +720,7 @@ mod tests {
     }
 
     /// The entries of a tensor of `len` values to check: all, or FD_SUBSET random ones.
-    fn entries(len: usize, rng: &mut ChaCha8Rng) -> Vec<usize> {
+    pub(crate) fn entries(len: usize, rng: &mut ChaCha8Rng) -> Vec<usize> {
         if len <= FD_FULL_MAX {
             (0..len).collect()
         } else {
@@ -690,14 +730,14 @@ mod tests {
 
     /// 6th-order central difference of `f` at `v`:
     /// `(f₃ − 9f₂ + 45f₁ − 45f₋₁ + 9f₋₂ − f₋₃) / 60h`, `f_k = f(v + k h)`, h = FD_STEP.
-    fn fd(mut f: impl FnMut(f64) -> f64, v: f64) -> f64 {
+    pub(crate) fn fd(mut f: impl FnMut(f64) -> f64, v: f64) -> f64 {
         let h = FD_STEP;
         let mut at = |k: f64| f(v + k * h);
         (at(3.0) - 9.0 * at(2.0) + 45.0 * at(1.0) - 45.0 * at(-1.0) + 9.0 * at(-2.0) - at(-3.0))
             / (60.0 * h)
     }
 
-    fn rel_err(g: f64, n: f64) -> f64 {
+    pub(crate) fn rel_err(g: f64, n: f64) -> f64 {
         (g - n).abs() / g.abs().max(n.abs()).max(FD_FLOOR)
     }
 

@@ -11,6 +11,7 @@ pub mod loss;
 pub mod optim;
 pub mod options;
 pub mod root_fit;
+pub mod tp;
 pub mod train;
 
 pub use error::{Result, TrainError};

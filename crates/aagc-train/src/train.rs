@@ -15,7 +15,9 @@
 //! always reports the LLW loss and the metrics, so runs with and without LLW compare directly.
 //!
 //! Every cell kind of `aagc_model::config::CellKind` trains through the same loop: the gradient
-//! comes from [`crate::fast_grad::loss_and_grad_weighted`], which dispatches on the kind.
+//! comes from [`crate::fast_grad::loss_and_grad_weighted`], which dispatches on the kind; a
+//! TransPose-style pipeline's from [`crate::tp::loss_and_grad_chain`] (each stage on the same
+//! fast kernels, its own dropout masks, drawn after stage 3's from the step's stream).
 //!
 //! Dropout masks are shared over the frames of a window (the Keras LSTM `dropout` /
 //! `recurrent_dropout` form, which the paper's TensorFlow code used).
@@ -151,14 +153,23 @@ pub fn step_inputs(
         perturb: opts.perturb,
     };
     let batch = sample_batch(seqs, spec, &mut rng);
-    let dropout = Dropout::<f32>::sample(
-        &mut rng,
-        dims,
-        &batch.shape,
-        config.dropout_input,
-        config.dropout_hidden,
-        false,
-    );
+    let sample = |rng: &mut ChaCha8Rng| {
+        Dropout::<f32>::sample(
+            rng,
+            dims,
+            &batch.shape,
+            config.dropout_input,
+            config.dropout_hidden,
+            false,
+        )
+    };
+    let mut dropout = sample(&mut rng);
+    if config.is_tp() {
+        // Every stage has the same cells (one size), each its own masks.
+        dropout.stages = (1..aagc_model::config::TP_STAGES)
+            .map(|_| sample(&mut rng))
+            .collect();
+    }
     (batch, dropout)
 }
 
@@ -409,15 +420,22 @@ pub fn train(
         } else {
             &UNIFORM_WEIGHTS
         };
-        let g = crate::fast_grad::loss_and_grad_weighted(
-            &params,
-            &batch.x,
-            &batch.y,
-            &batch.shape,
-            Some(&dropout),
-            opts.threads.max(1),
-            weights,
-        )?;
+        let (x, y, shape) = (&batch.x, &batch.y, &batch.shape);
+        let threads = opts.threads.max(1);
+        let g = if params.is_tp() {
+            let stage = crate::tp::FastStage { threads };
+            crate::tp::loss_and_grad_chain(&stage, &params, x, y, shape, Some(&dropout), weights)
+        } else {
+            crate::fast_grad::loss_and_grad_weighted(
+                &params,
+                x,
+                y,
+                shape,
+                Some(&dropout),
+                threads,
+                weights,
+            )
+        }?;
         let info = adam.update(&mut params, &g.params);
         interval.1 += batch.shape.valid_frames();
         let done = step + 1;
@@ -517,7 +535,28 @@ mod tests {
     /// same losses, gradient norms and final parameters, bit for bit (one thread).
     #[test]
     fn resumed_run_continues_identically() {
-        let cfg = ModelConfig::with_hidden("tiny", 4);
+        resumes_identically(&ModelConfig::with_hidden("tiny", 4));
+    }
+
+    /// The same for a TransPose-style pipeline (three stages' parameters, Adam moments and
+    /// dropout masks); its saved model reloads as the pipeline, bit for bit.
+    #[test]
+    fn a_resumed_pipeline_continues_identically() {
+        let cfg = ModelConfig {
+            pipeline: aagc_model::config::Pipeline::TransPose,
+            ..ModelConfig::with_hidden("tiny-tp", 4)
+        };
+        let tmp = resumes_identically(&cfg);
+        let (back_cfg, back) =
+            Params::<f32>::load(&tmp.path().join("a/model.safetensors")).unwrap();
+        assert_eq!(back_cfg, cfg);
+        assert_eq!(back.stages.len(), 2);
+        let (_, best) = Params::<f32>::load(&tmp.path().join("a/best/model.safetensors")).unwrap();
+        assert!(best.is_tp());
+    }
+
+    fn resumes_identically(cfg: &ModelConfig) -> tempfile::TempDir {
+        let cfg = cfg.clone();
         let data = toy_sequences(3, 20, 1);
         let val = toy_sequences(1, 15, 2);
         let tmp = tempfile::tempdir().unwrap();
@@ -573,6 +612,7 @@ mod tests {
         )
         .unwrap_err();
         assert!(err.to_string().contains("--resume"), "{err}");
+        tmp
     }
 
     /// Every cell kind trains through the same loop (tiny sizes). For gcn-lstm and flat-lstm

@@ -126,6 +126,14 @@ pub fn run_fit_root(args: FitRootArgs) -> Result<()> {
     if args.threads == 0 {
         bail!("--threads must be at least 1");
     }
+    if meta.config.is_tp() {
+        bail!(
+            "--model {}: `{}` is a TransPose-style pipeline (three networks), which takes no \
+             root-motion head; fit one on a standalone network",
+            args.model.display(),
+            meta.config.name
+        );
+    }
     let train = collect(
         &params,
         &args.data,

@@ -324,4 +324,20 @@ fn a_transpose_pipeline_trains_exports_evaluates_and_streams() {
         STREAM_METRIC_TOL,
         "pipeline: offline vs L = ∞",
     );
+    // A pipeline takes no root-motion head: said once, naming the model.
+    let e = fails(&aagc(&[
+        "fit-root",
+        "--model",
+        s(&onnx),
+        "--data",
+        s(&data),
+        "--val",
+        s(&data),
+        "-o",
+        s(&tmp.path().join("root.onnx")),
+    ]));
+    assert!(
+        e.contains("TransPose-style") && e.matches("tp.onnx").count() == 1,
+        "{e}"
+    );
 }

@@ -815,8 +815,12 @@ fn offline_two_threads(
 
 /// Floating-point operations of one frame offline (multiply and add counted apart), AAGC-LSTM
 /// network: per cell direction the input and recurrent products (`2 · N · 2H · 4H`) and the
-/// four gates' adjacency mixing (`2 · 4 · N² · H`), plus the input and output AAGCs.
+/// four gates' adjacency mixing (`2 · 4 · N² · H`), plus the input and output AAGCs; a
+/// TransPose-style pipeline, the sum over its three networks.
 pub fn flops_per_frame(c: &ModelConfig) -> f64 {
+    if c.is_tp() {
+        return c.stage_configs().iter().map(flops_per_frame).sum();
+    }
     let (n, h) = (c.nodes as f64, c.hidden as f64);
     let (fi, fo) = (c.input_features as f64, c.output_features as f64);
     let directions = if c.bidirectional { 2.0 } else { 1.0 };
@@ -1435,6 +1439,16 @@ pub fn run(options: &BenchOptions, progress: &mut dyn FnMut(&BenchItem)) -> Resu
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// One frame of the paper network is ≈ 254 MFLOP (issue 17); the TransPose-style
+    /// pipeline three of them, less stage 1's narrower output and plus the wider inputs.
+    #[test]
+    fn flops_of_a_pipeline_are_its_three_networks() {
+        let paper = flops_per_frame(&ModelConfig::preset("paper").unwrap());
+        assert!((paper / 1e6 - 254.0).abs() < 2.0, "{paper}");
+        let tp = flops_per_frame(&ModelConfig::preset("paper-tp").unwrap());
+        assert!((tp / paper - 3.0).abs() < 0.01, "{tp} vs {paper}");
+    }
 
     /// The quick sizes keep every row to a few frames and one run, and the full sizes run the
     /// reference on a smaller batch than the fast path.

@@ -17,9 +17,9 @@
 //! are the outer [`Params`]; stages 1 and 2 are its [`Params::stages`]. Dropout masks follow
 //! the same shape: the outer [`Dropout`] is stage 3's, [`Dropout::stages`] the others'.
 //!
-//! [`forward_with`] is the forward chain; the reference and the fast forward pass their own
-//! stage runner to it. The trainer's chain (`aagc_train::tp`) builds the same stage inputs with
-//! [`scaled_input`] and [`stage_input`], keeping each stage's trace for the backward pass.
+//! [`forward_with`] is the one forward chain; the reference and the fast forward pass their
+//! own stage runner to it, and the trainer's chain (`aagc_train::tp`) one that keeps each
+//! stage's input and trace for the backward pass.
 
 use aagc_body::Mat3;
 use aagc_body::graph::NUM_NODES;

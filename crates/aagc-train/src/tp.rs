@@ -19,8 +19,8 @@ use aagc_body::graph::NUM_NODES;
 use aagc_model::fast::{self, FastTrace};
 use aagc_model::reference::{self, Dropout, SeqShape, Trace};
 use aagc_model::tp::{
-    ACC_SCALE, INPUT_FEATURES, leaf_weights, position_targets, scaled_input, stage_dropout,
-    stage_input, stage_input_grad, stages,
+    INPUT_FEATURES, leaf_weights, position_targets, scaled_input, stage_dropout, stage_input_grad,
+    stages,
 };
 use aagc_model::{Float, Params, Result};
 
@@ -120,23 +120,18 @@ pub fn loss_and_grad_chain<T: Float, S: Stage<T>>(
     weights: &[f64; NUM_NODES],
 ) -> Result<Gradients<T>> {
     let nets = stages(params)?;
-    let xs = scaled_input(x);
+    // The forward chain, keeping each stage's input and trace for the backward pass.
     let mut inputs: Vec<Vec<T>> = Vec::with_capacity(nets.len());
-    let mut preds: Vec<Vec<T>> = Vec::with_capacity(nets.len());
     let mut traces = Vec::with_capacity(nets.len());
-    for (k, net) in nets.iter().enumerate() {
-        let input = match preds.last() {
-            None => xs.clone(),
-            Some(prev) => stage_input(&xs, prev, k),
-        };
-        let (pred, trace) = stage.forward(net, &input, shape, stage_dropout(dropout, k)?)?;
-        inputs.push(input);
-        preds.push(pred);
+    let preds = aagc_model::tp::forward_with(params, x, dropout, |net, input, d| {
+        let (pred, trace) = stage.forward(net, input, shape, d)?;
+        inputs.push(input.to_vec());
         traces.push(trace);
-    }
+        Ok(pred)
+    })?;
     let pos = position_targets(y, shape);
     let stage_weights = [leaf_weights(), [1.0; NUM_NODES], *weights];
-    let targets = [&pos, &pos, &y.to_vec()];
+    let targets: [&[T]; 3] = [&pos, &pos, y];
     let mut loss = T::ZERO;
     let mut own = Vec::with_capacity(nets.len());
     for k in 0..nets.len() {
@@ -145,9 +140,9 @@ pub fn loss_and_grad_chain<T: Float, S: Stage<T>>(
         own.push(d);
     }
     // Backward, last stage first; `from_next` is what stage k+1's input gradient sends back.
-    let mut grads: Vec<Option<Gradients<T>>> = (0..nets.len()).map(|_| None).collect();
+    let mut grads: Vec<Gradients<T>> = Vec::with_capacity(nets.len());
     let mut from_next: Option<Vec<T>> = None;
-    let mut dxs = vec![T::ZERO; xs.len()];
+    let mut dxs = vec![T::ZERO; x.len()];
     for k in (0..nets.len()).rev() {
         let mut dpred = std::mem::take(&mut own[k]);
         if let Some(back) = from_next.take() {
@@ -179,27 +174,17 @@ pub fn loss_and_grad_chain<T: Float, S: Stage<T>>(
         if k > 0 {
             from_next = Some(stage_input_grad(&g.x, k));
         }
-        grads[k] = Some(g);
+        grads.push(g);
     }
-    // x̂ = x with accelerations scaled: ∂L/∂x = ∂L/∂x̂ with the same scale.
-    let s = T::from_f64(ACC_SCALE);
-    for node in dxs.chunks_exact_mut(INPUT_FEATURES) {
-        for v in &mut node[9..] {
-            *v *= s;
-        }
-    }
-    let mut grads = grads.into_iter().map(|g| g.expect("every stage ran"));
-    let (g1, g2, g3) = (
-        grads.next().expect("stage 1"),
-        grads.next().expect("stage 2"),
-        grads.next().expect("stage 3"),
-    );
-    let mut params_grad = g3.params;
-    params_grad.stages = vec![g1.params, g2.params];
+    // x̂ = x with accelerations scaled (a diagonal map): ∂L/∂x = ∂L/∂x̂ scaled alike.
+    let dx = scaled_input(&dxs);
+    // `grads` is stage 3, 2, 1: stage 3's gradient holds the others as its stages.
+    let mut params_grad = grads.remove(0).params;
+    params_grad.stages = grads.into_iter().rev().map(|g| g.params).collect();
     Ok(Gradients {
         loss,
         params: params_grad,
-        x: dxs,
+        x: dx,
     })
 }
 
@@ -207,6 +192,11 @@ pub fn loss_and_grad_chain<T: Float, S: Stage<T>>(
 mod tests {
     use super::*;
     use crate::grad::tests::{FD_PARAM_RANGE, FD_REL_TOL, fd, rel_err};
+    use aagc_model::ModelConfig;
+    use aagc_model::config::Pipeline;
+    use aagc_testkit::max_rel;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
 
     /// Entries checked per tensor: all of tensors up to this size, this many random ones of
     /// larger tensors (57 tensors in three stages; the one-network test checks more per
@@ -216,11 +206,6 @@ mod tests {
     fn entries(len: usize, rng: &mut ChaCha8Rng) -> Vec<usize> {
         rand::seq::index::sample(rng, len, len.min(ENTRIES)).into_vec()
     }
-    use aagc_model::ModelConfig;
-    use aagc_model::config::Pipeline;
-    use aagc_testkit::max_rel;
-    use rand::{Rng, SeedableRng};
-    use rand_chacha::ChaCha8Rng;
 
     /// A tiny TransPose-style pipeline (H = 3) with random parameters, a padded batch
     /// (lengths 5 and 3), random inputs and targets, and dropout masks for every stage.

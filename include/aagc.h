@@ -91,6 +91,19 @@
 #define AAGC_MAX_CALIBRATION_FRAMES 36000
 
 /**
+ * `precision` of `aagc_model_load_with_precision`: the recurrent weights in f32, as trained
+ * (what `aagc_model_load` does).
+ */
+#define AAGC_PRECISION_F32 0
+
+/**
+ * `precision`: the recurrent weights stored as bf16, f32 arithmetic: half the bytes, a
+ * paper-sized push ~0.8× the f32 time on a 2-core machine, ~0.01° from f32 on the shipped
+ * model (docs/benchmarks.md, "bf16 weights").
+ */
+#define AAGC_PRECISION_BF16 1
+
+/**
  * Most frames one `aagc_model_run` takes (4.6 hours at 60 Hz).
  */
 #define AAGC_MAX_RUN_FRAMES 1000000
@@ -622,6 +635,39 @@ enum AagcStatus aagc_model_load(const char *path, struct AagcModel **out);
  * `AagcModel *`.
  */
 enum AagcStatus aagc_model_load_bytes(const uint8_t *bytes, size_t len, struct AagcModel **out);
+
+/**
+ * `aagc_model_load_bytes` with the recurrent weights stored in `precision`
+ * (`AAGC_PRECISION_F32` or `AAGC_PRECISION_BF16`).
+ *
+ * Returns what `aagc_model_load_bytes` returns, and `AAGC_BAD_VALUE` for another
+ * `precision`.
+ *
+ * Thread-safe.
+ *
+ * # Safety
+ * As `aagc_model_load_bytes`.
+ */
+enum AagcStatus aagc_model_load_bytes_with_precision(const uint8_t *bytes,
+                                                     size_t len,
+                                                     uint32_t precision,
+                                                     struct AagcModel **out);
+
+/**
+ * `aagc_model_load` with the recurrent weights stored in `precision` (`AAGC_PRECISION_F32`
+ * or `AAGC_PRECISION_BF16`); every session made from the model uses them.
+ *
+ * Returns what `aagc_model_load` returns, and `AAGC_BAD_VALUE` for another `precision`
+ * (naming it).
+ *
+ * Thread-safe.
+ *
+ * # Safety
+ * As `aagc_model_load`.
+ */
+enum AagcStatus aagc_model_load_with_precision(const char *path,
+                                               uint32_t precision,
+                                               struct AagcModel **out);
 
 /**
  * Runs a whole recording offline: `frames[0 .. count]` through the model at once (every

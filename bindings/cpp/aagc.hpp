@@ -173,18 +173,21 @@ class Calibration;
 
 class Model {
 public:
-    /// Loads `path` (an `aagc export` ONNX file). Throws Error (Io, BadModel, ...).
-    explicit Model(const std::string &path) {
+    /// Loads `path` (an `aagc export` ONNX file), its recurrent weights stored in `precision`
+    /// (`AAGC_PRECISION_F32` or `AAGC_PRECISION_BF16`). Throws Error (Io, BadModel, ...).
+    explicit Model(const std::string &path, uint32_t precision = AAGC_PRECISION_F32) {
         AagcModel *m = nullptr;
-        check(aagc_model_load(path.c_str(), &m));
+        check(aagc_model_load_with_precision(path.c_str(), precision, &m));
         h_ = Handle(m);
     }
 
     /// A model from the bytes of an `aagc export` file held in memory (an asset inside a
     /// package, a download); the bytes are read during the call only. Errors name `<memory>`.
-    static Model from_bytes(const void *data, std::size_t len) {
+    static Model from_bytes(const void *data, std::size_t len,
+                            uint32_t precision = AAGC_PRECISION_F32) {
         AagcModel *m = nullptr;
-        check(aagc_model_load_bytes(static_cast<const uint8_t *>(data), len, &m));
+        check(aagc_model_load_bytes_with_precision(static_cast<const uint8_t *>(data), len,
+                                                   precision, &m));
         return Model(Handle(m));
     }
 

@@ -282,6 +282,15 @@ int main(int argc, char **argv) {
             const unsigned char junk[16] = {7};
             expect_status([&] { aagc::Model::from_bytes(junk, sizeof junk); }, aagc::Status::BadModel,
                           "junk bytes", "<memory>");
+            // bf16 weights: close to the f32 poses, not equal to them.
+            const aagc::Model half(dir + "/model.onnx", AAGC_PRECISION_BF16);
+            aagc::Session hs(half, kLookahead);
+            const Streamed h = stream(hs, seq, kLookahead);
+            const double d = max_diff(h.poses, aagc::files::Poses{0, 0, 0, x.poses});
+            expect(h.poses.size() == x.poses.size() && d > 0.0 && d < 5e-2,
+                   "bf16 weights: poses within 5e-2 of f32 (every entry) and not equal");
+            expect_status([&] { aagc::Model(dir + "/model.onnx", 9); }, aagc::Status::BadValue,
+                          "precision 9", "`precision` = 9");
         }
 
         // An offline run equals a session whose lookahead covers the stream.

@@ -309,6 +309,18 @@ int main(int argc, char **argv) {
            aagc_model_load_bytes((const uint8_t *)"not ONNX", 8, &m_out), AAGC_BAD_MODEL);
     EXPECT("model_load_bytes: NULL out",
            aagc_model_load_bytes((const uint8_t *)"not ONNX", 8, NULL), AAGC_NULL_ARGUMENT);
+    m_out = (AagcModel *)&local_variable;
+    EXPECT("model_load_with_precision: unknown precision",
+           aagc_model_load_with_precision(argv[1], 2, &m_out), AAGC_BAD_VALUE);
+    check_true("model_load_with_precision: *out is NULL after a failure", m_out == NULL);
+    EXPECT("model_load_with_precision: NULL path",
+           aagc_model_load_with_precision(NULL, AAGC_PRECISION_BF16, &m_out), AAGC_NULL_ARGUMENT);
+    EXPECT("model_load_bytes_with_precision: unknown precision",
+           aagc_model_load_bytes_with_precision((const uint8_t *)"not ONNX", 8, 3, &m_out),
+           AAGC_BAD_VALUE);
+    EXPECT("model_load_bytes_with_precision: NULL out",
+           aagc_model_load_bytes_with_precision((const uint8_t *)"x", 1, AAGC_PRECISION_F32, NULL),
+           AAGC_NULL_ARGUMENT);
     EXPECT("sessions_push: no sessions", aagc_sessions_push(NULL, 0, NULL, NULL, NULL), AAGC_OK);
     EXPECT("model_load: the model", aagc_model_load(argv[1], &model), AAGC_OK);
     if (model == NULL) {

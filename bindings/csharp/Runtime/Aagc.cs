@@ -45,6 +45,10 @@ namespace Aagc
         Matrix = 1,
     }
 
+    /// <summary>How a model stores its recurrent weights (AAGC_PRECISION_*): f32 as trained,
+    /// or bf16 with f32 arithmetic (half the bytes; faster streaming of large models).</summary>
+    public enum Precision : uint { F32 = 0, Bf16 = 1 }
+
     /// <summary>The pose held during calibration.</summary>
     public enum HeldPose : uint { TPose = 0, NPose = 1 }
 
@@ -256,6 +260,10 @@ namespace Aagc
         [DllImport(Lib, CallingConvention = CallingConvention.Cdecl)]
         public static extern Status aagc_model_load_bytes(byte[] bytes, UIntPtr len, out ModelHandle model);
         [DllImport(Lib, CallingConvention = CallingConvention.Cdecl)]
+        public static extern Status aagc_model_load_with_precision(byte[] pathUtf8, uint precision, out ModelHandle model);
+        [DllImport(Lib, CallingConvention = CallingConvention.Cdecl)]
+        public static extern Status aagc_model_load_bytes_with_precision(byte[] bytes, UIntPtr len, uint precision, out ModelHandle model);
+        [DllImport(Lib, CallingConvention = CallingConvention.Cdecl)]
         public static extern Status aagc_model_info(ModelHandle model, out ModelInfo info);
 
         [DllImport(Lib, CallingConvention = CallingConvention.Cdecl)]
@@ -415,15 +423,16 @@ namespace Aagc
     {
         private readonly ModelHandle handle;
 
-        /// <summary>Loads `path`. Throws AagcException (Io, BadModel, ...).</summary>
-        public Model(string path)
+        /// <summary>Loads `path`, its recurrent weights stored in `precision`. Throws
+        /// AagcException (Io, BadModel, ...).</summary>
+        public Model(string path, Precision precision = Precision.F32)
         {
             if (path == null)
             {
                 throw new AagcException(Status.NullArgument, "path is null");
             }
             ModelHandle h;
-            Status s = Native.aagc_model_load(Native.Utf8(path), out h);
+            Status s = Native.aagc_model_load_with_precision(Native.Utf8(path), (uint)precision, out h);
             if (s != Status.Ok)
             {
                 h.Dispose();
@@ -437,15 +446,15 @@ namespace Aagc
         /// <summary>A model from the bytes of an `aagc export` file held in memory: a Unity
         /// TextAsset's `bytes` (name the file `model.bytes`), a file read from an Android APK,
         /// a download. The bytes are read during the call only. Throws AagcException
-        /// (BadModel naming `&lt;memory&gt;`, ...).</summary>
-        public static Model FromBytes(byte[] bytes)
+        /// (BadModel naming `&lt;memory&gt;`, ...). `precision` as in the constructor.</summary>
+        public static Model FromBytes(byte[] bytes, Precision precision = Precision.F32)
         {
             if (bytes == null)
             {
                 throw new AagcException(Status.NullArgument, "bytes is null");
             }
             ModelHandle h;
-            Status s = Native.aagc_model_load_bytes(bytes, (UIntPtr)bytes.Length, out h);
+            Status s = Native.aagc_model_load_bytes_with_precision(bytes, (UIntPtr)bytes.Length, (uint)precision, out h);
             if (s != Status.Ok)
             {
                 h.Dispose();

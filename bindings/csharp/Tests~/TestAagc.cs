@@ -337,6 +337,23 @@ public static class TestAagc
                     string msg;
                     Expect(StatusOf(() => Model.FromBytes(new byte[] { 7, 7, 7 }), out msg) == Status.BadModel && msg.Contains("<memory>"),
                            "junk bytes: BAD_MODEL (" + msg + ")");
+                    // bf16 weights: close to the f32 poses, not equal to them.
+                    using (var half = new Model(Path.Combine(dir, "model.onnx"), Precision.Bf16))
+                    using (var fs = new Session(model, Lookahead))
+                    using (var hs = new Session(half, Lookahead))
+                    {
+                        AagcPose[] x = Stream(fs, seq).Poses, y = Stream(hs, seq).Poses;
+                        var want = new float[x.Length][];
+                        for (int i = 0; i < x.Length; ++i)
+                        {
+                            want[i] = Reader.Flatten(x[i]);
+                        }
+                        double worst = MaxDiff(y, want);
+                        Expect(x.Length == y.Length && worst > 0.0 && worst < 5e-2,
+                               "bf16 weights: poses within 5e-2 of f32 (every entry) and not equal (" + worst + ")");
+                    }
+                    Expect(StatusOf(() => new Model(Path.Combine(dir, "model.onnx"), (Precision)9), out msg) == Status.BadValue && msg.Contains("`precision` = 9"),
+                           "precision 9: BAD_VALUE (" + msg + ")");
                 }
 
                 // An offline run equals a session whose lookahead covers the stream.

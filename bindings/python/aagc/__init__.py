@@ -57,6 +57,7 @@ __all__ = [
     "NUM_JOINTS",
     "NUM_NODES",
     "NUM_SENSORS",
+    "Precision",
     "Pose",
     "Session",
     "Status",
@@ -85,6 +86,15 @@ class Status(enum.IntEnum):
     INVALID_HANDLE = 7
     PANIC = 8
     INTERNAL = 9
+
+
+class Precision(enum.IntEnum):
+    """How a model stores its recurrent weights (`AAGC_PRECISION_F32`, `AAGC_PRECISION_BF16`):
+    f32 as trained, or bf16 with f32 arithmetic (half the bytes; faster streaming of large
+    models)."""
+
+    F32 = 0
+    BF16 = 1
 
 
 class HeldPose(enum.IntEnum):
@@ -267,22 +277,38 @@ class Model(_Handle):
     _free = "aagc_model_free"
     _kind = "model"
 
-    def __init__(self, path: Union[str, os.PathLike]) -> None:
+    def __init__(
+        self, path: Union[str, os.PathLike], precision: Precision = Precision.F32
+    ) -> None:
+        """Loads `path`; `precision` is how the recurrent weights are stored (`Precision`)."""
         super().__init__()
         h = _capi.Handle()
-        _check(_capi.lib().aagc_model_load(os.fsencode(path), byref(h)))
+        _check(
+            _capi.lib().aagc_model_load_with_precision(
+                os.fsencode(path), int(precision), byref(h)
+            )
+        )
         self._h = h
 
     @classmethod
-    def from_bytes(cls, data: Union[bytes, bytearray, memoryview]) -> Model:
+    def from_bytes(
+        cls,
+        data: Union[bytes, bytearray, memoryview],
+        precision: Precision = Precision.F32,
+    ) -> Model:
         """A model from the bytes of an `aagc export` file (`bytes`, `bytearray` or
         `memoryview`), e.g. read from a package or a download; errors name it `<memory>`. The
-        bytes are copied by the call and may be dropped afterwards."""
+        bytes are copied by the call and may be dropped afterwards. `precision` as in
+        `Model(path, precision)`."""
         data = bytes(data)
         m = cls.__new__(cls)
         _Handle.__init__(m)
         h = _capi.Handle()
-        _check(_capi.lib().aagc_model_load_bytes(data, len(data), byref(h)))
+        _check(
+            _capi.lib().aagc_model_load_bytes_with_precision(
+                data, len(data), int(precision), byref(h)
+            )
+        )
         m._h = h
         return m
 

@@ -155,6 +155,11 @@ def lib():
         "aagc_version": (c_char_p, []),
         "aagc_model_load": (status, [c_char_p, out_handle]),
         "aagc_model_load_bytes": (status, [c_char_p, c_size_t, out_handle]),
+        "aagc_model_load_with_precision": (status, [c_char_p, c_uint32, out_handle]),
+        "aagc_model_load_bytes_with_precision": (
+            status,
+            [c_char_p, c_size_t, c_uint32, out_handle],
+        ),
         "aagc_model_free": (status, [Handle]),
         "aagc_model_info": (status, [Handle, POINTER(AagcModelInfo)]),
         "aagc_model_run": (

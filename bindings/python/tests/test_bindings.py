@@ -425,6 +425,27 @@ def test_model_from_bytes_equals_model_from_file(model):
     assert e.value.status == Status.BAD_MODEL and "<memory>" in e.value.message
 
 
+def test_bf16_weights_stream_close_to_f32(model):
+    """A model loaded with bf16 weights (path and bytes alike) streams poses close to the f32
+    model's but not equal to them; an unknown precision is refused, naming it."""
+    seq = read_sequence(scenario_file("frames.bin"))
+    path = scenario_file("model.onnx")
+    with model.session(LOOKAHEAD) as s:
+        want, _, _ = stream(s, seq)
+    for m in (
+        aagc.Model(path, aagc.Precision.BF16),
+        aagc.Model.from_bytes(path.read_bytes(), precision=aagc.Precision.BF16),
+    ):
+        with m, m.session(LOOKAHEAD) as s:
+            poses, _, _ = stream(s, seq)
+        assert len(poses) == len(want) == seq.frames
+        diff = max(float(np.abs(a.nodes - b.nodes).max()) for a, b in zip(poses, want))
+        assert 0.0 < diff < 1e-2, diff
+    with pytest.raises(AagcError) as e:
+        aagc.Model(path, 5)
+    assert e.value.status == Status.BAD_VALUE and "`precision` = 5" in e.value.message
+
+
 def test_timestamped_pushes_resample_onto_the_grid(model):
     seq = read_sequence(scenario_file("frames.bin"))
     with model.session(LOOKAHEAD) as s:

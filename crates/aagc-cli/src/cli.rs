@@ -162,3 +162,8 @@ pub fn world_tracks(
     };
     Ok(WorldTracks { truth, pred, drift })
 }
+
+/// `--precision`: a weight precision by name (`f32`, `bf16`).
+pub fn parse_precision(name: &str) -> std::result::Result<aagc_model::packed::Precision, String> {
+    aagc_model::packed::Precision::parse(name).map_err(|e| e.to_string())
+}

@@ -8,6 +8,8 @@ use aagc_body::{Body, Skeleton};
 use aagc_data::perturb::SensorNoise;
 use aagc_eval::evaluate::{evaluate, load_dataset, perturb_all, source_label};
 use aagc_eval::{Predictor, Summary};
+use aagc_model::packed::Precision;
+use aagc_runtime::LoadOptions;
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use serde_json::json;
@@ -51,15 +53,30 @@ pub struct EvalArgs {
     /// `aagc_eval::evaluate::source_label`) instead of one per dataset folder.
     #[arg(long)]
     pub by_source: bool,
+    /// How an exported model's recurrent weights are stored while it runs: `f32` (as trained)
+    /// or `bf16` (half the bytes, f32 arithmetic; faster where the weights do not fit the
+    /// cache, with a small error: compare the two tables). `.onnx` models only.
+    #[arg(long, default_value = "f32", value_parser = crate::cli::parse_precision)]
+    pub precision: Precision,
 }
 
 /// `aagc eval`.
 pub fn run_eval(args: EvalArgs) -> Result<()> {
-    let predictor = Predictor::load(&args.model)?;
+    let predictor = Predictor::load_with(
+        &args.model,
+        LoadOptions {
+            precision: args.precision,
+            ..aagc_eval::predict::runtime_options()
+        },
+    )?;
     let config = predictor.config().clone();
     let mode = match args.lookahead {
         Some(l) => streaming_mode(l),
         None => "offline (whole sequences)".to_string(),
+    };
+    let mode = match args.precision {
+        Precision::F32 => mode,
+        p => format!("{mode}; {} weights", p.name()),
     };
     if !(args.perturb.is_finite() && args.perturb >= 0.0) {
         bail!("--perturb must be a number ≥ 0, got {}", args.perturb);

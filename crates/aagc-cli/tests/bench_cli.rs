@@ -156,6 +156,38 @@ fn bench_quick_json_has_every_row() {
         }
         assert_eq!(r["bitwise_equal_1_thread"], Value::Bool(true), "{row}: {r}");
 
+        // The bf16 rows: offline against f32 (compared before timing) and streamed at L = 5.
+        let row = format!("bf16 offline {model}");
+        let r = find(
+            &v["bf16"],
+            &[("model", model.into()), ("kind", "offline".into())],
+        );
+        for key in [
+            "mean_ms",
+            "frames_per_s",
+            "gflop_per_s",
+            "ratio_f32",
+            "max_abs_diff_f32",
+            "max_deg_f32",
+            "peak_mb",
+        ] {
+            positive(r, key, &row);
+        }
+        for threads in [1, 2] {
+            let row = format!("bf16 streaming {model} {threads} thread(s)");
+            let r = find(
+                &v["bf16"],
+                &[
+                    ("model", model.into()),
+                    ("kind", "streaming".into()),
+                    ("threads", threads.into()),
+                ],
+            );
+            for key in ["mean_ms", "p99_ms", "ratio_f32_time", "peak_mb"] {
+                positive(r, key, &row);
+            }
+        }
+
         let row = format!("training {model} reference");
         let r = find(
             &v["training"],
@@ -208,14 +240,15 @@ fn bench_quick_json_has_every_row() {
             assert!(v["pytorch"]["searched"].is_array(), "{v}");
         }
     }
-    for phase in ["load", "streaming", "offline", "training"] {
+    for phase in ["load", "streaming", "offline", "bf16", "training"] {
         let r = find(&v["memory"], &[("phase", phase.into())]);
         positive(r, "peak_mb", &format!("memory {phase}"));
     }
 
     // The table: a header with the machine facts, the column titles, then one line per row
-    // (8 streaming: 3 per model and a batched one; 4 offline: 1 and 2 threads; 8 training:
-    // per model reference, 1 and 2 threads, PyTorch; 4 memory), in phase order.
+    // (8 streaming: 3 per model and a batched one; 4 offline: 1 and 2 threads; 6 bf16: per
+    // model offline and streaming on 1 and 2 threads; 8 training: per model reference, 1 and
+    // 2 threads, PyTorch; 5 memory), in phase order.
     let lines: Vec<&str> = stdout.lines().collect();
     assert!(
         lines[0].contains("core(s)") && lines[0].contains("thread"),
@@ -228,8 +261,9 @@ fn bench_quick_json_has_every_row() {
         .collect();
     let mut expected = vec!["streaming"; 8];
     expected.extend(["offline"; 4]);
+    expected.extend(["bf16"; 6]);
     expected.extend(["training"; 8]);
-    expected.extend(["memory"; 4]);
+    expected.extend(["memory"; 5]);
     assert_eq!(phases, expected, "{stdout}");
     // One progress line per item on stderr.
     assert!(

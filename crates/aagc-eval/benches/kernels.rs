@@ -12,7 +12,7 @@ use aagc_eval::bench::harness::{cpu_name, load_average, repeat_timed};
 use aagc_model::fast::cell_sequence;
 use aagc_model::kernels::{Mixing, gemm, view, view_mut};
 use aagc_model::packed::{
-    Isa, PackedCell, PackedMatrix, gemm_packed, gemm_packed_par, gemm_reference,
+    Isa, PackedCell, PackedMatrix, Precision, gemm_packed, gemm_packed_par, gemm_reference,
 };
 use aagc_model::{Cell, Tensor};
 
@@ -82,8 +82,8 @@ fn main() {
         },
     );
     println!(
-        "{:<52} {:>9} {:>9} {:>9} {:>9} {:>9}",
-        "product [m×k]·[k×n]", "packed", "portable", "2 threads", "faer", "× faer"
+        "{:<52} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}",
+        "product [m×k]·[k×n]", "packed", "portable", "2 threads", "faer", "× faer", "bf16"
     );
     let shapes = [
         ("paper recurrent step", 15, 512, 2048),
@@ -126,6 +126,16 @@ fn main() {
             view(&b, k, n, n),
         );
         check(&format!("{name}: faer vs packed"), max_rel(&alt, &ours));
+        let half = PackedMatrix::pack_as(Precision::Bf16, &b, k, n, n);
+        let rounded: Vec<f32> = b.iter().map(|&v| Precision::Bf16.round(v)).collect();
+        gemm_packed(Isa::Best, &mut alt, n, false, &a, k, m, &half);
+        check(
+            &format!("{name}: bf16 vs reference on the rounded weights"),
+            max_rel(
+                &alt[..rows * n],
+                &gemm_reference(&a, k, rows, &rounded, k, n),
+            ),
+        );
         let flops = 2.0 * (m * k * n) as f64;
         let mut gflops = |f: &mut dyn FnMut(&mut [f32])| -> f64 {
             let t = repeat_timed(true, seconds, max_runs, || {
@@ -146,12 +156,41 @@ fn main() {
                 view(&b, k, n, n),
             )
         });
+        let h16 = gflops(&mut |o| gemm_packed(Isa::Best, o, n, false, &a, k, m, &half));
         println!(
-            "{:<52} {p:>9.1} {q:>9.1} {two:>9.1} {f:>9.1} {:>8.2}×",
+            "{:<52} {p:>9.1} {q:>9.1} {two:>9.1} {f:>9.1} {:>8.2}× {h16:>9.1}",
             format!("{name} [{m}×{k}]·[{k}×{n}]"),
             p / f
         );
     }
+
+    // The recurrent step with the weights of a streaming push: 8 different paper matrices in
+    // turn (2 layers × 2 directions × W_x and W_h: 32 MiB in f32, more than this L3 holds
+    // beside everything else; 16 MiB in bf16).
+    let (m, k, n) = (15, 512, 2048);
+    let a = values(m * k, 6);
+    let mats: Vec<Vec<f32>> = (0..8).map(|i| values(k * n, 10 + i)).collect();
+    let mut out = vec![0.0f32; m * n];
+    let mut rate = |precision: Precision| -> f64 {
+        let packed: Vec<PackedMatrix> = mats
+            .iter()
+            .map(|b| PackedMatrix::pack_as(precision, b, k, n, n))
+            .collect();
+        let mut i = 0;
+        let t = repeat_timed(true, seconds, max_runs, || {
+            gemm_packed(Isa::Best, &mut out, n, false, &a, k, m, &packed[i % 8]);
+            i += 1;
+            Ok(())
+        })
+        .expect("timing");
+        2.0 * (m * k * n) as f64 / t.mean_s() / 1e9
+    };
+    let (full, half) = (rate(Precision::F32), rate(Precision::Bf16));
+    println!(
+        "paper recurrent step, 8 weight matrices in turn: f32 {full:.1} GFLOP/s, bf16 {half:.1} \
+         GFLOP/s: {:.2}× f32",
+        half / full
+    );
 
     // One paper-size cell direction over 100 frames: projection, 100 recurrent steps, mixing
     // and the LSTM update, packed vs the faer forward (`fast::cell_sequence`).

@@ -56,9 +56,29 @@ impl Predictor {
     /// Loads an `.onnx` file (tract, [`runtime_options`]), a run folder or a `.safetensors`
     /// file (its newest checkpoint, else its parameters; `config.json` beside it).
     pub fn load(path: &Path) -> Result<Predictor> {
+        Self::load_with(path, runtime_options())
+    }
+
+    /// [`Predictor::load`] with an `.onnx` file loaded with `options` (its weight precision,
+    /// say). A run folder or `.safetensors` file takes the default options only: its offline
+    /// forward is `aagc_model`'s f32 code.
+    ///
+    /// # Errors
+    /// As [`Predictor::load`]; options other than [`runtime_options`] for a model that is not
+    /// an `.onnx` file.
+    pub fn load_with(path: &Path, options: LoadOptions) -> Result<Predictor> {
         if path.extension().is_some_and(|e| e == "onnx") {
-            let model = Model::load(path, runtime_options())?;
+            let model = Model::load(path, options)?;
             return Ok(Predictor::Onnx(Box::new(model)));
+        }
+        if options != runtime_options() {
+            return Err(EvalError::Options(format!(
+                "{}: load options ({} weights, say) apply to exported models; give the .onnx \
+                 file (`aagc export --model {} -o model.onnx`)",
+                path.display(),
+                options.precision.name(),
+                path.display()
+            )));
         }
         if !path.exists() {
             return Err(EvalError::NoModel {

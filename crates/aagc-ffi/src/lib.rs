@@ -58,7 +58,9 @@ pub use error::{
     AagcStatus, aagc_clear_last_error, aagc_last_error, aagc_status_name, last_error_message,
 };
 pub use model::{
-    AagcModel, aagc_model_free, aagc_model_info, aagc_model_load, aagc_model_load_bytes,
+    AAGC_PRECISION_BF16, AAGC_PRECISION_F32, AagcModel, aagc_model_free, aagc_model_info,
+    aagc_model_load, aagc_model_load_bytes, aagc_model_load_bytes_with_precision,
+    aagc_model_load_with_precision,
 };
 pub use session::*;
 pub use types::*;

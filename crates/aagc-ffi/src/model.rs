@@ -40,6 +40,32 @@ fn c_path(path: &CStr) -> FfiResult<PathBuf> {
     }
 }
 
+/// `precision` of `aagc_model_load_with_precision`: the recurrent weights in f32, as trained
+/// (what `aagc_model_load` does).
+pub const AAGC_PRECISION_F32: u32 = 0;
+/// `precision`: the recurrent weights stored as bf16, f32 arithmetic: half the bytes, a
+/// paper-sized push ~0.8× the f32 time on a 2-core machine, ~0.01° from f32 on the shipped
+/// model (docs/benchmarks.md, "bf16 weights").
+pub const AAGC_PRECISION_BF16: u32 = 1;
+
+/// The load options of a C `precision` value.
+fn load_options(precision: u32) -> FfiResult<LoadOptions> {
+    let precision = match precision {
+        AAGC_PRECISION_F32 => aagc_runtime::Precision::F32,
+        AAGC_PRECISION_BF16 => aagc_runtime::Precision::Bf16,
+        other => {
+            return Err(FfiError::value(format!(
+                "`precision` = {other}: expected AAGC_PRECISION_F32 (0) or AAGC_PRECISION_BF16 \
+                 (1)"
+            )));
+        }
+    };
+    Ok(LoadOptions {
+        precision,
+        ..LoadOptions::default()
+    })
+}
+
 /// Loads a model file written by `aagc export` (ONNX with the `ai.aagc` domain).
 ///
 /// - `path`: NUL-terminated file name (bytes on Unix, UTF-8 on Windows); borrowed for the
@@ -60,16 +86,51 @@ pub unsafe extern "C" fn aagc_model_load(
     path: *const c_char,
     out: *mut *mut AagcModel,
 ) -> AagcStatus {
-    guard("aagc_model_load", || {
+    // SAFETY: the caller's contract is this function's.
+    unsafe { load_path("aagc_model_load", path, AAGC_PRECISION_F32, out) }
+}
+
+/// `aagc_model_load` with the recurrent weights stored in `precision` (`AAGC_PRECISION_F32`
+/// or `AAGC_PRECISION_BF16`); every session made from the model uses them.
+///
+/// Returns what `aagc_model_load` returns, and `AAGC_BAD_VALUE` for another `precision`
+/// (naming it).
+///
+/// Thread-safe.
+///
+/// # Safety
+/// As `aagc_model_load`.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn aagc_model_load_with_precision(
+    path: *const c_char,
+    precision: u32,
+    out: *mut *mut AagcModel,
+) -> AagcStatus {
+    // SAFETY: the caller's contract is this function's.
+    unsafe { load_path("aagc_model_load_with_precision", path, precision, out) }
+}
+
+/// The body of `aagc_model_load` and `aagc_model_load_with_precision`.
+///
+/// # Safety
+/// As `aagc_model_load`.
+unsafe fn load_path(
+    name: &'static str,
+    path: *const c_char,
+    precision: u32,
+    out: *mut *mut AagcModel,
+) -> AagcStatus {
+    guard(name, || {
         // SAFETY: `out` is NULL or writable (the caller's contract).
         unsafe { clear_handle_out(out) };
         let out = Out::new(out, "out")?;
         if path.is_null() {
             return Err(FfiError::null("path"));
         }
+        let options = load_options(precision)?;
         // SAFETY: non-NULL and NUL-terminated by the caller's contract.
         let path = c_path(unsafe { CStr::from_ptr(path) })?;
-        let model = Model::load(&path, LoadOptions::default())?;
+        let model = Model::load(&path, options)?;
         let t = MODELS.insert(model);
         // SAFETY: checked non-NULL, writable by the caller's contract.
         unsafe { out.write(handle(t)) };
@@ -102,7 +163,51 @@ pub unsafe extern "C" fn aagc_model_load_bytes(
     len: usize,
     out: *mut *mut AagcModel,
 ) -> AagcStatus {
-    guard("aagc_model_load_bytes", || {
+    // SAFETY: the caller's contract is this function's.
+    unsafe { load_bytes("aagc_model_load_bytes", bytes, len, AAGC_PRECISION_F32, out) }
+}
+
+/// `aagc_model_load_bytes` with the recurrent weights stored in `precision`
+/// (`AAGC_PRECISION_F32` or `AAGC_PRECISION_BF16`).
+///
+/// Returns what `aagc_model_load_bytes` returns, and `AAGC_BAD_VALUE` for another
+/// `precision`.
+///
+/// Thread-safe.
+///
+/// # Safety
+/// As `aagc_model_load_bytes`.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn aagc_model_load_bytes_with_precision(
+    bytes: *const u8,
+    len: usize,
+    precision: u32,
+    out: *mut *mut AagcModel,
+) -> AagcStatus {
+    // SAFETY: the caller's contract is this function's.
+    unsafe {
+        load_bytes(
+            "aagc_model_load_bytes_with_precision",
+            bytes,
+            len,
+            precision,
+            out,
+        )
+    }
+}
+
+/// The body of `aagc_model_load_bytes` and `aagc_model_load_bytes_with_precision`.
+///
+/// # Safety
+/// As `aagc_model_load_bytes`.
+unsafe fn load_bytes(
+    name: &'static str,
+    bytes: *const u8,
+    len: usize,
+    precision: u32,
+    out: *mut *mut AagcModel,
+) -> AagcStatus {
+    guard(name, || {
         // SAFETY: `out` is NULL or writable (the caller's contract).
         unsafe { clear_handle_out(out) };
         let out = Out::new(out, "out")?;
@@ -115,7 +220,8 @@ pub unsafe extern "C" fn aagc_model_load_bytes(
             // alignment or validity requirement; the slice does not outlive the call.
             unsafe { std::slice::from_raw_parts(bytes, len) }
         };
-        let model = Model::from_bytes(data, Path::new("<memory>"), LoadOptions::default())?;
+        let options = load_options(precision)?;
+        let model = Model::from_bytes(data, Path::new("<memory>"), options)?;
         let t = MODELS.insert(model);
         // SAFETY: checked non-NULL, writable by the caller's contract.
         unsafe { out.write(handle(t)) };

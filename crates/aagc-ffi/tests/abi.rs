@@ -1407,3 +1407,84 @@ fn an_offline_run_equals_the_runtime_and_refuses_misuse() {
         aagc_model_free(model);
     }
 }
+
+#[test]
+fn a_model_loads_with_bf16_weights_as_the_runtime_does() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = export(dir.path(), "small", 27);
+    let bytes = std::fs::read(&path).unwrap();
+    let frames: Vec<AagcFrame> = stream(14, 28)
+        .iter()
+        .map(|(o, a)| AagcFrame::from_quaternions(o, a))
+        .collect();
+    let runtime = |precision| {
+        let options = LoadOptions {
+            precision,
+            ..LoadOptions::default()
+        };
+        run_rust(&Model::load(&path, options).unwrap(), 3, &frames)
+    };
+    let (want_half, want_full) = (
+        runtime(aagc_runtime::Precision::Bf16),
+        runtime(aagc_runtime::Precision::F32),
+    );
+    let cpath = c_path(&path);
+    let (mut by_path, mut by_bytes) = (null_mut(), null_mut());
+    // SAFETY: a NUL-terminated path, `bytes.len()` readable bytes and valid out-pointers.
+    unsafe {
+        let st = aagc_model_load_with_precision(cpath.as_ptr(), AAGC_PRECISION_BF16, &mut by_path);
+        assert_eq!(st, AAGC_OK, "{}", last_error());
+        let st = aagc_model_load_bytes_with_precision(
+            bytes.as_ptr(),
+            bytes.len(),
+            AAGC_PRECISION_BF16,
+            &mut by_bytes,
+        );
+        assert_eq!(st, AAGC_OK, "{}", last_error());
+    }
+    let full = load(&path);
+    for model in [by_path, by_bytes] {
+        let s = new_session(model, 3);
+        let got = run_ffi(s, &frames);
+        // The ABI's poses are the runtime's rounded to f32 (FFI_ABS_TOL); bf16 against f32
+        // differs by far more than that rounding, and by little.
+        let same = pose_diff(&got, &want_half);
+        assert!(same < FFI_ABS_TOL, "bf16 through the ABI: {same:e}");
+        let off = pose_diff(&got, &want_full);
+        assert!(
+            off > 10.0 * FFI_ABS_TOL && off < 1e-2,
+            "bf16 against f32: {off:e}"
+        );
+        // SAFETY: a session made above.
+        unsafe { aagc_session_free(s) };
+    }
+    let s = new_session(full, 3);
+    assert!(pose_diff(&run_ffi(s, &frames), &want_full) < FFI_ABS_TOL);
+    // SAFETY: valid pointers, or a bad value as documented.
+    unsafe {
+        let mut m = std::ptr::dangling_mut::<AagcModel>();
+        expect(
+            aagc_model_load_with_precision(cpath.as_ptr(), 7, &mut m),
+            AAGC_BAD_VALUE,
+            "aagc_model_load_with_precision",
+            "`precision` = 7",
+        );
+        assert!(m.is_null(), "*out is NULL after a failure");
+        expect(
+            aagc_model_load_bytes_with_precision(bytes.as_ptr(), bytes.len(), 2, &mut m),
+            AAGC_BAD_VALUE,
+            "aagc_model_load_bytes_with_precision",
+            "AAGC_PRECISION_BF16",
+        );
+        expect(
+            aagc_model_load_with_precision(null(), AAGC_PRECISION_F32, &mut m),
+            AAGC_NULL_ARGUMENT,
+            "aagc_model_load_with_precision",
+            "`path` is NULL",
+        );
+        aagc_session_free(s);
+        aagc_model_free(by_path);
+        aagc_model_free(by_bytes);
+        aagc_model_free(full);
+    }
+}

@@ -60,12 +60,84 @@ pub enum Isa {
     Portable,
 }
 
-/// A `[K, C]` f32 matrix in column panels of [`PANEL`] (see the module doc).
+/// How a [`PackedMatrix`] stores its values.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+pub enum Precision {
+    /// f32, as trained (the default).
+    #[default]
+    F32,
+    /// bfloat16 (each weight rounded to nearest, ties to even: 8 significant bits, relative
+    /// rounding error ≤ 2⁻⁸), widened exactly to f32 in the micro-kernel; products and sums
+    /// stay f32. Half the bytes: the paper network's 32 MiB of recurrent weights become 16.
+    Bf16,
+}
+
+impl Precision {
+    /// Every precision, in a fixed order.
+    pub const ALL: [Precision; 2] = [Precision::F32, Precision::Bf16];
+
+    /// The name used in options and reports (`f32`, `bf16`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Precision::F32 => "f32",
+            Precision::Bf16 => "bf16",
+        }
+    }
+
+    /// The precision called `name` ([`Precision::name`]).
+    ///
+    /// # Errors
+    /// Any other name, listing the known ones.
+    pub fn parse(name: &str) -> Result<Self> {
+        Self::ALL
+            .into_iter()
+            .find(|p| p.name() == name)
+            .ok_or_else(|| {
+                ModelError::input(
+                    "precision",
+                    format!("`{name}` is not a weight precision (known: f32, bf16)"),
+                )
+            })
+    }
+
+    /// `v` as this precision stores it (the identity for f32; for bf16 rounded to nearest,
+    /// ties to even): the weights a [`PackedMatrix`] of this precision multiplies by.
+    pub fn round(self, v: f32) -> f32 {
+        match self {
+            Precision::F32 => v,
+            Precision::Bf16 => half::bf16::from_f32(v).to_f32(),
+        }
+    }
+}
+
+/// Position inside a bf16 panel row of column `j` (`0..16`): `[0..4, 8..12, 4..8, 12..16]`,
+/// so that interleaving the low and the high 128-bit half of one 256-bit load with zeros
+/// (`vpunpcklwd` / `vpunpckhwd`, which work per 128-bit lane) yields columns `0..8` and
+/// `8..16` as f32.
+const fn bf16_slot(j: usize) -> usize {
+    match j / 4 {
+        0 => j,
+        1 => j + 4,
+        2 => j - 4,
+        _ => j,
+    }
+}
+
+/// The values of a [`PackedMatrix`], panel after panel.
+#[derive(Clone, Debug, PartialEq)]
+enum Values {
+    F32(Vec<f32>),
+    /// bf16 bits, each panel row in [`bf16_slot`] order.
+    Bf16(Vec<u16>),
+}
+
+/// A `[K, C]` matrix in column panels of [`PANEL`] (see the module doc), stored in f32 or
+/// bf16 ([`Precision`]).
 #[derive(Clone, Debug, PartialEq)]
 pub struct PackedMatrix {
     k: usize,
     cols: usize,
-    data: Vec<f32>,
+    data: Values,
 }
 
 impl PackedMatrix {
@@ -74,6 +146,14 @@ impl PackedMatrix {
     /// # Panics
     /// If `b` is too short for the view or `stride < cols` (an internal bug).
     pub fn pack(b: &[f32], k: usize, cols: usize, stride: usize) -> Self {
+        Self::pack_as(Precision::F32, b, k, cols, stride)
+    }
+
+    /// [`PackedMatrix::pack`] stored in `precision`.
+    ///
+    /// # Panics
+    /// As [`PackedMatrix::pack`].
+    pub fn pack_as(precision: Precision, b: &[f32], k: usize, cols: usize, stride: usize) -> Self {
         assert!(stride >= cols, "stride {stride} < cols {cols}");
         assert!(
             k == 0 || cols == 0 || b.len() >= (k - 1) * stride + cols,
@@ -81,8 +161,8 @@ impl PackedMatrix {
             b.len()
         );
         let panels = cols.div_ceil(PANEL);
-        let mut data = vec![0.0; panels * k * PANEL];
-        for (p, panel) in data.chunks_exact_mut(k * PANEL).enumerate() {
+        let mut f32s = vec![0.0; panels * k * PANEL];
+        for (p, panel) in f32s.chunks_exact_mut(k * PANEL).enumerate() {
             let c0 = p * PANEL;
             let width = PANEL.min(cols - c0);
             for (kk, dst) in panel.chunks_exact_mut(PANEL).enumerate() {
@@ -90,7 +170,51 @@ impl PackedMatrix {
                 dst[..width].copy_from_slice(src);
             }
         }
-        Self { k, cols, data }
+        let f32 = Self {
+            k,
+            cols,
+            data: Values::F32(f32s),
+        };
+        f32.to_precision(precision)
+    }
+
+    /// The same matrix stored in `precision`: f32 → bf16 rounds each value as
+    /// [`PackedMatrix::pack_as`] does; bf16 → f32 widens exactly.
+    pub fn to_precision(&self, precision: Precision) -> Self {
+        let data = match (&self.data, precision) {
+            (Values::F32(v), Precision::Bf16) => {
+                let mut bits = vec![0u16; v.len()];
+                for (dst, src) in bits.chunks_exact_mut(PANEL).zip(v.chunks_exact(PANEL)) {
+                    for (j, &x) in src.iter().enumerate() {
+                        dst[bf16_slot(j)] = half::bf16::from_f32(x).to_bits();
+                    }
+                }
+                Values::Bf16(bits)
+            }
+            (Values::Bf16(v), Precision::F32) => {
+                let mut f32s = vec![0.0; v.len()];
+                for (dst, src) in f32s.chunks_exact_mut(PANEL).zip(v.chunks_exact(PANEL)) {
+                    for (j, d) in dst.iter_mut().enumerate() {
+                        *d = half::bf16::from_bits(src[bf16_slot(j)]).to_f32();
+                    }
+                }
+                Values::F32(f32s)
+            }
+            (same, _) => same.clone(),
+        };
+        Self {
+            k: self.k,
+            cols: self.cols,
+            data,
+        }
+    }
+
+    /// How the values are stored.
+    pub fn precision(&self) -> Precision {
+        match self.data {
+            Values::F32(_) => Precision::F32,
+            Values::Bf16(_) => Precision::Bf16,
+        }
     }
 
     /// Rows (`K`).
@@ -105,12 +229,27 @@ impl PackedMatrix {
 
     /// Bytes held.
     pub fn bytes(&self) -> usize {
-        self.data.len() * std::mem::size_of::<f32>()
+        match &self.data {
+            Values::F32(v) => std::mem::size_of_val(&v[..]),
+            Values::Bf16(v) => std::mem::size_of_val(&v[..]),
+        }
     }
 
-    fn panel(&self, p: usize) -> &[f32] {
-        &self.data[p * self.k * PANEL..(p + 1) * self.k * PANEL]
+    /// Panel `p`.
+    fn panel(&self, p: usize) -> Panel<'_> {
+        let range = p * self.k * PANEL..(p + 1) * self.k * PANEL;
+        match &self.data {
+            Values::F32(v) => Panel::F32(&v[range]),
+            Values::Bf16(v) => Panel::Bf16(&v[range]),
+        }
     }
+}
+
+/// One panel's `[K, 16]` values.
+#[derive(Clone, Copy)]
+enum Panel<'a> {
+    F32(&'a [f32]),
+    Bf16(&'a [u16]),
 }
 
 /// `out = a · b` (`accumulate = false`) or `out += a · b`, with `a` the row-major `[m, K]`
@@ -323,19 +462,23 @@ fn gemm_body(
                     a: &a[r * lda..],
                     lda,
                     k,
-                    panel,
                     c0: c0 - col_base,
                     width,
                     ldc,
                     accumulate,
                 };
                 let o = &mut out[r * ldc..];
-                match rows {
-                    5 => micro::<5>(simd, &blk, o),
-                    4 => micro::<4>(simd, &blk, o),
-                    3 => micro::<3>(simd, &blk, o),
-                    2 => micro::<2>(simd, &blk, o),
-                    _ => micro::<1>(simd, &blk, o),
+                match (panel, rows) {
+                    (Panel::F32(p), 5) => micro::<5>(simd, &blk, p, o),
+                    (Panel::F32(p), 4) => micro::<4>(simd, &blk, p, o),
+                    (Panel::F32(p), 3) => micro::<3>(simd, &blk, p, o),
+                    (Panel::F32(p), 2) => micro::<2>(simd, &blk, p, o),
+                    (Panel::F32(p), _) => micro::<1>(simd, &blk, p, o),
+                    (Panel::Bf16(p), 5) => micro_bf16::<5>(simd, &blk, p, o),
+                    (Panel::Bf16(p), 4) => micro_bf16::<4>(simd, &blk, p, o),
+                    (Panel::Bf16(p), 3) => micro_bf16::<3>(simd, &blk, p, o),
+                    (Panel::Bf16(p), 2) => micro_bf16::<2>(simd, &blk, p, o),
+                    (Panel::Bf16(p), _) => micro_bf16::<1>(simd, &blk, p, o),
                 }
                 r += rows;
             }
@@ -343,26 +486,25 @@ fn gemm_body(
     }
 }
 
-/// One micro-kernel call: rows of `a` from its start, one panel, output columns
-/// `c0..c0 + width` (of the panel's columns less the caller's `col_base`).
+/// One micro-kernel call: rows of `a` from its start, one panel (passed beside it), output
+/// columns `c0..c0 + width` (of the panel's columns less the caller's `col_base`).
 struct Block<'a> {
     a: &'a [f32],
     lda: usize,
     k: usize,
-    panel: &'a [f32],
     c0: usize,
     width: usize,
     ldc: usize,
     accumulate: bool,
 }
 
-/// `R` rows × one panel: the 16 products of each row summed over `k` in order, then stored
-/// (or added) into `out` (rows `ldc` apart, from its start).
+/// `R` rows × one f32 panel: the 16 products of each row summed over `k` in order, then
+/// stored (or added) into `out` (rows `ldc` apart, from its start).
 #[inline(always)]
-fn micro<const R: usize>(simd: Option<Simd>, blk: &Block<'_>, out: &mut [f32]) {
+fn micro<const R: usize>(simd: Option<Simd>, blk: &Block<'_>, panel: &[f32], out: &mut [f32]) {
     let k = blk.k;
     let rows: [&[f32]; R] = std::array::from_fn(|r| &blk.a[r * blk.lda..r * blk.lda + k]);
-    let panel = &blk.panel[..k * PANEL];
+    let panel = &panel[..k * PANEL];
     let mut acc = [[0.0f32; PANEL]; R];
     match simd {
         #[cfg(target_arch = "x86_64")]
@@ -400,6 +542,61 @@ fn micro<const R: usize>(simd: Option<Simd>, blk: &Block<'_>, out: &mut [f32]) {
             }
         }
     }
+    store(blk, &acc, out);
+}
+
+/// [`micro`] on a bf16 panel ([`bf16_slot`] order): each panel row is widened to f32 exactly
+/// as it is read (with AVX2, one 256-bit load interleaved with zeros per half), so the sums
+/// are bitwise those of [`micro`] on an f32 panel holding the rounded values.
+#[inline(always)]
+fn micro_bf16<const R: usize>(simd: Option<Simd>, blk: &Block<'_>, panel: &[u16], out: &mut [f32]) {
+    let k = blk.k;
+    let (lanes, _) = pulp::as_arrays::<PANEL, u16>(&panel[..k * PANEL]);
+    match simd {
+        #[cfg(target_arch = "x86_64")]
+        Some(v3) => {
+            use pulp::bytemuck::cast;
+            use pulp::f32x8;
+            use std::arch::x86_64::__m256i;
+            let rows: [&[f32]; R] = std::array::from_fn(|r| &blk.a[r * blk.lda..r * blk.lda + k]);
+            let zero = v3.splat_f32x8(0.0);
+            let zero_bits: __m256i = cast(zero);
+            let mut va = [[zero; 2]; R];
+            for (kk, bits) in lanes.iter().enumerate() {
+                let bits: __m256i = cast(*bits);
+                let b0: f32x8 = cast(v3.avx2._mm256_unpacklo_epi16(zero_bits, bits));
+                let b1: f32x8 = cast(v3.avx2._mm256_unpackhi_epi16(zero_bits, bits));
+                for r in 0..R {
+                    let x = v3.splat_f32x8(rows[r][kk]);
+                    va[r][0] = v3.mul_add_f32x8(x, b0, va[r][0]);
+                    va[r][1] = v3.mul_add_f32x8(x, b1, va[r][1]);
+                }
+            }
+            let mut acc = [[0.0f32; PANEL]; R];
+            for r in 0..R {
+                let lo: [f32; 8] = cast(va[r][0]);
+                let hi: [f32; 8] = cast(va[r][1]);
+                acc[r][..8].copy_from_slice(&lo);
+                acc[r][8..].copy_from_slice(&hi);
+            }
+            store(blk, &acc, out);
+        }
+        _ => {
+            // The portable fallback widens the panel first (one buffer per call).
+            let wide: Vec<f32> = lanes
+                .iter()
+                .flat_map(|bits| {
+                    (0..PANEL).map(|j| half::bf16::from_bits(bits[bf16_slot(j)]).to_f32())
+                })
+                .collect();
+            micro::<R>(None, blk, &wide, out);
+        }
+    }
+}
+
+/// Stores (or adds) a micro-kernel's sums into `out`.
+#[inline(always)]
+fn store<const R: usize>(blk: &Block<'_>, acc: &[[f32; PANEL]; R], out: &mut [f32]) {
     for (r, row) in acc.iter().enumerate() {
         let o = &mut out[r * blk.ldc + blk.c0..r * blk.ldc + blk.c0 + blk.width];
         if blk.accumulate {
@@ -459,6 +656,20 @@ impl PackedCell {
             a: cell.a.data.clone(),
             b: cell.b.data.clone(),
         })
+    }
+
+    /// The same cell with `W_x` and `W_h` stored in `precision` (`A` and `b` stay f32).
+    pub fn to_precision(&self, precision: Precision) -> Self {
+        Self {
+            w_x: self.w_x.to_precision(precision),
+            w_h: self.w_h.to_precision(precision),
+            ..self.clone()
+        }
+    }
+
+    /// How `W_x` and `W_h` are stored.
+    pub fn precision(&self) -> Precision {
+        self.w_h.precision()
     }
 
     /// Nodes (`N`).
@@ -1049,6 +1260,32 @@ impl PackedNet {
             + self.next.iter().map(PackedNet::bytes).sum::<usize>()
     }
 
+    /// The same network with every recurrent cell's weights in `precision`
+    /// ([`PackedCell::to_precision`], every stage); the input and output AAGCs and the root
+    /// head stay f32 (a few KiB, and the offline graph runs them as plain ONNX ops).
+    pub fn with_precision(mut self, precision: Precision) -> Self {
+        for (fwd, bwd) in &mut self.layers {
+            *fwd = fwd.to_precision(precision);
+            if let Some(b) = bwd {
+                *b = b.to_precision(precision);
+            }
+        }
+        self.next = self
+            .next
+            .into_iter()
+            .map(|s| s.with_precision(precision))
+            .collect();
+        self
+    }
+
+    /// How the recurrent weights are stored (those of the first cell; [`PackedNet::with_precision`]
+    /// sets all alike).
+    pub fn precision(&self) -> Precision {
+        self.layers
+            .first()
+            .map_or(Precision::F32, |(fwd, _)| fwd.precision())
+    }
+
     /// The networks in order: this one, then [`PackedNet::next`].
     pub fn stages(&self) -> impl Iterator<Item = &PackedNet> {
         std::iter::once(self).chain(&self.next)
@@ -1116,6 +1353,39 @@ mod tests {
             prop_assert!(max_rel(&got, &exp) <= REL_TOL, "{}", max_rel(&got, &exp));
         }
 
+        /// A bf16 matrix multiplies as the f32 matrix of its rounded values, bitwise, on
+        /// both instruction sets, and so within the bound of the f64 twin on those values.
+        #[test]
+        fn bf16_gemm_is_the_f32_gemm_of_the_rounded_matrix(
+            m in 0usize..40,
+            k in 1usize..70,
+            cols in 1usize..70,
+            accumulate in any::<bool>(),
+            portable in any::<bool>(),
+            seed in 0u64..1000,
+        ) {
+            let mut rng = ChaCha8Rng::seed_from_u64(seed);
+            let a = random(&mut rng, m * k);
+            let b = random(&mut rng, k * cols);
+            let before = random(&mut rng, m * cols);
+            let rounded: Vec<f32> = b.iter().map(|&v| Precision::Bf16.round(v)).collect();
+            let isa = if portable { Isa::Portable } else { Isa::Best };
+            let half = PackedMatrix::pack_as(Precision::Bf16, &b, k, cols, cols);
+            prop_assert_eq!(half.precision(), Precision::Bf16);
+            let (mut got, mut want) = (before.clone(), before.clone());
+            gemm_packed(isa, &mut got, cols, accumulate, &a, k, m, &half);
+            gemm_packed(isa, &mut want, cols, accumulate, &a, k, m, &PackedMatrix::pack(&rounded, k, cols, cols));
+            let bits = |v: &[f32]| v.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
+            prop_assert_eq!(bits(&got), bits(&want));
+            let exact = gemm_reference(&a, k, m, &rounded, k, cols);
+            let exp: Vec<f64> = exact
+                .iter()
+                .zip(&before)
+                .map(|(e, b0)| e + if accumulate { f64::from(*b0) } else { 0.0 })
+                .collect();
+            prop_assert!(max_rel(&got, &exp) <= REL_TOL, "{}", max_rel(&got, &exp));
+        }
+
         #[test]
         fn cell_matches_reference(
             h in 1usize..40,
@@ -1147,6 +1417,67 @@ mod tests {
             prop_assert!(max_rel(&got.out, &out) <= REL_TOL);
             prop_assert!(max_rel(&got.h_last, &h_last) <= REL_TOL);
             prop_assert!(max_rel(&got.c_last, &c_last) <= REL_TOL);
+        }
+    }
+
+    /// bf16 rounding keeps 8 significant bits (relative error ≤ 2⁻⁸, the low 16 bits of the
+    /// f32 zero); converting a packed matrix to bf16 and back gives the f32 packing of the
+    /// rounded values and half the bytes.
+    #[test]
+    fn bf16_rounds_to_eight_bits_and_converts_both_ways() {
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let b: Vec<f32> = (0..37 * 45)
+            .map(|_| rng.random_range(-3.0f32..3.0) * 10f32.powi(rng.random_range(-6..3)))
+            .collect();
+        for &v in &b {
+            let r = Precision::Bf16.round(v);
+            assert_eq!(r.to_bits() & 0xffff, 0, "{v} → {r}");
+            assert!((r - v).abs() <= v.abs() / 256.0, "{v} → {r}");
+            assert_eq!(Precision::F32.round(v).to_bits(), v.to_bits());
+        }
+        let rounded: Vec<f32> = b.iter().map(|&v| Precision::Bf16.round(v)).collect();
+        let full = PackedMatrix::pack(&b, 37, 45, 45);
+        let half = full.to_precision(Precision::Bf16);
+        assert_eq!(half, PackedMatrix::pack_as(Precision::Bf16, &b, 37, 45, 45));
+        assert_eq!(half.bytes() * 2, full.bytes());
+        assert_eq!(
+            half.to_precision(Precision::F32),
+            PackedMatrix::pack(&rounded, 37, 45, 45)
+        );
+        assert_eq!(full.to_precision(Precision::F32), full);
+        for p in Precision::ALL {
+            assert_eq!(Precision::parse(p.name()).unwrap(), p);
+        }
+        let err = Precision::parse("f16").unwrap_err().to_string();
+        assert!(err.contains("`f16`") && err.contains("bf16"), "{err}");
+    }
+
+    /// A bf16 cell runs as the f32 cell of its rounded weights, bitwise.
+    #[test]
+    fn a_bf16_cell_is_the_f32_cell_of_its_rounded_weights() {
+        let (n, h, t) = (15, 9, 4);
+        let config = ModelConfig::with_hidden("k", h);
+        let params = Params::<f32>::init(&config, 4).unwrap();
+        let cell = &params.layers[0].fwd;
+        let mut rounded = cell.clone();
+        rounded
+            .w
+            .data
+            .iter_mut()
+            .for_each(|v| *v = Precision::Bf16.round(*v));
+        let mut rng = ChaCha8Rng::seed_from_u64(4);
+        let x = random(&mut rng, t * n * h);
+        let half = PackedCell::new(cell, n, h)
+            .unwrap()
+            .to_precision(Precision::Bf16);
+        assert_eq!(half.precision(), Precision::Bf16);
+        for isa in [Isa::Best, Isa::Portable] {
+            let got = half.run(isa, &x, true, None).unwrap();
+            let want = PackedCell::new(&rounded, n, h)
+                .unwrap()
+                .run(isa, &x, true, None)
+                .unwrap();
+            assert_eq!(got, want, "{isa:?}");
         }
     }
 

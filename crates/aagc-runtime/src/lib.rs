@@ -18,6 +18,7 @@ pub mod op;
 pub mod resample;
 pub mod session;
 
+pub use aagc_model::packed::Precision;
 pub use error::{Result, RuntimeError};
 pub use model::Outputs;
 pub use model::{Kernel, LoadOptions, Model, Optimization};

@@ -5,7 +5,7 @@ use std::sync::{Arc, OnceLock};
 
 use aagc_body::translation::FusionOptions;
 use aagc_model::Params;
-use aagc_model::packed::PackedNet;
+use aagc_model::packed::{PackedNet, Precision};
 use aagc_model::root::RootHead;
 use aagc_onnx::export::{INPUT, OUTPUT};
 use aagc_onnx::pb::ModelProto;
@@ -51,6 +51,10 @@ pub struct LoadOptions {
     /// Run the two directions of each bidirectional layer side by side on two threads (native
     /// kernel only; [`crate::op::pair_directions`]). Outputs are bitwise those of one thread.
     pub parallel_directions: bool,
+    /// How the recurrent cells store their weights (native kernel only): [`Precision::F32`]
+    /// (the default), or [`Precision::Bf16`], half the bytes with f32 arithmetic
+    /// ([`aagc_model::packed::Precision`]). Offline runs and sessions of the model both use it.
+    pub precision: Precision,
 }
 
 /// A loaded model: its metadata, its parameters and a tract plan. Immutable and `Send + Sync`:
@@ -187,6 +191,19 @@ fn build_plan(
     }
     .map_err(|e| tract_err(path, e))?;
     let mut typed = typed;
+    if options.precision != Precision::F32 {
+        if options.kernel != Kernel::Native {
+            return Err(RuntimeError::Input {
+                what: "precision".into(),
+                msg: format!(
+                    "{} weights need the native kernel (the function bodies run tract's own \
+                     f32 ops)",
+                    options.precision.name()
+                ),
+            });
+        }
+        crate::op::set_precision(&mut typed, options.precision);
+    }
     if options.parallel_directions && options.kernel == Kernel::Native {
         crate::op::pair_directions(&mut typed).map_err(|e| tract_err(path, e))?;
     }
@@ -279,7 +296,8 @@ impl Model {
         if let Some(p) = self.packed.get() {
             return Ok(Arc::clone(p));
         }
-        let mut p = PackedNet::new(&self.params, self.meta.config.nodes)?;
+        let mut p = PackedNet::new(&self.params, self.meta.config.nodes)?
+            .with_precision(self.options.precision);
         if let Some(head) = &self.root {
             p = p.with_root(head)?;
         }

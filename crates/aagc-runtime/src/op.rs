@@ -9,7 +9,7 @@
 
 use std::sync::Arc;
 
-use aagc_model::packed::PackedCell;
+use aagc_model::packed::{PackedCell, Precision};
 use aagc_model::{Cell, Tensor};
 use aagc_onnx::op::{ATTR_DIRECTION, ATTR_HIDDEN, BACKWARD, DOMAIN, FORWARD, OP_TYPE};
 use aagc_onnx::pb::NodeProto;
@@ -443,6 +443,31 @@ pub fn pair_directions(model: &mut TypedModel) -> TractResult<usize> {
     }
     model.compact()?;
     Ok(pairs.len())
+}
+
+/// Stores the constant weights of every `AagcLstm` node of `model` in `precision`
+/// ([`PackedCell::to_precision`]); nodes that take their weights as inputs keep f32. Returns
+/// the number of nodes changed.
+pub fn set_precision(model: &mut TypedModel, precision: Precision) -> usize {
+    let mut changed = 0;
+    for node in model.nodes_mut() {
+        let Some(op) = node.op_as::<AagcLstmOp>() else {
+            continue;
+        };
+        let Some(weights) = &op.weights else {
+            continue;
+        };
+        if weights.precision() == precision {
+            continue;
+        }
+        let op = AagcLstmOp {
+            weights: Some(Arc::new(weights.to_precision(precision))),
+            ..op.clone()
+        };
+        node.op = Box::new(op);
+        changed += 1;
+    }
+    changed
 }
 
 impl TypedOp for AagcLstmOp {

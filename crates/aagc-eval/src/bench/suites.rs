@@ -8,6 +8,7 @@ use aagc_body::sensors::NUM_SENSORS;
 use aagc_body::{Body, Mat3, Skeleton, Vec3};
 use aagc_model::fast::FastOptions;
 use aagc_model::kernels::Mixing;
+use aagc_model::packed::Precision;
 use aagc_model::reference::{Dropout, SeqShape};
 use aagc_model::{ModelConfig, Params};
 use aagc_onnx::ModelMetadata;
@@ -332,47 +333,66 @@ fn stream_latency(
     stream: &[SensorFrame],
     sizes: &Sizes,
 ) -> Result<StreamRow> {
-    let mut session = Session::new(model, lookahead)?;
-    session.set_threads(threads)?;
-    let mut t = 0usize;
-    let mut next = || {
-        let f = &stream[t % stream.len()];
-        t += 1;
-        f
-    };
-    let mut first = None;
-    for _ in 0..STREAM_WARMUP_FRAMES {
-        let (o, a) = next();
-        if let Some(pose) = session.push(o, a)? {
-            first.get_or_insert(pose);
+    let mut rows = stream_latencies(&[model], lookahead, threads, stream, sizes)?;
+    Ok(rows.remove(0))
+}
+
+/// [`stream_latency`] of one fresh session per model, pushed in turn with the same frame
+/// (so that the machine's drift hits every model alike): one row per model.
+fn stream_latencies(
+    models: &[&Model],
+    lookahead: usize,
+    threads: usize,
+    stream: &[SensorFrame],
+    sizes: &Sizes,
+) -> Result<Vec<StreamRow>> {
+    let mut sessions = Vec::with_capacity(models.len());
+    for model in models {
+        let mut session = Session::new(model, lookahead)?;
+        session.set_threads(threads)?;
+        let mut first = None;
+        for f in &stream[..STREAM_WARMUP_FRAMES.min(stream.len())] {
+            if let Some(pose) = session.push(&f.0, &f.1)? {
+                first.get_or_insert(pose);
+            }
         }
+        check_first_pose(model, lookahead, stream, first.as_ref())?;
+        sessions.push(session);
     }
-    check_first_pose(model, lookahead, stream, first.as_ref())?;
-    let mut times = Vec::with_capacity(sizes.stream_max_frames);
+    let mut t = STREAM_WARMUP_FRAMES;
+    let mut times: Vec<Vec<f64>> = vec![Vec::with_capacity(sizes.stream_max_frames); models.len()];
     let start = Instant::now();
-    while times.len() < sizes.stream_min_frames
-        || (times.len() < sizes.stream_max_frames
-            && start.elapsed().as_secs_f64() < sizes.stream_seconds)
+    while times[0].len() < sizes.stream_min_frames
+        || (times[0].len() < sizes.stream_max_frames
+            && start.elapsed().as_secs_f64() < sizes.stream_seconds * models.len() as f64)
     {
-        let (o, a) = next();
-        let t0 = Instant::now();
-        let pose = session.push(o, a)?;
-        times.push(t0.elapsed().as_secs_f64() * 1e3);
-        if pose.is_none() {
-            return Err(EvalError::Check(format!(
-                "session with lookahead {lookahead} emitted no pose after {} frames",
-                session.frames_pushed()
-            )));
+        let (o, a) = &stream[t % stream.len()];
+        t += 1;
+        for (session, times) in sessions.iter_mut().zip(&mut times) {
+            let t0 = Instant::now();
+            let pose = session.push(o, a)?;
+            times.push(t0.elapsed().as_secs_f64() * 1e3);
+            if pose.is_none() {
+                return Err(EvalError::Check(format!(
+                    "session with lookahead {lookahead} emitted no pose after {} frames",
+                    session.frames_pushed()
+                )));
+            }
         }
     }
-    let mean_ms = times.iter().sum::<f64>() / times.len() as f64;
-    times.sort_by(f64::total_cmp);
-    Ok(StreamRow {
-        frames: times.len(),
-        mean_ms,
-        p50_ms: percentile(&times, 0.5),
-        p99_ms: percentile(&times, 0.99),
-    })
+    Ok(times
+        .into_iter()
+        .map(|mut times| {
+            let mean_ms = times.iter().sum::<f64>() / times.len() as f64;
+            times.sort_by(f64::total_cmp);
+            StreamRow {
+                frames: times.len(),
+                mean_ms,
+                p50_ms: percentile(&times, 0.5),
+                p99_ms: percentile(&times, 0.99),
+            }
+        })
+        .collect())
 }
 
 /// The network input `[T, N, 12]` of calibrated sensor frames, accelerations scaled by the
@@ -658,9 +678,10 @@ fn bench_offline(
     sizes: &Sizes,
     detail: bool,
     two_threads: bool,
-) -> Result<()> {
+) -> Result<Vec<OfflineRef>> {
     let frames = sizes.offline_frames;
     let budget = (sizes.offline_seconds, sizes.offline_max_runs);
+    let mut refs = Vec::new();
     for b in benches {
         rec.begin(&format!(
             "offline {} ({frames} frames, ours{})",
@@ -739,6 +760,178 @@ fn bench_offline(
         }
         if detail {
             offline_detail(rec, b, &x, (&t.first, fps, ort_fps), ort, sizes)?;
+        }
+        refs.push(OfflineRef { out: ours, ort_fps });
+    }
+    Ok(refs)
+}
+
+/// A model's f32 offline figures, which its bf16 rows compare with.
+struct OfflineRef {
+    /// The f32 output on the offline clip.
+    out: Vec<f32>,
+    /// onnxruntime's frames/s on the same input, when it ran.
+    ort_fps: Option<f64>,
+}
+
+/// Mean and max geodesic angle (degrees) between the projected node rotations of two
+/// outputs of the same frames.
+fn angle_diff_deg(a: &[f32], b: &[f32]) -> (f64, f64) {
+    let (ra, rb) = (
+        aagc_body::normalize::output_rotations(a, true),
+        aagc_body::normalize::output_rotations(b, true),
+    );
+    let angles: Vec<f64> = ra
+        .iter()
+        .zip(&rb)
+        .flat_map(|(fa, fb)| {
+            fa.iter()
+                .zip(fb)
+                .map(|(x, y)| aagc_body::rotation::geodesic_angle(x, y).to_degrees())
+        })
+        .collect();
+    let mean = angles.iter().sum::<f64>() / angles.len().max(1) as f64;
+    (mean, angles.iter().copied().fold(0.0, f64::max))
+}
+
+/// Phase 3: each bidirectional model with its recurrent weights in bf16
+/// (`LoadOptions::precision`): offline on 1 thread against f32 and onnxruntime, and streamed
+/// at the longest lookahead on 1 and (when allowed) 2 threads. The bf16 output's difference
+/// from f32 is measured before anything is timed and printed in degrees.
+fn bench_bf16(
+    rec: &mut Recorder,
+    benches: &[Bench],
+    refs: &[OfflineRef],
+    (imu, stream): (&aagc_body::imu::Imu, &[SensorFrame]),
+    sizes: &Sizes,
+    two_threads: bool,
+) -> Result<()> {
+    let frames = sizes.offline_frames;
+    let l = LOOKAHEADS[LOOKAHEADS.len() - 1];
+    for (b, f32_ref) in benches.iter().zip(refs) {
+        let thread_counts: &[usize] = if two_threads { &[1, 2] } else { &[1] };
+        if !b.model.metadata().config.bidirectional {
+            // One progress item per row it would have had.
+            for _ in 0..=thread_counts.len() {
+                rec.item(&format!("bf16 {}: skipped (causal model)", b.label));
+            }
+            continue;
+        }
+        rec.begin(&format!("offline {} bf16 ({frames} frames)", b.label));
+        let options = LoadOptions {
+            precision: Precision::Bf16,
+            ..b.model.options()
+        };
+        let model = Model::from_bytes(&b.bytes, &b.path, options)
+            .map_err(|e| EvalError::from(e).in_bench(format!("loading {} (bf16)", b.label)))?;
+        let x = model_input(&model, &imu.ori[..frames], &imu.acc[..frames]);
+        let first = model.run(&x).map_err(|e| {
+            EvalError::from(e).in_bench(format!("offline run of {} (bf16)", b.label))
+        })?;
+        let max_abs = aagc_testkit::max_abs(&first, &f32_ref.out);
+        let (mean_deg, max_deg) = angle_diff_deg(&first, &f32_ref.out);
+        // f32 and bf16 in turn, each run timed on its own (the machine's drift hits both).
+        let (mut full_s, mut half_s) = (Vec::new(), Vec::new());
+        let t = repeat_timed(
+            false,
+            2.0 * sizes.offline_seconds,
+            sizes.offline_max_runs,
+            || {
+                let t0 = Instant::now();
+                let full = b.model.run(&x)?;
+                full_s.push(t0.elapsed().as_secs_f64());
+                let t1 = Instant::now();
+                let half = model.run(&x)?;
+                half_s.push(t1.elapsed().as_secs_f64());
+                Ok((full, half))
+            },
+        )
+        .map_err(|e| e.in_bench(format!("offline run of {} (bf16)", b.label)))?;
+        check_repeat(
+            &t.first.0,
+            &f32_ref.out,
+            &format!("offline {} f32", b.label),
+        )?;
+        check_repeat(&t.first.1, &first, &format!("offline {} bf16", b.label))?;
+        let peak = rec.end("bf16");
+        let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+        let (full_mean, half_mean) = (mean(&full_s), mean(&half_s));
+        let fps = frames as f64 / half_mean;
+        let full_fps = frames as f64 / full_mean;
+        let gflops = flops_per_frame(&model.metadata().config) * fps / 1e9;
+        let vs_ort = f32_ref
+            .ort_fps
+            .map(|o| format!(", {} onnxruntime (f32)", ratio_x(fps / o)))
+            .unwrap_or_default();
+        let mut row = Row::new(
+            "bf16",
+            &b.label,
+            format!("offline {frames} frames, 1 thread"),
+        )
+        .with_rate(half_mean * 1e3, fps, peak);
+        // An untrained network's outputs are far from rotations, so projecting them magnifies
+        // small differences; say so beside its degrees.
+        let caveat = if b.source.starts_with("untrained") {
+            " (untrained network; the shipped model on real clips: docs/benchmarks.md)"
+        } else {
+            ""
+        };
+        row.note = format!(
+            "{gflops:.1} GFLOP/s; {} f32 (run in turn with it){vs_ort}; vs f32 (checked before timing): max |Δ| \
+             {max_abs:.1e}, node rotations {mean_deg:.3}° mean, {max_deg:.3}° max{caveat}",
+            ratio_x(fps / full_fps)
+        );
+        let record = json!({
+            "kind": "offline", "model": b.label, "source": b.source, "frames": frames,
+            "threads": 1, "runs": half_s.len(), "mean_ms": half_mean * 1e3,
+            "frames_per_s": fps, "gflop_per_s": gflops, "peak_mb": peak,
+            "ratio_f32": fps / full_fps, "f32_frames_per_s": full_fps,
+            "ratio_onnxruntime": f32_ref.ort_fps.map(|o| fps / o),
+            "max_abs_diff_f32": max_abs, "mean_deg_f32": mean_deg, "max_deg_f32": max_deg,
+        });
+        rec.push(row, record);
+        for &threads in thread_counts {
+            rec.begin(&format!(
+                "streaming {} L={l} bf16, {threads} thread(s)",
+                b.label
+            ));
+            let mut pair = stream_latencies(&[&model, &b.model], l, threads, stream, sizes)
+                .map_err(|e| {
+                    e.in_bench(format!("streaming {} bf16 with lookahead {l}", b.label))
+                })?;
+            let f32_row = pair.pop().expect("two rows");
+            let r = pair.pop().expect("two rows");
+            let peak = rec.end("bf16");
+            let mut row = Row::new(
+                "bf16",
+                &b.label,
+                format!(
+                    "streaming L={l} ({} pushes, {threads} thread{})",
+                    r.frames,
+                    if threads == 1 { "" } else { "s" }
+                ),
+            )
+            .with_rate(r.mean_ms, 1e3 / r.mean_ms, peak);
+            row.p50_ms = Some(r.p50_ms);
+            row.p99_ms = Some(r.p99_ms);
+            let vs_f32 = format!(
+                "{} f32 time ({:.3} ms, pushed in turn with it); ",
+                ratio_x(r.mean_ms / f32_row.mean_ms),
+                f32_row.mean_ms
+            );
+            row.note = format!(
+                "{vs_f32}{} budget ({FRAME_BUDGET_MS:.1} ms at 60 Hz); p99 {}",
+                ratio_x(r.mean_ms / FRAME_BUDGET_MS),
+                ratio_x(r.p99_ms / FRAME_BUDGET_MS)
+            );
+            let record = json!({
+                "ratio_f32_time": r.mean_ms / f32_row.mean_ms, "f32_mean_ms": f32_row.mean_ms,
+                "kind": "streaming", "model": b.label, "source": b.source, "lookahead": l,
+                "frames": r.frames, "threads": threads, "mean_ms": r.mean_ms,
+                "p50_ms": r.p50_ms, "p99_ms": r.p99_ms, "frames_per_s": 1e3 / r.mean_ms,
+                "peak_mb": peak,
+            });
+            rec.push(row, record);
         }
     }
     Ok(())
@@ -1302,6 +1495,7 @@ pub fn run(options: &BenchOptions, progress: &mut dyn FnMut(&BenchItem)) -> Resu
     let offline_two = threads >= 2;
     let mut total = 2
         + sources.len() * (3 + LOOKAHEADS.len() + 2 * usize::from(offline_two))
+        + sources.len() * (2 + usize::from(offline_two))
         + sizes.train.len() * (2 + train_threads.len());
     if detail {
         total += sources.len() * 2 + sizes.train.len() * train_threads.len() * 2;
@@ -1356,7 +1550,7 @@ pub fn run(options: &BenchOptions, progress: &mut dyn FnMut(&BenchItem)) -> Resu
         .collect();
 
     bench_streaming(&mut rec, &benches, &stream, &sizes, offline_two)?;
-    bench_offline(
+    let refs = bench_offline(
         &mut rec,
         &benches,
         &imu,
@@ -1364,6 +1558,14 @@ pub fn run(options: &BenchOptions, progress: &mut dyn FnMut(&BenchItem)) -> Resu
         &ort_note,
         &sizes,
         detail,
+        offline_two,
+    )?;
+    bench_bf16(
+        &mut rec,
+        &benches,
+        &refs,
+        (&imu, &stream),
+        &sizes,
         offline_two,
     )?;
     drop(benches);
@@ -1426,6 +1628,7 @@ pub fn run(options: &BenchOptions, progress: &mut dyn FnMut(&BenchItem)) -> Resu
         },
         "streaming": rec.records("streaming"),
         "offline": rec.records("offline"),
+        "bf16": rec.records("bf16"),
         "training": rec.records("training"),
         "memory": rec.records("memory"),
     });

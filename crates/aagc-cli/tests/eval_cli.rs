@@ -10,6 +10,9 @@ use serde_json::Value;
 const RUNTIME_METRIC_TOL: f64 = 1e-3;
 /// A session whose lookahead covers the whole sequence equals the offline network.
 const STREAM_METRIC_TOL: f64 = 1e-3;
+/// bf16 weights against f32, per-sequence metrics (degrees / cm / km/s³): the shipped model's
+/// nodes move by ~0.01° on real clips (`aagc-eval/tests/precision.rs`).
+const BF16_METRIC_TOL: f64 = 0.05;
 
 /// The per-sequence rows of the first dataset of an `aagc eval --json` output.
 fn sequences(json: &str) -> Vec<Value> {
@@ -84,16 +87,30 @@ fn train_and_export(
     out
 }
 
-#[test]
-fn eval_agrees_across_runtimes_and_streaming() {
+/// A temporary folder with a procedural dataset (seed `seed`), a run trained on it for three
+/// updates and its export: `(folder, data, run, onnx)`.
+fn trained(
+    seed: &str,
+) -> (
+    tempfile::TempDir,
+    std::path::PathBuf,
+    std::path::PathBuf,
+    std::path::PathBuf,
+) {
     let tmp = tempfile::tempdir().unwrap();
     let (data, run, onnx) = (
         tmp.path().join("data"),
         tmp.path().join("run"),
         tmp.path().join("m.onnx"),
     );
-    synth(&data, "5");
+    synth(&data, seed);
     train_and_export(&data, &run, &onnx, &[]);
+    (tmp, data, run, onnx)
+}
+
+#[test]
+fn eval_agrees_across_runtimes_and_streaming() {
+    let (tmp, data, run, onnx) = trained("5");
 
     let from_run = ok(&aagc(&[
         "eval",
@@ -236,18 +253,53 @@ fn eval_errors_name_the_problem() {
         "16",
     ]));
     ok(&aagc(&["eval", "--model", s(&run), "--data", s(&data)]));
-    let err = fails(&aagc(&[
-        "eval",
-        "--model",
-        s(&run),
-        "--data",
-        s(&data),
-        "--lookahead",
-        "5",
-    ]));
+    let eval_fails = |model: &std::path::Path, extra: &[&str]| {
+        let base = ["eval", "--model", s(model), "--data", s(&data)];
+        fails(&aagc(&[&base[..], extra].concat()))
+    };
+    let err = eval_fails(&run, &["--lookahead", "5"]);
     assert!(
         err.contains("g-gru") && err.contains("offline") && err.contains("ONNX form"),
         "{err}"
+    );
+    // bf16 weights are for exported models; an unknown precision is refused by name.
+    let err = eval_fails(&run, &["--precision", "bf16"]);
+    assert!(
+        err.contains("bf16 weights apply to exported models") && err.contains("aagc export"),
+        "{err}"
+    );
+    let err = eval_fails(&onnx, &["--precision", "f16"]);
+    assert!(err.contains("`f16` is not a weight precision"), "{err}");
+}
+
+/// `--precision bf16` evaluates an exported model with bf16 weights: the mode line says so,
+/// and every per-sequence metric is close to the f32 run's but not all equal.
+#[test]
+fn eval_with_bf16_weights_is_close_to_f32() {
+    let (_tmp, data, _, onnx) = trained("7");
+    let eval = |precision: &str| {
+        ok(&aagc(&[
+            "eval",
+            "--model",
+            s(&onnx),
+            "--data",
+            s(&data),
+            "--precision",
+            precision,
+            "--json",
+            "-",
+        ]))
+    };
+    let (full, half) = (eval("f32"), eval("bf16"));
+    let v: Value = serde_json::from_str(&half).unwrap();
+    assert!(v["mode"].as_str().unwrap().contains("bf16 weights"), "{v}");
+    let (a, b) = (sequences(&full), sequences(&half));
+    assert_close(&a, &b, BF16_METRIC_TOL, "bf16 vs f32");
+    assert!(
+        a.iter()
+            .zip(&b)
+            .any(|(x, y)| METRICS.iter().any(|m| x[m] != y[m])),
+        "bf16 gave exactly the f32 metrics"
     );
 }
 

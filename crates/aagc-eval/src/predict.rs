@@ -72,11 +72,15 @@ impl Predictor {
             return Ok(Predictor::Onnx(Box::new(model)));
         }
         if options != runtime_options() {
+            let what = if options.precision == runtime_options().precision {
+                "these load options apply".to_string()
+            } else {
+                format!("{} weights apply", options.precision.name())
+            };
             return Err(EvalError::Options(format!(
-                "{}: load options ({} weights, say) apply to exported models; give the .onnx \
-                 file (`aagc export --model {} -o model.onnx`)",
+                "{}: {what} to exported models only; give the .onnx file (`aagc export \
+                 --model {} -o model.onnx`)",
                 path.display(),
-                options.precision.name(),
                 path.display()
             )));
         }

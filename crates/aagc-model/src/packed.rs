@@ -18,6 +18,11 @@
 //! rows are taken in chunks ([`ROW_CHUNK`], more for short rows) so that a chunk of the
 //! left-hand side stays in cache while every panel passes over it.
 //!
+//! A matrix may be stored in bf16 instead ([`Precision`]): half the bytes, each value widened
+//! exactly to f32 as the micro-kernel reads it, so the products are those of the f32 kernel on
+//! the rounded values, bitwise. It pays where the weights do not stay in cache (a streaming
+//! push cycles through every cell's matrices).
+//!
 //! # Instruction sets and rounding
 //! On x86-64 CPUs with AVX2 and FMA (checked at run time, once; `pulp`'s V3 level) the
 //! micro-kernel uses fused multiply-adds and every other loop of a step is compiled for the

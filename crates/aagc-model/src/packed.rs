@@ -128,6 +128,14 @@ const fn bf16_slot(j: usize) -> usize {
     }
 }
 
+/// Appends the f32 values of bf16 panel rows `bits` (each in [`bf16_slot`] order) to `out`,
+/// in column order.
+fn widen_bf16(bits: &[u16], out: &mut Vec<f32>) {
+    for row in bits.chunks_exact(PANEL) {
+        out.extend((0..PANEL).map(|j| half::bf16::from_bits(row[bf16_slot(j)]).to_f32()));
+    }
+}
+
 /// The values of a [`PackedMatrix`], panel after panel.
 #[derive(Clone, Debug, PartialEq)]
 enum Values {
@@ -197,12 +205,8 @@ impl PackedMatrix {
                 Values::Bf16(bits)
             }
             (Values::Bf16(v), Precision::F32) => {
-                let mut f32s = vec![0.0; v.len()];
-                for (dst, src) in f32s.chunks_exact_mut(PANEL).zip(v.chunks_exact(PANEL)) {
-                    for (j, d) in dst.iter_mut().enumerate() {
-                        *d = half::bf16::from_bits(src[bf16_slot(j)]).to_f32();
-                    }
-                }
+                let mut f32s = Vec::with_capacity(v.len());
+                widen_bf16(v, &mut f32s);
                 Values::F32(f32s)
             }
             (same, _) => same.clone(),
@@ -454,10 +458,19 @@ fn gemm_body(
 ) {
     let (k, cols) = (b.k, b.cols);
     let chunk = row_chunk(k);
+    // Portable code multiplies a bf16 panel widened once per pass (into this buffer).
+    let mut wide = Vec::new();
     for r0 in (0..m).step_by(chunk) {
         let r1 = (r0 + chunk).min(m);
         for p in panels.clone() {
-            let panel = b.panel(p);
+            let panel = match b.panel(p) {
+                Panel::Bf16(bits) if simd.is_none() => {
+                    wide.clear();
+                    widen_bf16(bits, &mut wide);
+                    Panel::F32(&wide)
+                }
+                panel => panel,
+            };
             let c0 = p * PANEL;
             let width = PANEL.min(cols - c0);
             let mut r = r0;
@@ -473,17 +486,25 @@ fn gemm_body(
                     accumulate,
                 };
                 let o = &mut out[r * ldc..];
-                match (panel, rows) {
-                    (Panel::F32(p), 5) => micro::<5>(simd, &blk, p, o),
-                    (Panel::F32(p), 4) => micro::<4>(simd, &blk, p, o),
-                    (Panel::F32(p), 3) => micro::<3>(simd, &blk, p, o),
-                    (Panel::F32(p), 2) => micro::<2>(simd, &blk, p, o),
-                    (Panel::F32(p), _) => micro::<1>(simd, &blk, p, o),
-                    (Panel::Bf16(p), 5) => micro_bf16::<5>(simd, &blk, p, o),
-                    (Panel::Bf16(p), 4) => micro_bf16::<4>(simd, &blk, p, o),
-                    (Panel::Bf16(p), 3) => micro_bf16::<3>(simd, &blk, p, o),
-                    (Panel::Bf16(p), 2) => micro_bf16::<2>(simd, &blk, p, o),
-                    (Panel::Bf16(p), _) => micro_bf16::<1>(simd, &blk, p, o),
+                match (panel, simd) {
+                    (Panel::F32(p), _) => match rows {
+                        5 => micro::<5>(simd, &blk, p, o),
+                        4 => micro::<4>(simd, &blk, p, o),
+                        3 => micro::<3>(simd, &blk, p, o),
+                        2 => micro::<2>(simd, &blk, p, o),
+                        _ => micro::<1>(simd, &blk, p, o),
+                    },
+                    #[cfg(target_arch = "x86_64")]
+                    (Panel::Bf16(p), Some(v3)) => match rows {
+                        5 => micro_bf16::<5>(v3, &blk, p, o),
+                        4 => micro_bf16::<4>(v3, &blk, p, o),
+                        3 => micro_bf16::<3>(v3, &blk, p, o),
+                        2 => micro_bf16::<2>(v3, &blk, p, o),
+                        _ => micro_bf16::<1>(v3, &blk, p, o),
+                    },
+                    (Panel::Bf16(_), _) => {
+                        unreachable!("bf16 panels are widened above for portable code")
+                    }
                 }
                 r += rows;
             }
@@ -509,35 +530,23 @@ struct Block<'a> {
 fn micro<const R: usize>(simd: Option<Simd>, blk: &Block<'_>, panel: &[f32], out: &mut [f32]) {
     let k = blk.k;
     let rows: [&[f32]; R] = std::array::from_fn(|r| &blk.a[r * blk.lda..r * blk.lda + k]);
-    let panel = &panel[..k * PANEL];
-    let mut acc = [[0.0f32; PANEL]; R];
-    match simd {
+    let (lanes, _) = as_panel_rows(&panel[..k * PANEL]);
+    let acc = match simd {
         #[cfg(target_arch = "x86_64")]
         Some(v3) => {
             use pulp::bytemuck::cast;
-            use pulp::f32x8;
-            let zero = v3.splat_f32x8(0.0);
-            let mut va = [[zero; 2]; R];
-            let (lanes, _) = as_panel_rows(panel);
-            for (kk, bp) in lanes.iter().enumerate() {
-                let (lo, hi) = pulp::as_arrays::<8, f32>(bp).0.split_at(1);
-                let b0: f32x8 = cast(lo[0]);
-                let b1: f32x8 = cast(hi[0]);
-                for r in 0..R {
-                    let x = v3.splat_f32x8(rows[r][kk]);
-                    va[r][0] = v3.mul_add_f32x8(x, b0, va[r][0]);
-                    va[r][1] = v3.mul_add_f32x8(x, b1, va[r][1]);
-                }
-            }
-            for r in 0..R {
-                let lo: [f32; 8] = cast(va[r][0]);
-                let hi: [f32; 8] = cast(va[r][1]);
-                acc[r][..8].copy_from_slice(&lo);
-                acc[r][8..].copy_from_slice(&hi);
-            }
+            micro_fma(
+                v3,
+                &rows,
+                #[inline(always)]
+                |kk| {
+                    let (lo, hi) = pulp::as_arrays::<8, f32>(&lanes[kk]).0.split_at(1);
+                    [cast(lo[0]), cast(hi[0])]
+                },
+            )
         }
         _ => {
-            let (lanes, _) = as_panel_rows(panel);
+            let mut acc = [[0.0f32; PANEL]; R];
             for (row, sum) in rows.iter().zip(acc.iter_mut()) {
                 for (x, bp) in row.iter().zip(lanes) {
                     for j in 0..PANEL {
@@ -545,58 +554,68 @@ fn micro<const R: usize>(simd: Option<Simd>, blk: &Block<'_>, panel: &[f32], out
                     }
                 }
             }
+            acc
         }
-    }
+    };
     store(blk, &acc, out);
 }
 
-/// [`micro`] on a bf16 panel ([`bf16_slot`] order): each panel row is widened to f32 exactly
-/// as it is read (with AVX2, one 256-bit load interleaved with zeros per half), so the sums
-/// are bitwise those of [`micro`] on an f32 panel holding the rounded values.
+/// [`micro`] on a bf16 panel ([`bf16_slot`] order) with AVX2: each panel row is one 256-bit
+/// load, widened to f32 exactly by interleaving zeros below the bits, so the sums are bitwise
+/// those of [`micro`] on an f32 panel holding the rounded values. (Portable code multiplies
+/// the panel widened first, [`gemm_body`].)
+#[cfg(target_arch = "x86_64")]
 #[inline(always)]
-fn micro_bf16<const R: usize>(simd: Option<Simd>, blk: &Block<'_>, panel: &[u16], out: &mut [f32]) {
+fn micro_bf16<const R: usize>(v3: Simd, blk: &Block<'_>, panel: &[u16], out: &mut [f32]) {
+    use pulp::bytemuck::cast;
+    use std::arch::x86_64::__m256i;
     let k = blk.k;
+    let rows: [&[f32]; R] = std::array::from_fn(|r| &blk.a[r * blk.lda..r * blk.lda + k]);
     let (lanes, _) = pulp::as_arrays::<PANEL, u16>(&panel[..k * PANEL]);
-    match simd {
-        #[cfg(target_arch = "x86_64")]
-        Some(v3) => {
-            use pulp::bytemuck::cast;
-            use pulp::f32x8;
-            use std::arch::x86_64::__m256i;
-            let rows: [&[f32]; R] = std::array::from_fn(|r| &blk.a[r * blk.lda..r * blk.lda + k]);
-            let zero = v3.splat_f32x8(0.0);
-            let zero_bits: __m256i = cast(zero);
-            let mut va = [[zero; 2]; R];
-            for (kk, bits) in lanes.iter().enumerate() {
-                let bits: __m256i = cast(*bits);
-                let b0: f32x8 = cast(v3.avx2._mm256_unpacklo_epi16(zero_bits, bits));
-                let b1: f32x8 = cast(v3.avx2._mm256_unpackhi_epi16(zero_bits, bits));
-                for r in 0..R {
-                    let x = v3.splat_f32x8(rows[r][kk]);
-                    va[r][0] = v3.mul_add_f32x8(x, b0, va[r][0]);
-                    va[r][1] = v3.mul_add_f32x8(x, b1, va[r][1]);
-                }
-            }
-            let mut acc = [[0.0f32; PANEL]; R];
-            for r in 0..R {
-                let lo: [f32; 8] = cast(va[r][0]);
-                let hi: [f32; 8] = cast(va[r][1]);
-                acc[r][..8].copy_from_slice(&lo);
-                acc[r][8..].copy_from_slice(&hi);
-            }
-            store(blk, &acc, out);
-        }
-        _ => {
-            // The portable fallback widens the panel first (one buffer per call).
-            let wide: Vec<f32> = lanes
-                .iter()
-                .flat_map(|bits| {
-                    (0..PANEL).map(|j| half::bf16::from_bits(bits[bf16_slot(j)]).to_f32())
-                })
-                .collect();
-            micro::<R>(None, blk, &wide, out);
+    let zero: __m256i = cast([0u16; PANEL]);
+    let acc = micro_fma(
+        v3,
+        &rows,
+        #[inline(always)]
+        |kk| {
+            let bits: __m256i = cast(lanes[kk]);
+            [
+                cast(v3.avx2._mm256_unpacklo_epi16(zero, bits)),
+                cast(v3.avx2._mm256_unpackhi_epi16(zero, bits)),
+            ]
+        },
+    );
+    store(blk, &acc, out);
+}
+
+/// The FMA loop of the micro-kernels: `Σ_kk rows[r][kk] · panel row kk` for each of the `R`
+/// rows over their length, the panel row given by `load` as two 8-lane f32 vectors.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn micro_fma<const R: usize>(
+    v3: Simd,
+    rows: &[&[f32]; R],
+    load: impl Fn(usize) -> [pulp::f32x8; 2],
+) -> [[f32; PANEL]; R] {
+    use pulp::bytemuck::cast;
+    let zero = v3.splat_f32x8(0.0);
+    let mut va = [[zero; 2]; R];
+    for kk in 0..rows.first().map_or(0, |r| r.len()) {
+        let [b0, b1] = load(kk);
+        for r in 0..R {
+            let x = v3.splat_f32x8(rows[r][kk]);
+            va[r][0] = v3.mul_add_f32x8(x, b0, va[r][0]);
+            va[r][1] = v3.mul_add_f32x8(x, b1, va[r][1]);
         }
     }
+    let mut acc = [[0.0f32; PANEL]; R];
+    for r in 0..R {
+        let lo: [f32; 8] = cast(va[r][0]);
+        let hi: [f32; 8] = cast(va[r][1]);
+        acc[r][..8].copy_from_slice(&lo);
+        acc[r][8..].copy_from_slice(&hi);
+    }
+    acc
 }
 
 /// Stores (or adds) a micro-kernel's sums into `out`.

@@ -1,7 +1,8 @@
 //! `cargo bench -p aagc-eval --bench kernels`: the packed inference GEMM
 //! (`aagc_model::packed`) beside faer's on the network's shapes, in GFLOP/s, with the
-//! kernel's portable path and its 2-thread split; then one paper-size cell direction over
-//! 100 frames, packed vs the faer forward it replaced. Outputs are compared before anything is
+//! kernel's portable path and its 2-thread split; the rest of a recurrent step (the mixing,
+//! AVX2 vs portable, and the LSTM update, AVX2 activations vs the scalar ones); then one
+//! paper-size cell direction over 100 frames, packed vs the faer forward it replaced. Outputs are compared before anything is
 //! timed (against the f64 reference on the first rows, and between the kernels on all rows); a
 //! mismatch stops the bench. The same harness as `aagc bench` (`aagc_eval::bench::harness`).
 //!
@@ -12,7 +13,8 @@ use aagc_eval::bench::harness::{cpu_name, load_average, repeat_timed};
 use aagc_model::fast::cell_sequence;
 use aagc_model::kernels::{Mixing, gemm, view, view_mut};
 use aagc_model::packed::{
-    Isa, PackedCell, PackedMatrix, Precision, gemm_packed, gemm_packed_par, gemm_reference,
+    Activations, Isa, PackedCell, PackedMatrix, Precision, gemm_packed, gemm_packed_par,
+    gemm_reference, mix, update_nodes,
 };
 use aagc_model::{Cell, Tensor};
 
@@ -191,6 +193,87 @@ fn main() {
          GFLOP/s: {:.2}× f32",
         half / full
     );
+
+    // The rest of a recurrent step of 15 nodes: the mixing of the 4 gates and the LSTM update.
+    for (name, h) in [("small", 64), ("paper", 512)] {
+        let nodes = 15;
+        let g4 = 4 * h;
+        let a = values(4 * nodes * nodes, 20);
+        let bias = values(g4, 21);
+        let z: Vec<f32> = values(nodes * g4, 22).iter().map(|v| 3.0 * v).collect();
+        let c_prev = values(nodes * h, 23);
+        let mix_all = |isa: Isa, gates: &mut [f32]| {
+            for k in 0..4 {
+                let (ak, bk) = (&a[k * nodes * nodes..][..nodes * nodes], &bias[k * h..]);
+                mix(
+                    isa,
+                    ak,
+                    nodes,
+                    h,
+                    bk,
+                    &z[k * h..],
+                    g4,
+                    &mut gates[k * h..],
+                    g4,
+                );
+            }
+        };
+        let mut gates = vec![0.0f32; nodes * g4];
+        let mut alt = gates.clone();
+        mix_all(Isa::Best, &mut gates);
+        mix_all(Isa::Portable, &mut alt);
+        let wide = |v: &[f32]| v.iter().map(|&x| f64::from(x)).collect::<Vec<f64>>();
+        check(
+            &format!("{name} mixing: portable vs AVX2"),
+            max_rel(&alt, &wide(&gates)),
+        );
+        let (mut c, mut hs, mut out) = (
+            vec![0.0; nodes * h],
+            vec![0.0; nodes * h],
+            vec![0.0; nodes * h],
+        );
+        let mut update = |activations: Activations, pre: &mut [f32], hs: &mut [f32]| {
+            update_nodes(
+                Isa::Best,
+                activations,
+                h,
+                pre,
+                &c_prev,
+                &mut c,
+                hs,
+                &mut out,
+            );
+        };
+        let mut vector_h = hs.clone();
+        update(Activations::Vector, &mut gates.clone(), &mut vector_h);
+        update(Activations::Scalar, &mut gates.clone(), &mut hs);
+        check(
+            &format!("{name} update: scalar vs AVX2 activations"),
+            max_rel(&hs, &wide(&vector_h)),
+        );
+        let us = |f: &mut dyn FnMut()| -> f64 {
+            let t = repeat_timed(true, seconds, max_runs, || {
+                f();
+                Ok(())
+            })
+            .expect("timing");
+            t.mean_s() * 1e6
+        };
+        let mix_best = us(&mut || mix_all(Isa::Best, &mut alt));
+        let mix_portable = us(&mut || mix_all(Isa::Portable, &mut alt));
+        // The scalar form overwrites its pre-activations with the activations: each run
+        // after the first activates those again, at the same (branch-free) cost.
+        let mut pre = gates.clone();
+        let vector = us(&mut || update(Activations::Vector, &mut pre, &mut hs));
+        let scalar = us(&mut || update(Activations::Scalar, &mut pre, &mut hs));
+        println!(
+            "{name} step body, 15 nodes, H = {h}: mixing AVX2 {mix_best:.2} µs, portable \
+             {mix_portable:.2} µs ({:.2}×); update AVX2 activations {vector:.2} µs, scalar \
+             {scalar:.2} µs ({:.2}×)",
+            mix_portable / mix_best,
+            scalar / vector
+        );
+    }
 
     // One paper-size cell direction over 100 frames: projection, 100 recurrent steps, mixing
     // and the LSTM update, packed vs the faer forward (`fast::cell_sequence`).

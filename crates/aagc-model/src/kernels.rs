@@ -229,25 +229,46 @@ pub fn par_map<I: Send, R: Send>(
         .collect()
 }
 
+// The constants of `exp_sat` and `tanh_fast`, shared by their scalar and AVX2 forms.
+const LOG2E: f32 = std::f32::consts::LOG2_E;
+/// 1.5 · 2^23: adding and subtracting it rounds to the nearest integer.
+const ROUND: f32 = 12_582_912.0;
+/// `ln 2` split Cody–Waite style: `LN2_HI = 355 / 512` exactly, `LN2_LO` the rest.
+const LN2_HI: f32 = 0.693_359_4;
+const LN2_LO: f32 = -2.121_944_4e-4;
+/// The Cephes `expf` polynomial in `r`, highest degree first (its last term is `0.5`).
+const EXP_POLY: [f32; 6] = [
+    1.987_569_1e-4,
+    1.398_199_9e-3,
+    8.333_452e-3,
+    4.166_579_6e-2,
+    1.666_666_5e-1,
+    0.5,
+];
+/// `exp_sat`'s clamp.
+const EXP_MIN: f32 = -87.0;
+const EXP_MAX: f32 = 80.0;
+/// The Cephes `tanhf` odd polynomial in `s = x²` for `|x| < TANH_SMALL`, highest first.
+const TANH_POLY: [f32; 5] = [
+    -5.704_988_7e-3,
+    2.063_909e-2,
+    -5.373_971_6e-2,
+    1.333_144_2e-1,
+    -3.333_328e-1,
+];
+const TANH_SMALL: f32 = 0.625;
+
 /// `e^x` for `x ≤ 80` in f32, branch-free (vectorisable): Cody–Waite reduction
 /// `x = n ln 2 + r`, `|r| ≤ ln 2 / 2`, and the Cephes `expf` polynomial (≈ 1 ulp). The
 /// argument is clamped to `[−87, 80]`, so the result is never infinite nor subnormal
 /// (`e^−87 ≈ 1.6e−38`, `e^80 ≈ 5.5e34`); NaN stays NaN.
 #[inline(always)]
 pub fn exp_sat(x: f32) -> f32 {
-    const LOG2E: f32 = std::f32::consts::LOG2_E;
-    // 1.5 · 2^23: adding and subtracting it rounds to the nearest integer.
-    const ROUND: f32 = 12_582_912.0;
-    const LN2_HI: f32 = 0.693_359_4; // = 355 / 512 exactly
-    const LN2_LO: f32 = -2.121_944_4e-4;
-    let x = x.clamp(-87.0, 80.0);
+    let x = x.clamp(EXP_MIN, EXP_MAX);
     let t = x * LOG2E + ROUND;
     let n = t - ROUND;
     let r = x - n * LN2_HI - n * LN2_LO;
-    let p = ((((1.987_569_1e-4 * r + 1.398_199_9e-3) * r + 8.333_452e-3) * r + 4.166_579_6e-2) * r
-        + 1.666_666_5e-1)
-        * r
-        + 0.5;
+    let p = EXP_POLY[1..].iter().fold(EXP_POLY[0], |p, &c| p * r + c);
     let y = p * r * r + r + 1.0;
     // n (in −126..=115) sits in the low mantissa bits of t: read it as an integer without a
     // float-to-int conversion (which would not vectorise), then build 2^n.
@@ -270,14 +291,74 @@ pub fn sigmoid_fast(x: f32) -> f32 {
 pub fn tanh_fast(x: f32) -> f32 {
     let a = x.abs();
     let s = x * x;
-    let small =
-        ((((-5.704_988_7e-3 * s + 2.063_909e-2) * s - 5.373_971_6e-2) * s + 1.333_144_2e-1) * s
-            - 3.333_328e-1)
-            * s
-            * x
-            + x;
+    let p = TANH_POLY[1..].iter().fold(TANH_POLY[0], |p, &c| p * s + c);
+    let small = p * s * x + x;
     let large = (1.0 - 2.0 / (exp_sat(2.0 * a) + 1.0)).copysign(x);
-    if a < 0.625 { small } else { large }
+    if a < TANH_SMALL { small } else { large }
+}
+
+/// [`exp_sat`], [`sigmoid_fast`] and [`tanh_fast`] on 8 lanes with AVX2 + FMA (`pulp`'s
+/// [`V3`](pulp::x86::V3) token), for the packed kernels' step: the same schemes and
+/// constants, with every `a · b + c` of the reduction and the polynomials one fused
+/// multiply-add, so their values differ from the scalar forms by that rounding (both are
+/// held to the same 3-ulp bounds against f64 in the tests). The clamp keeps NaN (`max` /
+/// `min` return their second operand when one is NaN).
+#[cfg(target_arch = "x86_64")]
+pub mod avx2 {
+    use super::{EXP_MAX, EXP_MIN, EXP_POLY, LN2_HI, LN2_LO, LOG2E, ROUND, TANH_POLY, TANH_SMALL};
+    use pulp::bytemuck::cast;
+    use pulp::f32x8;
+    use pulp::x86::V3;
+
+    const SIGN: u32 = 1 << 31;
+
+    /// [`super::exp_sat`] of each lane.
+    #[inline(always)]
+    pub fn exp_sat(v: V3, x: f32x8) -> f32x8 {
+        let x = v.min_f32x8(
+            v.splat_f32x8(EXP_MAX),
+            v.max_f32x8(v.splat_f32x8(EXP_MIN), x),
+        );
+        let round = v.splat_f32x8(ROUND);
+        let t = v.mul_add_f32x8(x, v.splat_f32x8(LOG2E), round);
+        let n = v.sub_f32x8(t, round);
+        let r = v.negate_mul_add_f32x8(n, v.splat_f32x8(LN2_HI), x);
+        let r = v.negate_mul_add_f32x8(n, v.splat_f32x8(LN2_LO), r);
+        let mut p = v.splat_f32x8(EXP_POLY[0]);
+        for &c in &EXP_POLY[1..] {
+            p = v.mul_add_f32x8(p, r, v.splat_f32x8(c));
+        }
+        let y = v.add_f32x8(v.mul_add_f32x8(v.mul_f32x8(p, r), r, r), v.splat_f32x8(1.0));
+        let n_int = v.wrapping_sub_u32x8(cast(t), v.splat_u32x8(ROUND.to_bits()));
+        let scale = v.shl_const_u32x8::<23>(v.wrapping_add_u32x8(n_int, v.splat_u32x8(127)));
+        v.mul_f32x8(y, cast(scale))
+    }
+
+    /// [`super::sigmoid_fast`] of each lane.
+    #[inline(always)]
+    pub fn sigmoid(v: V3, x: f32x8) -> f32x8 {
+        let minus_x = v.xor_f32x8(x, cast(v.splat_u32x8(SIGN)));
+        let one = v.splat_f32x8(1.0);
+        v.div_f32x8(one, v.add_f32x8(one, exp_sat(v, minus_x)))
+    }
+
+    /// [`super::tanh_fast`] of each lane.
+    #[inline(always)]
+    pub fn tanh(v: V3, x: f32x8) -> f32x8 {
+        let sign = v.and_f32x8(x, cast(v.splat_u32x8(SIGN)));
+        let a = v.xor_f32x8(x, sign);
+        let s = v.mul_f32x8(x, x);
+        let mut p = v.splat_f32x8(TANH_POLY[0]);
+        for &c in &TANH_POLY[1..] {
+            p = v.mul_add_f32x8(p, s, v.splat_f32x8(c));
+        }
+        let small = v.mul_add_f32x8(v.mul_f32x8(p, s), x, x);
+        let one = v.splat_f32x8(1.0);
+        let e = exp_sat(v, v.add_f32x8(a, a));
+        let large = v.sub_f32x8(one, v.div_f32x8(v.splat_f32x8(2.0), v.add_f32x8(e, one)));
+        let large = v.or_f32x8(large, sign);
+        v.select_f32x8(v.cmp_lt_f32x8(a, v.splat_f32x8(TANH_SMALL)), small, large)
+    }
 }
 
 #[cfg(test)]
@@ -349,10 +430,14 @@ mod tests {
         assert!(par_map(Vec::<u8>::new(), 4, |_, v| v).is_empty());
     }
 
-    /// The elementwise functions against f64 `std` on a dense grid of [−100, 100], tiny and
-    /// special values: relative error, except where documented (sigmoid below −80).
-    #[test]
-    fn elementwise_functions_are_accurate() {
+    /// `exp`, `sigmoid` and `tanh` of many values at once (one form of the elementwise
+    /// functions: the scalar ones mapped, or the AVX2 ones 8 lanes at a time).
+    type Batch<'a> = &'a dyn Fn(&[f32]) -> Vec<f32>;
+
+    /// One form of the elementwise functions against f64 `std` on a dense grid of
+    /// [−100, 100], tiny and special values: relative error, except where documented
+    /// (sigmoid below −80); saturation, infinities and NaN.
+    fn check_elementwise(form: &str, exp: Batch<'_>, sigmoid: Batch<'_>, tanh: Batch<'_>) {
         let mut xs: Vec<f32> = (-1_000_000..=1_000_000).map(|i| i as f32 * 1e-4).collect();
         xs.extend((-400..=400).map(|i| i as f32 * 0.25));
         xs.extend([
@@ -366,22 +451,26 @@ mod tests {
             -0.625,
             0.624_999_9,
         ]);
+        let (ye, ys, yt) = (exp(&xs), sigmoid(&xs), tanh(&xs));
         let (mut e_exp, mut e_sig, mut e_tanh) = (0.0_f64, 0.0_f64, 0.0_f64);
-        for &x in &xs {
+        for (q, &x) in xs.iter().enumerate() {
             let xd = x as f64;
             if (-87.0..=80.0).contains(&x) {
                 let want = xd.exp();
-                e_exp = e_exp.max((exp_sat(x) as f64 - want).abs() / want);
+                e_exp = e_exp.max((ye[q] as f64 - want).abs() / want);
             }
             let want = 1.0 / (1.0 + (-xd).exp());
-            let got = sigmoid_fast(x) as f64;
+            let got = ys[q] as f64;
             if x >= -80.0 {
                 e_sig = e_sig.max((got - want).abs() / want);
             } else {
-                assert!(got > 0.0 && got <= SIGMOID_FLOOR, "sigmoid({x}) = {got}");
+                assert!(
+                    got > 0.0 && got <= SIGMOID_FLOOR,
+                    "{form} sigmoid({x}) = {got}"
+                );
             }
             let want = xd.tanh();
-            let got = tanh_fast(x) as f64;
+            let got = yt[q] as f64;
             let e = if want == 0.0 {
                 got.abs()
             } else {
@@ -389,18 +478,62 @@ mod tests {
             };
             e_tanh = e_tanh.max(e);
         }
-        println!("max rel err: exp {e_exp:.2e}, sigmoid {e_sig:.2e}, tanh {e_tanh:.2e}");
-        assert!(e_exp < EXP_REL_TOL, "exp {e_exp:e}");
-        assert!(e_sig < SIGMOID_REL_TOL, "sigmoid {e_sig:e}");
-        assert!(e_tanh < TANH_REL_TOL, "tanh {e_tanh:e}");
-        for x in [f32::INFINITY, 1e30, 100.0] {
-            assert_eq!(tanh_fast(x), 1.0);
-            assert_eq!(tanh_fast(-x), -1.0);
-            assert_eq!(sigmoid_fast(x), 1.0);
-        }
-        assert!(tanh_fast(f32::NAN).is_nan() && sigmoid_fast(f32::NAN).is_nan());
-        assert!(exp_sat(f32::NAN).is_nan());
-        assert_eq!(exp_sat(1000.0), exp_sat(80.0));
-        assert!(exp_sat(-1000.0) > 0.0 && exp_sat(-1000.0).is_normal());
+        println!("{form}: max rel err exp {e_exp:.2e}, sigmoid {e_sig:.2e}, tanh {e_tanh:.2e}");
+        assert!(e_exp < EXP_REL_TOL, "{form} exp {e_exp:e}");
+        assert!(e_sig < SIGMOID_REL_TOL, "{form} sigmoid {e_sig:e}");
+        assert!(e_tanh < TANH_REL_TOL, "{form} tanh {e_tanh:e}");
+        let big = [f32::INFINITY, 1e30, 100.0];
+        let minus: Vec<f32> = big.iter().map(|x| -x).collect();
+        assert_eq!(tanh(&big), [1.0; 3], "{form}");
+        assert_eq!(tanh(&minus), [-1.0; 3], "{form}");
+        assert_eq!(sigmoid(&big), [1.0; 3], "{form}");
+        let nan = [f32::NAN];
+        assert!(
+            tanh(&nan)[0].is_nan() && sigmoid(&nan)[0].is_nan(),
+            "{form}"
+        );
+        assert!(exp(&nan)[0].is_nan(), "{form}");
+        let e = exp(&[1000.0, 80.0, -1000.0]);
+        assert_eq!(e[0], e[1], "{form}");
+        assert!(e[2] > 0.0 && e[2].is_normal(), "{form}");
+    }
+
+    #[test]
+    fn elementwise_functions_are_accurate() {
+        let map = |f: fn(f32) -> f32| move |xs: &[f32]| xs.iter().map(|&x| f(x)).collect();
+        check_elementwise("scalar", &map(exp_sat), &map(sigmoid_fast), &map(tanh_fast));
+    }
+
+    /// The AVX2 forms to the same bounds (their fused roundings make them differ from the
+    /// scalar forms in the last bits). Off AVX2 + FMA there is nothing to test: said, not
+    /// passed silently.
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn avx2_elementwise_functions_are_accurate() {
+        use pulp::bytemuck::cast;
+        use pulp::f32x8;
+        use pulp::x86::V3;
+        let Some(v) = V3::try_new() else {
+            println!("this CPU has no AVX2 + FMA: the AVX2 functions are not used here");
+            return;
+        };
+        let lanes = |f: fn(V3, f32x8) -> f32x8| {
+            move |xs: &[f32]| -> Vec<f32> {
+                xs.chunks(8)
+                    .flat_map(|chunk| {
+                        let mut x = [0.0_f32; 8];
+                        x[..chunk.len()].copy_from_slice(chunk);
+                        let y: [f32; 8] = cast(f(v, cast(x)));
+                        y[..chunk.len()].to_vec()
+                    })
+                    .collect()
+            }
+        };
+        check_elementwise(
+            "avx2",
+            &lanes(avx2::exp_sat),
+            &lanes(avx2::sigmoid),
+            &lanes(avx2::tanh),
+        );
     }
 }

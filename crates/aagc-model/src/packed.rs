@@ -924,8 +924,9 @@ struct Step<'a> {
 }
 
 /// Per-gate mixing `pre_k = A[k] z_k + b_k` ([`mix_rows`]), then the LSTM update of every
-/// node ([`lstm_update`], shared with `crate::fast`): `c = f ⊙ c_prev + i ⊙ g`,
-/// `h = tanh(c) ⊙ o`, `out += tanh(h)`.
+/// node: `c = f ⊙ c_prev + i ⊙ g`, `h = tanh(c) ⊙ o`, `out += tanh(h)` ([`lstm_update`],
+/// shared with `crate::fast`, or with AVX2 [`lstm_update_avx2`], its values up to the
+/// activations' fused rounding).
 #[inline(always)]
 fn step_body(
     simd: Option<Simd>,
@@ -950,22 +951,237 @@ fn step_body(
             g4,
         );
     }
-    for r in 0..n {
+    update_rows(simd, Activations::Vector, h, gates, s.c_prev, c, hs, out);
+}
+
+/// The activations of the LSTM update ([`update_nodes`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Activations {
+    /// 8-lane AVX2 + FMA forms when the [`Isa`] runs AVX2 (what the recurrent step uses),
+    /// else the scalar ones.
+    Vector,
+    /// The scalar `exp_sat` / `sigmoid_fast` / `tanh_fast` in separate passes (what the
+    /// portable step and the trainer use, and the AVX2 step did before the vector forms),
+    /// autovectorised for the [`Isa`]'s instruction set.
+    Scalar,
+}
+
+/// The LSTM update of one recurrent step for all nodes: `gates` `[N, 4H]` pre-activations
+/// (overwritten), `c_prev`, `c`, `h`, `out` `[N, H]` with `H = hidden`, as the packed cell
+/// runs it. Public for the kernels bench, which times both [`Activations`] side by side.
+///
+/// # Panics
+/// If the lengths are not `[N, 4H]` and `[N, H]` for one `N`.
+pub fn update_nodes(
+    isa: Isa,
+    activations: Activations,
+    hidden: usize,
+    gates: &mut [f32],
+    c_prev: &[f32],
+    c: &mut [f32],
+    h: &mut [f32],
+    out: &mut [f32],
+) {
+    let n = c.len() / hidden.max(1);
+    assert!(
+        gates.len() == 4 * n * hidden
+            && [c_prev.len(), c.len(), h.len(), out.len()] == [n * hidden; 4],
+        "update_nodes: gates [N, 4H] and c_prev, c, h, out [N, H] with H = {hidden}"
+    );
+    dispatch(
+        isa,
+        #[inline(always)]
+        |simd| update_rows(simd, activations, hidden, gates, c_prev, c, h, out),
+    );
+}
+
+/// [`update_nodes`] in the caller's instruction-set context.
+#[inline(always)]
+fn update_rows(
+    simd: Option<Simd>,
+    activations: Activations,
+    h: usize,
+    gates: &mut [f32],
+    c_prev: &[f32],
+    c: &mut [f32],
+    hs: &mut [f32],
+    out: &mut [f32],
+) {
+    let _ = activations;
+    if h == 0 {
+        return;
+    }
+    for r in 0..c.len() / h {
         let q = r * h..(r + 1) * h;
-        lstm_update(
-            &mut gates[r * g4..(r + 1) * g4],
-            &s.c_prev[q.clone()],
-            &mut c[q.clone()],
-            &mut hs[q.clone()],
-            &mut out[q],
-        );
+        let g = &mut gates[4 * r * h..4 * (r + 1) * h];
+        match simd {
+            #[cfg(target_arch = "x86_64")]
+            Some(v3) if activations == Activations::Vector => lstm_update_avx2(
+                v3,
+                g,
+                &c_prev[q.clone()],
+                &mut c[q.clone()],
+                &mut hs[q.clone()],
+                &mut out[q],
+            ),
+            _ => lstm_update(
+                g,
+                &c_prev[q.clone()],
+                &mut c[q.clone()],
+                &mut hs[q.clone()],
+                &mut out[q],
+            ),
+        }
+    }
+}
+
+/// The mixing of one recurrent step, `dst[r, 0..w] = bias + Σ_m a[r, m] · src[m, 0..w]`
+/// (`a [n, n]`, rows of `src` / `dst` `src_stride` / `dst_stride` apart). Public
+/// for the kernels bench.
+///
+/// # Panics
+/// If a slice is shorter than its shape.
+pub fn mix(
+    isa: Isa,
+    a: &[f32],
+    n: usize,
+    w: usize,
+    bias: &[f32],
+    src: &[f32],
+    src_stride: usize,
+    dst: &mut [f32],
+    dst_stride: usize,
+) {
+    let need = |rows: usize, stride: usize| {
+        if rows == 0 {
+            0
+        } else {
+            (rows - 1) * stride + w
+        }
+    };
+    assert!(
+        a.len() >= n * n
+            && bias.len() >= w
+            && src.len() >= need(n, src_stride)
+            && dst.len() >= need(n, dst_stride),
+        "mix: a [{n}, {n}], bias [{w}], src / dst {n} rows of {w} values"
+    );
+    dispatch(
+        isa,
+        #[inline(always)]
+        |simd| mix_rows(simd, a, n, w, bias, src, src_stride, dst, dst_stride),
+    );
+}
+
+/// [`lstm_update`] of one node with the AVX2 activations (`crate::kernels::avx2`), one
+/// pass over blocks of [`UPDATE_LANES`] × 8 features (then single 8s, then the `H mod 8` last
+/// features with the scalar activations). `gates` (`[4H]` pre-activations) is only read.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn lstm_update_avx2(
+    v: Simd,
+    gates: &[f32],
+    c_prev: &[f32],
+    c: &mut [f32],
+    hs: &mut [f32],
+    out: &mut [f32],
+) {
+    use crate::kernels::{sigmoid_fast, tanh_fast};
+    let hn = c.len();
+    let (gi, rest) = gates.split_at(hn);
+    let (gf, rest) = rest.split_at(hn);
+    let (gg, go) = rest.split_at(hn);
+    let mut j = 0;
+    while j + 8 * UPDATE_LANES <= hn {
+        update_block::<UPDATE_LANES>(v, [gi, gf, gg, go, c_prev], j, c, hs, out);
+        j += 8 * UPDATE_LANES;
+    }
+    while j + 8 <= hn {
+        update_block::<1>(v, [gi, gf, gg, go, c_prev], j, c, hs, out);
+        j += 8;
+    }
+    for j in j..hn {
+        let (i, f) = (sigmoid_fast(gi[j]), sigmoid_fast(gf[j]));
+        let (g, o) = (tanh_fast(gg[j]), sigmoid_fast(go[j]));
+        c[j] = f * c_prev[j] + i * g;
+        hs[j] = tanh_fast(c[j]) * o;
+        out[j] += tanh_fast(hs[j]);
+    }
+}
+
+/// Vectors of 8 features that [`lstm_update_avx2`] takes at once: each stage runs on all of
+/// them before the next, so the independent chains of `σ`, `tanh(c)` and `tanh(h)` overlap
+/// (one vector at a time, the update waited on each chain's latency: 1.26× slower in a probe
+/// on this project's machine; 2, 4 and 8 vectors within 5 % of each other).
+#[cfg(target_arch = "x86_64")]
+const UPDATE_LANES: usize = 4;
+
+/// Features `j..j + 8U` of [`lstm_update_avx2`]: `ins` = pre-activations `i, f, g, o` and
+/// `c_prev`.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn update_block<const U: usize>(
+    v: Simd,
+    ins: [&[f32]; 5],
+    j: usize,
+    c: &mut [f32],
+    hs: &mut [f32],
+    out: &mut [f32],
+) {
+    use crate::kernels::avx2::{sigmoid, tanh};
+    use pulp::bytemuck::cast;
+    use pulp::f32x8;
+    // Plain loops over `u`: `array::from_fn` and closures were not inlined into the AVX2
+    // context (every intrinsic became a call, 25× slower).
+    let span = j..j + 8 * U;
+    let zero = v.splat_f32x8(0.0);
+    let mut x = [[zero; U]; 5];
+    for (dst, src) in x.iter_mut().zip(ins) {
+        let (l, _) = pulp::as_arrays::<8, f32>(&src[span.clone()]);
+        for u in 0..U {
+            dst[u] = cast(l[u]);
+        }
+    }
+    let [gi, gf, gg, go, cp] = x;
+    let (mut cn, mut hn) = ([zero; U], [zero; U]);
+    let (cl, _) = pulp::as_arrays_mut::<8, f32>(&mut c[span.clone()]);
+    let (hl, _) = pulp::as_arrays_mut::<8, f32>(&mut hs[span.clone()]);
+    let (ol, _) = pulp::as_arrays_mut::<8, f32>(&mut out[span]);
+    let (mut i, mut f, mut g, mut o) = ([zero; U], [zero; U], [zero; U], [zero; U]);
+    for u in 0..U {
+        i[u] = sigmoid(v, gi[u]);
+    }
+    for u in 0..U {
+        f[u] = sigmoid(v, gf[u]);
+    }
+    for u in 0..U {
+        g[u] = tanh(v, gg[u]);
+    }
+    for u in 0..U {
+        o[u] = sigmoid(v, go[u]);
+    }
+    for u in 0..U {
+        cn[u] = v.mul_add_f32x8(f[u], cp[u], v.mul_f32x8(i[u], g[u]));
+        cl[u] = cast(cn[u]);
+    }
+    for u in 0..U {
+        hn[u] = v.mul_f32x8(tanh(v, cn[u]), o[u]);
+        hl[u] = cast(hn[u]);
+    }
+    for u in 0..U {
+        let prev: f32x8 = cast(ol[u]);
+        ol[u] = cast(v.add_f32x8(prev, tanh(v, hn[u])));
     }
 }
 
 /// `dst[r, 0..w] = bias + Σ_m a[r, m] · src[m, 0..w]` for the `n` rows (`a [n, n]` row-major;
 /// rows of `src` and `dst` `src_stride` / `dst_stride` values apart, so a gate block of
-/// `[N, 4H]` rows is addressed in place), summed in `m` order. With AVX2 + FMA, 32 columns at
-/// a time stay in registers over all `m` (one load per 8 products).
+/// `[N, 4H]` rows is addressed in place), summed in `m` order. With AVX2 + FMA, tiles of up
+/// to [`MIX_ROWS`] rows × 16 columns stay in registers over all `m` (one load of `src` per
+/// tile row, reused by its rows), column blocks outermost so that a block's `n` source rows
+/// stay in L1 while every row of it is computed; the columns past the last 16 go 8 and then
+/// 1 at a time. Every value is the same sum in the same order in each of these paths, one
+/// FMA per term in the vector paths, a product and an add in the scalar ones.
 #[inline(always)]
 fn mix_rows(
     simd: Option<Simd>,
@@ -979,48 +1195,63 @@ fn mix_rows(
     dst_stride: usize,
 ) {
     let bias = &bias[..w];
-    for r in 0..n {
-        let arow = &a[r * n..(r + 1) * n];
-        let d = &mut dst[r * dst_stride..r * dst_stride + w];
-        let mut c0 = 0;
-        #[cfg(target_arch = "x86_64")]
-        if let Some(v3) = simd {
+    let mut c0 = 0;
+    #[cfg(target_arch = "x86_64")]
+    if let Some(v3) = simd {
+        let mix = Mix {
+            a,
+            n,
+            src,
+            src_stride,
+            dst_stride,
+        };
+        while c0 + MIX_COLS <= w {
+            let b: &[f32; MIX_COLS] = bias[c0..c0 + MIX_COLS].try_into().expect("16 values");
+            let mut r0 = 0;
+            while r0 < n {
+                let rows = (n - r0).min(MIX_ROWS);
+                match rows {
+                    1 => mix_tile::<1>(v3, &mix, r0, c0, b, dst),
+                    2 => mix_tile::<2>(v3, &mix, r0, c0, b, dst),
+                    3 => mix_tile::<3>(v3, &mix, r0, c0, b, dst),
+                    4 => mix_tile::<4>(v3, &mix, r0, c0, b, dst),
+                    _ => mix_tile::<MIX_ROWS>(v3, &mix, r0, c0, b, dst),
+                }
+                r0 += rows;
+            }
+            c0 += MIX_COLS;
+        }
+        if c0 + 8 <= w {
             use pulp::bytemuck::cast;
             use pulp::f32x8;
-            const WIDE: usize = 32;
-            while c0 + WIDE <= w {
-                let (b8, _) = pulp::as_arrays::<8, f32>(&bias[c0..c0 + WIDE]);
-                let mut acc: [f32x8; 4] = std::array::from_fn(|j| cast(b8[j]));
-                for (m, &coef) in arow.iter().enumerate() {
-                    let x = v3.splat_f32x8(coef);
-                    let row = &src[m * src_stride + c0..m * src_stride + c0 + WIDE];
-                    let (s8, _) = pulp::as_arrays::<8, f32>(row);
-                    for j in 0..4 {
-                        acc[j] = v3.mul_add_f32x8(x, cast(s8[j]), acc[j]);
+            for r in 0..n {
+                let arow = &a[r * n..(r + 1) * n];
+                let d = &mut dst[r * dst_stride..r * dst_stride + w];
+                let mut c = c0;
+                while c + 8 <= w {
+                    let b8: [f32; 8] = bias[c..c + 8].try_into().expect("8 values");
+                    let mut acc: f32x8 = cast(b8);
+                    for (m, &coef) in arow.iter().enumerate() {
+                        let row: [f32; 8] = src[m * src_stride + c..m * src_stride + c + 8]
+                            .try_into()
+                            .expect("8 values");
+                        acc = v3.mul_add_f32x8(v3.splat_f32x8(coef), cast(row), acc);
                     }
+                    let v: [f32; 8] = cast(acc);
+                    d[c..c + 8].copy_from_slice(&v);
+                    c += 8;
                 }
-                let (d8, _) = pulp::as_arrays_mut::<8, f32>(&mut d[c0..c0 + WIDE]);
-                for j in 0..4 {
-                    d8[j] = cast(acc[j]);
-                }
-                c0 += WIDE;
             }
-            while c0 + 8 <= w {
-                let b8: [f32; 8] = bias[c0..c0 + 8].try_into().expect("8 values");
-                let mut acc: f32x8 = cast(b8);
-                for (m, &coef) in arow.iter().enumerate() {
-                    let row: [f32; 8] = src[m * src_stride + c0..m * src_stride + c0 + 8]
-                        .try_into()
-                        .expect("8 values");
-                    acc = v3.mul_add_f32x8(v3.splat_f32x8(coef), cast(row), acc);
-                }
-                let v: [f32; 8] = cast(acc);
-                d[c0..c0 + 8].copy_from_slice(&v);
-                c0 += 8;
-            }
+            c0 += (w - c0) / 8 * 8;
         }
-        let _ = simd;
-        let d = &mut d[c0..];
+    }
+    let _ = simd;
+    if c0 == w {
+        return;
+    }
+    for r in 0..n {
+        let arow = &a[r * n..(r + 1) * n];
+        let d = &mut dst[r * dst_stride + c0..r * dst_stride + w];
         d.copy_from_slice(&bias[c0..]);
         for (m, &coef) in arow.iter().enumerate() {
             let row = &src[m * src_stride + c0..m * src_stride + w];
@@ -1028,6 +1259,61 @@ fn mix_rows(
                 *dv += coef * sv;
             }
         }
+    }
+}
+
+/// Rows of a [`mix_rows`] tile (5 × 16: 10 accumulators, two source vectors and a
+/// broadcast of the 16 AVX registers; `N = 15` is three tiles).
+#[cfg(target_arch = "x86_64")]
+const MIX_ROWS: usize = 5;
+/// Columns of a [`mix_rows`] tile.
+#[cfg(target_arch = "x86_64")]
+const MIX_COLS: usize = 16;
+
+/// What every tile of one [`mix_rows`] call reads.
+#[cfg(target_arch = "x86_64")]
+struct Mix<'a> {
+    a: &'a [f32],
+    n: usize,
+    src: &'a [f32],
+    src_stride: usize,
+    dst_stride: usize,
+}
+
+/// Rows `r0..r0 + R`, columns `c0..c0 + 16` of [`mix_rows`]: each value starts at its bias
+/// and adds `a[r, m] · src[m, c]` for `m = 0..n` in order, one FMA each.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn mix_tile<const R: usize>(
+    v3: Simd,
+    t: &Mix<'_>,
+    r0: usize,
+    c0: usize,
+    bias: &[f32; MIX_COLS],
+    dst: &mut [f32],
+) {
+    use pulp::bytemuck::cast;
+    use pulp::f32x8;
+    let n = t.n;
+    let arows: [&[f32]; R] = std::array::from_fn(|q| &t.a[(r0 + q) * n..(r0 + q + 1) * n]);
+    let (b8, _) = pulp::as_arrays::<8, f32>(bias);
+    let b: [f32x8; 2] = [cast(b8[0]), cast(b8[1])];
+    let mut acc = [b; R];
+    for m in 0..n {
+        let at = m * t.src_stride + c0;
+        let (s8, _) = pulp::as_arrays::<8, f32>(&t.src[at..at + MIX_COLS]);
+        let s: [f32x8; 2] = [cast(s8[0]), cast(s8[1])];
+        for q in 0..R {
+            let x = v3.splat_f32x8(arows[q][m]);
+            acc[q][0] = v3.mul_add_f32x8(x, s[0], acc[q][0]);
+            acc[q][1] = v3.mul_add_f32x8(x, s[1], acc[q][1]);
+        }
+    }
+    for (q, row) in acc.iter().enumerate() {
+        let at = (r0 + q) * t.dst_stride + c0;
+        let (d8, _) = pulp::as_arrays_mut::<8, f32>(&mut dst[at..at + MIX_COLS]);
+        d8[0] = cast(row[0]);
+        d8[1] = cast(row[1]);
     }
 }
 
@@ -1441,6 +1727,78 @@ mod tests {
             prop_assert!(max_rel(&got.out, &out) <= REL_TOL);
             prop_assert!(max_rel(&got.h_last, &h_last) <= REL_TOL);
             prop_assert!(max_rel(&got.c_last, &c_last) <= REL_TOL);
+        }
+
+        /// The step's mixing in all its paths (AVX2 tiles of up to 5 rows × 16 columns,
+        /// 8-column vectors, scalar columns; portable) is bitwise the plain loop: the bias,
+        /// then `a[r, m] · src[m, c]` added for `m` in order, fused where a vector path
+        /// computes the column.
+        #[test]
+        fn mixing_is_bitwise_the_plain_sum(
+            n in 1usize..17,
+            w in 1usize..70,
+            pad_src in 0usize..3,
+            pad_dst in 0usize..3,
+            portable in any::<bool>(),
+            seed in 0u64..1000,
+        ) {
+            let mut rng = ChaCha8Rng::seed_from_u64(seed);
+            let (src_stride, dst_stride) = (w + pad_src, w + pad_dst);
+            let a = random(&mut rng, n * n);
+            let bias = random(&mut rng, w);
+            let src = random(&mut rng, n * src_stride);
+            let mut dst = vec![f32::NAN; n * dst_stride];
+            let isa = if portable { Isa::Portable } else { Isa::Best };
+            mix(isa, &a, n, w, &bias, &src, src_stride, &mut dst, dst_stride);
+            let fused = dispatch(isa, |v| v.is_some());
+            let fused_cols = if fused { w / 8 * 8 } else { 0 };
+            for r in 0..n {
+                for col in 0..w {
+                    let mut want = bias[col];
+                    for m in 0..n {
+                        let (coef, x) = (a[r * n + m], src[m * src_stride + col]);
+                        want = if col < fused_cols { coef.mul_add(x, want) } else { want + coef * x };
+                    }
+                    let got = dst[r * dst_stride + col];
+                    prop_assert_eq!(got.to_bits(), want.to_bits(), "row {} col {}", r, col);
+                }
+            }
+        }
+
+        /// The LSTM update of `N` nodes with the AVX2 activations (blocks of 32 and 8
+        /// features, scalar last ones) and with the scalar ones, both against f64 on
+        /// pre-activations reaching the saturated ranges.
+        #[test]
+        fn lstm_update_matches_reference(n in 1usize..4, hn in 1usize..90, seed in 0u64..1000) {
+            let mut rng = ChaCha8Rng::seed_from_u64(seed);
+            let gates: Vec<f32> = (0..4 * n * hn).map(|_| rng.random_range(-9.0..9.0)).collect();
+            let c_prev: Vec<f32> = (0..n * hn).map(|_| rng.random_range(-3.0..3.0)).collect();
+            let out0 = random(&mut rng, n * hn);
+            let sig = |x: f64| 1.0 / (1.0 + (-x).exp());
+            let mut c64 = vec![0.0; n * hn];
+            let (mut h64, mut out64) = (c64.clone(), c64.clone());
+            for r in 0..n {
+                for j in 0..hn {
+                    let g = |k: usize| f64::from(gates[(4 * r + k) * hn + j]);
+                    let q = r * hn + j;
+                    c64[q] = sig(g(1)) * f64::from(c_prev[q]) + sig(g(0)) * g(2).tanh();
+                    h64[q] = c64[q].tanh() * sig(g(3));
+                    out64[q] = f64::from(out0[q]) + h64[q].tanh();
+                }
+            }
+            let check = |(c, h, out): &(Vec<f32>, Vec<f32>, Vec<f32>)| {
+                max_rel(c, &c64).max(max_rel(h, &h64)).max(max_rel(out, &out64))
+            };
+            let run = |activations: Activations| {
+                let mut c = vec![0.0; n * hn];
+                let (mut h, mut out, mut g) = (c.clone(), out0.clone(), gates.clone());
+                update_nodes(Isa::Best, activations, hn, &mut g, &c_prev, &mut c, &mut h, &mut out);
+                (c, h, out)
+            };
+            let scalar = check(&run(Activations::Scalar));
+            prop_assert!(scalar <= 1e-6, "scalar {}", scalar);
+            let simd = check(&run(Activations::Vector));
+            prop_assert!(simd <= 1e-6, "avx2 {}", simd);
         }
     }
 

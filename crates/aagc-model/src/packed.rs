@@ -967,7 +967,7 @@ pub enum Activations {
 }
 
 /// The LSTM update of one recurrent step for all nodes: `gates` `[N, 4H]` pre-activations
-/// (overwritten), `c_prev`, `c`, `h`, `out` `[N, H]` with `H = hidden`, as the packed cell
+/// (scratch: `Scalar` overwrites them with the activations), `c_prev`, `c`, `h`, `out` `[N, H]` with `H = hidden`, as the packed cell
 /// runs it. Public for the kernels bench, which times both [`Activations`] side by side.
 ///
 /// # Panics

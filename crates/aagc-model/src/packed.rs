@@ -1179,8 +1179,8 @@ fn update_block<const U: usize>(
 /// `[N, 4H]` rows is addressed in place), summed in `m` order. With AVX2 + FMA, tiles of up
 /// to [`MIX_ROWS`] rows × 16 columns stay in registers over all `m` (one load of `src` per
 /// tile row, reused by its rows), column blocks outermost so that a block's `n` source rows
-/// stay in L1 while every row of it is computed; the columns past the last 16 go 8 and then
-/// 1 at a time. Every value is the same sum in the same order in each of these paths, one
+/// stay in L1 while every row of it is computed; the columns past the last 16 go as tiles of
+/// 8 and then 1 at a time. Every value is the same sum in the same order in each of these paths, one
 /// FMA per term in the vector paths, a product and an add in the scalar ones.
 #[inline(always)]
 fn mix_rows(
@@ -1205,44 +1205,13 @@ fn mix_rows(
             src_stride,
             dst_stride,
         };
-        while c0 + MIX_COLS <= w {
-            let b: &[f32; MIX_COLS] = bias[c0..c0 + MIX_COLS].try_into().expect("16 values");
-            let mut r0 = 0;
-            while r0 < n {
-                let rows = (n - r0).min(MIX_ROWS);
-                match rows {
-                    1 => mix_tile::<1>(v3, &mix, r0, c0, b, dst),
-                    2 => mix_tile::<2>(v3, &mix, r0, c0, b, dst),
-                    3 => mix_tile::<3>(v3, &mix, r0, c0, b, dst),
-                    4 => mix_tile::<4>(v3, &mix, r0, c0, b, dst),
-                    _ => mix_tile::<MIX_ROWS>(v3, &mix, r0, c0, b, dst),
-                }
-                r0 += rows;
-            }
-            c0 += MIX_COLS;
+        while c0 + 8 * MIX_VECTORS <= w {
+            mix_columns::<MIX_VECTORS>(v3, &mix, c0, bias, dst);
+            c0 += 8 * MIX_VECTORS;
         }
         if c0 + 8 <= w {
-            use pulp::bytemuck::cast;
-            use pulp::f32x8;
-            for r in 0..n {
-                let arow = &a[r * n..(r + 1) * n];
-                let d = &mut dst[r * dst_stride..r * dst_stride + w];
-                let mut c = c0;
-                while c + 8 <= w {
-                    let b8: [f32; 8] = bias[c..c + 8].try_into().expect("8 values");
-                    let mut acc: f32x8 = cast(b8);
-                    for (m, &coef) in arow.iter().enumerate() {
-                        let row: [f32; 8] = src[m * src_stride + c..m * src_stride + c + 8]
-                            .try_into()
-                            .expect("8 values");
-                        acc = v3.mul_add_f32x8(v3.splat_f32x8(coef), cast(row), acc);
-                    }
-                    let v: [f32; 8] = cast(acc);
-                    d[c..c + 8].copy_from_slice(&v);
-                    c += 8;
-                }
-            }
-            c0 += (w - c0) / 8 * 8;
+            mix_columns::<1>(v3, &mix, c0, bias, dst);
+            c0 += 8;
         }
     }
     let _ = simd;
@@ -1266,9 +1235,10 @@ fn mix_rows(
 /// broadcast of the 16 AVX registers; `N = 15` is three tiles).
 #[cfg(target_arch = "x86_64")]
 const MIX_ROWS: usize = 5;
-/// Columns of a [`mix_rows`] tile.
+/// Vectors of 8 columns in a [`mix_rows`] tile (the last 8 columns before the scalar ones
+/// go as tiles of one vector).
 #[cfg(target_arch = "x86_64")]
-const MIX_COLS: usize = 16;
+const MIX_VECTORS: usize = 2;
 
 /// What every tile of one [`mix_rows`] call reads.
 #[cfg(target_arch = "x86_64")]
@@ -1280,40 +1250,64 @@ struct Mix<'a> {
     dst_stride: usize,
 }
 
-/// Rows `r0..r0 + R`, columns `c0..c0 + 16` of [`mix_rows`]: each value starts at its bias
-/// and adds `a[r, m] · src[m, c]` for `m = 0..n` in order, one FMA each.
+/// Columns `c0..c0 + 8V` of [`mix_rows`] for all rows, in tiles of up to [`MIX_ROWS`] rows.
 #[cfg(target_arch = "x86_64")]
 #[inline(always)]
-fn mix_tile<const R: usize>(
+fn mix_columns<const V: usize>(v3: Simd, t: &Mix<'_>, c0: usize, bias: &[f32], dst: &mut [f32]) {
+    let bias = &bias[c0..c0 + 8 * V];
+    let mut r0 = 0;
+    while r0 < t.n {
+        let rows = (t.n - r0).min(MIX_ROWS);
+        match rows {
+            1 => mix_tile::<1, V>(v3, t, r0, c0, bias, dst),
+            2 => mix_tile::<2, V>(v3, t, r0, c0, bias, dst),
+            3 => mix_tile::<3, V>(v3, t, r0, c0, bias, dst),
+            4 => mix_tile::<4, V>(v3, t, r0, c0, bias, dst),
+            _ => mix_tile::<MIX_ROWS, V>(v3, t, r0, c0, bias, dst),
+        }
+        r0 += rows;
+    }
+}
+
+/// Rows `r0..r0 + R`, columns `c0..c0 + 8V` of [`mix_rows`] (`bias` their `8V` values): each
+/// value starts at its bias and adds `a[r, m] · src[m, c]` for `m = 0..n` in order, one FMA
+/// each.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn mix_tile<const R: usize, const V: usize>(
     v3: Simd,
     t: &Mix<'_>,
     r0: usize,
     c0: usize,
-    bias: &[f32; MIX_COLS],
+    bias: &[f32],
     dst: &mut [f32],
 ) {
     use pulp::bytemuck::cast;
-    use pulp::f32x8;
     let n = t.n;
+    let width = 8 * V;
     let arows: [&[f32]; R] = std::array::from_fn(|q| &t.a[(r0 + q) * n..(r0 + q + 1) * n]);
     let (b8, _) = pulp::as_arrays::<8, f32>(bias);
-    let b: [f32x8; 2] = [cast(b8[0]), cast(b8[1])];
+    let mut b = [v3.splat_f32x8(0.0); V];
+    for j in 0..V {
+        b[j] = cast(b8[j]);
+    }
     let mut acc = [b; R];
     for m in 0..n {
         let at = m * t.src_stride + c0;
-        let (s8, _) = pulp::as_arrays::<8, f32>(&t.src[at..at + MIX_COLS]);
-        let s: [f32x8; 2] = [cast(s8[0]), cast(s8[1])];
+        let (s8, _) = pulp::as_arrays::<8, f32>(&t.src[at..at + width]);
         for q in 0..R {
             let x = v3.splat_f32x8(arows[q][m]);
-            acc[q][0] = v3.mul_add_f32x8(x, s[0], acc[q][0]);
-            acc[q][1] = v3.mul_add_f32x8(x, s[1], acc[q][1]);
+            for j in 0..V {
+                acc[q][j] = v3.mul_add_f32x8(x, cast(s8[j]), acc[q][j]);
+            }
         }
     }
     for (q, row) in acc.iter().enumerate() {
         let at = (r0 + q) * t.dst_stride + c0;
-        let (d8, _) = pulp::as_arrays_mut::<8, f32>(&mut dst[at..at + MIX_COLS]);
-        d8[0] = cast(row[0]);
-        d8[1] = cast(row[1]);
+        let (d8, _) = pulp::as_arrays_mut::<8, f32>(&mut dst[at..at + width]);
+        for j in 0..V {
+            d8[j] = cast(row[j]);
+        }
     }
 }
 

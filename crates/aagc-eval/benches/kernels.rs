@@ -2,7 +2,8 @@
 //! (`aagc_model::packed`) beside faer's on the network's shapes, in GFLOP/s, with the
 //! kernel's portable path and its 2-thread split; the rest of a recurrent step (the mixing,
 //! AVX2 vs portable, and the LSTM update, AVX2 activations vs the scalar ones); then one
-//! paper-size cell direction over 100 frames, packed vs the faer forward it replaced. Outputs are compared before anything is
+//! paper-size cell direction over 100 frames, packed vs the faer forward it replaced, and its
+//! recurrent steps on 1 thread and split over 2. Outputs are compared before anything is
 //! timed (against the f64 reference on the first rows, and between the kernels on all rows); a
 //! mismatch stops the bench. The same harness as `aagc bench` (`aagc_eval::bench::harness`).
 //!
@@ -316,4 +317,33 @@ fn main() {
         flops / tf / 1e9,
         tf / tp
     );
+
+    // The recurrent steps alone (projection done once) on 1 thread and split by features over
+    // 2: a streaming window of 6 frames (L = 5) and the 100 frames above.
+    for steps in [6, frames] {
+        let z = pc
+            .project(Isa::Best, &x[..steps * nodes * h])
+            .expect("projection");
+        let run = |threads: usize| {
+            pc.run_projected_par(Isa::Best, threads, z.clone(), false, None)
+                .expect("packed steps")
+        };
+        if run(1) != run(2) {
+            eprintln!("error: paper cell steps: 2 threads differ from 1; nothing was timed");
+            std::process::exit(1);
+        }
+        let ms = |threads: usize| {
+            let t = repeat_timed(true, seconds, max_runs, || Ok(run(threads).out.len()))
+                .expect("timing");
+            t.mean_s() * 1e3
+        };
+        let (one, two) = (ms(1), ms(2));
+        println!(
+            "paper cell steps, {steps} frames: 1 thread {:.3} ms/step, 2 threads (split by \
+             features) {:.3} ms/step: {:.2}×; bitwise equal (checked before timing)",
+            one / steps as f64,
+            two / steps as f64,
+            one / two
+        );
+    }
 }

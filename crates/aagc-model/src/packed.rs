@@ -39,6 +39,8 @@ use crate::fast::lstm_update;
 use crate::params::{Aagc, Cell, Params};
 use crate::root::{CONTACTS, RootHead, VELOCITY};
 
+mod split;
+
 /// Columns of a panel (two 8-lane f32 vectors).
 pub const PANEL: usize = 16;
 /// Rows of a micro-kernel block.
@@ -766,8 +768,8 @@ impl PackedCell {
         self.run_projected_par(isa, 1, z, backward, init)
     }
 
-    /// [`PackedCell::run_projected`] with each step's recurrent GEMM on up to `threads`
-    /// threads ([`gemm_packed_par`]; bitwise the same result).
+    /// [`PackedCell::run_projected`] on up to `threads` threads (bitwise the same result), as
+    /// [`PackedCell::run_projected_batch`] splits it.
     ///
     /// # Errors
     /// As [`PackedCell::run_projected`].
@@ -791,6 +793,13 @@ impl PackedCell {
     /// so every stream's values are **bitwise** those of [`PackedCell::run_projected_par`]
     /// on that stream alone.
     ///
+    /// With `threads > 1`, when `H` is a multiple of [`PANEL`] and a step's recurrent product
+    /// is at least [`PAR_MIN_FLOPS`], the steps are split by features: each thread owns whole
+    /// panels of the features, computes their columns of every gate's product, their mixing
+    /// and their update, and the threads exchange `h_t` once a step (threads started once for
+    /// the run). Otherwise each step's product alone is split ([`gemm_packed_par`]). Either
+    /// way the values are **bitwise** those of one thread.
+    ///
     /// # Errors
     /// `streams` of 0, `init` not of `streams` entries, lengths that do not fit
     /// `[·, B, N, 4H]` or `[N, H]`.
@@ -798,10 +807,25 @@ impl PackedCell {
         &self,
         isa: Isa,
         threads: usize,
+        z: Vec<f32>,
+        streams: usize,
+        backward: bool,
+        init: &[Option<(&[f32], &[f32])>],
+    ) -> Result<CellRun> {
+        self.run_batch(isa, threads, z, streams, backward, init, PAR_MIN_FLOPS)
+    }
+
+    /// [`PackedCell::run_projected_batch`], splitting the steps by features from a step's
+    /// product of `split_flops` (tests split small cells with 0).
+    fn run_batch(
+        &self,
+        isa: Isa,
+        threads: usize,
         mut z: Vec<f32>,
         streams: usize,
         backward: bool,
         init: &[Option<(&[f32], &[f32])>],
+        split_flops: usize,
     ) -> Result<CellRun> {
         let (n, h) = (self.n, self.h);
         let (nh, g4) = (n * h, 4 * h);
@@ -831,6 +855,18 @@ impl PackedCell {
             }
         }
         let mut have: Vec<bool> = init.iter().map(Option::is_some).collect();
+        let ranges = split::feature_ranges(h, threads, streams * n, split_flops);
+        if ranges.len() > 1 {
+            let start = split::Start {
+                streams,
+                len,
+                backward,
+                h: h_st,
+                c: c_st,
+                have,
+            };
+            return Ok(split::run_split(self, isa, &ranges, &z, &start));
+        }
         let mut out = vec![0.0; len * bnh];
         let mut gates = vec![0.0; n * g4];
         let mut h_next = vec![0.0; bnh];
@@ -840,50 +876,34 @@ impl PackedCell {
             let t = if backward { len - 1 - s } else { s };
             let zt = &mut z[t * streams * bz..(t + 1) * streams * bz];
             // The recurrent product of every run of consecutive streams with a state.
-            let mut b0 = 0;
-            while b0 < streams {
-                if !have[b0] {
-                    b0 += 1;
-                    continue;
-                }
-                let b1 = (b0..streams).find(|&b| !have[b]).unwrap_or(streams);
+            for r in runs_with_state(&have) {
                 gemm_packed_par(
                     isa,
                     threads,
-                    &mut zt[b0 * bz..b1 * bz],
+                    &mut zt[r.start * bz..r.end * bz],
                     g4,
                     true,
-                    &h_st[b0 * nh..b1 * nh],
+                    &h_st[r.start * nh..r.end * nh],
                     h,
-                    (b1 - b0) * n,
+                    r.len() * n,
                     &self.w_h,
                 );
-                b0 = b1;
             }
             let out_t = &mut out[t * bnh..(t + 1) * bnh];
             dispatch(
                 isa,
                 #[inline(always)]
                 |v| {
-                    for b in 0..streams {
-                        let q = b * nh..(b + 1) * nh;
-                        let step = Step {
-                            n,
-                            h,
-                            a: &self.a,
-                            b: &self.b,
-                            z: &zt[b * bz..(b + 1) * bz],
-                            c_prev: &c_st[q.clone()],
-                        };
-                        step_body(
-                            v,
-                            &step,
-                            &mut gates,
-                            &mut c_next[q.clone()],
-                            &mut h_next[q.clone()],
-                            &mut out_t[q],
-                        );
-                    }
+                    let (a, b) = (&self.a[..], &self.b[..]);
+                    let step = Step {
+                        n,
+                        h,
+                        a,
+                        b,
+                        z: zt,
+                        c_prev: &c_st,
+                    };
+                    step_streams(v, &step, &mut gates, &mut c_next, &mut h_next, out_t);
                 },
             );
             std::mem::swap(&mut h_st, &mut h_next);
@@ -914,6 +934,7 @@ impl PackedCell {
 
 /// The inputs of one step after the recurrent product: `z = x W_x + h W_h` (`[N, 4H]`) and
 /// the previous cell state.
+#[derive(Clone, Copy)]
 struct Step<'a> {
     n: usize,
     h: usize,
@@ -921,6 +942,54 @@ struct Step<'a> {
     b: &'a [f32],
     z: &'a [f32],
     c_prev: &'a [f32],
+}
+
+/// The runs of consecutive streams that have a state (each runs one recurrent product; the
+/// others have `h = 0` and skip it).
+fn runs_with_state(have: &[bool]) -> impl Iterator<Item = Range<usize>> + '_ {
+    let mut b0 = 0;
+    std::iter::from_fn(move || {
+        while b0 < have.len() && !have[b0] {
+            b0 += 1;
+        }
+        if b0 == have.len() {
+            return None;
+        }
+        let b1 = (b0..have.len()).find(|&b| !have[b]).unwrap_or(have.len());
+        let run = b0..b1;
+        b0 = b1;
+        Some(run)
+    })
+}
+
+/// [`step_body`] for every stream of a step: `s.z` `[B, N, 4H]` and `s.c_prev`, `c`, `hs`,
+/// `out` `[B, N, H]` (`gates` is one stream's scratch).
+#[inline(always)]
+fn step_streams(
+    simd: Option<Simd>,
+    s: &Step<'_>,
+    gates: &mut [f32],
+    c: &mut [f32],
+    hs: &mut [f32],
+    out: &mut [f32],
+) {
+    let (nh, bz) = (s.n * s.h, 4 * s.n * s.h);
+    for b in 0..c.len() / nh.max(1) {
+        let q = b * nh..(b + 1) * nh;
+        let step = Step {
+            z: &s.z[b * bz..(b + 1) * bz],
+            c_prev: &s.c_prev[q.clone()],
+            ..*s
+        };
+        step_body(
+            simd,
+            &step,
+            gates,
+            &mut c[q.clone()],
+            &mut hs[q.clone()],
+            &mut out[q],
+        );
+    }
 }
 
 /// Per-gate mixing `pre_k = A[k] z_k + b_k` ([`mix_rows`]), then the LSTM update of every
@@ -1905,6 +1974,74 @@ mod tests {
                 prop_assert_eq!(bits(&one.h_last), bits(&all.h_last[b * nh..(b + 1) * nh]));
                 prop_assert_eq!(bits(&one.c_last), bits(&all.c_last[b * nh..(b + 1) * nh]));
             }
+        }
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 24, ..ProptestConfig::default() })]
+        /// A run split by features over threads (forced at small sizes) is bitwise the run on
+        /// one thread, batched, from any mix of states, both directions and instruction sets.
+        #[test]
+        fn split_runs_are_bitwise_one_thread(
+            panels in 1usize..6,
+            threads in 2usize..6,
+            t in 0usize..5,
+            states in proptest::collection::vec(any::<bool>(), 1..4),
+            backward in any::<bool>(),
+            portable in any::<bool>(),
+            seed in 0u64..1000,
+        ) {
+            let (n, h, streams) = (15, panels * PANEL, states.len());
+            let ranges = split::feature_ranges(h, threads, streams * n, 0);
+            prop_assert_eq!(ranges.len(), threads.min(panels));
+            let config = ModelConfig::with_hidden("k", h);
+            let mut rng = ChaCha8Rng::seed_from_u64(seed);
+            let params = Params::<f32>::init(&config, seed).unwrap();
+            let cell = PackedCell::new(params.layers[1].bwd.as_ref().unwrap(), n, h).unwrap();
+            let isa = if portable { Isa::Portable } else { Isa::Best };
+            let hc: Vec<(Vec<f32>, Vec<f32>)> = (0..streams)
+                .map(|_| (random(&mut rng, n * h), random(&mut rng, n * h)))
+                .collect();
+            let init: Vec<_> = states
+                .iter()
+                .zip(&hc)
+                .map(|(&s, (a, b))| s.then_some((&a[..], &b[..])))
+                .collect();
+            let z = cell.project(isa, &random(&mut rng, t * streams * n * h)).unwrap();
+            let one = cell.run_projected_batch(isa, 1, z.clone(), streams, backward, &init).unwrap();
+            let split = cell.run_batch(isa, threads, z, streams, backward, &init, 0).unwrap();
+            let bits = |v: &[f32]| v.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
+            prop_assert_eq!(bits(&one.out), bits(&split.out));
+            prop_assert_eq!(bits(&one.h_last), bits(&split.h_last));
+            prop_assert_eq!(bits(&one.c_last), bits(&split.c_last));
+        }
+    }
+
+    #[test]
+    fn streams_with_a_state_go_in_runs() {
+        let runs = |have: &[bool]| runs_with_state(have).collect::<Vec<_>>();
+        assert_eq!(runs(&[]), []);
+        assert_eq!(runs(&[false, false]), []);
+        let all = runs(&[true; 3]);
+        assert_eq!((all.len(), &all[0]), (1, &(0..3)));
+        assert_eq!(runs(&[false, true, true, false, true]), vec![1..3, 4..5]);
+    }
+
+    #[test]
+    fn features_split_in_whole_panels_or_not_at_all() {
+        let even = split::feature_ranges(512, 2, 15, PAR_MIN_FLOPS);
+        assert_eq!(even, vec![0..256, 256..512]);
+        let three = split::feature_ranges(80, 3, 15, 0);
+        assert_eq!(three, vec![0..16, 16..48, 48..80]);
+        // More threads than panels: one panel each.
+        assert_eq!(split::feature_ranges(32, 16, 15, 0), vec![0..16, 16..32]);
+        // Not a multiple of a panel, one panel, one thread, or a step below the threshold.
+        for (h, threads, flops) in [(100, 2, 0), (16, 2, 0), (512, 1, 0), (64, 2, PAR_MIN_FLOPS)] {
+            assert_eq!(
+                split::feature_ranges(h, threads, 15, flops),
+                vec![0..h],
+                "H {h}"
+            );
         }
     }
 

@@ -99,8 +99,10 @@ pub unsafe extern "C" fn aagc_session_reset(session: *mut AagcSession) -> AagcSt
 /// Lets the session's large matrix products use up to `threads` threads (1, the default: the
 /// calling thread only; at most 16). A product of at least 4 million floating-point
 /// operations (every one at paper size, a window's projection at `medium`, none at `small`)
-/// is split by output columns over threads started for it. Poses are bitwise those of one
-/// thread. `AAGC_BAD_VALUE` for 0 or above 16.
+/// is split over threads started for it and ended before the push returns: a recurrent
+/// layer's steps by features (threads started once per layer and window), other products
+/// by output columns. Poses are bitwise those of one thread. `AAGC_BAD_VALUE` for 0 or above
+/// 16.
 ///
 /// # Safety
 /// None (the handle is checked).

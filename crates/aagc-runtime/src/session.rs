@@ -232,8 +232,10 @@ impl Session {
     /// Lets this session's large products use up to `threads` threads (1, the default: the
     /// calling thread only). Each recurrent and projection GEMM of at least
     /// `aagc_model::packed::PAR_MIN_FLOPS` (every one at paper size, a window's projection at
-    /// `medium`, none at `small`) is split by output columns over scoped threads started for
-    /// it; poses are bitwise those of one thread.
+    /// `medium`, none at `small`) is split over scoped threads that end before the push
+    /// returns: a recurrent layer's steps by features (threads started once per layer and
+    /// window, `PackedCell::run_projected_batch`), other products by output columns. Poses
+    /// are bitwise those of one thread.
     ///
     /// # Errors
     /// `threads` of 0 or above [`MAX_SESSION_THREADS`].

@@ -1980,7 +1980,8 @@ mod tests {
     proptest! {
         #![proptest_config(ProptestConfig { cases: 24, ..ProptestConfig::default() })]
         /// A run split by features over threads (forced at small sizes) is bitwise the run on
-        /// one thread, batched, from any mix of states, both directions and instruction sets.
+        /// one thread, batched, from any mix of states, both directions, instruction sets and
+        /// weight precisions.
         #[test]
         fn split_runs_are_bitwise_one_thread(
             panels in 1usize..6,
@@ -1989,6 +1990,7 @@ mod tests {
             states in proptest::collection::vec(any::<bool>(), 1..4),
             backward in any::<bool>(),
             portable in any::<bool>(),
+            bf16 in any::<bool>(),
             seed in 0u64..1000,
         ) {
             let (n, h, streams) = (15, panels * PANEL, states.len());
@@ -1998,6 +2000,8 @@ mod tests {
             let mut rng = ChaCha8Rng::seed_from_u64(seed);
             let params = Params::<f32>::init(&config, seed).unwrap();
             let cell = PackedCell::new(params.layers[1].bwd.as_ref().unwrap(), n, h).unwrap();
+            let precision = if bf16 { Precision::Bf16 } else { Precision::F32 };
+            let cell = cell.to_precision(precision);
             let isa = if portable { Isa::Portable } else { Isa::Best };
             let hc: Vec<(Vec<f32>, Vec<f32>)> = (0..streams)
                 .map(|_| (random(&mut rng, n * h), random(&mut rng, n * h)))

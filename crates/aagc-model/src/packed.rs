@@ -1686,6 +1686,30 @@ mod tests {
         v.iter().map(|&a| f64::from(a)).collect()
     }
 
+    /// The bit patterns of `v` (what "bitwise equal" compares).
+    fn bits(v: &[f32]) -> Vec<u32> {
+        v.iter().map(|f| f.to_bits()).collect()
+    }
+
+    /// A random `(h_0, c_0)` of `nh` values for each stream.
+    fn random_states(rng: &mut ChaCha8Rng, streams: usize, nh: usize) -> Vec<(Vec<f32>, Vec<f32>)> {
+        (0..streams)
+            .map(|_| (random(rng, nh), random(rng, nh)))
+            .collect()
+    }
+
+    /// The initial states of a batched run: stream `b`'s state where `states[b]`, else none.
+    fn inits<'a>(
+        states: &[bool],
+        hc: &'a [(Vec<f32>, Vec<f32>)],
+    ) -> Vec<Option<(&'a [f32], &'a [f32])>> {
+        states
+            .iter()
+            .zip(hc)
+            .map(|(&s, (a, b))| s.then_some((&a[..], &b[..])))
+            .collect()
+    }
+
     proptest! {
         #![proptest_config(ProptestConfig { cases: 48, ..ProptestConfig::default() })]
         #[test]
@@ -1748,7 +1772,6 @@ mod tests {
             let (mut got, mut want) = (before.clone(), before.clone());
             gemm_packed(isa, &mut got, cols, accumulate, &a, k, m, &half);
             gemm_packed(isa, &mut want, cols, accumulate, &a, k, m, &PackedMatrix::pack(&rounded, k, cols, cols));
-            let bits = |v: &[f32]| v.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
             prop_assert_eq!(bits(&got), bits(&want));
             let exact = gemm_reference(&a, k, m, &rounded, k, cols);
             let exp: Vec<f64> = exact
@@ -1946,14 +1969,8 @@ mod tests {
             let cell = PackedCell::new(&params.layers[0].fwd, n, h).unwrap();
             let isa = if portable { Isa::Portable } else { Isa::Best };
             let x: Vec<Vec<f32>> = (0..streams).map(|_| random(&mut rng, t * n * h)).collect();
-            let hc: Vec<(Vec<f32>, Vec<f32>)> = (0..streams)
-                .map(|_| (random(&mut rng, n * h), random(&mut rng, n * h)))
-                .collect();
-            let init: Vec<_> = states
-                .iter()
-                .zip(&hc)
-                .map(|(&s, (a, b))| s.then_some((&a[..], &b[..])))
-                .collect();
+            let hc = random_states(&mut rng, streams, n * h);
+            let init = inits(&states, &hc);
             // Time-major [T, B, N, H].
             let mut xb = Vec::new();
             for f in 0..t {
@@ -1963,7 +1980,6 @@ mod tests {
             }
             let z = cell.project(isa, &xb).unwrap();
             let all = cell.run_projected_batch(isa, 1, z, streams, backward, &init).unwrap();
-            let bits = |v: &[f32]| v.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
             let nh = n * h;
             for b in 0..streams {
                 let one = cell.run(isa, &x[b], backward, init[b]).unwrap();
@@ -2003,18 +2019,11 @@ mod tests {
             let precision = if bf16 { Precision::Bf16 } else { Precision::F32 };
             let cell = cell.to_precision(precision);
             let isa = if portable { Isa::Portable } else { Isa::Best };
-            let hc: Vec<(Vec<f32>, Vec<f32>)> = (0..streams)
-                .map(|_| (random(&mut rng, n * h), random(&mut rng, n * h)))
-                .collect();
-            let init: Vec<_> = states
-                .iter()
-                .zip(&hc)
-                .map(|(&s, (a, b))| s.then_some((&a[..], &b[..])))
-                .collect();
+            let hc = random_states(&mut rng, streams, n * h);
+            let init = inits(&states, &hc);
             let z = cell.project(isa, &random(&mut rng, t * streams * n * h)).unwrap();
             let one = cell.run_projected_batch(isa, 1, z.clone(), streams, backward, &init).unwrap();
             let split = cell.run_batch(isa, threads, z, streams, backward, &init, 0).unwrap();
-            let bits = |v: &[f32]| v.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
             prop_assert_eq!(bits(&one.out), bits(&split.out));
             prop_assert_eq!(bits(&one.h_last), bits(&split.h_last));
             prop_assert_eq!(bits(&one.c_last), bits(&split.c_last));
@@ -2112,7 +2121,6 @@ mod tests {
                     m,
                     &b,
                 );
-                let bits = |v: &[f32]| v.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
                 assert_eq!(
                     bits(&one),
                     bits(&par),

@@ -88,11 +88,16 @@ fn main() {
         "{:<52} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}",
         "product [m×k]·[k×n]", "packed", "portable", "2 threads", "faer", "× faer", "bf16"
     );
+    // "step backward" is the trainer's per-step `δz_t W_hᵀ` (`aagc_model::fast::StepWeight`,
+    // packed from `PACKED_STEP_MIN_HIDDEN`).
     let shapes = [
         ("paper recurrent step", 15, 512, 2048),
+        ("paper recurrent step backward", 15, 2048, 512),
         ("paper projection, 600 frames", 9000, 512, 2048),
         ("medium recurrent step", 15, 128, 512),
+        ("medium recurrent step backward", 15, 512, 128),
         ("small recurrent step", 15, 64, 256),
+        ("small recurrent step backward", 15, 256, 64),
         ("small projection, 600 frames", 9000, 64, 256),
     ];
     for (name, m, k, n) in shapes {

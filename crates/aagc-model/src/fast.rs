@@ -1,8 +1,8 @@
-//! The fast CPU forward pass (f32, faer GEMM, threads over the batch), with the semantics of
-//! the reference forward ([`crate::reference`]): same parameters, same padding rule (padding
-//! frames are never visited, the prediction there is zero), same dropout masks applied at the
-//! same places. It also records the [`FastTrace`] that the fast backward of
-//! `aagc_train::fast_grad` consumes.
+//! The fast CPU forward pass (f32, faer GEMM and the packed kernel, threads over the batch),
+//! with the semantics of the reference forward ([`crate::reference`]): same parameters, same
+//! padding rule (padding frames are never visited, the prediction there is zero), same dropout
+//! masks applied at the same places. It also records the [`FastTrace`] that the fast backward
+//! of `aagc_train::fast_grad` consumes.
 //!
 //! # Shapes
 //! - input `x [B, T, N, F_in]` (row-major flat; pelvis-normalised IMU features, DESIGN.md),
@@ -16,7 +16,8 @@
 //! 2. Per cell, the input projection of **all** steps is hoisted out of the recurrence:
 //!    `Z = (X ⊙ M_x) W_x` as one GEMM `[L·N, H] × [H, 4H]`. Per step only the recurrent part
 //!    is added, `z_t += (h_{t−1} ⊙ m_h) W_h` (`[N, H] × [H, 4H]`, skipped at the direction's
-//!    first frame where `h_{t−1} = 0`); then the per-gate adjacency mixing
+//!    first frame where `h_{t−1} = 0`; from `H =` [`PACKED_STEP_MIN_HIDDEN`] on the packed
+//!    kernel with `W_h` packed once per pass, [`StepWeight`]); then the per-gate adjacency mixing
 //!    `pre_k = A[k] z_t[:, kH..(k+1)H] + b_k` ([`Mixing`]: a tight axpy loop or one small faer
 //!    GEMM per gate) and the elementwise LSTM update. Since `A[k] ([x, h] W)_k =
 //!    A[k] (x W_x)_k + A[k] (h W_h)_k`, this equals the reference's `A[k] (xh W)_k` up to
@@ -34,16 +35,18 @@
 //! # Threads and determinism
 //! Sequences are independent through the whole forward pass, so `threads` workers take whole
 //! sequences from a shared counter ([`par_map`]); every sequence is computed by the same
-//! sequential code (faer with `Par::Seq`) whichever worker runs it, so the result is
-//! **bitwise identical for every thread count** on a given machine and build. `threads = 1`
-//! spawns no thread; `threads > B` is clamped to `B`; `threads = 0` is an error.
+//! sequential code (faer with `Par::Seq`, the packed kernel on one thread) whichever worker
+//! runs it, so the result is **bitwise identical for every thread count** on a given machine
+//! and build. `threads = 1` spawns no thread; `threads > B` is clamped to `B`; `threads = 0`
+//! is an error.
 //!
 //! # Rounding
-//! All arithmetic is f32; GEMMs accumulate in f32 in faer's blocked order, and σ / tanh are
-//! the branch-free [`sigmoid_fast`] / [`tanh_fast`] of [`crate::kernels`] (≤ 3 ulp, tested; glibc's
-//! `tanhf` was half the forward's time), so results differ from the reference in the last
-//! bits (tests: < 1e-5 relative to the f64 reference, paper size included). One documented
-//! difference beyond rounding: `sigmoid_fast(x)` for `x < −80` is `≈ 1.8e−35` where the
+//! All arithmetic is f32; GEMMs accumulate in f32 (faer's blocked order, or the packed
+//! kernel's `k` order for the per-step products from [`PACKED_STEP_MIN_HIDDEN`]), and σ /
+//! tanh are the branch-free [`sigmoid_fast`] / [`tanh_fast`] of [`crate::kernels`] (≤ 3 ulp,
+//! tested; glibc's `tanhf` was half the forward's time), so results differ from the reference
+//! in the last bits (tests: < 1e-5 relative to the f64 reference, paper size included). One
+//! documented difference beyond rounding: `sigmoid_fast(x)` for `x < −80` is `≈ 1.8e−35` where the
 //! reference gives a value in `[0, 1.8e−35)`, which keeps subnormals out of the recurrence.
 //!
 //! # Cell kinds
@@ -64,7 +67,10 @@
 
 use crate::config::CellKind;
 use crate::error::{ModelError, Result};
+use faer::MatRef;
+
 use crate::kernels::{Mixing, gemm, mix, par_map, sigmoid_fast, tanh_fast, view, view_mut};
+use crate::packed::{Isa, PackedMatrix, gemm_packed};
 use crate::params::{Cell, Dims, Params};
 use crate::reference::{CellMasks, Dropout, SeqShape};
 
@@ -255,10 +261,21 @@ fn run(
     let (n, fin, fout) = (dims.nodes, dims.input, dims.output);
     let frames = shape.frames;
     let per_in = frames * n * fin;
+    let recurrent = step_weights(params, false);
     let outs = par_map((0..shape.batch).collect(), opts.threads, |_, b| {
         let len = shape.lengths[b];
         let xb = &x[b * per_in..b * per_in + len * n * fin];
-        forward_item(params, &dims, xb, b, shape, dropout, opts.mixing, keep)
+        forward_item(
+            params,
+            &dims,
+            &recurrent,
+            xb,
+            b,
+            shape,
+            dropout,
+            opts.mixing,
+            keep,
+        )
     });
     let per_out = frames * n * fout;
     let mut pred = vec![0.0; shape.batch * per_out];
@@ -358,9 +375,83 @@ pub fn masked_input(
     Some(out)
 }
 
+/// The hidden size from which the per-step recurrent products of training (`h_{t−1} W_h`
+/// forward, `δz_t W_hᵀ` backward, `N` rows each) run on the packed kernel
+/// ([`crate::packed::gemm_packed`], the weight packed once per forward or backward pass)
+/// instead of faer, which packs the weight again at every step. Measured on the project's
+/// machine (AVX2; `cargo bench -p aagc-eval --bench kernels`, rows "recurrent step" and
+/// "recurrent step backward"): the packed kernel is 1.25–1.8× faer at `H = 128` and `512`;
+/// at `H = 64` the two are within the machine's noise (0.87–1.19× in three runs), so `small`
+/// keeps faer.
+pub const PACKED_STEP_MIN_HIDDEN: usize = 128;
+
+/// A cell's recurrent weight as a training step multiplies by it each step: `W_h [H, 4H]`
+/// (rows `H..2H` of the cell's `W`) or its transpose `[4H, H]`, packed once or a faer view
+/// ([`PACKED_STEP_MIN_HIDDEN`]).
+pub enum StepWeight<'a> {
+    /// Packed once, multiplied by [`gemm_packed`].
+    Packed(PackedMatrix),
+    /// A view of the parameters, multiplied by faer.
+    Plain(MatRef<'a, f32>),
+}
+
+impl StepWeight<'_> {
+    /// `out [rows, C] (+)= a [rows, K] · self [K, C]`, both row-major and dense.
+    pub fn product(&self, out: &mut [f32], accumulate: bool, a: &[f32], rows: usize) {
+        match self {
+            StepWeight::Packed(p) => {
+                gemm_packed(Isa::Best, out, p.cols(), accumulate, a, p.rows(), rows, p)
+            }
+            StepWeight::Plain(w) => {
+                let (k, c) = (w.nrows(), w.ncols());
+                gemm(
+                    view_mut(out, rows, c, c),
+                    accumulate,
+                    view(a, rows, k, k),
+                    *w,
+                );
+            }
+        }
+    }
+}
+
+/// The step weight of `cell` (an LSTM kind: `W [2H, 4H]`): `W_h`, or `W_hᵀ` when `transposed`.
+pub fn step_weight(cell: &Cell<f32>, transposed: bool) -> StepWeight<'_> {
+    let (h, g4) = (cell.w.shape[0] / 2, cell.w.shape[1]);
+    let w_h = &cell.w.data[h * g4..];
+    if h < PACKED_STEP_MIN_HIDDEN {
+        let v = view(w_h, h, g4, g4);
+        return StepWeight::Plain(if transposed { v.transpose() } else { v });
+    }
+    if !transposed {
+        return StepWeight::Packed(PackedMatrix::pack(w_h, h, g4, g4));
+    }
+    let mut t = vec![0.0_f32; g4 * h];
+    for (i, row) in w_h.chunks_exact(g4).enumerate() {
+        for (j, v) in row.iter().enumerate() {
+            t[j * h + i] = *v;
+        }
+    }
+    StepWeight::Packed(PackedMatrix::pack(&t, g4, h, h))
+}
+
+/// [`step_weight`] of every cell of `params`, `[layer][direction]`; empty for `gru`, whose
+/// recurrence has its own products.
+pub fn step_weights(params: &Params<f32>, transposed: bool) -> Vec<Vec<StepWeight<'_>>> {
+    if params.cell == CellKind::Gru {
+        return Vec::new();
+    }
+    params
+        .layers
+        .iter()
+        .map(|layer| layer.cells().map(|c| step_weight(c, transposed)).collect())
+        .collect()
+}
+
 fn forward_item(
     params: &Params<f32>,
     dims: &Dims,
+    recurrent: &[Vec<StepWeight<'_>>],
     xb: &[f32],
     b: usize,
     shape: &SeqShape,
@@ -409,6 +500,7 @@ fn forward_item(
             } else {
                 cell_forward(
                     cell,
+                    &recurrent[l][d],
                     n,
                     h,
                     len,
@@ -546,7 +638,20 @@ pub fn cell_sequence(
     let len = input.len() / nh;
     let mut out = vec![0.0; len * nh];
     let r = cell_forward(
-        cell, n, h, len, input, None, 0, len, backward, init, &mut out, mixing, false,
+        cell,
+        &step_weight(cell, false),
+        n,
+        h,
+        len,
+        input,
+        None,
+        0,
+        len,
+        backward,
+        init,
+        &mut out,
+        mixing,
+        false,
     );
     Ok(CellRun {
         out,
@@ -561,6 +666,7 @@ pub fn cell_sequence(
 /// values.
 fn cell_forward(
     cell: &Cell<f32>,
+    w_h: &StepWeight<'_>,
     n: usize,
     h: usize,
     len: usize,
@@ -599,7 +705,6 @@ fn cell_forward(
         view(xin, rows, h, h),
         view(w, h, g4, g4),
     );
-    let w_h = view(&w[h * g4..], h, g4, g4);
     let state_frames = if keep { len } else { 2 };
     let mut gates = vec![0.0; if keep { len } else { 1 } * ng];
     let mut c = vec![0.0; state_frames * nh];
@@ -656,9 +761,9 @@ fn cell_forward(
                 row.copy_from_slice(&g.b.data);
             }
             mix(mixing, false, &cell.a.data[..n * n], n, h, qt, h, ht, h);
-            gemm(view_mut(zt, n, g4, g4), true, view(ht, n, h, h), w_h);
+            w_h.product(zt, true, ht, n);
         } else if h_prev.is_some() {
-            gemm(view_mut(zt, n, g4, g4), true, view(&hm, n, h, h), w_h);
+            w_h.product(zt, true, &hm, n);
         }
         let gs = if keep { t } else { 0 };
         let gt = &mut gates[gs * ng..(gs + 1) * ng];
@@ -1211,6 +1316,61 @@ mod tests {
             let w = |v: &[f32]| v.iter().map(|x| f64::from(*x)).collect::<Vec<f64>>();
             prop_assert!(max_rel(&joined, &w(&whole.out)) < FORWARD_REL_TOL);
             prop_assert!(max_rel(&rb.h_last, &w(&whole.h_last)) < FORWARD_REL_TOL);
+        }
+    }
+
+    /// The trainer's per-step recurrent products: `W_h` and `W_hᵀ`, on each side of
+    /// [`PACKED_STEP_MIN_HIDDEN`] (faer below, the packed kernel from it), overwriting and
+    /// accumulating, against f64 loops on the cell's own `W` (so the transposed copy that the
+    /// packed `W_hᵀ` is made from is checked too).
+    #[test]
+    fn step_weights_multiply_like_the_cell_weight() {
+        for (h, packed) in [
+            (PACKED_STEP_MIN_HIDDEN / 2, false),
+            (PACKED_STEP_MIN_HIDDEN, true),
+        ] {
+            let (cell, _, _, _) = cell_case(h, 1, h as u64);
+            let g4 = 4 * h;
+            let w_h = &cell.w.data[h * g4..];
+            let mut rng = ChaCha8Rng::seed_from_u64(7);
+            for transposed in [false, true] {
+                let (k, cols) = if transposed { (g4, h) } else { (h, g4) };
+                let a: Vec<f32> = (0..15 * k).map(|_| rng.random_range(-1.0..1.0)).collect();
+                let start: Vec<f32> = (0..15 * cols)
+                    .map(|_| rng.random_range(-1.0..1.0))
+                    .collect();
+                let mut want = vec![0.0_f64; 15 * cols];
+                for r in 0..15 {
+                    for kk in 0..k {
+                        for c in 0..cols {
+                            let w = if transposed {
+                                w_h[c * g4 + kk]
+                            } else {
+                                w_h[kk * g4 + c]
+                            };
+                            want[r * cols + c] += f64::from(a[r * k + kk]) * f64::from(w);
+                        }
+                    }
+                }
+                let sw = step_weight(&cell, transposed);
+                assert_eq!(matches!(sw, StepWeight::Packed(_)), packed, "H = {h}");
+                let mut out = start.clone();
+                sw.product(&mut out, false, &a, 15);
+                let e = max_rel(&out, &want);
+                assert!(e < 1e-5, "H = {h}, transposed {transposed}: {e:e}");
+                let mut out = start.clone();
+                sw.product(&mut out, true, &a, 15);
+                let plus: Vec<f64> = want
+                    .iter()
+                    .zip(&start)
+                    .map(|(w, s)| w + f64::from(*s))
+                    .collect();
+                let e = max_rel(&out, &plus);
+                assert!(
+                    e < 1e-5,
+                    "H = {h}, transposed {transposed}, accumulating: {e:e}"
+                );
+            }
         }
     }
 

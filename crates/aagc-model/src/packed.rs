@@ -1,7 +1,10 @@
 //! Inference kernels on weights packed once: a GEMM whose right-hand side is stored in
 //! column panels ([`PackedMatrix`], [`gemm_packed`]), and on it one direction of an AAGC-LSTM
 //! cell ([`PackedCell`]) and an adaptive graph convolution ([`PackedAagc`]). The runtime's
-//! `AagcLstm` op and its streaming sessions run these; training keeps [`crate::fast`].
+//! `AagcLstm` op and its streaming sessions run these. Training ([`crate::fast`] and
+//! `aagc_train::fast_grad`) runs its per-step recurrent products on [`gemm_packed`] from
+//! `H =` [`crate::fast::PACKED_STEP_MIN_HIDDEN`] ([`crate::fast::StepWeight`]) and its other
+//! products on faer.
 //!
 //! # Why a kernel of our own
 //! - The recurrent product `h_{t−1} W_h` is a 15-row GEMM (`[15, H] × [H, 4H]`) per step.
@@ -325,6 +328,15 @@ fn check_views(
 /// Smallest GEMM (multiply-adds × 2) that [`gemm_packed_par`] splits over threads: a thread
 /// costs tens of microseconds to start, which ~4 MFLOP (~50 µs) amortises.
 pub const PAR_MIN_FLOPS: usize = 4_000_000;
+
+/// The threads a cell run uses for `threads` asked: at most the cores this process may run on
+/// (`std::thread::available_parallelism`, read once; 1 if unknown). A run split by features
+/// meets at a barrier every step, so a part without a core of its own holds up all the others.
+pub fn run_threads(threads: usize) -> usize {
+    static CORES: std::sync::OnceLock<usize> = std::sync::OnceLock::new();
+    let cores = *CORES.get_or_init(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    threads.min(cores)
+}
 
 /// [`gemm_packed`] on up to `threads` threads: the panels (output columns) are split into
 /// contiguous ranges, the first computed on the calling thread into `out`, the others on
@@ -798,7 +810,8 @@ impl PackedCell {
     /// panels of the features, computes their columns of every gate's product, their mixing
     /// and their update, and the threads exchange `h_t` once a step (threads started once for
     /// the run). Otherwise each step's product alone is split ([`gemm_packed_par`]). Either
-    /// way the values are **bitwise** those of one thread.
+    /// way the values are **bitwise** those of one thread. `threads` beyond the cores are
+    /// capped at the cores ([`run_threads`]).
     ///
     /// # Errors
     /// `streams` of 0, `init` not of `streams` entries, lengths that do not fit
@@ -812,7 +825,15 @@ impl PackedCell {
         backward: bool,
         init: &[Option<(&[f32], &[f32])>],
     ) -> Result<CellRun> {
-        self.run_batch(isa, threads, z, streams, backward, init, PAR_MIN_FLOPS)
+        self.run_batch(
+            isa,
+            run_threads(threads),
+            z,
+            streams,
+            backward,
+            init,
+            PAR_MIN_FLOPS,
+        )
     }
 
     /// [`PackedCell::run_projected_batch`], splitting the steps by features from a step's
@@ -2138,9 +2159,23 @@ mod tests {
         assert_eq!(z1, z2);
         let r1 = cell.run_projected(Isa::Best, z1, false, None).unwrap();
         let r2 = cell
-            .run_projected_par(Isa::Best, 2, z2, false, None)
+            .run_projected_par(Isa::Best, 2, z2.clone(), false, None)
             .unwrap();
         assert_eq!(r1, r2);
+        // More threads than cores: capped, still bitwise.
+        let r64 = cell
+            .run_projected_par(Isa::Best, 64, z2, false, None)
+            .unwrap();
+        assert_eq!(r1, r64);
+    }
+
+    #[test]
+    fn cell_runs_use_at_most_the_cores() {
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        assert_eq!(run_threads(1), 1);
+        assert_eq!(run_threads(cores), cores);
+        assert_eq!(run_threads(cores + 1), cores);
+        assert_eq!(run_threads(usize::MAX), cores);
     }
 
     #[test]

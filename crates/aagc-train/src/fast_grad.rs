@@ -1,6 +1,6 @@
-//! The fast backward pass through time (f32, faer GEMM, threads over the batch) of the fast
-//! forward ([`aagc_model::fast`]): the same loss and the same [`Gradients`] as
-//! [`crate::grad::loss_and_grad`] (LLW loss, every parameter gradient, the input gradient),
+//! The fast backward pass through time (f32, faer GEMM and the packed kernel, threads over the
+//! batch) of the fast forward ([`aagc_model::fast`]): the same loss and the same [`Gradients`]
+//! as [`crate::grad::loss_and_grad`] (LLW loss, every parameter gradient, the input gradient),
 //! same padding rule, same dropout masks.
 //!
 //! # How it is computed
@@ -11,7 +11,9 @@
 //! 2. per LSTM layer (last to first), per direction, the recursion in reverse visiting order:
 //!    elementwise gate gradients (written over the trace's `gates`), `∂b_k`, `∂A_k += δ_k z_kᵀ`,
 //!    `δz_k = A_kᵀ δ_k` (written over the trace's `z`, which thus becomes `δZ` of all steps),
-//!    and the only per-step GEMM `δh_{t−1} = (δz_t W_hᵀ) ⊙ m_h` (`[N, 4H] × [4H, H]`). After
+//!    and the only per-step GEMM `δh_{t−1} = (δz_t W_hᵀ) ⊙ m_h` (`[N, 4H] × [4H, H]`; from
+//!    `H =` [`aagc_model::fast::PACKED_STEP_MIN_HIDDEN`] on the packed kernel, `W_hᵀ` packed
+//!    once per backward pass, [`aagc_model::fast::StepWeight`]). After
 //!    the recursion the input gradient of all steps is one GEMM, `δX = (δZ W_xᵀ) ⊙ m_x`;
 //! 3. input AAGC backward, like the output AAGC, giving `∂L/∂x`.
 //!
@@ -38,22 +40,23 @@
 //! identical for every `threads ≥ 1`**, because no floating-point sum is ever split or ordered
 //! by thread:
 //! - phase 1 work for sequence `b` is done by one worker with sequential code (faer
-//!   `Par::Seq`), whichever worker it is; its per-sequence gradients (`A`, `b` of every layer,
-//!   `W` of the AAGCs) are kept separately and summed on the calling thread in batch order
-//!   `b = 0, 1, …, B−1`;
+//!   `Par::Seq`, the packed kernel on one thread), whichever worker it is; its per-sequence
+//!   gradients (`A`, `b` of every layer, `W` of the AAGCs) are kept separately and summed on
+//!   the calling thread in batch order `b = 0, 1, …, B−1`;
 //! - a phase 2 task (fixed shape: [`W_COL_BLOCK`] columns, independent of `threads`) is done
 //!   by one worker, accumulating sequences in batch order;
 //! - the loss and `∂L/∂pred` are computed on the calling thread.
 //!
 //! Not guaranteed: identity with [`crate::grad`] (different summation order; tests bound the
-//! difference), identity across machines (faer picks SIMD kernels at run time), identity
-//! across batch compositions (a sequence's contribution is the same, but the sum over
-//! sequences rounds differently when sequences are added or reordered).
+//! difference), identity across machines (faer and the packed kernel pick SIMD kernels at run
+//! time), identity across batch compositions (a sequence's contribution is the same, but the
+//! sum over sequences rounds differently when sequences are added or reordered).
 
 use aagc_body::graph::{LLW_WEIGHTS, NUM_NODES};
 use aagc_model::config::CellKind;
 use aagc_model::fast::{
-    self, CellTrace, FastOptions, FastTrace, ItemTrace, check_inputs, masked_input, visit_order,
+    self, CellTrace, FastOptions, FastTrace, ItemTrace, StepWeight, check_inputs, masked_input,
+    step_weights, visit_order,
 };
 use aagc_model::kernels::{Mixing, gemm, mix, outer_acc, par_map, tanh_fast, view, view_mut};
 use aagc_model::params::{Cell, Params};
@@ -212,11 +215,22 @@ pub fn backward_from(
     let frames = shape.frames;
 
     // Phase 1: per sequence.
+    let recurrent_t = step_weights(params, true);
     let done = par_map(items, threads, |b, mut item| {
         let len = item.len;
         let xb = &x[b * frames * n * fin..][..len * n * fin];
         let db = &dpred[b * frames * n * fout..][..len * n * fout];
-        let g = backward_item(params, &mut item, xb, db, b, &shape, dropout, mixing);
+        let g = backward_item(
+            params,
+            &recurrent_t,
+            &mut item,
+            xb,
+            db,
+            b,
+            &shape,
+            dropout,
+            mixing,
+        );
         (item, g)
     });
     let (items, item_grads): (Vec<ItemTrace>, Vec<Option<ItemGrad>>) = done.into_iter().unzip();
@@ -391,6 +405,7 @@ fn aagc_seq_backward(
 /// Phase 1 for sequence `b`; `None` for an empty sequence.
 fn backward_item(
     params: &Params<f32>,
+    recurrent_t: &[Vec<StepWeight<'_>>],
     item: &mut ItemTrace,
     xb: &[f32],
     dpred: &[f32],
@@ -445,6 +460,7 @@ fn backward_item(
             }
             let g = cell_backward(
                 cell,
+                &recurrent_t[l][d],
                 &mut item.cells[l][d],
                 &item.seqs[l],
                 &dseq,
@@ -495,6 +511,7 @@ fn backward_item(
 /// recursion `∂W_g = HMᵀ δQ` in one GEMM.
 fn cell_backward(
     cell: &Cell<f32>,
+    w_h_t: &StepWeight<'_>,
     ct: &mut CellTrace,
     input: &[f32],
     dseq: &[f32],
@@ -512,7 +529,6 @@ fn cell_backward(
     let ng = n * g4;
     let rows = len * n;
     let w = &cell.w.data;
-    let w_h_t = view(&w[h * g4..], h, g4, g4).transpose();
     let mut ga = vec![0.0_f32; cell.a.data.len()];
     // g-gru: the hidden state's convolution (δh̃ of a step, δq of every step, ∂W_g, ∂b_g).
     let hconv = cell.hconv.as_ref();
@@ -562,12 +578,7 @@ fn cell_backward(
         if w_g_t.is_some() {
             // Linear gates: δz = δpre; then back through h̃ = A_g q + b_g, q = hm W_g.
             zt.copy_from_slice(gt);
-            gemm(
-                view_mut(&mut dht, n, h, h),
-                false,
-                view(zt, n, g4, g4),
-                w_h_t,
-            );
+            w_h_t.product(&mut dht, false, zt, n);
             for row in dht.chunks_exact(h) {
                 for (acc, v) in gbg.iter_mut().zip(row) {
                     *acc += *v;
@@ -607,16 +618,15 @@ fn cell_backward(
         }
         if prev.is_some() {
             // δh_{t−1} = (δz_t W_hᵀ) ⊙ m_h, or for g-gru (δq_t W_gᵀ) ⊙ m_h.
-            let (delta, cols, w_t) = match w_g_t {
-                Some(w_g_t) => (&dqs[t * nh..(t + 1) * nh], h, w_g_t),
-                None => (&ct.z[t * ng..(t + 1) * ng], g4, w_h_t),
-            };
-            gemm(
-                view_mut(&mut dh_next, n, h, h),
-                false,
-                view(delta, n, cols, cols),
-                w_t,
-            );
+            match w_g_t {
+                Some(w_g_t) => gemm(
+                    view_mut(&mut dh_next, n, h, h),
+                    false,
+                    view(&dqs[t * nh..(t + 1) * nh], n, h, h),
+                    w_g_t,
+                ),
+                None => w_h_t.product(&mut dh_next, false, &ct.z[t * ng..(t + 1) * ng], n),
+            }
             if let Some(m) = masks {
                 let mh = m.h.slice(b, t, frames, nh);
                 for (v, k) in dh_next.iter_mut().zip(mh) {
@@ -1063,6 +1073,15 @@ mod tests {
                 0.0,
             ),
             ("small random", small, 5, vec![5, 5], Drop::Shared, 0.1),
+            // From here the per-step products run on the packed kernel.
+            (
+                "H=128 bi",
+                bi(fast::PACKED_STEP_MIN_HIDDEN),
+                3,
+                vec![3, 2],
+                Drop::PerStep,
+                0.3,
+            ),
         ];
         for (i, (name, config, frames, lengths, drop, range)) in cases.into_iter().enumerate() {
             let label = format!("{name} T={frames} lengths {lengths:?} dropout {drop:?}");
@@ -1126,6 +1145,17 @@ mod tests {
                 ("H=6 random", tiny.clone(), vec![5, 0, 4], Drop::Shared, 0.4),
                 ("H=6 random", tiny, vec![5, 5], Drop::None, 0.4),
                 ("init", init, vec![5, 3], Drop::PerStep, 0.0),
+                // The packed `W_hᵀ` of g-gru's δh̃ (a gru keeps its own products).
+                (
+                    "H=128 random",
+                    ModelConfig {
+                        hidden: fast::PACKED_STEP_MIN_HIDDEN,
+                        ..ModelConfig::preset(preset).unwrap()
+                    },
+                    vec![3, 2],
+                    Drop::Shared,
+                    0.3,
+                ),
             ];
             for (i, (what, config, lengths, drop, range)) in cases.into_iter().enumerate() {
                 let name = format!("{preset} {what}");

@@ -69,7 +69,9 @@ use crate::config::CellKind;
 use crate::error::{ModelError, Result};
 use faer::MatRef;
 
-use crate::kernels::{Mixing, gemm, mix, par_map, sigmoid_fast, tanh_fast, view, view_mut};
+use crate::kernels::{
+    Mixing, gemm, lstm_update, mix, par_map, sigmoid_fast, tanh_fast, view, view_mut,
+};
 use crate::packed::{Isa, PackedMatrix, gemm_packed};
 use crate::params::{Cell, Dims, Params};
 use crate::reference::{CellMasks, Dropout, SeqShape};
@@ -572,20 +574,7 @@ struct CellOut {
     c_last: Vec<f32>,
 }
 
-/// The result of [`cell_sequence`] (and of the packed cells; with `B` streams,
-/// `crate::packed::PackedCell::run_projected_batch`, `out` is `[L, B, N, H]` and the states
-/// `[B, N, H]`).
-#[derive(Clone, Debug, PartialEq)]
-pub struct CellRun {
-    /// `[L, N, H]`: the cell output `tanh(h_t)` at each frame (stored at its own frame index
-    /// whatever the direction).
-    pub out: Vec<f32>,
-    /// `[N, H]`: `h` after the last visited frame (frame `L − 1` forward, frame 0 backward); the
-    /// initial `h_0` when `L = 0`.
-    pub h_last: Vec<f32>,
-    /// `[N, H]`: `c` after the last visited frame, likewise.
-    pub c_last: Vec<f32>,
-}
+pub use crate::kernels::CellRun;
 
 /// One direction of one AAGC-LSTM cell over a whole sequence without dropout, from an optional
 /// initial state, by the code of the forward pass above (the inference runtime runs
@@ -969,44 +958,6 @@ fn split_prev_cur(
             let (lo, hi) = buf.split_at_mut(p * nh);
             (Some(&hi[..nh]), &mut lo[cur * nh..(cur + 1) * nh])
         }
-    }
-}
-
-/// The elementwise LSTM update of one node: activates the gate pre-activations in `gates`
-/// (`[4H]` = i, f, g, o, overwritten with σ, σ, tanh, σ), then `c = f ⊙ c_prev + i ⊙ g`,
-/// `h = tanh(c) ⊙ o`, `out += tanh(h)` (all `[H]`). Inlined always, so that the packed
-/// kernels' copy compiles for their instruction set (`crate::packed`).
-#[inline(always)]
-pub(crate) fn lstm_update(
-    gates: &mut [f32],
-    c_prev: &[f32],
-    c: &mut [f32],
-    h: &mut [f32],
-    out: &mut [f32],
-) {
-    // Separate simple passes: each vectorises (one fused loop with six transcendental calls
-    // did not).
-    let hn = c.len();
-    let (ifg, rest) = gates.split_at_mut(2 * hn);
-    let (gg, og) = rest.split_at_mut(hn);
-    for v in ifg.iter_mut() {
-        *v = sigmoid_fast(*v);
-    }
-    for v in og.iter_mut() {
-        *v = sigmoid_fast(*v);
-    }
-    for v in gg.iter_mut() {
-        *v = tanh_fast(*v);
-    }
-    let (ig, fg) = ifg.split_at(hn);
-    for (((cv, f), cp), (i, g)) in c.iter_mut().zip(fg).zip(c_prev).zip(ig.iter().zip(&*gg)) {
-        *cv = f * cp + i * g;
-    }
-    for ((hv, cv), o) in h.iter_mut().zip(&*c).zip(&*og) {
-        *hv = tanh_fast(*cv) * o;
-    }
-    for (ov, hv) in out.iter_mut().zip(&*h) {
-        *ov += tanh_fast(*hv);
     }
 }
 

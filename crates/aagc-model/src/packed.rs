@@ -37,8 +37,7 @@
 use std::ops::Range;
 
 use crate::error::{ModelError, Result};
-use crate::fast::CellRun;
-use crate::fast::lstm_update;
+use crate::kernels::{CellRun, lstm_update};
 use crate::params::{Aagc, Cell, Params};
 use crate::root::{CONTACTS, RootHead, VELOCITY};
 

@@ -18,7 +18,7 @@ use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::{Mutex, MutexGuard};
 
 use super::{Isa, PANEL, PackedCell, Step, dispatch, gemm_body, runs_with_state, step_streams};
-use crate::fast::CellRun;
+use crate::kernels::CellRun;
 
 /// The feature ranges of a run of `rows` rows a step (streams × nodes) over up to `threads`
 /// threads: whole panels, as even as they go; a single range (no split) when `H` is not a

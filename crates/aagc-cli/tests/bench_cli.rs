@@ -72,6 +72,18 @@ fn bench_quick_json_has_every_row() {
     );
     assert_eq!(v["threads"]["training"], serde_json::json!([1, 2]));
 
+    // The FMA ceiling heads the offline rows; measured wherever the CPU has AVX2 + FMA.
+    let r = find(&v["offline"], &[("kind", "fma_peak".into())]);
+    #[cfg(target_arch = "x86_64")]
+    let avx2_fma =
+        std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma");
+    #[cfg(not(target_arch = "x86_64"))]
+    let avx2_fma = false;
+    assert_eq!(r["available"], Value::Bool(avx2_fma), "{r}");
+    if avx2_fma {
+        positive(r, "gflop_per_s", "offline FMA peak");
+    }
+
     for model in ["small", "paper"] {
         for (l, threads) in [(0, 1), (5, 1), (5, 2)] {
             let row = format!("streaming {model} L={l}, {threads} thread(s)");
@@ -260,7 +272,7 @@ fn bench_quick_json_has_every_row() {
         .map(|l| l.split_whitespace().next().unwrap_or(""))
         .collect();
     let mut expected = vec!["streaming"; 8];
-    expected.extend(["offline"; 4]);
+    expected.extend(["offline"; 5]);
     expected.extend(["bf16"; 6]);
     expected.extend(["training"; 8]);
     expected.extend(["memory"; 5]);

@@ -1,5 +1,5 @@
-//! `cargo bench -p aagc-eval --bench kernels`: the packed inference GEMM
-//! (`aagc_model::packed`) beside faer's on the network's shapes, in GFLOP/s, with the
+//! `cargo bench -p aagc-eval --bench kernels`: one core's f32 FMA peak (the ceiling), then the
+//! packed GEMM (`aagc_model::packed`) beside faer's on the network's shapes, in GFLOP/s, with the
 //! kernel's portable path and its 2-thread split; the rest of a recurrent step (the mixing,
 //! AVX2 vs portable, and the LSTM update, AVX2 activations vs the scalar ones); then one
 //! paper-size cell direction over 100 frames, packed vs the faer forward it replaced, and its
@@ -10,7 +10,7 @@
 //! Run: `cargo bench -p aagc-eval --bench kernels` (without cargo's `--bench` flag, e.g. by
 //! `cargo test --benches`, it runs each case once: a smoke run).
 
-use aagc_eval::bench::harness::{cpu_name, load_average, repeat_timed};
+use aagc_eval::bench::harness::{cpu_name, fma_peak_gflops, load_average, repeat_timed};
 use aagc_model::fast::cell_sequence;
 use aagc_model::kernels::{Mixing, gemm, view, view_mut};
 use aagc_model::packed::{
@@ -84,6 +84,14 @@ fn main() {
             "smoke run (one call each)"
         },
     );
+    match fma_peak_gflops(!timed).expect("timing") {
+        Some(peak) => println!(
+            "one core's f32 FMA peak ({} independent 8-lane chains, registers only): {peak:.1} \
+             GFLOP/s, the ceiling of every 1-thread rate below",
+            aagc_model::packed::PEAK_CHAINS
+        ),
+        None => println!("one core's f32 FMA peak: not measured (no AVX2 + FMA)"),
+    }
     println!(
         "{:<52} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}",
         "product [m×k]·[k×n]", "packed", "portable", "2 threads", "faer", "× faer", "bf16"

@@ -328,6 +328,46 @@ fn check_views(
 /// costs tens of microseconds to start, which ~4 MFLOP (~50 µs) amortises.
 pub const PAR_MIN_FLOPS: usize = 4_000_000;
 
+/// Independent FMA chains of [`fma_chains`]: enough to keep two FMA units of 4-cycle latency
+/// busy (8 in flight), and few enough that they and the two operands fit the 16 AVX registers.
+pub const PEAK_CHAINS: usize = 12;
+/// The multiplier of [`fma_chains`]' chains.
+pub const PEAK_A: f32 = 0.999;
+/// The addend of [`fma_chains`]' chains (with [`PEAK_A`] they settle at 1, no subnormals).
+pub const PEAK_B: f32 = 0.001;
+
+/// The ceiling that the GEMM rates of the benches are measured against: `iters` rounds of
+/// [`PEAK_CHAINS`] independent 8-lane chains `x ← x · a + b` (`a` = [`PEAK_A`], `b` =
+/// [`PEAK_B`], from `x = 0`), one fused multiply-add each, every operand in registers, so
+/// `16 · PEAK_CHAINS · iters` FLOP with no memory traffic. Returns every chain's final lanes
+/// (`8 · PEAK_CHAINS` values, each `iters` steps of `f32::mul_add`), or `None` on a CPU
+/// without AVX2 + FMA.
+pub fn fma_chains(iters: usize) -> Option<Vec<f32>> {
+    #[cfg(target_arch = "x86_64")]
+    if let Some(v3) = pulp::x86::V3::try_new() {
+        return Some(v3.vectorize(
+            #[inline(always)]
+            move || {
+                let (a, b) = (v3.splat_f32x8(PEAK_A), v3.splat_f32x8(PEAK_B));
+                let mut x = [v3.splat_f32x8(0.0); PEAK_CHAINS];
+                for _ in 0..iters {
+                    for u in 0..PEAK_CHAINS {
+                        x[u] = v3.mul_add_f32x8(x[u], a, b);
+                    }
+                }
+                let mut out = Vec::with_capacity(8 * PEAK_CHAINS);
+                for u in 0..PEAK_CHAINS {
+                    let lanes: [f32; 8] = pulp::bytemuck::cast(x[u]);
+                    out.extend_from_slice(&lanes);
+                }
+                out
+            },
+        ));
+    }
+    let _ = iters;
+    None
+}
+
 /// The threads a cell run uses for `threads` asked: at most the cores this process may run on
 /// (`std::thread::available_parallelism`, read once; 1 if unknown). A run split by features
 /// meets at a barrier every step, so a part without a core of its own holds up all the others.
@@ -2166,6 +2206,31 @@ mod tests {
             .run_projected_par(Isa::Best, 64, z2, false, None)
             .unwrap();
         assert_eq!(r1, r64);
+    }
+
+    /// Every lane of every chain is `iters` scalar fused multiply-adds (both round once per
+    /// step, so bitwise), and the chains are not cut short.
+    #[test]
+    fn fma_chains_are_scalar_fused_multiply_adds() {
+        for iters in [0, 1, 7, 1000] {
+            let Some(got) = fma_chains(iters) else {
+                #[cfg(target_arch = "x86_64")]
+                assert!(
+                    pulp::x86::V3::try_new().is_none(),
+                    "AVX2 + FMA but no chains"
+                );
+                return;
+            };
+            let mut want = 0.0_f32;
+            for _ in 0..iters {
+                want = want.mul_add(PEAK_A, PEAK_B);
+            }
+            assert_eq!(got.len(), 8 * PEAK_CHAINS);
+            assert!(
+                got.iter().all(|v| v.to_bits() == want.to_bits()),
+                "{iters}: {got:?} vs {want}"
+            );
+        }
     }
 
     #[test]

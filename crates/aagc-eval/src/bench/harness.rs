@@ -20,6 +20,25 @@ impl<T> Timed<T> {
     }
 }
 
+/// One core's f32 multiply-add ceiling in GFLOP/s: [`aagc_model::packed::fma_chains`]
+/// timed like every other row (`quick`: one short call, the figure not meaningful); `None`
+/// on a CPU without AVX2 + FMA.
+pub fn fma_peak_gflops(quick: bool) -> Result<Option<f64>> {
+    use aagc_model::packed::{PEAK_CHAINS, fma_chains};
+    let iters = if quick { 1_000 } else { 1_000_000 };
+    let (seconds, max_runs) = if quick { (0.0, 1) } else { (0.3, 200) };
+    if fma_chains(1).is_none() {
+        return Ok(None);
+    }
+    let t = repeat_timed(true, seconds, max_runs, || {
+        Ok(std::hint::black_box(fma_chains(std::hint::black_box(
+            iters,
+        ))))
+    })?;
+    let flop = 16.0 * PEAK_CHAINS as f64 * iters as f64;
+    Ok(Some(flop / t.mean_s() / 1e9))
+}
+
 /// Calls `step` once untimed if `warmup`, then times it repeatedly: at least once, until
 /// `seconds` of wall time have passed or `max_runs` runs are done (`max_runs ≥ 1`).
 pub fn repeat_timed<T>(

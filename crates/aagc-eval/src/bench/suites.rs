@@ -18,7 +18,9 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde_json::{Value, json};
 
-use super::harness::{cpu_name, load_average, peak_mb, percentile, repeat_timed, reset_peak};
+use super::harness::{
+    cpu_name, fma_peak_gflops, load_average, peak_mb, percentile, repeat_timed, reset_peak,
+};
 use super::ort::{Ort, OrtLevel, OrtRow, find_onnxruntime, ort_offline, python_candidates};
 use super::table::{Row, format_table, ratio_x};
 use super::torch::{Torch, find_torch, torch_candidates, torch_training};
@@ -669,6 +671,33 @@ fn bench_batched(
 /// Phase 2: offline throughput of each model, ours and onnxruntime's, on the first
 /// `sizes.offline_frames` frames of `imu`; with `detail`, also the function kernel and
 /// onnxruntime without graph optimisation.
+/// The offline phase's first row: one core's f32 multiply-add ceiling
+/// ([`super::harness::fma_peak_gflops`]), which every 1-thread GFLOP/s of the phase is below.
+fn fma_peak_row(rec: &mut Recorder, quick: bool) -> Result<()> {
+    rec.begin("one core's f32 FMA peak (registers only)");
+    let peak = fma_peak_gflops(quick)?;
+    let mb = rec.end("offline");
+    let mut row = Row::new(
+        "offline",
+        "-",
+        format!(
+            "f32 FMA peak, 1 core ({} chains, registers only)",
+            aagc_model::packed::PEAK_CHAINS
+        ),
+    );
+    row.peak_mb = Some(mb);
+    row.note = match peak {
+        Some(p) => format!(
+            "{p:.1} GFLOP/s: the ceiling of every 1-thread GFLOP/s below (2 threads: twice it)"
+        ),
+        None => "not measured: this CPU has no AVX2 + FMA".to_string(),
+    };
+    let record = json!({"kind": "fma_peak", "threads": 1, "available": peak.is_some(),
+                        "gflop_per_s": peak, "peak_mb": mb});
+    rec.push(row, record);
+    Ok(())
+}
+
 fn bench_offline(
     rec: &mut Recorder,
     benches: &[Bench],
@@ -1493,7 +1522,7 @@ pub fn run(options: &BenchOptions, progress: &mut dyn FnMut(&BenchItem)) -> Resu
     // Offline (the directions of each layer side by side) and the longest lookahead's
     // streaming also on 2 threads when 2 are allowed.
     let offline_two = threads >= 2;
-    let mut total = 2
+    let mut total = 3
         + sources.len() * (3 + LOOKAHEADS.len() + 2 * usize::from(offline_two))
         + sources.len() * (2 + usize::from(offline_two))
         + sizes.train.len() * (2 + train_threads.len());
@@ -1550,6 +1579,7 @@ pub fn run(options: &BenchOptions, progress: &mut dyn FnMut(&BenchItem)) -> Resu
         .collect();
 
     bench_streaming(&mut rec, &benches, &stream, &sizes, offline_two)?;
+    fma_peak_row(&mut rec, options.quick)?;
     let refs = bench_offline(
         &mut rec,
         &benches,

@@ -382,9 +382,9 @@ pub fn masked_input(
 /// ([`crate::packed::gemm_packed`], the weight packed once per forward or backward pass)
 /// instead of faer, which packs the weight again at every step. Measured on the project's
 /// machine (AVX2; `cargo bench -p aagc-eval --bench kernels`, rows "recurrent step" and
-/// "recurrent step backward"): the packed kernel is 1.25–1.8× faer at `H = 128` and `512`;
-/// at `H = 64` the two are within the machine's noise (0.87–1.19× in three runs), so `small`
-/// keeps faer.
+/// "recurrent step backward"): the packed kernel is 1.25–2.18× faer at `H = 128` and `512`;
+/// at `H = 64` the two are within the machine's noise (0.87–1.19× in three runs, one of them
+/// a throwaway loop), so `small` keeps faer.
 pub const PACKED_STEP_MIN_HIDDEN: usize = 128;
 
 /// A cell's recurrent weight as a training step multiplies by it each step: `W_h [H, 4H]`

@@ -1517,8 +1517,9 @@ pub fn run(options: &BenchOptions, progress: &mut dyn FnMut(&BenchItem)) -> Resu
     } else {
         options.models.iter().map(Err).collect()
     };
-    // onnxruntime, per model (load, streaming rows, offline), per preset (reference, threads);
-    // with detail, per model two more offline items and per training row two more.
+    // onnxruntime, PyTorch, the FMA peak; per model (load, streaming rows, offline), per
+    // preset (reference, threads); with detail, per model two more offline items and per
+    // training row two more.
     // Offline (the directions of each layer side by side) and the longest lookahead's
     // streaming also on 2 threads when 2 are allowed.
     let offline_two = threads >= 2;

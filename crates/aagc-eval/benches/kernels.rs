@@ -2,7 +2,7 @@
 //! packed GEMM (`aagc_model::packed`) beside faer's on the network's shapes, in GFLOP/s, with the
 //! kernel's portable path and its 2-thread split; the rest of a recurrent step (the mixing,
 //! AVX2 vs portable, and the LSTM update, AVX2 activations vs the scalar ones); then one
-//! paper-size cell direction over 100 frames, packed vs the faer forward it replaced, and its
+//! paper-size cell direction over 100 frames, packed vs the training forward, and its
 //! recurrent steps on 1 thread and split over 2. Outputs are compared before anything is
 //! timed (against the f64 reference on the first rows, and between the kernels on all rows); a
 //! mismatch stops the bench. The same harness as `aagc bench` (`aagc_eval::bench::harness`).
@@ -290,7 +290,8 @@ fn main() {
     }
 
     // One paper-size cell direction over 100 frames: projection, 100 recurrent steps, mixing
-    // and the LSTM update, packed vs the faer forward (`fast::cell_sequence`).
+    // and the LSTM update, the inference kernel vs the training forward (`fast::cell_sequence`:
+    // faer projection, and at this size packed per-step products, `fast::StepWeight`).
     let (nodes, h, frames) = (15, 512, if timed { 100 } else { 4 });
     let tensor = |shape: Vec<usize>, seed: u64, scale: f32| {
         let len = shape.iter().product();
@@ -308,22 +309,25 @@ fn main() {
     let x = values(frames * nodes * h, 6);
     let pc = PackedCell::new(&cell, nodes, h).expect("cell shapes");
     let a = pc.run(Isa::Best, &x, false, None).expect("packed run");
-    let b = cell_sequence(&cell, nodes, h, &x, false, None, Mixing::Gemm).expect("faer run");
+    let b = cell_sequence(&cell, nodes, h, &x, false, None, Mixing::Gemm).expect("training run");
     let wide: Vec<f64> = b.out.iter().map(|&v| f64::from(v)).collect();
-    check("paper cell: packed vs faer", max_rel(&a.out, &wide));
+    check(
+        "paper cell: packed vs training forward",
+        max_rel(&a.out, &wide),
+    );
     let flops = 2.0 * 2.0 * (frames * nodes * h * 4 * h) as f64;
     let packed = repeat_timed(true, seconds, max_runs, || {
         Ok(pc.run(Isa::Best, &x, false, None).map(|r| r.out.len()))
     })
     .expect("timing");
-    let faer = repeat_timed(true, seconds, max_runs, || {
+    let train = repeat_timed(true, seconds, max_runs, || {
         Ok(cell_sequence(&cell, nodes, h, &x, false, None, Mixing::Gemm).map(|r| r.out.len()))
     })
     .expect("timing");
-    let (tp, tf) = (packed.mean_s(), faer.mean_s());
+    let (tp, tf) = (packed.mean_s(), train.mean_s());
     println!(
-        "paper cell direction, {frames} frames: packed {:.3} ms/frame ({:.1} GFLOP/s), faer {:.3} \
-         ms/frame ({:.1} GFLOP/s): {:.2}× faer",
+        "paper cell direction, {frames} frames: packed {:.3} ms/frame ({:.1} GFLOP/s), training \
+         forward {:.3} ms/frame ({:.1} GFLOP/s): {:.2}× training forward",
         tp / frames as f64 * 1e3,
         flops / tp / 1e9,
         tf / frames as f64 * 1e3,

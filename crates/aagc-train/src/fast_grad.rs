@@ -532,7 +532,7 @@ fn cell_backward(
     let mut ga = vec![0.0_f32; cell.a.data.len()];
     // g-gru: the hidden state's convolution (δh̃ of a step, δq of every step, ∂W_g, ∂b_g).
     let hconv = cell.hconv.as_ref();
-    let w_g_t = hconv.map(|g| view(&g.w.data, h, h, h).transpose());
+    let w_g_t = hconv.map(|g| StepWeight::Plain(view(&g.w.data, h, h, h).transpose()));
     let mut dht = vec![0.0_f32; if hconv.is_some() { nh } else { 0 }];
     let mut dqs = vec![0.0_f32; if hconv.is_some() { rows * h } else { 0 }];
     let mut gbg = vec![0.0_f32; if hconv.is_some() { h } else { 0 }];
@@ -618,15 +618,11 @@ fn cell_backward(
         }
         if prev.is_some() {
             // δh_{t−1} = (δz_t W_hᵀ) ⊙ m_h, or for g-gru (δq_t W_gᵀ) ⊙ m_h.
-            match w_g_t {
-                Some(w_g_t) => gemm(
-                    view_mut(&mut dh_next, n, h, h),
-                    false,
-                    view(&dqs[t * nh..(t + 1) * nh], n, h, h),
-                    w_g_t,
-                ),
-                None => w_h_t.product(&mut dh_next, false, &ct.z[t * ng..(t + 1) * ng], n),
-            }
+            let (delta, w_t) = match &w_g_t {
+                Some(w_g_t) => (&dqs[t * nh..(t + 1) * nh], w_g_t),
+                None => (&ct.z[t * ng..(t + 1) * ng], w_h_t),
+            };
+            w_t.product(&mut dh_next, false, delta, n);
             if let Some(m) = masks {
                 let mh = m.h.slice(b, t, frames, nh);
                 for (v, k) in dh_next.iter_mut().zip(mh) {

@@ -343,11 +343,12 @@ pub const PEAK_B: f32 = 0.001;
 /// (`8 · PEAK_CHAINS` values, each `iters` steps of `f32::mul_add`), or `None` on a CPU
 /// without AVX2 + FMA.
 pub fn fma_chains(iters: usize) -> Option<Vec<f32>> {
-    #[cfg(target_arch = "x86_64")]
-    if let Some(v3) = pulp::x86::V3::try_new() {
-        return Some(v3.vectorize(
-            #[inline(always)]
-            move || {
+    dispatch(
+        Isa::Best,
+        #[inline(always)]
+        |simd| {
+            #[cfg(target_arch = "x86_64")]
+            if let Some(v3) = simd {
                 let (a, b) = (v3.splat_f32x8(PEAK_A), v3.splat_f32x8(PEAK_B));
                 let mut x = [v3.splat_f32x8(0.0); PEAK_CHAINS];
                 for _ in 0..iters {
@@ -360,12 +361,12 @@ pub fn fma_chains(iters: usize) -> Option<Vec<f32>> {
                     let lanes: [f32; 8] = pulp::bytemuck::cast(x[u]);
                     out.extend_from_slice(&lanes);
                 }
-                out
-            },
-        ));
-    }
-    let _ = iters;
-    None
+                return Some(out);
+            }
+            let _ = (simd, iters);
+            None
+        },
+    )
 }
 
 /// The threads a cell run uses for `threads` asked: at most the cores this process may run on
